@@ -1,0 +1,292 @@
+//! Command-line parsing (clap) and the subcommands.
+
+mod scene_args;
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Instant;
+
+use anyhow::{bail, Context, Result};
+use clap::{Parser, Subcommand, ValueEnum};
+use serde_json::json;
+
+use scene_args::SceneArgs;
+use voxcast::gpu::{self, DeviceSelector, Gpu, GpuOptions};
+use voxcast::{cpu, metrics, Scene};
+
+/// Headless Vulkan volume ray caster with oversampling and opacity correction.
+#[derive(Parser)]
+#[command(name = "voxcast", version, about)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Render a scene to a PNG (with no flags: the built-in Marschner-Lobb scene).
+    Render(RenderArgs),
+    /// Render on the GPU and on the CPU and report the difference per channel.
+    Compare(CompareArgs),
+    /// List the Vulkan devices.
+    Devices,
+}
+
+/// Where a frame is computed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum Backend {
+    /// The Vulkan compute shader.
+    Gpu,
+    /// The CPU reference in f32.
+    Cpu,
+    /// The CPU reference in f64.
+    CpuF64,
+}
+
+#[derive(clap::Args)]
+struct DeviceArgs {
+    /// Vulkan device: an index from `voxcast devices`, or part of its name.
+    #[arg(long, value_name = "NAME|INDEX")]
+    device: Option<String>,
+}
+
+impl DeviceArgs {
+    fn open(&self) -> Result<Gpu> {
+        let mut options = GpuOptions::from_env();
+        options.device = self.device.as_ref().map(|d| match d.parse::<usize>() {
+            Ok(i) => DeviceSelector::Index(i),
+            Err(_) => DeviceSelector::Name(d.clone()),
+        });
+        let gpu = Gpu::new(&options)?;
+        let info = gpu.info();
+        eprintln!(
+            "voxcast: device {}: {} ({}; {} {}; Vulkan {}; validation {})",
+            info.index,
+            info.name,
+            info.device_type,
+            info.driver_name,
+            info.driver_info,
+            info.api_version,
+            if gpu.validation_enabled() {
+                "on"
+            } else {
+                "off"
+            }
+        );
+        Ok(gpu)
+    }
+}
+
+#[derive(clap::Args)]
+struct RenderArgs {
+    #[command(flatten)]
+    scene: SceneArgs,
+    #[command(flatten)]
+    device: DeviceArgs,
+    /// Where the frame is computed.
+    #[arg(long, value_enum, default_value_t = Backend::Gpu)]
+    backend: Backend,
+    /// Output PNG.
+    #[arg(long, default_value = "voxcast.png")]
+    out: PathBuf,
+    /// Print one line of JSON on stdout: device, settings, timings, samples, bytes.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(clap::Args)]
+struct CompareArgs {
+    #[command(flatten)]
+    scene: SceneArgs,
+    #[command(flatten)]
+    device: DeviceArgs,
+    /// Largest allowed |GPU - CPU| in any channel of the float image.
+    #[arg(long, default_value_t = 1e-3)]
+    max_tolerance: f64,
+    /// Largest allowed mean |GPU - CPU| in any channel.
+    #[arg(long, default_value_t = 1e-5)]
+    mean_tolerance: f64,
+    /// Print one line of JSON on stdout.
+    #[arg(long)]
+    json: bool,
+}
+
+/// Parses the command line, runs it, and maps errors to a message and exit code 1.
+pub fn run() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Render(args) => render(args),
+        Command::Compare(args) => compare(args),
+        Command::Devices => devices(),
+    };
+    match result {
+        Ok(code) => code,
+        Err(error) => {
+            eprintln!("voxcast: error: {error:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+/// Fails when the validation layer reported errors during the run.
+fn check_validation(gpu: &Gpu) -> Result<()> {
+    let errors = gpu.take_validation_errors();
+    if !errors.is_empty() {
+        bail!(
+            "{} Vulkan validation error(s), first: {}",
+            errors.len(),
+            errors[0]
+        );
+    }
+    Ok(())
+}
+
+fn render(args: RenderArgs) -> Result<ExitCode> {
+    let scene = args.scene.build()?;
+    let started = Instant::now();
+    let (image, samples, gpu_ms, device_bytes, device) = match args.backend {
+        Backend::Gpu => {
+            let gpu = args.device.open()?;
+            let frame = gpu::raycast::render(&gpu, &scene)?;
+            check_validation(&gpu)?;
+            let samples = frame.sample_counts.iter().map(|&s| s as u64).sum::<u64>();
+            (
+                frame.image,
+                samples,
+                frame.gpu_ms,
+                Some(frame.device_bytes),
+                Some(gpu.info().clone()),
+            )
+        }
+        Backend::Cpu | Backend::CpuF64 => {
+            let frame = match args.backend {
+                Backend::Cpu => cpu::render::<f32>(&scene)?,
+                _ => cpu::render::<f64>(&scene)?,
+            };
+            let samples = frame.sample_counts.iter().map(|&s| s as u64).sum::<u64>();
+            (frame.image, samples, None, None, None)
+        }
+    };
+    let wall_ms = started.elapsed().as_secs_f64() * 1e3;
+    image.save_png(&args.out)?;
+    eprintln!(
+        "voxcast: wrote {} ({}x{}, {} samples{})",
+        args.out.display(),
+        image.width,
+        image.height,
+        samples,
+        gpu_ms
+            .map(|ms| format!(", GPU {ms:.3} ms"))
+            .unwrap_or_default()
+    );
+    if args.json {
+        let line = json!({
+            "command": "render",
+            "backend": format!("{:?}", args.backend).to_lowercase(),
+            "device": device.as_ref().map(|d| d.name.clone()),
+            "device_type": device.as_ref().map(|d| d.device_type.clone()),
+            "driver": device.as_ref().map(|d| format!("{} {}", d.driver_name, d.driver_info)),
+            "api_version": device.as_ref().map(|d| d.api_version.clone()),
+            "settings": settings_json(&scene),
+            "gpu_ms": gpu_ms,
+            "wall_ms": wall_ms,
+            "samples": samples,
+            "device_bytes": device_bytes,
+            "out": args.out.display().to_string(),
+        });
+        println!("{line}");
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn compare(args: CompareArgs) -> Result<ExitCode> {
+    let scene = args.scene.build()?;
+    let gpu = args.device.open()?;
+    let gpu_frame = gpu::raycast::render(&gpu, &scene)?;
+    check_validation(&gpu)?;
+    let cpu_frame = cpu::render::<f32>(&scene)?;
+    let diff = metrics::difference(&gpu_frame.image, &cpu_frame.image)?;
+    let sample_mismatches = gpu_frame
+        .sample_counts
+        .iter()
+        .zip(&cpu_frame.sample_counts)
+        .filter(|(a, b)| a != b)
+        .count();
+    let pass = diff.max() <= args.max_tolerance && diff.mean() <= args.mean_tolerance;
+    if args.json {
+        let line = json!({
+            "command": "compare",
+            "device": gpu.info().name,
+            "settings": settings_json(&scene),
+            "difference": diff,
+            "sample_count_mismatches": sample_mismatches,
+            "max_tolerance": args.max_tolerance,
+            "mean_tolerance": args.mean_tolerance,
+            "pass": pass,
+        });
+        println!("{line}");
+    } else {
+        for (c, name) in ["R", "G", "B", "A"].iter().enumerate() {
+            println!(
+                "{name}: max {:.3e}  mean {:.3e}",
+                diff.max_abs[c], diff.mean_abs[c]
+            );
+        }
+        println!(
+            "worst pixel {:?}; {} of {} pixels differ; {} pixels took a different number of samples",
+            diff.worst_pixel,
+            diff.differing_pixels,
+            gpu_frame.image.pixels.len(),
+            sample_mismatches
+        );
+        println!(
+            "{} (tolerance: max {:.1e}, mean {:.1e})",
+            if pass { "PASS" } else { "FAIL" },
+            args.max_tolerance,
+            args.mean_tolerance
+        );
+    }
+    Ok(if pass {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::FAILURE
+    })
+}
+
+fn devices() -> Result<ExitCode> {
+    let devices = gpu::list_devices().context("listing Vulkan devices")?;
+    if devices.is_empty() {
+        bail!("the Vulkan loader reports no devices; install a driver (scripts/setup.sh installs lavapipe)");
+    }
+    for d in devices {
+        println!(
+            "{}: {} ({}; {} {}; Vulkan {}; vendor 0x{:04x} device 0x{:04x})",
+            d.index,
+            d.name,
+            d.device_type,
+            d.driver_name,
+            d.driver_info,
+            d.api_version,
+            d.vendor_id,
+            d.device_id
+        );
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// The scene's settings as reported in JSON.
+fn settings_json(scene: &Scene) -> serde_json::Value {
+    let v = &scene.volume;
+    let c = &scene.camera;
+    json!({
+        "volume_dims": v.dims(),
+        "voxel_type": v.voxel_type().name(),
+        "spacing": v.spacing(),
+        "window": scene.transfer.window,
+        "projection": c.projection,
+        "size": [c.width, c.height],
+        "oversample": scene.sampling.oversample,
+        "correction": scene.sampling.correction,
+        "termination": scene.sampling.termination,
+    })
+}

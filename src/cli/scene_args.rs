@@ -1,0 +1,174 @@
+//! The scene flags shared by every subcommand that renders.
+
+use std::path::PathBuf;
+
+use anyhow::{bail, Context, Result};
+use clap::Args;
+
+use voxcast::correction::MAX_OVERSAMPLE;
+use voxcast::scene::DEFAULT_VOLUME_SIDE;
+use voxcast::transfer::TransferFunction;
+use voxcast::volume::{marschner_lobb, read_raw, RawLayout};
+use voxcast::{Camera, Correction, Projection, Sampling, Scene, VoxelType};
+
+/// Scene flags: volume, transfer function, camera, sampling. Unset flags keep
+/// the built-in scene's values.
+#[derive(Args, Debug, Clone)]
+pub struct SceneArgs {
+    /// Raw volume file (x fastest); needs --dims and --type.
+    #[arg(long, value_name = "PATH")]
+    volume: Option<PathBuf>,
+    /// Size of the raw volume, e.g. 256x256x128.
+    #[arg(long, value_name = "XxYxZ")]
+    dims: Option<String>,
+    /// Voxel type of the raw volume.
+    #[arg(long = "type", value_name = "uint8|uint16|float32")]
+    voxel_type: Option<String>,
+    /// Voxel spacing of the raw volume, e.g. 1,1,2.5.
+    #[arg(long, value_name = "X,Y,Z", default_value = "1,1,1")]
+    spacing: String,
+    /// The raw volume's multi-byte voxels are big-endian.
+    #[arg(long)]
+    big_endian: bool,
+    /// Side of the built-in Marschner-Lobb volume (when no --volume is given).
+    #[arg(long, value_name = "N", default_value_t = DEFAULT_VOLUME_SIDE)]
+    ml_size: u32,
+    /// The built-in volume's voxel type (its values are converted to it).
+    #[arg(long, value_name = "uint8|uint16|float32", default_value = "float32")]
+    ml_type: String,
+    /// Transfer function: a preset (rings, ramp) or points `x:r,g,b,a;...` with
+    /// x in [0, 1] across the window. Default: rings for the built-in volume, ramp for files.
+    #[arg(long, value_name = "PRESET|POINTS")]
+    tf: Option<String>,
+    /// Raw values mapped to the transfer function's ends (default: the data's range).
+    #[arg(long, value_name = "LO,HI")]
+    window: Option<String>,
+    /// Camera projection.
+    #[arg(long, value_enum, default_value_t = Projection::Perspective)]
+    projection: Projection,
+    /// Camera azimuth around the volume's z axis, degrees.
+    #[arg(long, default_value_t = 30.0, allow_negative_numbers = true)]
+    azimuth: f32,
+    /// Camera elevation above the x-y plane, degrees.
+    #[arg(long, default_value_t = 35.0, allow_negative_numbers = true)]
+    elevation: f32,
+    /// Vertical field of view, degrees (perspective).
+    #[arg(long)]
+    fov: Option<f32>,
+    /// Image size.
+    #[arg(long, value_name = "WxH", default_value = "512x512")]
+    size: String,
+    /// Background colour, e.g. 0.1,0.1,0.1.
+    #[arg(long, value_name = "R,G,B", default_value = "0,0,0")]
+    background: String,
+    /// N: samples per voxel length.
+    #[arg(long, value_name = "N", default_value_t = Sampling::default().oversample)]
+    oversample: u32,
+    /// Opacity correction.
+    #[arg(long, value_enum, default_value_t = Sampling::default().correction)]
+    correction: Correction,
+    /// Early ray termination: stop a ray once its opacity reaches this (1: only when opaque).
+    #[arg(long, value_name = "OPACITY", default_value_t = Sampling::default().termination)]
+    termination: f32,
+}
+
+impl SceneArgs {
+    /// Builds and validates the scene.
+    pub fn build(&self) -> Result<Scene> {
+        let (volume, default_tf) = match &self.volume {
+            Some(path) => {
+                let (Some(dims), Some(voxel_type)) = (&self.dims, &self.voxel_type) else {
+                    bail!("--volume {} is a raw file: give --dims XxYxZ and --type uint8|uint16|float32", path.display());
+                };
+                let layout = RawLayout {
+                    dims: parse_list(dims, 'x', "--dims")?,
+                    voxel_type: voxel_type.parse()?,
+                    spacing: parse_list(&self.spacing, ',', "--spacing")?,
+                    big_endian: self.big_endian,
+                };
+                (read_raw(path, &layout)?, "ramp")
+            }
+            None => {
+                if self.dims.is_some() || self.voxel_type.is_some() {
+                    bail!("--dims and --type describe a raw file: give --volume PATH too");
+                }
+                let to: VoxelType = self.ml_type.parse()?;
+                (marschner_lobb(self.ml_size)?.converted(to), "rings")
+            }
+        };
+        let window = match &self.window {
+            Some(text) => {
+                let [lo, hi]: [f64; 2] = parse_list(text, ',', "--window")?;
+                [lo, hi]
+            }
+            None => {
+                let (lo, hi) = volume.voxels().range();
+                // A constant volume still gets a usable window.
+                if hi > lo {
+                    [lo, hi]
+                } else {
+                    [lo, lo + 1.0]
+                }
+            }
+        };
+        let tf_text = self.tf.as_deref().unwrap_or(default_tf);
+        let transfer = if tf_text.contains(':') {
+            TransferFunction::new(TransferFunction::parse_points(tf_text)?, window)?
+        } else {
+            TransferFunction::preset(tf_text, window)?
+        };
+        let [width, height]: [u32; 2] = parse_list(&self.size, 'x', "--size")?;
+        let mut camera = Camera::orbit(
+            volume.extent(),
+            self.azimuth,
+            self.elevation,
+            self.projection,
+            width,
+            height,
+        );
+        if let Some(fov) = self.fov {
+            camera.fov_y_degrees = fov;
+        }
+        camera.background = parse_list(&self.background, ',', "--background")?;
+        if camera.background.iter().any(|c| !(0.0..=1.0).contains(c)) {
+            bail!("--background channels must lie in [0, 1]");
+        }
+        if !(1..=MAX_OVERSAMPLE).contains(&self.oversample) {
+            bail!(
+                "--oversample {} is outside 1..={MAX_OVERSAMPLE}",
+                self.oversample
+            );
+        }
+        let sampling = Sampling {
+            oversample: self.oversample,
+            correction: self.correction,
+            termination: self.termination,
+        };
+        let scene = Scene {
+            volume,
+            transfer,
+            camera,
+            sampling,
+        };
+        scene.validate()?;
+        Ok(scene)
+    }
+}
+
+/// Parses `N` numbers separated by `sep`, naming the flag in errors.
+fn parse_list<T: std::str::FromStr, const N: usize>(
+    text: &str,
+    sep: char,
+    flag: &str,
+) -> Result<[T; N]> {
+    let values: Vec<T> = text
+        .split(sep)
+        .map(|part| part.trim().parse::<T>())
+        .collect::<std::result::Result<_, _>>()
+        .ok()
+        .with_context(|| format!("{flag} '{text}': expected {N} numbers separated by '{sep}'"))?;
+    values
+        .try_into()
+        .ok()
+        .with_context(|| format!("{flag} '{text}': expected {N} numbers separated by '{sep}'"))
+}

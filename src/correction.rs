@@ -1,0 +1,230 @@
+//! Every opacity correction, as plain functions. Each one is mirrored in
+//! `shaders/correction.glsl`: keep the two in sync, line by line and in the
+//! same order of operations.
+//!
+//! With N samples per voxel length, compositing the transfer function's
+//! opacity (defined for one voxel length) at every sample over-composites.
+//!
+//! - `none`: no correction, the reference point for cost.
+//! - `pow`: Lacroute / Lichtenbelt, `a' = 1 - (1 - a)^(1/N)` per sample.
+//! - `table`: the same formula baked into the transfer-function table once
+//!   per N on the host (VTK's way; no per-sample cost, but the table's linear
+//!   interpolation then interpolates corrected opacities).
+//! - `polyfit`: Lee & Newman. Per segment of samples `a_1..a_m` (one voxel
+//!   length, `a_1` the unit sample), one factor `p` with
+//!   `prod (1 - p a_s) = 1 - a_1`, from a quadratic fit of that polynomial.
+//! - `exact`: the same `p`, but the true root (Newton inside bisection).
+//!
+//! At N = 1 every correction is the identity: no arithmetic is applied, so all
+//! of them give the `none` image bit for bit.
+
+use crate::cpu::real::Real;
+
+/// The largest oversampling factor. Keep in sync with shaders/correction.glsl (MAX_OVERSAMPLE).
+pub const MAX_OVERSAMPLE: u32 = 64;
+
+/// `exact` gives up after this many steps. Keep in sync with shaders/correction.glsl.
+pub const EXACT_MAX_ITERATIONS: usize = 64;
+
+/// An opacity correction method.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, clap::ValueEnum, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Correction {
+    /// The transfer function's opacity at every sample.
+    None,
+    /// `1 - (1 - a)^(1/N)` per sample, in the shader.
+    Pow,
+    /// `1 - (1 - a)^(1/N)` baked into the transfer-function table on the host.
+    Table,
+    /// Lee & Newman: one factor per voxel segment from a quadratic fit.
+    Polyfit,
+    /// One factor per voxel segment, the true root (Newton + bisection).
+    Exact,
+}
+
+impl Correction {
+    /// Every method, in the order reports list them.
+    pub const ALL: [Correction; 5] = [
+        Correction::None,
+        Correction::Pow,
+        Correction::Table,
+        Correction::Polyfit,
+        Correction::Exact,
+    ];
+
+    /// The name used on the command line and in reports.
+    pub fn name(self) -> &'static str {
+        match self {
+            Correction::None => "none",
+            Correction::Pow => "pow",
+            Correction::Table => "table",
+            Correction::Polyfit => "polyfit",
+            Correction::Exact => "exact",
+        }
+    }
+
+    /// The value of the shader's CORRECTION specialization constant.
+    /// Keep in sync with shaders/correction.glsl (CORRECTION_*).
+    pub fn shader_code(self) -> u32 {
+        match self {
+            Correction::None => 0,
+            Correction::Pow => 1,
+            Correction::Table => 2,
+            Correction::Polyfit => 3,
+            Correction::Exact => 4,
+        }
+    }
+
+    /// Whether the method corrects per voxel segment (needs a segment's samples first).
+    pub fn is_per_segment(self) -> bool {
+        matches!(self, Correction::Polyfit | Correction::Exact)
+    }
+}
+
+impl std::fmt::Display for Correction {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// Lacroute / Lichtenbelt: one of n equal sub-steps of a homogeneous voxel
+/// length with opacity `a`; `inv_n = 1 / n`.
+pub fn pow_correct<R: Real>(a: R, inv_n: R) -> R {
+    R::one() - (R::one() - a).powf(inv_n)
+}
+
+/// The paper's fast correction: the root in [0, 1] of the quadratic through
+/// `F(0), F(1/2), F(1)` of `F(p) = prod_s (1 - p a[s]) - (1 - a[0])`.
+/// `a` holds one segment's opacities, `a[0]` the unit sample.
+pub fn polyfit_factor<R: Real>(a: &[R]) -> R {
+    let (one, half, two, three, four) = (R::one(), R::of(0.5), R::of(2.0), R::of(3.0), R::of(4.0));
+    let unit = a[0];
+    if unit <= R::zero() {
+        return R::zero(); // the target 1 - a_u = 1 is met by p = 0 alone
+    }
+    let target = one - unit;
+    let mut half_product = one;
+    let mut full_product = one;
+    for &a_s in a {
+        half_product = half_product * (one - half * a_s);
+        full_product = full_product * (one - a_s);
+    }
+    let f0 = unit; // F(0) = 1 - (1 - a_u), exactly a_u
+    let fh = half_product - target;
+    let f1 = full_product - target;
+    if f1 >= R::zero() {
+        return one; // p = 1 is an exact root (a_u = 1, or the other samples are transparent)
+    }
+    // Q(p) = qa p^2 + qb p + qc through (0, f0), (1/2, fh), (1, f1).
+    let qa = two * (f0 - two * fh + f1);
+    let qb = four * fh - three * f0 - f1;
+    let qc = f0;
+    // Q(0) > 0 > Q(1): the root in (0, 1) is the smaller one, 2 qc / (-qb + sqrt(disc)).
+    let disc = (qb * qb - four * qa * qc).max(R::zero());
+    clamp01(two * qc / (disc.sqrt() - qb))
+}
+
+/// The true root of the same F, Newton from the fitted root inside a
+/// bisection bracket (bisecting when Newton leaves the bracket or does not
+/// halve the previous step); stops when a step is below `R::EXACT_TOLERANCE`.
+pub fn exact_factor<R: Real>(a: &[R]) -> R {
+    let one = R::one();
+    let half = R::of(0.5);
+    let unit = a[0];
+    if unit <= R::zero() {
+        return R::zero();
+    }
+    let target = one - unit;
+    let mut full_product = one;
+    for &a_s in a {
+        full_product = full_product * (one - a_s);
+    }
+    if full_product - target >= R::zero() {
+        return one;
+    }
+    let mut lo = R::zero();
+    let mut hi = one;
+    let mut p = polyfit_factor(a);
+    let mut last_step = one;
+    for _ in 0..EXACT_MAX_ITERATIONS {
+        // F(p) and F'(p) in one pass, by the product rule.
+        let mut f = one;
+        let mut df = R::zero();
+        for &a_s in a {
+            let factor = one - p * a_s;
+            df = df * factor - a_s * f;
+            f = f * factor;
+        }
+        f = f - target;
+        if f == R::zero() {
+            break;
+        }
+        if f > R::zero() {
+            lo = p;
+        } else {
+            hi = p;
+        }
+        let mut next = p - f / df;
+        if !(next > lo && next < hi) || (next - p).abs() > half * last_step {
+            next = half * (lo + hi);
+        }
+        last_step = (next - p).abs();
+        p = next;
+        if last_step < R::EXACT_TOLERANCE {
+            break;
+        }
+    }
+    p
+}
+
+/// GLSL's `clamp(x, 0.0, 1.0)`: `min(max(x, 0), 1)`, so +inf gives 1.
+fn clamp01<R: Real>(x: R) -> R {
+    x.max(R::zero()).min(R::one())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// F(p) in f64, to check roots independently of the code under test.
+    fn residual(a: &[f64], p: f64) -> f64 {
+        a.iter().map(|&x| 1.0 - p * x).product::<f64>() - (1.0 - a[0])
+    }
+
+    #[test]
+    fn exact_root_solves_the_polynomial() {
+        let a = [0.3, 0.5, 0.1, 0.8, 0.05];
+        let p = exact_factor::<f64>(&a);
+        assert!((0.0..=1.0).contains(&p));
+        assert!(residual(&a, p).abs() < 1e-12, "F(p) = {}", residual(&a, p));
+    }
+
+    #[test]
+    fn polyfit_is_exact_for_two_samples() {
+        // F is quadratic at N = 2, so the fit is F itself.
+        for a in [[0.3f64, 0.7], [0.9, 0.01], [0.5, 0.5], [1e-4, 0.99]] {
+            let fit = polyfit_factor::<f64>(&a);
+            let exact = exact_factor::<f64>(&a);
+            assert!((fit - exact).abs() < 1e-12, "{a:?}: {fit} vs {exact}");
+        }
+    }
+
+    #[test]
+    fn homogeneous_segment_matches_pow() {
+        // Equal opacities: p a = 1 - (1 - a)^(1/N) exactly, the pow correction.
+        let a = [0.4f64; 5];
+        let p = exact_factor::<f64>(&a);
+        assert!((p * 0.4 - pow_correct(0.4, 0.2)).abs() < 1e-12);
+    }
+
+    #[test]
+    fn extremes_of_the_unit_sample() {
+        assert_eq!(polyfit_factor::<f32>(&[0.0, 0.5, 0.9]), 0.0);
+        assert_eq!(exact_factor::<f32>(&[0.0, 0.5, 0.9]), 0.0);
+        assert_eq!(polyfit_factor::<f32>(&[1.0, 0.5, 0.9]), 1.0);
+        assert_eq!(exact_factor::<f32>(&[1.0, 0.5, 0.9]), 1.0);
+        // A single sample (N = 1 or a partial last segment) keeps its opacity.
+        assert_eq!(polyfit_factor::<f32>(&[0.37]), 1.0);
+        assert_eq!(exact_factor::<f32>(&[0.37]), 1.0);
+    }
+}

@@ -1,0 +1,272 @@
+//! The CPU port of shaders/raycast.comp. Read the two side by side: same
+//! functions, same order of operations, so that in f32 they agree with
+//! lavapipe to rounding (and in f64 give references).
+
+use super::real::{Real, V3};
+use crate::correction::{exact_factor, polyfit_factor, pow_correct, Correction, MAX_OVERSAMPLE};
+use crate::params::RaycastParams;
+
+/// The shader's uniform block, in precision R.
+#[derive(Debug, Clone, Copy)]
+pub struct Params<R> {
+    pub eye: V3<R>,
+    pub unit_step: R,
+    pub right: V3<R>,
+    pub sample_step: R,
+    pub up: V3<R>,
+    pub inv_unit_step: R,
+    pub forward: V3<R>,
+    pub termination: R,
+    pub box_min: V3<R>,
+    pub tf_scale: R,
+    pub box_max: V3<R>,
+    pub tf_offset: R,
+    pub inv_spacing: V3<R>,
+    pub tf_last: R,
+    pub background: V3<R>,
+    pub dims: [i32; 3],
+    pub pixel_scale: [R; 2],
+}
+
+impl<R: Real> Params<R> {
+    /// The host-computed f32 constants, converted exactly.
+    pub fn of(p: &RaycastParams) -> Self {
+        Params {
+            eye: V3::of(p.eye),
+            unit_step: R::of(p.unit_step),
+            right: V3::of(p.right),
+            sample_step: R::of(p.sample_step),
+            up: V3::of(p.up),
+            inv_unit_step: R::of(p.inv_unit_step),
+            forward: V3::of(p.forward),
+            termination: R::of(p.termination),
+            box_min: V3::of(p.box_min),
+            tf_scale: R::of(p.tf_scale),
+            box_max: V3::of(p.box_max),
+            tf_offset: R::of(p.tf_offset),
+            inv_spacing: V3::of(p.inv_spacing),
+            tf_last: R::of(p.tf_last),
+            background: V3::of(p.background),
+            dims: p.dims,
+            pixel_scale: p.pixel_scale.map(R::of),
+        }
+    }
+}
+
+/// The shader's specialization constants.
+#[derive(Debug, Clone, Copy)]
+pub struct Spec {
+    /// N.
+    pub oversample: usize,
+    /// The correction method.
+    pub correction: Correction,
+    /// Perspective (true) or orthographic.
+    pub perspective: bool,
+}
+
+/// What a pipeline binds: constants, the volume (normalised values, x fastest)
+/// and the transfer-function table.
+pub struct Raycaster<'a, R> {
+    pub params: Params<R>,
+    pub spec: Spec,
+    pub volume: &'a [R],
+    pub table: &'a [[R; 4]],
+}
+
+/// A ray: origin and unit direction, so t is a world distance.
+#[derive(Debug, Clone, Copy)]
+pub struct Ray<R> {
+    pub origin: V3<R>,
+    pub dir: V3<R>,
+}
+
+impl<R: Real> Raycaster<'_, R> {
+    /// `imageLoad(volume, i).r`.
+    fn load(&self, i: [i32; 3]) -> R {
+        let [nx, ny, _] = self.params.dims;
+        self.volume[(i[0] + nx * (i[1] + ny * i[2])) as usize]
+    }
+
+    /// The ray through the centre of a pixel; image rows go down, screen y goes up.
+    pub fn camera_ray(&self, pixel: [u32; 2]) -> Ray<R> {
+        let p = &self.params;
+        let half = R::of(0.5);
+        let x = (R::of_int(pixel[0] as i64) + half) * p.pixel_scale[0] - R::one();
+        let y = R::one() - (R::of_int(pixel[1] as i64) + half) * p.pixel_scale[1];
+        if self.spec.perspective {
+            let d = p.forward + p.right * x + p.up * y;
+            Ray {
+                origin: p.eye,
+                dir: d / d.dot(d).sqrt(),
+            }
+        } else {
+            Ray {
+                origin: p.eye + p.right * x + p.up * y,
+                dir: p.forward,
+            }
+        }
+    }
+
+    /// Slab test: (t_enter, t_exit), empty when t_enter > t_exit; t >= 0.
+    pub fn intersect_box(&self, ray: &Ray<R>) -> (R, R) {
+        let mut t_enter = R::zero();
+        let mut t_exit = R::of(3.0e38);
+        for axis in 0..3 {
+            let o = ray.origin.axis(axis);
+            let d = ray.dir.axis(axis);
+            let lo = self.params.box_min.axis(axis);
+            let hi = self.params.box_max.axis(axis);
+            if d == R::zero() {
+                if o < lo || o > hi {
+                    return (R::one(), R::zero());
+                }
+            } else {
+                let t0 = (lo - o) / d;
+                let t1 = (hi - o) / d;
+                t_enter = t_enter.max(t0.min(t1));
+                t_exit = t_exit.min(t0.max(t1));
+            }
+        }
+        (t_enter, t_exit)
+    }
+
+    /// Trilinear reconstruction at voxel coordinates v.
+    fn sample_volume(&self, v: V3<R>) -> R {
+        let dims = self.params.dims;
+        let c = V3::new(
+            clamp(v.x, R::zero(), R::of_int(dims[0] as i64 - 1)),
+            clamp(v.y, R::zero(), R::of_int(dims[1] as i64 - 1)),
+            clamp(v.z, R::zero(), R::of_int(dims[2] as i64 - 1)),
+        );
+        let i = [
+            c.x.trunc_i32().min(dims[0] - 2),
+            c.y.trunc_i32().min(dims[1] - 2),
+            c.z.trunc_i32().min(dims[2] - 2),
+        ];
+        let f = c - V3::new(
+            R::of_int(i[0] as i64),
+            R::of_int(i[1] as i64),
+            R::of_int(i[2] as i64),
+        );
+        let c000 = self.load([i[0], i[1], i[2]]);
+        let c100 = self.load([i[0] + 1, i[1], i[2]]);
+        let c010 = self.load([i[0], i[1] + 1, i[2]]);
+        let c110 = self.load([i[0] + 1, i[1] + 1, i[2]]);
+        let c001 = self.load([i[0], i[1], i[2] + 1]);
+        let c101 = self.load([i[0] + 1, i[1], i[2] + 1]);
+        let c011 = self.load([i[0], i[1] + 1, i[2] + 1]);
+        let c111 = self.load([i[0] + 1, i[1] + 1, i[2] + 1]);
+        let c00 = c000 + f.x * (c100 - c000);
+        let c10 = c010 + f.x * (c110 - c010);
+        let c01 = c001 + f.x * (c101 - c001);
+        let c11 = c011 + f.x * (c111 - c011);
+        let c0 = c00 + f.y * (c10 - c00);
+        let c1 = c01 + f.y * (c11 - c01);
+        c0 + f.z * (c1 - c0)
+    }
+
+    /// Transfer function: the value's table coordinate, linear between entries.
+    fn classify(&self, value: R) -> [R; 4] {
+        let p = &self.params;
+        let x = clamp(value * p.tf_scale + p.tf_offset, R::zero(), R::one()) * p.tf_last;
+        let i = x.trunc_i32().min(p.tf_last.trunc_i32() - 1);
+        let f = x - R::of_int(i as i64);
+        let lo = self.table[i as usize];
+        let hi = self.table[i as usize + 1];
+        std::array::from_fn(|c| lo[c] + f * (hi[c] - lo[c]))
+    }
+
+    /// The classified sample number j (counted from the box entry) along the ray.
+    fn sample_ray(&self, ray: &Ray<R>, t_enter: R, j: usize) -> [R; 4] {
+        let p = &self.params;
+        let pos = ray.origin + ray.dir * (t_enter + R::of_int(j as i64) * p.sample_step);
+        self.classify(self.sample_volume((pos - p.box_min) * p.inv_spacing))
+    }
+
+    /// One pixel: composited colour over the background, accumulated opacity,
+    /// and the number of samples taken. Segments, partial last segments and
+    /// early termination as described in shaders/raycast.comp (`march`).
+    pub fn march(&self, ray: &Ray<R>) -> ([R; 4], u32) {
+        let n = self.spec.oversample;
+        let correction = self.spec.correction;
+        let (t_enter, t_exit) = self.intersect_box(ray);
+        let mut color = V3::new(R::zero(), R::zero(), R::zero());
+        let mut alpha = R::zero();
+        let mut samples = 0u32;
+        if t_enter <= t_exit {
+            let unit_length = (t_exit - t_enter) * self.params.inv_unit_step;
+            let segments = unit_length.trunc_i32() as usize + 1;
+            let last_count = n.min(
+                ((unit_length - R::of_int(segments as i64 - 1)) * R::of_int(n as i64)).trunc_i32()
+                    as usize
+                    + 1,
+            );
+            let inv_n = R::one() / R::of_int(n as i64);
+            // One segment's samples (per-segment corrections only).
+            let mut segment = [[R::zero(); 4]; MAX_OVERSAMPLE as usize];
+            let mut segment_alpha = [R::zero(); MAX_OVERSAMPLE as usize];
+            for k in 0..segments {
+                let count = if k == segments - 1 { last_count } else { n };
+                if correction.is_per_segment() {
+                    // All N slots, the ones past a partial segment's end transparent.
+                    for s in 0..n {
+                        segment[s] = if s < count {
+                            self.sample_ray(ray, t_enter, k * n + s)
+                        } else {
+                            [R::zero(); 4]
+                        };
+                        segment_alpha[s] = segment[s][3];
+                    }
+                    let mut p = R::one(); // N = 1: the unit sample alone, uncorrected
+                    if n > 1 {
+                        p = if correction == Correction::Polyfit {
+                            polyfit_factor(&segment_alpha[..n])
+                        } else {
+                            exact_factor(&segment_alpha[..n])
+                        };
+                    }
+                    for rgba in &segment[..n] {
+                        composite(&mut color, &mut alpha, rgba, p * rgba[3]);
+                    }
+                } else {
+                    for s in 0..count {
+                        let rgba = self.sample_ray(ray, t_enter, k * n + s);
+                        let mut a = rgba[3];
+                        if correction == Correction::Pow && n > 1 {
+                            a = pow_correct(a, inv_n);
+                        }
+                        // Correction::Table: the table itself holds corrected opacities.
+                        composite(&mut color, &mut alpha, &rgba, a);
+                    }
+                }
+                samples += count as u32;
+                if alpha >= self.params.termination {
+                    break;
+                }
+            }
+        }
+        let bg = self.params.background;
+        let rest = R::one() - alpha;
+        (
+            [
+                color.x + rest * bg.x,
+                color.y + rest * bg.y,
+                color.z + rest * bg.z,
+                alpha,
+            ],
+            samples,
+        )
+    }
+}
+
+/// Front to back, premultiplied.
+fn composite<R: Real>(color: &mut V3<R>, alpha: &mut R, rgba: &[R; 4], sample_alpha: R) {
+    let weight = (R::one() - *alpha) * sample_alpha;
+    *color = *color + V3::new(rgba[0], rgba[1], rgba[2]) * weight;
+    *alpha = *alpha + weight;
+}
+
+/// GLSL's `clamp`: `min(max(x, lo), hi)`.
+fn clamp<R: Real>(x: R, lo: R, hi: R) -> R {
+    x.max(lo).min(hi)
+}

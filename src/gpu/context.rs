@@ -1,0 +1,387 @@
+//! Instance (with the optional validation messenger), device choice, and the
+//! logical device with its one compute queue.
+
+use std::ffi::{c_void, CStr};
+use std::io::Write;
+use std::sync::{Arc, Mutex};
+
+use ash::vk;
+
+use super::{DeviceInfo, DeviceSelector, GpuOptions, Validation};
+use crate::error::VkContext;
+use crate::{Error, Result};
+
+const VALIDATION_LAYER: &CStr = c"VK_LAYER_KHRONOS_validation";
+
+/// Owns the loader, instance and messenger; `Drop` destroys messenger, then instance.
+pub(crate) struct Instance {
+    pub entry: ash::Entry,
+    pub instance: ash::Instance,
+    debug: Option<(ash::ext::debug_utils::Instance, vk::DebugUtilsMessengerEXT)>,
+    /// ERROR messages from the layer; on the heap so its address stays fixed for the
+    /// callback, shared so tests can still read it after the instance is gone.
+    pub errors: Arc<Mutex<Vec<String>>>,
+}
+
+/// One enumerated physical device, with what device creation needs.
+pub(crate) struct Candidate {
+    pub physical: vk::PhysicalDevice,
+    pub info: DeviceInfo,
+    pub rank: u32,
+    /// A queue family with COMPUTE (graphics+compute preferred: its image
+    /// transfer granularity is always 1x1x1).
+    pub family: Option<u32>,
+    pub max_allocation: u64,
+}
+
+impl Instance {
+    pub fn new(validation: &Validation) -> Result<Instance> {
+        let entry = unsafe { ash::Entry::load() }.map_err(|e| Error::NoLoader(e.to_string()))?;
+        let version = unsafe { entry.try_enumerate_instance_version() }
+            .vk_context("vkEnumerateInstanceVersion")?
+            .unwrap_or(vk::API_VERSION_1_0);
+        if version < vk::API_VERSION_1_1 {
+            return Err(Error::Unsupported(format!(
+                "the Vulkan loader offers API {}, voxcast needs 1.1",
+                version_string(version)
+            )));
+        }
+        let api = version.min(vk::API_VERSION_1_3);
+        let layers =
+            unsafe { entry.enumerate_instance_layer_properties() }.vk_context("listing layers")?;
+        let has_layer = layers
+            .iter()
+            .any(|l| l.layer_name_as_c_str() == Ok(VALIDATION_LAYER));
+        let enable = match validation {
+            Validation::Off => false,
+            Validation::Auto => has_layer,
+            Validation::Required if has_layer => true,
+            Validation::Required => {
+                return Err(Error::Unsupported(
+                    "validation was required but VK_LAYER_KHRONOS_validation is not installed \
+                     (install vulkan-validationlayers)"
+                        .into(),
+                ))
+            }
+        };
+
+        let errors = Arc::new(Mutex::new(Vec::new()));
+        let mut messenger_info = vk::DebugUtilsMessengerCreateInfoEXT::default()
+            .message_severity(
+                vk::DebugUtilsMessageSeverityFlagsEXT::WARNING
+                    | vk::DebugUtilsMessageSeverityFlagsEXT::ERROR,
+            )
+            .message_type(
+                vk::DebugUtilsMessageTypeFlagsEXT::GENERAL
+                    | vk::DebugUtilsMessageTypeFlagsEXT::VALIDATION
+                    | vk::DebugUtilsMessageTypeFlagsEXT::PERFORMANCE,
+            )
+            .pfn_user_callback(Some(on_message))
+            .user_data(Arc::as_ptr(&errors) as *mut c_void);
+        let app = vk::ApplicationInfo::default()
+            .application_name(c"voxcast")
+            .engine_name(c"voxcast")
+            .api_version(api);
+        let layer_names = [VALIDATION_LAYER.as_ptr()];
+        let extension_names = [ash::ext::debug_utils::NAME.as_ptr()];
+        let mut create = vk::InstanceCreateInfo::default().application_info(&app);
+        if enable {
+            // Chained messenger: instance creation and destruction are validated too.
+            create = create
+                .enabled_layer_names(&layer_names)
+                .enabled_extension_names(&extension_names)
+                .push_next(&mut messenger_info);
+        }
+        let instance =
+            unsafe { entry.create_instance(&create, None) }.vk_context("vkCreateInstance")?;
+        let mut owner = Instance {
+            entry,
+            instance,
+            debug: None,
+            errors,
+        };
+        if enable {
+            let loader = ash::ext::debug_utils::Instance::new(&owner.entry, &owner.instance);
+            let messenger = unsafe { loader.create_debug_utils_messenger(&messenger_info, None) }
+                .vk_context("vkCreateDebugUtilsMessengerEXT")?;
+            owner.debug = Some((loader, messenger));
+        }
+        Ok(owner)
+    }
+
+    pub fn validation_enabled(&self) -> bool {
+        self.debug.is_some()
+    }
+
+    pub fn take_errors(&self) -> Vec<String> {
+        std::mem::take(&mut *self.errors.lock().unwrap_or_else(|e| e.into_inner()))
+    }
+
+    /// All physical devices, in the loader's order (the order `Index` refers to).
+    pub fn candidates(&self) -> Result<Vec<Candidate>> {
+        let physicals = unsafe { self.instance.enumerate_physical_devices() }
+            .vk_context("vkEnumeratePhysicalDevices")?;
+        let mut out = Vec::with_capacity(physicals.len());
+        for (index, &physical) in physicals.iter().enumerate() {
+            out.push(self.describe(index, physical)?);
+        }
+        Ok(out)
+    }
+
+    fn describe(&self, index: usize, physical: vk::PhysicalDevice) -> Result<Candidate> {
+        let i = &self.instance;
+        let base = unsafe { i.get_physical_device_properties(physical) };
+        let extensions = unsafe { i.enumerate_device_extension_properties(physical) }
+            .vk_context("vkEnumerateDeviceExtensionProperties")?;
+        let has_driver_props = base.api_version >= vk::API_VERSION_1_2
+            || extensions
+                .iter()
+                .any(|e| e.extension_name_as_c_str() == Ok(ash::khr::driver_properties::NAME));
+        // Chain only structs the device knows (1.1 core for maintenance3).
+        let mut driver = vk::PhysicalDeviceDriverProperties::default();
+        let mut maintenance3 = vk::PhysicalDeviceMaintenance3Properties::default();
+        let mut props2 = vk::PhysicalDeviceProperties2::default();
+        if has_driver_props {
+            props2 = props2.push_next(&mut driver);
+        }
+        if base.api_version >= vk::API_VERSION_1_1 {
+            props2 = props2.push_next(&mut maintenance3);
+        }
+        unsafe { i.get_physical_device_properties2(physical, &mut props2) };
+        let props = props2.properties;
+
+        let (device_type, rank) = match props.device_type {
+            vk::PhysicalDeviceType::DISCRETE_GPU => ("discrete", 0),
+            vk::PhysicalDeviceType::INTEGRATED_GPU => ("integrated", 1),
+            vk::PhysicalDeviceType::VIRTUAL_GPU => ("virtual", 2),
+            vk::PhysicalDeviceType::CPU => ("cpu", 3),
+            _ => ("other", 4),
+        };
+        let text = |s: std::result::Result<&CStr, _>| {
+            s.map(|c: &CStr| c.to_string_lossy().into_owned())
+                .unwrap_or_default()
+        };
+        let (driver_name, driver_info) = if has_driver_props {
+            (
+                text(driver.driver_name_as_c_str()),
+                text(driver.driver_info_as_c_str()),
+            )
+        } else {
+            (String::new(), String::new())
+        };
+        let families = unsafe { i.get_physical_device_queue_family_properties(physical) };
+        let has = |f: &vk::QueueFamilyProperties, flags| f.queue_flags.contains(flags);
+        let pick = |flags| families.iter().position(|f| has(f, flags));
+        let family = pick(vk::QueueFlags::COMPUTE | vk::QueueFlags::GRAPHICS)
+            .or_else(|| pick(vk::QueueFlags::COMPUTE))
+            .map(|f| f as u32);
+        let max_allocation = match maintenance3.max_memory_allocation_size {
+            0 => u64::MAX,
+            n => n,
+        };
+        Ok(Candidate {
+            physical,
+            info: DeviceInfo {
+                index,
+                name: text(props.device_name_as_c_str()),
+                device_type: device_type.into(),
+                driver_name,
+                driver_info,
+                api_version: version_string(props.api_version),
+                vendor_id: props.vendor_id,
+                device_id: props.device_id,
+            },
+            rank,
+            family,
+            max_allocation,
+        })
+    }
+}
+
+impl Drop for Instance {
+    fn drop(&mut self) {
+        unsafe {
+            if let Some((loader, messenger)) = self.debug.take() {
+                loader.destroy_debug_utils_messenger(messenger, None);
+            }
+            self.instance.destroy_instance(None);
+        }
+    }
+}
+
+/// Validation layer callback: errors are recorded and printed, warnings printed.
+unsafe extern "system" fn on_message(
+    severity: vk::DebugUtilsMessageSeverityFlagsEXT,
+    _types: vk::DebugUtilsMessageTypeFlagsEXT,
+    data: *const vk::DebugUtilsMessengerCallbackDataEXT<'_>,
+    user: *mut c_void,
+) -> vk::Bool32 {
+    let text = data
+        .as_ref()
+        .and_then(|d| d.message_as_c_str())
+        .map(|m| m.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let error = severity.contains(vk::DebugUtilsMessageSeverityFlagsEXT::ERROR);
+    let kind = if error { "error" } else { "warning" };
+    // Never panic here (unwinding out of an extern fn aborts): ignore stderr failures.
+    let _ = writeln!(
+        std::io::stderr(),
+        "voxcast: Vulkan validation {kind}: {text}"
+    );
+    if let (true, Some(errors)) = (error, (user as *const Mutex<Vec<String>>).as_ref()) {
+        if let Ok(mut errors) = errors.lock() {
+            errors.push(text);
+        }
+    }
+    vk::FALSE
+}
+
+/// "1.3.230" from a packed Vulkan version.
+fn version_string(v: u32) -> String {
+    let (major, minor, patch) = (
+        vk::api_version_major(v),
+        vk::api_version_minor(v),
+        vk::api_version_patch(v),
+    );
+    format!("{major}.{minor}.{patch}")
+}
+
+/// Applies the selector, or the type preference (discrete first) without one.
+pub(crate) fn choose(candidates: &[Candidate], selector: Option<&DeviceSelector>) -> Result<usize> {
+    if candidates.is_empty() {
+        return Err(Error::NoDevice(
+            "the loader found no Vulkan devices (install a driver, e.g. mesa-vulkan-drivers)"
+                .into(),
+        ));
+    }
+    let found = match selector {
+        None => {
+            return candidates
+                .iter()
+                .enumerate()
+                .filter(|(_, c)| c.family.is_some())
+                .min_by_key(|(_, c)| c.rank)
+                .map(|(i, _)| i)
+                .ok_or_else(|| Error::NoDevice("no device has a compute queue".into()));
+        }
+        Some(DeviceSelector::Index(i)) => candidates.get(*i).map(|_| *i),
+        Some(DeviceSelector::Name(name)) => {
+            let name = name.to_lowercase();
+            candidates
+                .iter()
+                .position(|c| c.info.name.to_lowercase().contains(&name))
+        }
+    };
+    let list = || {
+        let rows: Vec<String> = candidates
+            .iter()
+            .map(|c| format!("{}: {} ({})", c.info.index, c.info.name, c.info.device_type))
+            .collect();
+        rows.join(", ")
+    };
+    match found {
+        Some(i) if candidates[i].family.is_some() => Ok(i),
+        Some(i) => Err(Error::NoDevice(format!(
+            "device {i} ({}) has no compute queue",
+            candidates[i].info.name
+        ))),
+        None => Err(Error::NoDevice(format!(
+            "no device matches {selector:?}; available: {}",
+            list()
+        ))),
+    }
+}
+
+/// The logical device and everything about it the other modules consult.
+/// `Drop` waits for the device, destroys it, then the instance (field order).
+pub(crate) struct Context {
+    pub device: ash::Device,
+    pub physical: vk::PhysicalDevice,
+    pub queue: vk::Queue,
+    pub queue_family: u32,
+    pub limits: vk::PhysicalDeviceLimits,
+    pub memory: vk::PhysicalDeviceMemoryProperties,
+    pub max_allocation: u64,
+    /// The queue family's timestampValidBits (0: no timestamps).
+    pub timestamp_bits: u32,
+    /// shaderStorageImageExtendedFormats: needed for r8 / r16 storage images.
+    pub extended_formats: bool,
+    pub info: DeviceInfo,
+    pub instance: Instance,
+}
+
+impl Context {
+    pub fn new(options: &GpuOptions) -> Result<Context> {
+        let instance = Instance::new(&options.validation)?;
+        let mut candidates = instance.candidates()?;
+        let chosen = candidates.swap_remove(choose(&candidates, options.device.as_ref())?);
+        let family = chosen.family.unwrap_or_default(); // choose() checked it is Some
+        let i = &instance.instance;
+        let supported = unsafe { i.get_physical_device_features(chosen.physical) };
+        // Enable only what the device has; uses of the missing ones fail later, by name.
+        let features = vk::PhysicalDeviceFeatures {
+            shader_storage_image_extended_formats: supported.shader_storage_image_extended_formats,
+            shader_storage_image_read_without_format: supported
+                .shader_storage_image_read_without_format,
+            shader_storage_image_write_without_format: supported
+                .shader_storage_image_write_without_format,
+            ..Default::default()
+        };
+        let priorities = [1.0];
+        let queues = [vk::DeviceQueueCreateInfo::default()
+            .queue_family_index(family)
+            .queue_priorities(&priorities)];
+        let create = vk::DeviceCreateInfo::default()
+            .queue_create_infos(&queues)
+            .enabled_features(&features);
+        let device = unsafe { i.create_device(chosen.physical, &create, None) }
+            .vk_context("vkCreateDevice")?;
+        let props = unsafe { i.get_physical_device_properties(chosen.physical) };
+        let families = unsafe { i.get_physical_device_queue_family_properties(chosen.physical) };
+        Ok(Context {
+            queue: unsafe { device.get_device_queue(family, 0) },
+            device,
+            physical: chosen.physical,
+            queue_family: family,
+            limits: props.limits,
+            memory: unsafe { i.get_physical_device_memory_properties(chosen.physical) },
+            max_allocation: chosen.max_allocation,
+            timestamp_bits: families[family as usize].timestamp_valid_bits,
+            extended_formats: features.shader_storage_image_extended_formats == vk::TRUE,
+            info: chosen.info,
+            instance,
+        })
+    }
+
+    /// Fails with Unsupported unless `format` has `features` with optimal tiling.
+    pub fn check_format(
+        &self,
+        format: vk::Format,
+        features: vk::FormatFeatureFlags,
+        what: &str,
+    ) -> Result<()> {
+        let props = unsafe {
+            self.instance
+                .instance
+                .get_physical_device_format_properties(self.physical, format)
+        };
+        if props.optimal_tiling_features.contains(features) {
+            Ok(())
+        } else {
+            Err(Error::Unsupported(format!(
+                "{what}: format {format:?} lacks {features:?} (has {:?})",
+                props.optimal_tiling_features
+            )))
+        }
+    }
+}
+
+impl Drop for Context {
+    fn drop(&mut self) {
+        unsafe {
+            // Nothing may be in flight when the device goes; errors here have no one to go to.
+            let _ = self.device.device_wait_idle();
+            self.device.destroy_device(None);
+        }
+    }
+}

@@ -1,0 +1,436 @@
+//! Command recording and submission: one reusable command buffer, fence,
+//! descriptor pool and timestamp pool; the per-size frame targets; one frame.
+
+use std::sync::Arc;
+
+use ash::vk;
+use vk::{AccessFlags as A, ImageLayout as L, PipelineStageFlags as S};
+
+use super::context::Context;
+use super::pipeline::{Pipeline, BINDINGS};
+use super::resources::{Buffer, Image, DEVICE, READBACK, UNIFORM};
+use super::{Frame, TableImage, VolumeImage};
+use crate::error::VkContext;
+use crate::{Error, Result};
+
+/// What a submission needs, reused (one submission at a time, host waits for each).
+pub(crate) struct Commands {
+    ctx: Arc<Context>,
+    pool: vk::CommandPool,
+    cb: vk::CommandBuffer,
+    fence: vk::Fence,
+    descriptors: vk::DescriptorPool,
+    /// Two timestamps around the dispatch; null when the queue has no timestamps.
+    timestamps: vk::QueryPool,
+}
+
+impl Commands {
+    pub fn new(ctx: &Arc<Context>) -> Result<Commands> {
+        let d = &ctx.device;
+        let mut c = Commands {
+            ctx: ctx.clone(),
+            pool: vk::CommandPool::null(),
+            cb: vk::CommandBuffer::null(),
+            fence: vk::Fence::null(),
+            descriptors: vk::DescriptorPool::null(),
+            timestamps: vk::QueryPool::null(),
+        };
+        let info = vk::CommandPoolCreateInfo::default().queue_family_index(ctx.queue_family);
+        c.pool = unsafe { d.create_command_pool(&info, None) }.vk_context("vkCreateCommandPool")?;
+        let info = vk::CommandBufferAllocateInfo::default()
+            .command_pool(c.pool)
+            .level(vk::CommandBufferLevel::PRIMARY)
+            .command_buffer_count(1);
+        c.cb =
+            unsafe { d.allocate_command_buffers(&info) }.vk_context("vkAllocateCommandBuffers")?[0];
+        c.fence = unsafe { d.create_fence(&vk::FenceCreateInfo::default(), None) }
+            .vk_context("vkCreateFence")?;
+        let sizes: Vec<_> = BINDINGS
+            .iter()
+            .map(|&ty| vk::DescriptorPoolSize {
+                ty,
+                descriptor_count: 1,
+            })
+            .collect();
+        let info = vk::DescriptorPoolCreateInfo::default()
+            .max_sets(1)
+            .pool_sizes(&sizes);
+        c.descriptors = unsafe { d.create_descriptor_pool(&info, None) }
+            .vk_context("vkCreateDescriptorPool")?;
+        if ctx.timestamp_bits > 0 {
+            let info = vk::QueryPoolCreateInfo::default()
+                .query_type(vk::QueryType::TIMESTAMP)
+                .query_count(2);
+            c.timestamps =
+                unsafe { d.create_query_pool(&info, None) }.vk_context("vkCreateQueryPool")?;
+        }
+        Ok(c)
+    }
+
+    /// Records with `record`, submits, and waits until the device is done.
+    pub fn submit(&mut self, record: impl FnOnce(&ash::Device, vk::CommandBuffer)) -> Result<()> {
+        let d = &self.ctx.device;
+        let cb = self.cb;
+        unsafe {
+            d.reset_fences(&[self.fence]).vk_context("vkResetFences")?;
+            // One buffer per pool: resetting the pool is the cheap way to reset it.
+            d.reset_command_pool(self.pool, vk::CommandPoolResetFlags::empty())
+                .vk_context("vkResetCommandPool")?;
+            let begin = vk::CommandBufferBeginInfo::default()
+                .flags(vk::CommandBufferUsageFlags::ONE_TIME_SUBMIT);
+            d.begin_command_buffer(cb, &begin)
+                .vk_context("vkBeginCommandBuffer")?;
+            record(d, cb);
+            d.end_command_buffer(cb).vk_context("vkEndCommandBuffer")?;
+            let cbs = [cb];
+            let submit = [vk::SubmitInfo::default().command_buffers(&cbs)];
+            d.queue_submit(self.ctx.queue, &submit, self.fence)
+                .vk_context("vkQueueSubmit")?;
+            if let Err(e) = d.wait_for_fences(&[self.fence], true, u64::MAX) {
+                // Resources are freed when we return: make sure nothing still uses them.
+                let _ = d.device_wait_idle();
+                return Err(e).vk_context("waiting for the GPU");
+            }
+        }
+        Ok(())
+    }
+}
+
+impl Drop for Commands {
+    fn drop(&mut self) {
+        unsafe {
+            let d = &self.ctx.device;
+            let _ = d.device_wait_idle();
+            d.destroy_query_pool(self.timestamps, None);
+            d.destroy_descriptor_pool(self.descriptors, None);
+            d.destroy_fence(self.fence, None);
+            d.destroy_command_pool(self.pool, None); // frees the command buffer
+        }
+    }
+}
+
+/// Per-size outputs, kept between frames of the same size and uniform length.
+pub(crate) struct Targets {
+    size: [u32; 2],
+    output: Image,
+    samples: Buffer,
+    uniforms: Buffer,
+    /// Output pixels, then sample counts.
+    readback: Buffer,
+}
+
+impl Targets {
+    fn new(ctx: &Arc<Context>, size: [u32; 2], uniform_len: u64) -> Result<Targets> {
+        let format = vk::Format::R32G32B32A32_SFLOAT;
+        let features = vk::FormatFeatureFlags::STORAGE_IMAGE
+            | vk::FormatFeatureFlags::TRANSFER_SRC
+            | vk::FormatFeatureFlags::TRANSFER_DST;
+        ctx.check_format(format, features, "output image")?;
+        let pixels = size[0] as u64 * size[1] as u64;
+        let usage = vk::ImageUsageFlags::STORAGE
+            | vk::ImageUsageFlags::TRANSFER_SRC
+            | vk::ImageUsageFlags::TRANSFER_DST;
+        let extent = vk::Extent3D {
+            width: size[0],
+            height: size[1],
+            depth: 1,
+        };
+        let output = Image::new(
+            ctx,
+            vk::ImageType::TYPE_2D,
+            format,
+            extent,
+            usage,
+            "output image",
+        )?;
+        use vk::BufferUsageFlags as U;
+        Ok(Targets {
+            size,
+            output,
+            samples: Buffer::new(
+                ctx,
+                pixels * 4,
+                U::STORAGE_BUFFER | U::TRANSFER_SRC | U::TRANSFER_DST,
+                DEVICE,
+                "sample-count buffer",
+            )?,
+            uniforms: Buffer::new(
+                ctx,
+                uniform_len,
+                U::UNIFORM_BUFFER,
+                UNIFORM,
+                "uniform buffer",
+            )?,
+            readback: Buffer::new(
+                ctx,
+                pixels * 20,
+                U::TRANSFER_DST,
+                READBACK,
+                "readback buffer",
+            )?,
+        })
+    }
+
+    fn device_bytes(&self) -> u64 {
+        let buffers = [&self.samples, &self.uniforms, &self.readback];
+        self.output.device_bytes + buffers.iter().map(|b| b.device_bytes).sum::<u64>()
+    }
+}
+
+/// Checks the frame against the device limits before anything is allocated.
+fn check(ctx: &Context, pipeline: &Pipeline, uniform_len: usize, size: [u32; 2]) -> Result<u64> {
+    let l = &ctx.limits;
+    let [w, h] = size;
+    if w == 0 || h == 0 {
+        return Err(Error::input(format!("output size {w}x{h} has a zero side")));
+    }
+    if uniform_len == 0 {
+        return Err(Error::input("the uniform buffer is empty"));
+    }
+    let padded = (uniform_len as u64).div_ceil(16) * 16;
+    let unsupported = |what: String| Err(Error::Unsupported(what));
+    if w.max(h) > l.max_image_dimension2_d {
+        return unsupported(format!(
+            "output {w}x{h} exceeds maxImageDimension2D {}",
+            l.max_image_dimension2_d
+        ));
+    }
+    if padded > l.max_uniform_buffer_range as u64 {
+        return unsupported(format!(
+            "{padded} uniform bytes exceed maxUniformBufferRange {}",
+            l.max_uniform_buffer_range
+        ));
+    }
+    let counts = w as u64 * h as u64 * 4;
+    if counts > l.max_storage_buffer_range as u64 {
+        return unsupported(format!(
+            "{counts} bytes of sample counts exceed maxStorageBufferRange {}",
+            l.max_storage_buffer_range
+        ));
+    }
+    let groups = groups(size, pipeline.workgroup);
+    let max = l.max_compute_work_group_count;
+    if groups[0] > max[0] || groups[1] > max[1] {
+        return unsupported(format!(
+            "{groups:?} workgroups exceed maxComputeWorkGroupCount {max:?}"
+        ));
+    }
+    Ok(padded)
+}
+
+fn groups([w, h]: [u32; 2], [x, y]: [u32; 2]) -> [u32; 2] {
+    [w.div_ceil(x), h.div_ceil(y)]
+}
+
+/// Binds everything, dispatches, copies the results back and reads them.
+pub(crate) fn frame(
+    commands: &mut Commands,
+    targets: &mut Option<Targets>,
+    pipeline: &Pipeline,
+    (volume, table): (&VolumeImage, &TableImage),
+    uniforms: &[u8],
+    size: [u32; 2],
+) -> Result<Frame> {
+    let ctx = commands.ctx.clone();
+    let padded = check(&ctx, pipeline, uniforms.len(), size)?;
+    let reuse = matches!(targets, Some(t) if t.size == size && t.uniforms.size == padded);
+    if !reuse {
+        *targets = None; // free the old ones before allocating new ones
+        *targets = Some(Targets::new(&ctx, size, padded)?);
+    }
+    let Some(t) = targets.as_ref() else {
+        return Err(Error::input("frame targets missing"));
+    };
+    let mut bytes = uniforms.to_vec();
+    bytes.resize(padded as usize, 0);
+    t.uniforms.write(&bytes)?;
+    let set = bind(
+        &ctx,
+        commands.descriptors,
+        pipeline,
+        [volume.image.view, table.image.view, t.output.view],
+        t,
+    )?;
+
+    let pixels = size[0] as usize * size[1] as usize;
+    let pixel_bytes = pixels as u64 * 16;
+    let timestamps = commands.timestamps;
+    commands.submit(|d, cb| unsafe {
+        let flags = vk::DependencyFlags::empty();
+        let buffer_barrier = |buffer, (src, dst)| {
+            vk::BufferMemoryBarrier::default()
+                .src_access_mask(src)
+                .dst_access_mask(dst)
+                .src_queue_family_index(vk::QUEUE_FAMILY_IGNORED)
+                .dst_queue_family_index(vk::QUEUE_FAMILY_IGNORED)
+                .buffer(buffer)
+                .size(vk::WHOLE_SIZE)
+        };
+        if timestamps != vk::QueryPool::null() {
+            d.cmd_reset_query_pool(cb, timestamps, 0, 2);
+        }
+        // Start from zeros (old contents are discarded), so pixels the shader skips are defined.
+        let to_general = [t
+            .output
+            .barrier((A::empty(), A::TRANSFER_WRITE), (L::UNDEFINED, L::GENERAL))];
+        d.cmd_pipeline_barrier(
+            cb,
+            S::TOP_OF_PIPE,
+            S::TRANSFER,
+            flags,
+            &[],
+            &[],
+            &to_general,
+        );
+        let zero = vk::ClearColorValue { float32: [0.0; 4] };
+        let range = [vk::ImageSubresourceRange::default()
+            .aspect_mask(vk::ImageAspectFlags::COLOR)
+            .level_count(1)
+            .layer_count(1)];
+        d.cmd_clear_color_image(cb, t.output.image, L::GENERAL, &zero, &range);
+        d.cmd_fill_buffer(cb, t.samples.buffer, 0, vk::WHOLE_SIZE, 0);
+        let shader = A::SHADER_READ | A::SHADER_WRITE;
+        let host = [vk::MemoryBarrier::default()
+            .src_access_mask(A::HOST_WRITE)
+            .dst_access_mask(A::UNIFORM_READ)];
+        let buffers = [buffer_barrier(
+            t.samples.buffer,
+            (A::TRANSFER_WRITE, shader),
+        )];
+        let images = [t
+            .output
+            .barrier((A::TRANSFER_WRITE, shader), (L::GENERAL, L::GENERAL))];
+        d.cmd_pipeline_barrier(
+            cb,
+            S::HOST | S::TRANSFER,
+            S::COMPUTE_SHADER,
+            flags,
+            &host,
+            &buffers,
+            &images,
+        );
+
+        d.cmd_bind_pipeline(cb, vk::PipelineBindPoint::COMPUTE, pipeline.pipeline);
+        let bind = vk::PipelineBindPoint::COMPUTE;
+        d.cmd_bind_descriptor_sets(cb, bind, pipeline.layout, 0, &[set], &[]);
+        let [gx, gy] = groups(size, pipeline.workgroup);
+        // COMPUTE_SHADER: in the barrier's second scope, so the clears are not timed.
+        if timestamps != vk::QueryPool::null() {
+            d.cmd_write_timestamp(cb, S::COMPUTE_SHADER, timestamps, 0);
+        }
+        d.cmd_dispatch(cb, gx, gy, 1);
+        if timestamps != vk::QueryPool::null() {
+            d.cmd_write_timestamp(cb, S::COMPUTE_SHADER, timestamps, 1);
+        }
+
+        let buffers = [buffer_barrier(
+            t.samples.buffer,
+            (A::SHADER_WRITE, A::TRANSFER_READ),
+        )];
+        let (src, dst) = (L::GENERAL, L::TRANSFER_SRC_OPTIMAL); // the next frame starts from UNDEFINED
+        let images = [t
+            .output
+            .barrier((A::SHADER_WRITE, A::TRANSFER_READ), (src, dst))];
+        d.cmd_pipeline_barrier(
+            cb,
+            S::COMPUTE_SHADER,
+            S::TRANSFER,
+            flags,
+            &[],
+            &buffers,
+            &images,
+        );
+        d.cmd_copy_image_to_buffer(
+            cb,
+            t.output.image,
+            dst,
+            t.readback.buffer,
+            &[t.output.region(0)],
+        );
+        let copy = vk::BufferCopy {
+            src_offset: 0,
+            dst_offset: pixel_bytes,
+            size: pixels as u64 * 4,
+        };
+        d.cmd_copy_buffer(cb, t.samples.buffer, t.readback.buffer, &[copy]);
+        let buffers = [buffer_barrier(
+            t.readback.buffer,
+            (A::TRANSFER_WRITE, A::HOST_READ),
+        )];
+        d.cmd_pipeline_barrier(cb, S::TRANSFER, S::HOST, flags, &[], &buffers, &[]);
+    })?;
+
+    Ok(Frame {
+        pixels: t.readback.read(0, pixels)?,
+        sample_counts: t.readback.read(pixel_bytes, pixels)?,
+        gpu_ms: read_timestamps(&ctx, timestamps)?,
+        device_bytes: volume.image.device_bytes + table.image.device_bytes + t.device_bytes(),
+    })
+}
+
+/// Writes a fresh descriptor set (the previous frame has finished, so the pool can be reset).
+fn bind(
+    ctx: &Context,
+    pool: vk::DescriptorPool,
+    pipeline: &Pipeline,
+    views: [vk::ImageView; 3],
+    t: &Targets,
+) -> Result<vk::DescriptorSet> {
+    let d = &ctx.device;
+    unsafe { d.reset_descriptor_pool(pool, vk::DescriptorPoolResetFlags::empty()) }
+        .vk_context("vkResetDescriptorPool")?;
+    let layouts = [pipeline.set_layout];
+    let info = vk::DescriptorSetAllocateInfo::default()
+        .descriptor_pool(pool)
+        .set_layouts(&layouts);
+    let set =
+        unsafe { d.allocate_descriptor_sets(&info) }.vk_context("vkAllocateDescriptorSets")?[0];
+    let images = views.map(|view| {
+        [vk::DescriptorImageInfo::default()
+            .image_view(view)
+            .image_layout(L::GENERAL)]
+    });
+    let buffer = |b: &Buffer| {
+        [vk::DescriptorBufferInfo::default()
+            .buffer(b.buffer)
+            .range(b.size)]
+    };
+    let (uniforms, samples) = (buffer(&t.uniforms), buffer(&t.samples));
+    let write = |binding: u32| {
+        vk::WriteDescriptorSet::default()
+            .dst_set(set)
+            .dst_binding(binding)
+            .descriptor_type(BINDINGS[binding as usize])
+    };
+    let writes = [
+        write(0).image_info(&images[0]),
+        write(1).image_info(&images[1]),
+        write(2).image_info(&images[2]),
+        write(3).buffer_info(&uniforms),
+        write(4).buffer_info(&samples),
+    ];
+    unsafe { d.update_descriptor_sets(&writes, &[]) };
+    Ok(set)
+}
+
+/// Milliseconds between the two timestamps, or None without timestamp support.
+fn read_timestamps(ctx: &Context, pool: vk::QueryPool) -> Result<Option<f64>> {
+    if pool == vk::QueryPool::null() {
+        return Ok(None);
+    }
+    let mut ticks = [0u64; 2];
+    let flags = vk::QueryResultFlags::TYPE_64 | vk::QueryResultFlags::WAIT;
+    unsafe {
+        ctx.device
+            .get_query_pool_results(pool, 0, &mut ticks, flags)
+    }
+    .vk_context("vkGetQueryPoolResults")?;
+    let mask = match ctx.timestamp_bits {
+        64.. => u64::MAX,
+        bits => (1u64 << bits) - 1,
+    };
+    let delta = ticks[1].wrapping_sub(ticks[0]) & mask;
+    Ok(Some(
+        delta as f64 * ctx.limits.timestamp_period as f64 / 1e6,
+    ))
+}

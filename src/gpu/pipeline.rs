@@ -1,0 +1,175 @@
+//! The compute pipeline: descriptor set layout of the fixed shader interface,
+//! shader module and specialisation constants.
+
+use std::sync::Arc;
+
+use ash::vk;
+
+use super::context::Context;
+use crate::error::VkContext;
+use crate::{Error, Result};
+
+/// The shader interface, set 0, compute stage. Keep in sync with shaders/raycast.comp
+/// (and src/gpu/testdata/probe.comp).
+pub(crate) const BINDINGS: [vk::DescriptorType; 5] = [
+    vk::DescriptorType::STORAGE_IMAGE, // 0: volume, 3D, R8_UNORM / R16_UNORM / R32_SFLOAT
+    vk::DescriptorType::STORAGE_IMAGE, // 1: transfer function table, 1D, RGBA32F
+    vk::DescriptorType::STORAGE_IMAGE, // 2: output, 2D, RGBA32F, written by the shader
+    vk::DescriptorType::UNIFORM_BUFFER, // 3: the caller's uniform bytes
+    vk::DescriptorType::STORAGE_BUFFER, // 4: per-pixel sample counts, u32, written
+];
+
+/// A compute pipeline for the ray caster's interface, ready for `Gpu::dispatch`.
+pub struct Pipeline {
+    ctx: Arc<Context>,
+    pub(crate) set_layout: vk::DescriptorSetLayout,
+    pub(crate) layout: vk::PipelineLayout,
+    pub(crate) pipeline: vk::Pipeline,
+    pub(crate) workgroup: [u32; 2],
+}
+
+impl Pipeline {
+    /// The workgroup size (local_size_x, local_size_y) it was specialised with.
+    pub fn workgroup(&self) -> [u32; 2] {
+        self.workgroup
+    }
+
+    /// Device memory owned by the pipeline: none that Vulkan reports, so 0.
+    pub fn device_bytes(&self) -> u64 {
+        0
+    }
+
+    pub(crate) fn ctx(&self) -> &Arc<Context> {
+        &self.ctx
+    }
+
+    pub(crate) fn new(
+        ctx: &Arc<Context>,
+        spirv: &[u32],
+        spec: &[(u32, u32)],
+        workgroup: [u32; 2],
+    ) -> Result<Pipeline> {
+        let spec = check(ctx, spirv, spec, workgroup)?;
+        let d = &ctx.device;
+        let mut p = Pipeline {
+            ctx: ctx.clone(),
+            set_layout: vk::DescriptorSetLayout::null(),
+            layout: vk::PipelineLayout::null(),
+            pipeline: vk::Pipeline::null(),
+            workgroup,
+        };
+        let bindings: Vec<_> = (0u32..)
+            .zip(BINDINGS)
+            .map(|(binding, ty)| {
+                vk::DescriptorSetLayoutBinding::default()
+                    .binding(binding)
+                    .descriptor_type(ty)
+                    .descriptor_count(1)
+                    .stage_flags(vk::ShaderStageFlags::COMPUTE)
+            })
+            .collect();
+        let info = vk::DescriptorSetLayoutCreateInfo::default().bindings(&bindings);
+        p.set_layout = unsafe { d.create_descriptor_set_layout(&info, None) }
+            .vk_context("vkCreateDescriptorSetLayout")?;
+        let layouts = [p.set_layout];
+        let info = vk::PipelineLayoutCreateInfo::default().set_layouts(&layouts);
+        p.layout = unsafe { d.create_pipeline_layout(&info, None) }
+            .vk_context("vkCreatePipelineLayout")?;
+
+        let info = vk::ShaderModuleCreateInfo::default().code(spirv);
+        let module =
+            unsafe { d.create_shader_module(&info, None) }.vk_context("vkCreateShaderModule")?;
+        let entries: Vec<_> = (0u32..)
+            .zip(&spec)
+            .map(|(i, &(id, _))| vk::SpecializationMapEntry {
+                constant_id: id,
+                offset: 4 * i,
+                size: 4,
+            })
+            .collect();
+        let data: Vec<u8> = spec.iter().flat_map(|&(_, v)| v.to_ne_bytes()).collect();
+        let specialization = vk::SpecializationInfo::default()
+            .map_entries(&entries)
+            .data(&data);
+        let stage = vk::PipelineShaderStageCreateInfo::default()
+            .stage(vk::ShaderStageFlags::COMPUTE)
+            .module(module)
+            .name(c"main")
+            .specialization_info(&specialization);
+        let info = [vk::ComputePipelineCreateInfo::default()
+            .stage(stage)
+            .layout(p.layout)];
+        let created = unsafe { d.create_compute_pipelines(vk::PipelineCache::null(), &info, None) };
+        // The module is only needed while the pipeline is created.
+        unsafe { d.destroy_shader_module(module, None) };
+        match created {
+            Ok(pipelines) => p.pipeline = pipelines[0],
+            Err((pipelines, result)) => {
+                for pipeline in pipelines {
+                    unsafe { d.destroy_pipeline(pipeline, None) };
+                }
+                return Err(result).vk_context("vkCreateComputePipelines");
+            }
+        }
+        Ok(p)
+    }
+}
+
+/// Checks the SPIR-V header and the workgroup against the device limits; returns
+/// `spec` with ids 0 and 1 (the workgroup size) added if the caller left them out.
+fn check(
+    ctx: &Context,
+    spirv: &[u32],
+    spec: &[(u32, u32)],
+    workgroup: [u32; 2],
+) -> Result<Vec<(u32, u32)>> {
+    if spirv.first() != Some(&0x0723_0203) {
+        return Err(Error::input("not SPIR-V: missing magic number 0x07230203"));
+    }
+    let l = &ctx.limits;
+    let [x, y] = workgroup;
+    if x == 0 || y == 0 {
+        return Err(Error::input(format!("workgroup {x}x{y} has a zero side")));
+    }
+    if x > l.max_compute_work_group_size[0]
+        || y > l.max_compute_work_group_size[1]
+        || x as u64 * y as u64 > l.max_compute_work_group_invocations as u64
+    {
+        return Err(Error::Unsupported(format!(
+            "workgroup {x}x{y} exceeds maxComputeWorkGroupSize {:?} / \
+             maxComputeWorkGroupInvocations {}",
+            l.max_compute_work_group_size, l.max_compute_work_group_invocations
+        )));
+    }
+    let mut spec = spec.to_vec();
+    for (id, value) in [(0, x), (1, y)] {
+        match spec.iter().find(|&&(i, _)| i == id) {
+            None => spec.push((id, value)),
+            Some(&(_, v)) if v == value => {}
+            Some(&(_, v)) => {
+                return Err(Error::input(format!(
+                    "specialisation constant {id} is {v} but the workgroup says {value}"
+                )))
+            }
+        }
+    }
+    for (n, &(id, _)) in spec.iter().enumerate() {
+        if spec[..n].iter().any(|&(i, _)| i == id) {
+            return Err(Error::input(format!(
+                "specialisation constant {id} given twice"
+            )));
+        }
+    }
+    Ok(spec)
+}
+
+impl Drop for Pipeline {
+    fn drop(&mut self) {
+        unsafe {
+            let d = &self.ctx.device;
+            d.destroy_pipeline(self.pipeline, None);
+            d.destroy_pipeline_layout(self.layout, None);
+            d.destroy_descriptor_set_layout(self.set_layout, None);
+        }
+    }
+}

@@ -1,0 +1,360 @@
+//! Buffers and images with their own memory, plus the staging upload.
+//! Each handle keeps an `Arc<Context>` so it cannot outlive the device, and its
+//! `Drop` destroys whatever was created, so a failure halfway leaks nothing.
+
+use std::sync::Arc;
+
+use ash::vk;
+
+use super::context::Context;
+use super::dispatch::Commands;
+use crate::error::VkContext;
+use crate::{Error, Result};
+
+type Flags = vk::MemoryPropertyFlags;
+
+/// Where a resource lives: (required, preferred) memory properties.
+#[derive(Clone, Copy)]
+pub(crate) struct Placement(Flags, Flags);
+
+/// Device-only data (images, the sample-count buffer).
+pub(crate) const DEVICE: Placement = Placement(Flags::DEVICE_LOCAL, Flags::empty());
+/// Host writes once, device reads (staging).
+pub(crate) const UPLOAD: Placement = Placement(Flags::HOST_VISIBLE, Flags::HOST_COHERENT);
+/// Host writes, shader reads every invocation: device-local if the host can map it.
+pub(crate) const UNIFORM: Placement = Placement(
+    Flags::HOST_VISIBLE,
+    Flags::from_raw(Flags::HOST_COHERENT.as_raw() | Flags::DEVICE_LOCAL.as_raw()),
+);
+/// Device writes, host reads: cached memory reads much faster on the host.
+pub(crate) const READBACK: Placement = Placement(Flags::HOST_VISIBLE, Flags::HOST_CACHED);
+
+/// Allocates memory for `req`, checking heap size and maxMemoryAllocationSize first.
+/// Returns the memory and whether it is host-coherent.
+fn allocate(
+    ctx: &Context,
+    req: vk::MemoryRequirements,
+    Placement(required, preferred): Placement,
+    what: &str,
+) -> Result<(vk::DeviceMemory, bool)> {
+    let mem = &ctx.memory;
+    let types = &mem.memory_types[..mem.memory_type_count as usize];
+    let heap_of = |i: usize| mem.memory_heaps[types[i].heap_index as usize].size;
+    let matching = |flags: Flags| {
+        (0..types.len()).filter(move |&i| {
+            req.memory_type_bits & (1 << i) != 0 && types[i].property_flags.contains(flags)
+        })
+    };
+    let found = matching(required | preferred)
+        .chain(matching(required))
+        .find(|&i| heap_of(i) >= req.size);
+    let Some(index) = found else {
+        return Err(match matching(required).map(heap_of).max() {
+            None => Error::Unsupported(format!("{what}: no memory type with {required:?}")),
+            Some(heap) => Error::OutOfMemory(format!(
+                "{what} needs {} bytes, the largest {required:?} heap has {heap}",
+                req.size
+            )),
+        });
+    };
+    if req.size > ctx.max_allocation {
+        return Err(Error::OutOfMemory(format!(
+            "{what} needs {} bytes, over maxMemoryAllocationSize {}",
+            req.size, ctx.max_allocation
+        )));
+    }
+    let info = vk::MemoryAllocateInfo::default()
+        .allocation_size(req.size)
+        .memory_type_index(index as u32);
+    let memory = unsafe { ctx.device.allocate_memory(&info, None) }
+        .vk_context(&format!("allocating {} bytes for {what}", req.size))?;
+    let coherent = types[index].property_flags.contains(Flags::HOST_COHERENT);
+    Ok((memory, coherent))
+}
+
+/// A buffer bound to its own allocation.
+pub(crate) struct Buffer {
+    ctx: Arc<Context>,
+    pub buffer: vk::Buffer,
+    memory: vk::DeviceMemory,
+    /// Requested size in bytes.
+    pub size: u64,
+    /// Bytes of device memory allocated.
+    pub device_bytes: u64,
+    coherent: bool,
+}
+
+impl Buffer {
+    pub fn new(
+        ctx: &Arc<Context>,
+        size: u64,
+        usage: vk::BufferUsageFlags,
+        placement: Placement,
+        what: &str,
+    ) -> Result<Buffer> {
+        let d = &ctx.device;
+        let mut b = Buffer {
+            ctx: ctx.clone(),
+            buffer: vk::Buffer::null(),
+            memory: vk::DeviceMemory::null(),
+            size,
+            device_bytes: 0,
+            coherent: true,
+        };
+        let info = vk::BufferCreateInfo::default()
+            .size(size)
+            .usage(usage)
+            .sharing_mode(vk::SharingMode::EXCLUSIVE);
+        b.buffer = unsafe { d.create_buffer(&info, None) }
+            .vk_context(&format!("creating {what} ({size} bytes)"))?;
+        let req = unsafe { d.get_buffer_memory_requirements(b.buffer) };
+        (b.memory, b.coherent) = allocate(ctx, req, placement, what)?;
+        b.device_bytes = req.size;
+        unsafe { d.bind_buffer_memory(b.buffer, b.memory, 0) }
+            .vk_context(&format!("binding {what}"))?;
+        Ok(b)
+    }
+
+    /// Maps the whole allocation for `f` (host-visible buffers only).
+    fn mapped<T>(&self, f: impl FnOnce(*mut u8) -> Result<T>) -> Result<T> {
+        let d = &self.ctx.device;
+        let ptr =
+            unsafe { d.map_memory(self.memory, 0, vk::WHOLE_SIZE, vk::MemoryMapFlags::empty()) }
+                .vk_context("vkMapMemory")?;
+        let result = f(ptr.cast());
+        unsafe { d.unmap_memory(self.memory) };
+        result
+    }
+
+    /// The whole mapped range, for flush / invalidate of non-coherent memory.
+    fn range(&self) -> [vk::MappedMemoryRange<'static>; 1] {
+        [vk::MappedMemoryRange::default()
+            .memory(self.memory)
+            .size(vk::WHOLE_SIZE)]
+    }
+
+    /// Copies `data` to the start of the buffer and makes it visible to the device.
+    pub fn write(&self, data: &[u8]) -> Result<()> {
+        if data.len() as u64 > self.size {
+            return Err(Error::input("buffer write past the end"));
+        }
+        self.mapped(|ptr| unsafe {
+            std::ptr::copy_nonoverlapping(data.as_ptr(), ptr, data.len());
+            if !self.coherent {
+                let d = &self.ctx.device;
+                d.flush_mapped_memory_ranges(&self.range())
+                    .vk_context("vkFlushMappedMemoryRanges")?;
+            }
+            Ok(())
+        })
+    }
+
+    /// Reads `count` values starting at byte `offset`, after the device's writes.
+    pub fn read<T: bytemuck::Pod>(&self, offset: u64, count: usize) -> Result<Vec<T>> {
+        let len = count * size_of::<T>();
+        if offset + len as u64 > self.size {
+            return Err(Error::input("buffer read past the end"));
+        }
+        self.mapped(|ptr| unsafe {
+            if !self.coherent {
+                let d = &self.ctx.device;
+                d.invalidate_mapped_memory_ranges(&self.range())
+                    .vk_context("vkInvalidateMappedMemoryRanges")?;
+            }
+            let bytes = std::slice::from_raw_parts(ptr.add(offset as usize), len);
+            Ok(bytemuck::pod_collect_to_vec(bytes))
+        })
+    }
+}
+
+impl Drop for Buffer {
+    fn drop(&mut self) {
+        // Destroying a null handle is a no-op, so partial construction is fine.
+        unsafe {
+            self.ctx.device.destroy_buffer(self.buffer, None);
+            self.ctx.device.free_memory(self.memory, None);
+        }
+    }
+}
+
+/// A device-local, optimally tiled image with one mip level, one layer and a view.
+pub(crate) struct Image {
+    ctx: Arc<Context>,
+    pub image: vk::Image,
+    memory: vk::DeviceMemory,
+    pub view: vk::ImageView,
+    pub extent: vk::Extent3D,
+    /// Bytes of device memory allocated.
+    pub device_bytes: u64,
+}
+
+impl Image {
+    pub fn new(
+        ctx: &Arc<Context>,
+        image_type: vk::ImageType,
+        format: vk::Format,
+        extent: vk::Extent3D,
+        usage: vk::ImageUsageFlags,
+        what: &str,
+    ) -> Result<Image> {
+        let d = &ctx.device;
+        let mut img = Image {
+            ctx: ctx.clone(),
+            image: vk::Image::null(),
+            memory: vk::DeviceMemory::null(),
+            view: vk::ImageView::null(),
+            extent,
+            device_bytes: 0,
+        };
+        let info = vk::ImageCreateInfo::default()
+            .image_type(image_type)
+            .format(format)
+            .extent(extent)
+            .mip_levels(1)
+            .array_layers(1)
+            .samples(vk::SampleCountFlags::TYPE_1)
+            .tiling(vk::ImageTiling::OPTIMAL)
+            .usage(usage)
+            .sharing_mode(vk::SharingMode::EXCLUSIVE)
+            .initial_layout(vk::ImageLayout::UNDEFINED);
+        img.image = unsafe { d.create_image(&info, None) }
+            .vk_context(&format!("creating {what} ({extent:?}, {format:?})"))?;
+        let req = unsafe { d.get_image_memory_requirements(img.image) };
+        let (memory, _) = allocate(ctx, req, DEVICE, what)?;
+        img.memory = memory;
+        img.device_bytes = req.size;
+        unsafe { d.bind_image_memory(img.image, img.memory, 0) }
+            .vk_context(&format!("binding {what}"))?;
+        let view_type = match image_type {
+            vk::ImageType::TYPE_1D => vk::ImageViewType::TYPE_1D,
+            vk::ImageType::TYPE_2D => vk::ImageViewType::TYPE_2D,
+            _ => vk::ImageViewType::TYPE_3D,
+        };
+        let view = vk::ImageViewCreateInfo::default()
+            .image(img.image)
+            .view_type(view_type)
+            .format(format)
+            .subresource_range(COLOR);
+        img.view = unsafe { d.create_image_view(&view, None) }
+            .vk_context(&format!("creating the view of {what}"))?;
+        Ok(img)
+    }
+
+    pub fn ctx(&self) -> &Arc<Context> {
+        &self.ctx
+    }
+
+    /// A barrier for the whole image.
+    pub fn barrier(
+        &self,
+        (src, dst): (vk::AccessFlags, vk::AccessFlags),
+        (old, new): (vk::ImageLayout, vk::ImageLayout),
+    ) -> vk::ImageMemoryBarrier<'static> {
+        vk::ImageMemoryBarrier::default()
+            .src_access_mask(src)
+            .dst_access_mask(dst)
+            .old_layout(old)
+            .new_layout(new)
+            .src_queue_family_index(vk::QUEUE_FAMILY_IGNORED)
+            .dst_queue_family_index(vk::QUEUE_FAMILY_IGNORED)
+            .image(self.image)
+            .subresource_range(COLOR)
+    }
+
+    /// A copy region covering the whole image, tightly packed at `offset` in the buffer.
+    pub fn region(&self, offset: u64) -> vk::BufferImageCopy {
+        vk::BufferImageCopy::default()
+            .buffer_offset(offset)
+            .image_subresource(LAYERS)
+            .image_extent(self.extent)
+    }
+}
+
+impl Drop for Image {
+    fn drop(&mut self) {
+        unsafe {
+            self.ctx.device.destroy_image_view(self.view, None);
+            self.ctx.device.destroy_image(self.image, None);
+            self.ctx.device.free_memory(self.memory, None);
+        }
+    }
+}
+
+const COLOR: vk::ImageSubresourceRange = vk::ImageSubresourceRange {
+    aspect_mask: vk::ImageAspectFlags::COLOR,
+    base_mip_level: 0,
+    level_count: 1,
+    base_array_layer: 0,
+    layer_count: 1,
+};
+const LAYERS: vk::ImageSubresourceLayers = vk::ImageSubresourceLayers {
+    aspect_mask: vk::ImageAspectFlags::COLOR,
+    mip_level: 0,
+    base_array_layer: 0,
+    layer_count: 1,
+};
+
+/// Fills `image` from `bytes` through a staging buffer and leaves it in GENERAL,
+/// visible to compute shaders. Waits for completion.
+pub(crate) fn upload(
+    ctx: &Arc<Context>,
+    commands: &mut Commands,
+    image: &Image,
+    bytes: &[u8],
+    what: &str,
+) -> Result<()> {
+    let staging = Buffer::new(
+        ctx,
+        bytes.len() as u64,
+        vk::BufferUsageFlags::TRANSFER_SRC,
+        UPLOAD,
+        &format!("staging buffer for {what}"),
+    )?;
+    staging.write(bytes)?;
+    commands.submit(|d, cb| unsafe {
+        use vk::{AccessFlags as A, ImageLayout as L, PipelineStageFlags as S};
+        let host = [vk::BufferMemoryBarrier::default()
+            .src_access_mask(A::HOST_WRITE)
+            .dst_access_mask(A::TRANSFER_READ)
+            .src_queue_family_index(vk::QUEUE_FAMILY_IGNORED)
+            .dst_queue_family_index(vk::QUEUE_FAMILY_IGNORED)
+            .buffer(staging.buffer)
+            .size(vk::WHOLE_SIZE)];
+        let to_dst = [image.barrier(
+            (A::empty(), A::TRANSFER_WRITE),
+            (L::UNDEFINED, L::TRANSFER_DST_OPTIMAL),
+        )];
+        let flags = vk::DependencyFlags::empty();
+        let (top, host_stage) = (S::TOP_OF_PIPE, S::HOST);
+        d.cmd_pipeline_barrier(
+            cb,
+            host_stage | top,
+            S::TRANSFER,
+            flags,
+            &[],
+            &host,
+            &to_dst,
+        );
+        let region = [image.region(0)];
+        d.cmd_copy_buffer_to_image(
+            cb,
+            staging.buffer,
+            image.image,
+            L::TRANSFER_DST_OPTIMAL,
+            &region,
+        );
+        let to_general = [image.barrier(
+            (A::TRANSFER_WRITE, A::SHADER_READ),
+            (L::TRANSFER_DST_OPTIMAL, L::GENERAL),
+        )];
+        d.cmd_pipeline_barrier(
+            cb,
+            S::TRANSFER,
+            S::COMPUTE_SHADER,
+            flags,
+            &[],
+            &[],
+            &to_general,
+        );
+    })
+}

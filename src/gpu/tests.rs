@@ -1,0 +1,299 @@
+//! Runs on whatever Vulkan device is present (lavapipe in CI) with validation
+//! required; every test ends by asserting the layer reported no errors.
+
+use super::*;
+
+const PROBE_R8: &[u8] = include_bytes!("testdata/probe.spv");
+const PROBE_R16: &[u8] = include_bytes!("testdata/probe_r16.spv");
+const PROBE_R32F: &[u8] = include_bytes!("testdata/probe_r32f.spv");
+
+fn gpu() -> Gpu {
+    let options = GpuOptions {
+        device: None,
+        validation: Validation::Required,
+    };
+    let gpu = Gpu::new(&options).expect("Gpu::new with validation");
+    assert!(gpu.validation_enabled());
+    gpu
+}
+
+fn spirv(bytes: &[u8]) -> Vec<u32> {
+    ash::util::read_spv(&mut std::io::Cursor::new(bytes)).expect("probe SPIR-V")
+}
+
+fn assert_clean(gpu: &Gpu) {
+    let errors = gpu.take_validation_errors();
+    assert!(errors.is_empty(), "validation errors: {errors:#?}");
+}
+
+/// Uniforms of the probe: output width (indexing) and a bias added to the counts.
+fn uniforms(width: u32, bias: u32) -> Vec<u8> {
+    bytemuck::cast_slice(&[width, bias]).to_vec()
+}
+
+fn ramp_table(n: usize) -> Vec<[f32; 4]> {
+    (0..n).map(|i| [0.0, i as f32 / 10.0, 0.0, 1.0]).collect()
+}
+
+/// Renders the probe at `size` and checks every pixel; `value(x, y)` is the
+/// expected normalised voxel at (x % dx, y % dy, 0).
+fn check_probe(
+    gpu: &Gpu,
+    pipeline: &Pipeline,
+    volume: &VolumeImage,
+    size: [u32; 2],
+    value: impl Fn(u32, u32) -> f32,
+) -> Frame {
+    let table = gpu.upload_table(&ramp_table(5)).unwrap();
+    let frame = gpu
+        .dispatch(pipeline, volume, &table, &uniforms(size[0], 0), size)
+        .unwrap();
+    let [w, h] = size;
+    assert_eq!(frame.pixels.len(), (w * h) as usize);
+    assert_eq!(frame.sample_counts.len(), (w * h) as usize);
+    for y in 0..h {
+        for x in 0..w {
+            let i = (y * w + x) as usize;
+            let [v, rest @ ..] = frame.pixels[i];
+            // unorm -> float may differ from v / 255 in the last bit.
+            assert!((v - value(x, y)).abs() <= 1e-6, "pixel ({x}, {y}): {v}");
+            assert_eq!(
+                rest,
+                [(x % 5) as f32 / 10.0, x as f32, y as f32],
+                "pixel ({x}, {y})"
+            );
+            assert_eq!(frame.sample_counts[i], x + 1000 * y, "count ({x}, {y})");
+        }
+    }
+    assert!(frame.device_bytes >= volume.device_bytes() + table.device_bytes());
+    frame
+}
+
+#[test]
+fn probe_u8_odd_sizes_and_reuse() {
+    let gpu = gpu();
+    let pipeline = gpu
+        .pipeline(&spirv(PROBE_R8), &[(0, 8), (1, 8)], [8, 8])
+        .unwrap();
+    let dims = [4, 3, 2];
+    let bytes: Vec<u8> = (0..24).map(|i| (i * 10) as u8).collect();
+    let volume = gpu.upload_volume(dims, VoxelType::U8, &bytes).unwrap();
+    assert_eq!((volume.dims(), volume.voxel_type()), (dims, VoxelType::U8));
+    let value = |x: u32, y: u32| bytes[((y % 3) * 4 + x % 4) as usize] as f32 / 255.0;
+    // Not a multiple of the workgroup; then again at the same size (cached targets); then 1x1.
+    let first = check_probe(&gpu, &pipeline, &volume, [13, 7], value);
+    let again = check_probe(&gpu, &pipeline, &volume, [13, 7], value);
+    assert_eq!(first.device_bytes, again.device_bytes);
+    check_probe(&gpu, &pipeline, &volume, [1, 1], value);
+    let ms = first.gpu_ms.expect("lavapipe has timestamps");
+    assert!(ms.is_finite() && ms >= 0.0, "gpu_ms = {ms}");
+    assert_clean(&gpu);
+}
+
+#[test]
+fn probe_u16_and_f32() {
+    let gpu = gpu();
+    let dims = [3, 2, 1];
+    let u16s: [u16; 6] = [0, 1, 65535, 32768, 1000, 20000];
+    let bytes: Vec<u8> = u16s.iter().flat_map(|v| v.to_le_bytes()).collect();
+    let pipeline = gpu
+        .pipeline(&spirv(PROBE_R16), &[(0, 4), (1, 2)], [4, 2])
+        .unwrap();
+    let volume = gpu.upload_volume(dims, VoxelType::U16, &bytes).unwrap();
+    let unorm = |x: u32, y: u32| u16s[((y % 2) * 3 + x % 3) as usize] as f32 / 65535.0;
+    let table = gpu.upload_table(&ramp_table(5)).unwrap();
+    let frame = gpu
+        .dispatch(&pipeline, &volume, &table, &uniforms(5, 7), [5, 4])
+        .unwrap();
+    for (i, (p, &n)) in frame.pixels.iter().zip(&frame.sample_counts).enumerate() {
+        let (x, y) = (i as u32 % 5, i as u32 / 5);
+        assert!(
+            (p[0] - unorm(x, y)).abs() < 1e-6,
+            "u16 pixel ({x}, {y}) = {p:?}"
+        );
+        assert_eq!(n, x + 1000 * y + 7, "uniform bias arrives");
+    }
+
+    let floats: [f32; 6] = [-1.5, 0.0, 0.25, 1e6, 3.0, 0.125];
+    let bytes: Vec<u8> = floats.iter().flat_map(|v| v.to_le_bytes()).collect();
+    let pipeline = gpu
+        .pipeline(&spirv(PROBE_R32F), &[(0, 16), (1, 16)], [16, 16])
+        .unwrap();
+    let volume = gpu.upload_volume(dims, VoxelType::F32, &bytes).unwrap();
+    let value = |x: u32, y: u32| floats[((y % 2) * 3 + x % 3) as usize];
+    check_probe(&gpu, &pipeline, &volume, [17, 3], value);
+    assert_clean(&gpu);
+}
+
+#[test]
+fn lists_devices_and_selects() {
+    let devices = list_devices().unwrap();
+    assert!(!devices.is_empty());
+    for (i, d) in devices.iter().enumerate() {
+        assert_eq!(d.index, i);
+        assert!(
+            ["discrete", "integrated", "virtual", "cpu", "other"].contains(&d.device_type.as_str())
+        );
+        assert_eq!(d.api_version.split('.').count(), 3, "{}", d.api_version);
+    }
+    // By index and by a case-changed substring of the name: the same device.
+    let first = &devices[0];
+    let by_name = GpuOptions {
+        device: Some(DeviceSelector::Name(first.name[..3].to_uppercase())),
+        validation: Validation::Required,
+    };
+    let gpu = Gpu::new(&by_name).unwrap();
+    assert_eq!(gpu.info().name, first.name);
+    assert_clean(&gpu);
+    let by_index = GpuOptions {
+        device: Some(DeviceSelector::Index(0)),
+        ..by_name
+    };
+    assert_eq!(Gpu::new(&by_index).unwrap().info(), first);
+
+    let bad = GpuOptions {
+        device: Some(DeviceSelector::Name("no such device xyz".into())),
+        validation: Validation::Off,
+    };
+    match Gpu::new(&bad) {
+        Err(Error::NoDevice(msg)) => assert!(msg.contains(&first.name), "{msg}"),
+        other => panic!(
+            "expected NoDevice, got {:?}",
+            other.map(|g| g.info().clone())
+        ),
+    }
+    let bad = GpuOptions {
+        device: Some(DeviceSelector::Index(devices.len())),
+        validation: Validation::Off,
+    };
+    assert!(matches!(Gpu::new(&bad), Err(Error::NoDevice(_))));
+}
+
+#[test]
+fn rejects_bad_input_before_allocating() {
+    let gpu = gpu();
+    let input = |r: Result<VolumeImage>| matches!(r, Err(Error::Input(_)));
+    assert!(
+        input(gpu.upload_volume([2, 2, 2], VoxelType::U16, &[0; 15])),
+        "wrong length"
+    );
+    assert!(
+        input(gpu.upload_volume([0, 2, 2], VoxelType::U8, &[])),
+        "zero side"
+    );
+    let huge = [u32::MAX; 3];
+    assert!(
+        input(gpu.upload_volume(huge, VoxelType::F32, &[])),
+        "overflow"
+    );
+    match gpu.upload_volume([100_000; 3], VoxelType::U8, &[0; 8]) {
+        Err(Error::Unsupported(msg)) => assert!(msg.contains("maxImageDimension3D"), "{msg}"),
+        Err(e) => panic!("expected Unsupported, got {e}"),
+        Ok(_) => panic!("a 100000^3 volume was accepted"),
+    }
+    assert!(matches!(
+        gpu.upload_table(&[[0.0; 4]]),
+        Err(Error::Input(_))
+    ));
+
+    let code = spirv(PROBE_R8);
+    assert!(
+        matches!(gpu.pipeline(&code, &[(0, 4)], [8, 8]), Err(Error::Input(_))),
+        "spec != workgroup"
+    );
+    assert!(
+        matches!(gpu.pipeline(&[1, 2, 3], &[], [8, 8]), Err(Error::Input(_))),
+        "not SPIR-V"
+    );
+    assert!(matches!(
+        gpu.pipeline(&code, &[], [1 << 20, 1]),
+        Err(Error::Unsupported(_))
+    ));
+
+    // Workgroup ids may be left out of `spec`.
+    let pipeline = gpu.pipeline(&code, &[], [8, 8]).unwrap();
+    assert_eq!(pipeline.workgroup(), [8, 8]);
+    let volume = gpu.upload_volume([1, 1, 1], VoxelType::U8, &[255]).unwrap();
+    let table = gpu.upload_table(&ramp_table(2)).unwrap();
+    let frame = |u: &[u8], size| gpu.dispatch(&pipeline, &volume, &table, u, size);
+    assert!(matches!(
+        frame(&uniforms(1, 0), [0, 4]),
+        Err(Error::Input(_))
+    ));
+    assert!(matches!(frame(&[], [1, 1]), Err(Error::Input(_))));
+    assert!(matches!(
+        frame(&vec![0; 1 << 20], [1, 1]),
+        Err(Error::Unsupported(_))
+    ));
+    assert!(matches!(
+        frame(&uniforms(1, 0), [1 << 20, 1]),
+        Err(Error::Unsupported(_))
+    ));
+    assert_eq!(frame(&uniforms(1, 0), [1, 1]).unwrap().pixels[0][0], 1.0);
+
+    // Handles from another Gpu are refused.
+    let other = Gpu::new(&GpuOptions {
+        device: None,
+        validation: Validation::Off,
+    })
+    .unwrap();
+    let foreign = other.upload_table(&ramp_table(2)).unwrap();
+    let r = gpu.dispatch(&pipeline, &volume, &foreign, &uniforms(1, 0), [1, 1]);
+    assert!(matches!(r, Err(Error::Input(_))));
+    assert_clean(&gpu);
+}
+
+#[test]
+fn handles_outlive_gpu() {
+    let gpu = gpu();
+    let table = gpu.upload_table(&ramp_table(3)).unwrap();
+    drop(gpu); // the device stays until the table goes
+    assert_eq!(table.len(), 3);
+}
+
+#[test]
+fn validation_errors_are_recorded_and_drained() {
+    let gpu = gpu();
+    let d = &gpu.ctx.device;
+    // Anisotropy without the samplerAnisotropy feature (never enabled): a benign error.
+    let info = vk::SamplerCreateInfo::default()
+        .anisotropy_enable(true)
+        .max_anisotropy(4.0);
+    let sampler = unsafe { d.create_sampler(&info, None) }.unwrap();
+    unsafe { d.destroy_sampler(sampler, None) };
+    let errors = gpu.take_validation_errors();
+    assert!(
+        errors.iter().any(|e| e.contains("anisotropyEnable")),
+        "{errors:#?}"
+    );
+    assert_clean(&gpu);
+}
+
+#[test]
+fn teardown_is_clean() {
+    // Objects still alive at vkDestroyDevice / vkDestroyInstance are validation errors.
+    let gpu = gpu();
+    let log = gpu.error_log();
+    let pipeline = gpu.pipeline(&spirv(PROBE_R8), &[], [8, 8]).unwrap();
+    let volume = gpu.upload_volume([1, 1, 1], VoxelType::U8, &[7]).unwrap();
+    let table = gpu.upload_table(&ramp_table(2)).unwrap();
+    gpu.dispatch(&pipeline, &volume, &table, &uniforms(2, 0), [2, 2])
+        .unwrap();
+    drop(gpu); // handles first or last: both orders must be clean
+    drop((volume, pipeline));
+    drop(table);
+    let errors = log.lock().unwrap().clone();
+    assert!(errors.is_empty(), "{errors:#?}");
+}
+
+#[test]
+fn validation_from_env_value() {
+    use std::env::VarError;
+    assert_eq!(Validation::from_var(Ok("1".into())), Validation::Required);
+    assert_eq!(Validation::from_var(Ok("0".into())), Validation::Off);
+    assert_eq!(
+        Validation::from_var(Err(VarError::NotPresent)),
+        Validation::Auto
+    );
+    assert_eq!(Validation::from_var(Ok("yes".into())), Validation::Auto);
+}

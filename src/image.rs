@@ -1,0 +1,43 @@
+//! Rendered images: linear RGBA floats, row-major with y down.
+
+use std::path::Path;
+
+use crate::{Error, Result};
+
+/// An RGBA float image: colour composited over the background, alpha the
+/// accumulated opacity of the ray.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Image {
+    /// Width in pixels.
+    pub width: u32,
+    /// Height in pixels.
+    pub height: u32,
+    /// `width * height` pixels, row-major, y down.
+    pub pixels: Vec<[f32; 4]>,
+}
+
+impl Image {
+    /// The pixel at (x, y).
+    pub fn pixel(&self, x: u32, y: u32) -> [f32; 4] {
+        self.pixels[(y * self.width + x) as usize]
+    }
+
+    /// 8-bit RGB (the colour is already over the background), rounded, clamped.
+    pub fn to_rgb8(&self) -> image::RgbImage {
+        let bytes = self
+            .pixels
+            .iter()
+            .flat_map(|p| [p[0], p[1], p[2]])
+            .map(|c| (c.clamp(0.0, 1.0) * 255.0).round() as u8)
+            .collect();
+        image::RgbImage::from_raw(self.width, self.height, bytes).expect("size matches")
+    }
+
+    /// Writes an 8-bit RGB PNG.
+    pub fn save_png(&self, path: &Path) -> Result<()> {
+        self.to_rgb8().save(path).map_err(|e| Error::Io {
+            path: path.display().to_string(),
+            source: std::io::Error::other(e),
+        })
+    }
+}

@@ -1,0 +1,27 @@
+//! voxcast: a headless volume ray caster on Vulkan, built around Lee &
+//! Newman's opacity correction for oversampled ray casting, with a CPU
+//! reference that every GPU result can be checked against.
+//!
+//! A [`Scene`] (volume, transfer function, camera, sampling plan) renders on
+//! the GPU with [`gpu::raycast::render`] or on the CPU with [`cpu::render`];
+//! [`metrics::difference`] compares the two.
+
+pub mod camera;
+pub mod correction;
+pub mod cpu;
+pub mod error;
+pub mod gpu;
+pub mod image;
+pub mod metrics;
+pub mod params;
+pub mod scene;
+pub mod transfer;
+pub mod volume;
+
+pub use camera::{Camera, Projection};
+pub use correction::Correction;
+pub use error::{Error, Result};
+pub use image::Image;
+pub use scene::{Sampling, Scene};
+pub use transfer::TransferFunction;
+pub use volume::{Volume, VoxelType, Voxels};

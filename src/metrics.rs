@@ -1,0 +1,64 @@
+//! Image error metrics.
+
+use crate::image::Image;
+use crate::{Error, Result};
+
+/// Per-channel differences between two images of the same size.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct Difference {
+    /// Largest |a - b| per channel (R, G, B, A).
+    pub max_abs: [f64; 4],
+    /// Mean |a - b| per channel.
+    pub mean_abs: [f64; 4],
+    /// Where the largest difference over all channels is: (x, y).
+    pub worst_pixel: [u32; 2],
+    /// Pixels where some channel differs at all.
+    pub differing_pixels: usize,
+}
+
+impl Difference {
+    /// The largest max_abs over the channels.
+    pub fn max(&self) -> f64 {
+        self.max_abs.iter().copied().fold(0.0, f64::max)
+    }
+    /// The largest mean_abs over the channels.
+    pub fn mean(&self) -> f64 {
+        self.mean_abs.iter().copied().fold(0.0, f64::max)
+    }
+}
+
+/// Compares two images channel by channel. A NaN anywhere counts as an
+/// infinite difference, so it cannot hide.
+pub fn difference(a: &Image, b: &Image) -> Result<Difference> {
+    if (a.width, a.height) != (b.width, b.height) {
+        return Err(Error::input(format!(
+            "cannot compare a {}x{} image with a {}x{} one",
+            a.width, a.height, b.width, b.height
+        )));
+    }
+    let mut max_abs = [0.0f64; 4];
+    let mut sum = [0.0f64; 4];
+    let mut worst = (0.0f64, 0usize);
+    let mut differing = 0;
+    for (i, (pa, pb)) in a.pixels.iter().zip(&b.pixels).enumerate() {
+        let mut differs = false;
+        for c in 0..4 {
+            let d = (pa[c] as f64 - pb[c] as f64).abs();
+            let d = if d.is_nan() { f64::INFINITY } else { d };
+            differs |= d != 0.0;
+            max_abs[c] = max_abs[c].max(d);
+            sum[c] += d;
+            if d > worst.0 {
+                worst = (d, i);
+            }
+        }
+        differing += differs as usize;
+    }
+    let n = a.pixels.len().max(1) as f64;
+    Ok(Difference {
+        max_abs,
+        mean_abs: sum.map(|s| s / n),
+        worst_pixel: [worst.1 as u32 % a.width, worst.1 as u32 / a.width],
+        differing_pixels: differing,
+    })
+}

@@ -1,0 +1,123 @@
+//! The per-frame constants of the ray caster, computed once on the host and
+//! used as they are by both renderers: uploaded as the GPU's uniform buffer and
+//! read by the CPU reference, so both start from the very same f32 values.
+
+use bytemuck::{Pod, Zeroable};
+
+use crate::scene::Scene;
+use crate::transfer::TABLE_SIZE;
+use crate::Result;
+
+/// Keep in sync with shaders/raycast.comp (uniform block `Params`, std140:
+/// every `vec3` is followed by a scalar that fills its 16-byte slot).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
+pub struct RaycastParams {
+    /// Ray origin (perspective) or view-plane centre (orthographic).
+    pub eye: [f32; 3],
+    /// d0: one voxel length, the smallest spacing.
+    pub unit_step: f32,
+    /// Screen x axis, scaled to the view's half width.
+    pub right: [f32; 3],
+    /// d0 / N.
+    pub sample_step: f32,
+    /// Screen y axis, scaled to the view's half height.
+    pub up: [f32; 3],
+    /// 1 / d0.
+    pub inv_unit_step: f32,
+    /// Unit view direction.
+    pub forward: [f32; 3],
+    /// Early-termination opacity.
+    pub termination: f32,
+    /// Box corner, world units (the box of voxel centres, centred on the origin).
+    pub box_min: [f32; 3],
+    /// Normalised value -> table coordinate: scale ...
+    pub tf_scale: f32,
+    /// Opposite box corner.
+    pub box_max: [f32; 3],
+    /// ... and offset.
+    pub tf_offset: f32,
+    /// 1 / spacing: world -> voxel coordinates.
+    pub inv_spacing: [f32; 3],
+    /// Table length - 1.
+    pub tf_last: f32,
+    /// Background colour.
+    pub background: [f32; 3],
+    /// std140 padding.
+    pub pad0: f32,
+    /// Volume size in voxels.
+    pub dims: [i32; 3],
+    /// std140 padding.
+    pub pad1: i32,
+    /// Image size in pixels.
+    pub image_size: [u32; 2],
+    /// 2 / image size.
+    pub pixel_scale: [f32; 2],
+    /// First pixel of this dispatch (for images split into several dispatches).
+    pub pixel_offset: [u32; 2],
+    /// std140 padding.
+    pub pad2: [u32; 2],
+}
+
+impl RaycastParams {
+    /// The constants for a scene (validated here).
+    pub fn new(scene: &Scene) -> Result<Self> {
+        scene.validate()?;
+        let volume = &scene.volume;
+        let camera = &scene.camera;
+        let basis = camera.basis();
+        let extent = volume.extent();
+        let spacing = volume.spacing();
+        let unit_step = volume.unit_step();
+        let norm = volume.voxel_type().normalisation() as f64;
+        let [lo, hi] = scene.transfer.window;
+        Ok(RaycastParams {
+            eye: basis.eye.into(),
+            unit_step,
+            right: basis.right.into(),
+            sample_step: unit_step / scene.sampling.oversample as f32,
+            up: basis.up.into(),
+            inv_unit_step: 1.0 / unit_step,
+            forward: basis.forward.into(),
+            termination: scene.sampling.termination,
+            box_min: extent.map(|e| -0.5 * e),
+            tf_scale: (norm / (hi - lo)) as f32,
+            box_max: extent.map(|e| 0.5 * e),
+            tf_offset: (-lo / (hi - lo)) as f32,
+            inv_spacing: spacing.map(|s| 1.0 / s),
+            tf_last: (TABLE_SIZE - 1) as f32,
+            background: camera.background,
+            pad0: 0.0,
+            dims: volume.dims().map(|d| d as i32),
+            pad1: 0,
+            image_size: [camera.width, camera.height],
+            pixel_scale: [2.0 / camera.width as f32, 2.0 / camera.height as f32],
+            pixel_offset: [0, 0],
+            pad2: [0, 0],
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::mem::{offset_of, size_of};
+
+    /// The std140 offsets of shaders/raycast.comp's `Params` block.
+    #[test]
+    fn layout_matches_the_shader() {
+        assert_eq!(size_of::<RaycastParams>(), 176);
+        assert_eq!(offset_of!(RaycastParams, unit_step), 12);
+        assert_eq!(offset_of!(RaycastParams, right), 16);
+        assert_eq!(offset_of!(RaycastParams, forward), 48);
+        assert_eq!(offset_of!(RaycastParams, box_min), 64);
+        assert_eq!(offset_of!(RaycastParams, inv_spacing), 96);
+        assert_eq!(offset_of!(RaycastParams, tf_last), 108);
+        assert_eq!(offset_of!(RaycastParams, background), 112);
+        assert_eq!(offset_of!(RaycastParams, dims), 128);
+        assert_eq!(offset_of!(RaycastParams, image_size), 144);
+        assert_eq!(offset_of!(RaycastParams, pixel_scale), 152);
+        assert_eq!(offset_of!(RaycastParams, pixel_offset), 160);
+        assert_eq!(offset_of!(RaycastParams, pad2), 168);
+    }
+}

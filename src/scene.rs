@@ -1,0 +1,98 @@
+//! What a scene is: a volume, a transfer function, a camera and a sampling
+//! plan. Nothing else.
+
+use crate::camera::{Camera, Projection};
+use crate::correction::{Correction, MAX_OVERSAMPLE};
+use crate::transfer::TransferFunction;
+use crate::volume::{marschner_lobb, Volume};
+use crate::{Error, Result};
+
+/// How rays are sampled and composited.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Sampling {
+    /// N: samples per voxel length (the unit step d0, the smallest spacing).
+    pub oversample: u32,
+    /// The opacity correction.
+    pub correction: Correction,
+    /// Early ray termination: a ray stops after the first segment at which its
+    /// accumulated opacity reaches this value (1 stops only when fully opaque,
+    /// which changes nothing in the image).
+    pub termination: f32,
+}
+
+impl Default for Sampling {
+    fn default() -> Self {
+        Sampling {
+            oversample: 5,
+            correction: Correction::Polyfit,
+            termination: 0.99,
+        }
+    }
+}
+
+/// Everything a frame depends on.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Scene {
+    /// The volume, in its native voxel type.
+    pub volume: Volume,
+    /// Colour and opacity per value.
+    pub transfer: TransferFunction,
+    /// The camera and its film.
+    pub camera: Camera,
+    /// N, correction, early termination.
+    pub sampling: Sampling,
+}
+
+/// Side of the built-in Marschner-Lobb volume.
+pub const DEFAULT_VOLUME_SIDE: u32 = 64;
+
+impl Scene {
+    /// The built-in scene: the Marschner-Lobb signal on 64^3 floats with the
+    /// `rings` transfer function, seen in perspective from above at an angle,
+    /// 512x512, x5 oversampling with `polyfit`.
+    pub fn default_scene() -> Result<Scene> {
+        let volume = marschner_lobb(DEFAULT_VOLUME_SIDE)?;
+        let camera = Camera::orbit(
+            volume.extent(),
+            30.0,
+            35.0,
+            Projection::Perspective,
+            512,
+            512,
+        );
+        Ok(Scene {
+            transfer: TransferFunction::preset("rings", [0.0, 1.0])?,
+            volume,
+            camera,
+            sampling: Sampling::default(),
+        })
+    }
+
+    /// Checks everything a renderer relies on.
+    pub fn validate(&self) -> Result<()> {
+        self.camera.validate()?;
+        let s = &self.sampling;
+        if !(1..=MAX_OVERSAMPLE).contains(&s.oversample) {
+            return Err(Error::input(format!(
+                "oversampling {} is outside 1..={MAX_OVERSAMPLE}",
+                s.oversample
+            )));
+        }
+        if !(s.termination > 0.0 && s.termination <= 1.0) {
+            return Err(Error::input(format!(
+                "early-termination opacity {} is outside (0, 1]",
+                s.termination
+            )));
+        }
+        Ok(())
+    }
+
+    /// The transfer-function table the renderers use: pre-corrected for the
+    /// `table` method, plain otherwise.
+    pub fn table(&self) -> Vec<[f32; 4]> {
+        match self.sampling.correction {
+            Correction::Table => self.transfer.corrected_table(self.sampling.oversample),
+            _ => self.transfer.table(),
+        }
+    }
+}

@@ -1,0 +1,266 @@
+//! Volumes: a grid of voxels in their native type, with spacing.
+
+/// The native type of a volume's voxels. On the GPU each maps to a storage
+/// image format (uint8 -> R8_UNORM, uint16 -> R16_UNORM, float32 -> R32_SFLOAT),
+/// so unsigned integer volumes are read as normalised values in [0, 1].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum VoxelType {
+    /// 8-bit unsigned, read as value / 255.
+    U8,
+    /// 16-bit unsigned, read as value / 65535.
+    U16,
+    /// 32-bit IEEE float, read as is.
+    F32,
+}
+
+impl VoxelType {
+    /// Bytes per voxel.
+    pub fn size(self) -> usize {
+        match self {
+            VoxelType::U8 => 1,
+            VoxelType::U16 => 2,
+            VoxelType::F32 => 4,
+        }
+    }
+}
+
+mod raw;
+mod synthetic;
+
+pub use raw::{read_raw, RawLayout};
+pub use synthetic::marschner_lobb;
+
+use crate::{Error, Result};
+
+/// The largest number of voxels along one axis that voxcast accepts before
+/// asking a device (Vulkan guarantees only 256 for 3D images; lavapipe has 4096).
+pub const MAX_DIM: u32 = 16384;
+/// The most voxels in a volume (8 GiB of uint8), checked before any allocation.
+pub const MAX_VOXELS: u64 = 1 << 33;
+
+impl std::str::FromStr for VoxelType {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        match s {
+            "uint8" | "u8" => Ok(VoxelType::U8),
+            "uint16" | "u16" => Ok(VoxelType::U16),
+            "float32" | "f32" | "float" => Ok(VoxelType::F32),
+            other => Err(Error::input(format!(
+                "unknown voxel type '{other}' (expected uint8, uint16 or float32)"
+            ))),
+        }
+    }
+}
+
+impl VoxelType {
+    /// The name used on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            VoxelType::U8 => "uint8",
+            VoxelType::U16 => "uint16",
+            VoxelType::F32 => "float32",
+        }
+    }
+
+    /// The value a voxel reads as in a shader: UNORM formats give value / (2^bits - 1).
+    pub fn normalisation(self) -> f32 {
+        match self {
+            VoxelType::U8 => 255.0,
+            VoxelType::U16 => 65535.0,
+            VoxelType::F32 => 1.0,
+        }
+    }
+}
+
+/// Voxels in their native type, x fastest, then y, then z.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Voxels {
+    /// 8-bit unsigned voxels.
+    U8(Vec<u8>),
+    /// 16-bit unsigned voxels.
+    U16(Vec<u16>),
+    /// 32-bit float voxels (finite: checked on construction).
+    F32(Vec<f32>),
+}
+
+impl Voxels {
+    /// The native type.
+    pub fn voxel_type(&self) -> VoxelType {
+        match self {
+            Voxels::U8(_) => VoxelType::U8,
+            Voxels::U16(_) => VoxelType::U16,
+            Voxels::F32(_) => VoxelType::F32,
+        }
+    }
+
+    /// Number of voxels.
+    pub fn len(&self) -> usize {
+        match self {
+            Voxels::U8(v) => v.len(),
+            Voxels::U16(v) => v.len(),
+            Voxels::F32(v) => v.len(),
+        }
+    }
+
+    /// True when there are no voxels.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Voxel `i` as the shader reads it: normalised for UNORM types.
+    pub fn normalised(&self, i: usize) -> f32 {
+        match self {
+            Voxels::U8(v) => v[i] as f32 / 255.0,
+            Voxels::U16(v) => v[i] as f32 / 65535.0,
+            Voxels::F32(v) => v[i],
+        }
+    }
+
+    /// The raw bytes, little-endian, as uploaded to the GPU.
+    pub fn to_le_bytes(&self) -> Vec<u8> {
+        match self {
+            Voxels::U8(v) => v.clone(),
+            Voxels::U16(v) => v.iter().flat_map(|x| x.to_le_bytes()).collect(),
+            Voxels::F32(v) => v.iter().flat_map(|x| x.to_le_bytes()).collect(),
+        }
+    }
+
+    /// The smallest and largest raw value.
+    pub fn range(&self) -> (f64, f64) {
+        fn fold(it: impl Iterator<Item = f64>) -> (f64, f64) {
+            it.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), x| {
+                (lo.min(x), hi.max(x))
+            })
+        }
+        match self {
+            Voxels::U8(v) => fold(v.iter().map(|&x| x as f64)),
+            Voxels::U16(v) => fold(v.iter().map(|&x| x as f64)),
+            Voxels::F32(v) => fold(v.iter().map(|&x| x as f64)),
+        }
+    }
+}
+
+/// A volume: voxels on a regular grid, with the world distance between voxel
+/// centres along each axis.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Volume {
+    dims: [u32; 3],
+    spacing: [f32; 3],
+    voxels: Voxels,
+}
+
+impl Volume {
+    /// Checks the sizes and the values: every axis has at least 2 voxels (the
+    /// trilinear reconstruction needs a cell), the voxel count matches, spacings
+    /// are finite and positive, float voxels are finite.
+    pub fn new(dims: [u32; 3], spacing: [f32; 3], voxels: Voxels) -> Result<Self> {
+        let count = checked_voxel_count(dims)?;
+        if voxels.len() as u64 != count {
+            return Err(Error::input(format!(
+                "volume of {}x{}x{} needs {count} voxels, got {}",
+                dims[0],
+                dims[1],
+                dims[2],
+                voxels.len()
+            )));
+        }
+        if spacing.iter().any(|s| !(s.is_finite() && *s > 0.0)) {
+            return Err(Error::input(format!(
+                "voxel spacing must be finite and positive, got {spacing:?}"
+            )));
+        }
+        if let Voxels::F32(v) = &voxels {
+            if let Some(i) = v.iter().position(|x| !x.is_finite()) {
+                return Err(Error::input(format!(
+                    "float volume holds a non-finite voxel ({}) at index {i}; voxcast refuses NaN and infinite voxels",
+                    v[i]
+                )));
+            }
+        }
+        Ok(Volume {
+            dims,
+            spacing,
+            voxels,
+        })
+    }
+
+    /// Voxels along x, y, z.
+    pub fn dims(&self) -> [u32; 3] {
+        self.dims
+    }
+
+    /// World distance between voxel centres along x, y, z.
+    pub fn spacing(&self) -> [f32; 3] {
+        self.spacing
+    }
+
+    /// The voxels.
+    pub fn voxels(&self) -> &Voxels {
+        &self.voxels
+    }
+
+    /// The native voxel type.
+    pub fn voxel_type(&self) -> VoxelType {
+        self.voxels.voxel_type()
+    }
+
+    /// The unit step d0: one voxel length, the smallest spacing.
+    pub fn unit_step(&self) -> f32 {
+        self.spacing.iter().copied().fold(f32::INFINITY, f32::min)
+    }
+
+    /// The box spanned by the voxel centres, centred on the origin: from
+    /// `-extent / 2` to `extent / 2` with `extent = (dims - 1) * spacing`.
+    pub fn extent(&self) -> [f32; 3] {
+        std::array::from_fn(|i| (self.dims[i] - 1) as f32 * self.spacing[i])
+    }
+
+    /// This volume with its voxels converted to another type, rescaled so the
+    /// normalised values agree (for tests across formats): `U8`/`U16` values map
+    /// to [0, 1]; from `F32`, values are clamped to [0, 1] first.
+    pub fn converted(&self, to: VoxelType) -> Volume {
+        let n = self.voxels.len();
+        let value = |i: usize| self.voxels.normalised(i).clamp(0.0, 1.0);
+        let voxels = match (to, &self.voxels) {
+            (_, v) if v.voxel_type() == to => v.clone(),
+            (VoxelType::U8, _) => {
+                Voxels::U8((0..n).map(|i| (value(i) * 255.0).round() as u8).collect())
+            }
+            (VoxelType::U16, _) => Voxels::U16(
+                (0..n)
+                    .map(|i| (value(i) * 65535.0).round() as u16)
+                    .collect(),
+            ),
+            (VoxelType::F32, _) => Voxels::F32((0..n).map(|i| self.voxels.normalised(i)).collect()),
+        };
+        Volume {
+            dims: self.dims,
+            spacing: self.spacing,
+            voxels,
+        }
+    }
+}
+
+/// The voxel count of `dims`, or an error for zero, single-voxel or absurd sizes.
+pub fn checked_voxel_count(dims: [u32; 3]) -> Result<u64> {
+    if dims.iter().any(|&d| d < 2) {
+        return Err(Error::input(format!(
+            "volume size {}x{}x{}: every axis needs at least 2 voxels",
+            dims[0], dims[1], dims[2]
+        )));
+    }
+    if let Some(&d) = dims.iter().find(|&&d| d > MAX_DIM) {
+        return Err(Error::input(format!(
+            "volume size {}x{}x{}: {d} voxels along an axis exceeds voxcast's limit of {MAX_DIM}",
+            dims[0], dims[1], dims[2]
+        )));
+    }
+    let count = dims.iter().map(|&d| d as u64).product::<u64>();
+    if count > MAX_VOXELS {
+        return Err(Error::input(format!(
+            "volume size {}x{}x{} = {count} voxels exceeds voxcast's limit of {MAX_VOXELS}",
+            dims[0], dims[1], dims[2]
+        )));
+    }
+    Ok(count)
+}

@@ -1,0 +1,88 @@
+//! Raw volume files: voxels only, x fastest, with the layout given by the user.
+
+use std::io::Read;
+use std::path::Path;
+
+use super::{checked_voxel_count, Volume, VoxelType, Voxels};
+use crate::{Error, Result};
+
+/// What a raw file holds, since the file itself does not say.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RawLayout {
+    /// Voxels along x, y, z.
+    pub dims: [u32; 3],
+    /// The voxel type.
+    pub voxel_type: VoxelType,
+    /// World distance between voxel centres.
+    pub spacing: [f32; 3],
+    /// True for big-endian multi-byte voxels.
+    pub big_endian: bool,
+}
+
+/// Reads a raw volume. The file must hold exactly the voxels the layout
+/// describes; this is checked against the file's size before anything is
+/// allocated, so a wrong `--dims` cannot trigger a huge allocation.
+pub fn read_raw(path: &Path, layout: &RawLayout) -> Result<Volume> {
+    let shown = path.display().to_string();
+    let io = |source| Error::Io {
+        path: shown.clone(),
+        source,
+    };
+    let count =
+        checked_voxel_count(layout.dims).map_err(|e| Error::input(format!("{shown}: {e}")))?;
+    let expected = count * layout.voxel_type.size() as u64;
+    let actual = std::fs::metadata(path).map_err(io)?.len();
+    if actual != expected {
+        let [x, y, z] = layout.dims;
+        return Err(Error::input(format!(
+            "{shown}: a {x}x{y}x{z} {} volume needs {expected} bytes, the file has {actual}",
+            layout.voxel_type.name()
+        )));
+    }
+    let mut bytes = Vec::with_capacity(expected as usize);
+    std::fs::File::open(path)
+        .map_err(io)?
+        .read_to_end(&mut bytes)
+        .map_err(io)?;
+    if bytes.len() as u64 != expected {
+        return Err(Error::input(format!(
+            "{shown}: file changed size while being read"
+        )));
+    }
+    let voxels = decode(&bytes, layout.voxel_type, layout.big_endian);
+    Volume::new(layout.dims, layout.spacing, voxels)
+        .map_err(|e| Error::input(format!("{shown}: {e}")))
+}
+
+/// Decodes packed voxels of one type and byte order.
+pub(crate) fn decode(bytes: &[u8], voxel_type: VoxelType, big_endian: bool) -> Voxels {
+    match voxel_type {
+        VoxelType::U8 => Voxels::U8(bytes.to_vec()),
+        VoxelType::U16 => Voxels::U16(
+            bytes
+                .chunks_exact(2)
+                .map(|c| {
+                    let b = [c[0], c[1]];
+                    if big_endian {
+                        u16::from_be_bytes(b)
+                    } else {
+                        u16::from_le_bytes(b)
+                    }
+                })
+                .collect(),
+        ),
+        VoxelType::F32 => Voxels::F32(
+            bytes
+                .chunks_exact(4)
+                .map(|c| {
+                    let b = [c[0], c[1], c[2], c[3]];
+                    if big_endian {
+                        f32::from_be_bytes(b)
+                    } else {
+                        f32::from_le_bytes(b)
+                    }
+                })
+                .collect(),
+        ),
+    }
+}
