@@ -15,9 +15,15 @@ pub struct Sampling {
     /// The opacity correction.
     pub correction: Correction,
     /// Early ray termination: a ray stops after the first segment at which its
-    /// accumulated opacity reaches this value (1 stops only when fully opaque,
-    /// which changes nothing in the image).
+    /// accumulated opacity reaches this value. 1 stops only once the ray is
+    /// fully opaque in floating point (which changes nothing in the image);
+    /// any value above 1 (e.g. `Sampling::NO_TERMINATION`) turns it off.
     pub termination: f32,
+}
+
+impl Sampling {
+    /// A termination threshold that no ray reaches.
+    pub const NO_TERMINATION: f32 = 2.0;
 }
 
 impl Default for Sampling {
@@ -78,9 +84,9 @@ impl Scene {
                 s.oversample
             )));
         }
-        if !(s.termination > 0.0 && s.termination <= 1.0) {
+        if !(s.termination > 0.0 && s.termination.is_finite()) {
             return Err(Error::input(format!(
-                "early-termination opacity {} is outside (0, 1]",
+                "early-termination opacity {} must be positive (above 1 turns it off)",
                 s.termination
             )));
         }

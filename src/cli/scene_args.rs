@@ -67,7 +67,7 @@ pub struct SceneArgs {
     /// Opacity correction.
     #[arg(long, value_enum, default_value_t = Sampling::default().correction)]
     correction: Correction,
-    /// Early ray termination: stop a ray once its opacity reaches this (1: only when opaque).
+    /// Early ray termination: stop a ray once its opacity reaches this (above 1: never).
     #[arg(long, value_name = "OPACITY", default_value_t = Sampling::default().termination)]
     termination: f32,
 }

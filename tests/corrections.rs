@@ -1,0 +1,91 @@
+//! What the corrections must do to whole images, on the CPU and the GPU.
+
+mod common;
+
+use voxcast::metrics::difference;
+use voxcast::{cpu, gpu, Correction, Projection, Sampling, VoxelType};
+
+/// N = 1: every correction is the identity, so every image is the `none` image,
+/// bit for bit, on the CPU and on the GPU.
+#[test]
+fn at_n1_every_correction_gives_the_none_image() {
+    let gpu = common::gpu();
+    for projection in [Projection::Orthographic, Projection::Perspective] {
+        let none = common::scene(VoxelType::F32, projection, 1, Correction::None);
+        let cpu_none = cpu::render::<f32>(&none).unwrap().image;
+        let cpu64_none = cpu::render::<f64>(&none).unwrap().image;
+        let gpu_none = gpu::raycast::render(&gpu, &none).unwrap().image;
+        for correction in Correction::ALL {
+            let scene = common::scene(VoxelType::F32, projection, 1, correction);
+            assert_eq!(cpu::render::<f32>(&scene).unwrap().image, cpu_none, "CPU {correction}");
+            assert_eq!(cpu::render::<f64>(&scene).unwrap().image, cpu64_none, "CPU f64 {correction}");
+            assert_eq!(gpu::raycast::render(&gpu, &scene).unwrap().image, gpu_none, "GPU {correction}");
+        }
+    }
+    common::assert_no_validation_errors(&gpu);
+}
+
+/// N = 2: F is quadratic, so the fit is exact and polyfit equals exact.
+#[test]
+fn at_n2_polyfit_equals_exact() {
+    let gpu = common::gpu();
+    for projection in [Projection::Orthographic, Projection::Perspective] {
+        let fit = common::scene(VoxelType::F32, projection, 2, Correction::Polyfit);
+        let exact = common::scene(VoxelType::F32, projection, 2, Correction::Exact);
+        let cpu_diff = difference(
+            &cpu::render::<f32>(&fit).unwrap().image,
+            &cpu::render::<f32>(&exact).unwrap().image,
+        )
+        .unwrap();
+        let gpu_diff = difference(
+            &gpu::raycast::render(&gpu, &fit).unwrap().image,
+            &gpu::raycast::render(&gpu, &exact).unwrap().image,
+        )
+        .unwrap();
+        println!("{projection:?}: CPU {:.3e}, GPU {:.3e}", cpu_diff.max(), gpu_diff.max());
+        assert!(cpu_diff.max() <= 1e-5, "CPU {cpu_diff:?}");
+        assert!(gpu_diff.max() <= 1e-5, "GPU {gpu_diff:?}");
+    }
+    common::assert_no_validation_errors(&gpu);
+}
+
+/// The segment structure: with early termination off, a ray takes its unit
+/// samples at N = 1 and N samples per voxel length, with a partial last
+/// segment: (K - 1) N + 1 <= samples(N) <= K N for K unit samples.
+#[test]
+fn oversampled_rays_take_n_samples_per_unit_sample() {
+    let mut unit = common::scene(VoxelType::F32, Projection::Perspective, 1, Correction::None);
+    unit.sampling.termination = Sampling::NO_TERMINATION;
+    let k = cpu::render::<f32>(&unit).unwrap().sample_counts;
+    for n in [2u32, 3, 5, 16] {
+        let mut scene = unit.clone();
+        scene.sampling.oversample = n;
+        let counts = cpu::render::<f32>(&scene).unwrap().sample_counts;
+        for (pixel, (&s, &k)) in counts.iter().zip(&k).enumerate() {
+            if k == 0 {
+                assert_eq!(s, 0, "pixel {pixel} misses at N = 1 but not at N = {n}");
+            } else {
+                assert!((k - 1) * n < s && s <= k * n, "pixel {pixel}: {s} samples at N = {n}, {k} at N = 1");
+            }
+        }
+    }
+}
+
+/// Oversampling with a correction stays close to the unit-sampling image it
+/// corrects towards; without one it over-composites (the image gets more opaque).
+#[test]
+fn corrections_stay_near_the_unit_image_and_none_does_not() {
+    let unit = cpu::render::<f64>(&common::scene(VoxelType::F32, Projection::Perspective, 1, Correction::None))
+        .unwrap()
+        .image;
+    let error = |correction| {
+        let scene = common::scene(VoxelType::F32, Projection::Perspective, 5, correction);
+        difference(&cpu::render::<f64>(&scene).unwrap().image, &unit).unwrap().mean_abs[3]
+    };
+    let none = error(Correction::None);
+    for correction in [Correction::Pow, Correction::Table, Correction::Polyfit, Correction::Exact] {
+        let e = error(correction);
+        println!("{correction}: mean |alpha - alpha_unit| = {e:.4}; none: {none:.4}");
+        assert!(e < none / 3.0, "{correction}: {e} vs none {none}");
+    }
+}

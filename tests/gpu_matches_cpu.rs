@@ -1,0 +1,105 @@
+//! The GPU ray caster against the f32 CPU reference: every correction, every
+//! N in {1, 2, 3, 5, 8, 16}, both projections, every native voxel type.
+//!
+//! Early termination is off in the matrix: it is a threshold, so a 1-ulp
+//! difference in opacity can stop one ray a segment before the other (a
+//! difference of up to 1 - threshold in that pixel). It has its own test below.
+
+mod common;
+
+use voxcast::metrics::difference;
+use voxcast::{cpu, gpu, Correction, Projection, Sampling, VoxelType};
+
+/// The foundation's bar on the float image, per channel, for any device
+/// (real GPUs may fuse multiply-adds and approximate pow, sqrt and division).
+const MAX_ABS: f64 = 1e-3;
+const MEAN_ABS: f64 = 1e-5;
+/// The bar on lavapipe, which rounds like the CPU except in pow, sqrt, division
+/// and UNORM conversion: measured worst cases 1.9e-6 (max, uint16 N=16 pow) and
+/// 9.5e-8 (mean, uint8 N=8 pow); these bounds leave 5-10x headroom.
+const LAVAPIPE_MAX_ABS: f64 = 1e-5;
+const LAVAPIPE_MEAN_ABS: f64 = 1e-6;
+
+#[test]
+fn every_correction_factor_projection_and_voxel_type() {
+    let gpu = common::gpu();
+    let lavapipe = common::is_lavapipe(&gpu);
+    let (max_abs, mean_abs) =
+        if lavapipe { (LAVAPIPE_MAX_ABS, LAVAPIPE_MEAN_ABS) } else { (MAX_ABS, MEAN_ABS) };
+    let mut failures = Vec::new();
+    let mut worst = (0.0f64, String::new());
+    let mut worst_mean = (0.0f64, String::new());
+    for voxel_type in [VoxelType::U8, VoxelType::U16, VoxelType::F32] {
+        for projection in [Projection::Orthographic, Projection::Perspective] {
+            for n in common::FACTORS {
+                for correction in Correction::ALL {
+                    let mut scene = common::scene(voxel_type, projection, n, correction);
+                    scene.sampling.termination = Sampling::NO_TERMINATION;
+                    let label = format!("{} {projection:?} N={n} {correction}", voxel_type.name());
+                    let on_gpu = gpu::raycast::render(&gpu, &scene).unwrap();
+                    common::assert_no_validation_errors(&gpu);
+                    let on_cpu = cpu::render::<f32>(&scene).unwrap();
+                    let diff = difference(&on_gpu.image, &on_cpu.image).unwrap();
+                    if diff.max() > worst.0 {
+                        worst = (diff.max(), label.clone());
+                    }
+                    if diff.mean() > worst_mean.0 {
+                        worst_mean = (diff.mean(), label.clone());
+                    }
+                    if diff.max() > max_abs || diff.mean() > mean_abs {
+                        failures.push(format!("{label}: {diff:?}"));
+                    }
+                    // On lavapipe the ray geometry is bit-identical, so every pixel
+                    // takes the same samples; on float volumes, methods without
+                    // transcendentals or divisions in the compositing path match bit
+                    // for bit (UNORM volumes differ in the last bit of the conversion
+                    // to float: the CPU divides by 255 or 65535, lavapipe need not).
+                    if lavapipe {
+                        if on_gpu.sample_counts != on_cpu.sample_counts {
+                            failures.push(format!("{label}: sample counts differ"));
+                        }
+                        let exact_path = matches!(correction, Correction::None | Correction::Table) || n == 1;
+                        let bit_exact = exact_path && voxel_type == VoxelType::F32;
+                        if bit_exact && diff.max() != 0.0 {
+                            failures.push(format!("{label}: expected bit-exact, got {diff:?}"));
+                        }
+                    }
+                }
+            }
+        }
+    }
+    println!("worst max |GPU - CPU|: {:.3e} ({})", worst.0, worst.1);
+    println!("worst mean |GPU - CPU|: {:.3e} ({})", worst_mean.0, worst_mean.1);
+    assert!(failures.is_empty(), "{} of 180 cases failed:\n{}", failures.len(), failures.join("\n"));
+}
+
+/// With early termination on, pixels agree within the same bounds except where
+/// one ray stops a segment earlier than the other: those must be rare, and
+/// differ by no more than the light left after the threshold, 1 - threshold.
+#[test]
+fn early_termination_differs_only_where_a_ray_straddles_the_threshold() {
+    let gpu = common::gpu();
+    let mut straddling = 0;
+    let mut pixels = 0;
+    for correction in Correction::ALL {
+        for n in [1, 5, 16] {
+            let scene = common::scene(VoxelType::F32, Projection::Perspective, n, correction);
+            let on_gpu = gpu::raycast::render(&gpu, &scene).unwrap();
+            let on_cpu = cpu::render::<f32>(&scene).unwrap();
+            let leftover = 1.0 - scene.sampling.termination as f64;
+            for (i, (g, c)) in on_gpu.image.pixels.iter().zip(&on_cpu.image.pixels).enumerate() {
+                let d = (0..4).map(|k| (g[k] as f64 - c[k] as f64).abs()).fold(0.0, f64::max);
+                pixels += 1;
+                if on_gpu.sample_counts[i] == on_cpu.sample_counts[i] {
+                    assert!(d <= MAX_ABS, "{correction} N={n} pixel {i}: {d}");
+                } else {
+                    straddling += 1;
+                    assert!(d <= leftover + MAX_ABS, "{correction} N={n} pixel {i}: {d}");
+                }
+            }
+        }
+    }
+    common::assert_no_validation_errors(&gpu);
+    println!("{straddling} of {pixels} pixels stopped at a different segment");
+    assert!(straddling * 1000 <= pixels, "{straddling} of {pixels} pixels straddle the threshold");
+}
