@@ -51,20 +51,28 @@ pub struct Scene {
 
 /// Side of the built-in Marschner-Lobb volume.
 pub const DEFAULT_VOLUME_SIDE: u32 = 64;
+/// The built-in camera's azimuth and elevation, degrees.
+pub const DEFAULT_AZIMUTH: f32 = 30.0;
+/// See `DEFAULT_AZIMUTH`.
+pub const DEFAULT_ELEVATION: f32 = 45.0;
+/// The built-in image size.
+pub const DEFAULT_IMAGE_SIZE: [u32; 2] = [512, 512];
 
 impl Scene {
     /// The built-in scene: the Marschner-Lobb signal on 64^3 floats with the
-    /// `rings` transfer function, seen in perspective from above at an angle,
-    /// 512x512, x5 oversampling with `polyfit`.
+    /// `rings` transfer function over [0, 1], seen in perspective from above at
+    /// an angle, 512x512, x5 oversampling with `polyfit`. `voxcast render` with
+    /// no flags renders it.
     pub fn default_scene() -> Result<Scene> {
         let volume = marschner_lobb(DEFAULT_VOLUME_SIDE)?;
+        let [width, height] = DEFAULT_IMAGE_SIZE;
         let camera = Camera::orbit(
             volume.extent(),
-            30.0,
-            35.0,
+            DEFAULT_AZIMUTH,
+            DEFAULT_ELEVATION,
             Projection::Perspective,
-            512,
-            512,
+            width,
+            height,
         );
         Ok(Scene {
             transfer: TransferFunction::preset("rings", [0.0, 1.0])?,

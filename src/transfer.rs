@@ -79,35 +79,18 @@ impl TransferFunction {
             .collect()
     }
 
-    /// A named preset: `rings` (made for the Marschner-Lobb signal: shells
+    /// A named preset: `rings` (made for the Marschner-Lobb signal: a shell
     /// around 0.5) or `ramp` (opacity rising with the value, for scans).
     pub fn preset(name: &str, window: [f64; 2]) -> Result<Self> {
         let points = match name {
+            // A translucent shell around rho = 0.5, the level set whose ripples are
+            // the signal's rings; blue below it, gold at it, red above.
             "rings" => vec![
-                ControlPoint {
-                    x: 0.0,
-                    rgba: [0.0, 0.0, 0.0, 0.0],
-                },
-                ControlPoint {
-                    x: 0.30,
-                    rgba: [0.1, 0.2, 0.9, 0.0],
-                },
-                ControlPoint {
-                    x: 0.45,
-                    rgba: [0.2, 0.6, 1.0, 0.15],
-                },
-                ControlPoint {
-                    x: 0.55,
-                    rgba: [1.0, 0.9, 0.3, 0.6],
-                },
-                ControlPoint {
-                    x: 0.70,
-                    rgba: [1.0, 0.3, 0.1, 0.9],
-                },
-                ControlPoint {
-                    x: 1.0,
-                    rgba: [1.0, 1.0, 1.0, 0.9],
-                },
+                ControlPoint { x: 0.0, rgba: [0.0, 0.0, 0.0, 0.0] },
+                ControlPoint { x: 0.38, rgba: [0.1, 0.3, 1.0, 0.0] },
+                ControlPoint { x: 0.5, rgba: [1.0, 0.85, 0.3, 0.7] },
+                ControlPoint { x: 0.62, rgba: [1.0, 0.2, 0.1, 0.0] },
+                ControlPoint { x: 1.0, rgba: [1.0, 0.2, 0.1, 0.0] },
             ],
             "ramp" => vec![
                 ControlPoint {

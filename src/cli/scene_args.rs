@@ -6,7 +6,7 @@ use anyhow::{bail, Context, Result};
 use clap::Args;
 
 use voxcast::correction::MAX_OVERSAMPLE;
-use voxcast::scene::DEFAULT_VOLUME_SIDE;
+use voxcast::scene::{DEFAULT_AZIMUTH, DEFAULT_ELEVATION, DEFAULT_VOLUME_SIDE};
 use voxcast::transfer::TransferFunction;
 use voxcast::volume::{marschner_lobb, read_raw, RawLayout};
 use voxcast::{Camera, Correction, Projection, Sampling, Scene, VoxelType};
@@ -47,10 +47,10 @@ pub struct SceneArgs {
     #[arg(long, value_enum, default_value_t = Projection::Perspective)]
     projection: Projection,
     /// Camera azimuth around the volume's z axis, degrees.
-    #[arg(long, default_value_t = 30.0, allow_negative_numbers = true)]
+    #[arg(long, default_value_t = DEFAULT_AZIMUTH, allow_negative_numbers = true)]
     azimuth: f32,
     /// Camera elevation above the x-y plane, degrees.
-    #[arg(long, default_value_t = 35.0, allow_negative_numbers = true)]
+    #[arg(long, default_value_t = DEFAULT_ELEVATION, allow_negative_numbers = true)]
     elevation: f32,
     /// Vertical field of view, degrees (perspective).
     #[arg(long)]
@@ -75,7 +75,9 @@ pub struct SceneArgs {
 impl SceneArgs {
     /// Builds and validates the scene.
     pub fn build(&self) -> Result<Scene> {
-        let (volume, default_tf) = match &self.volume {
+        // The built-in signal lies in [0, 1] by definition: its window is that
+        // range in the chosen voxel type; a file's window is its data range.
+        let (volume, default_tf, signal_window) = match &self.volume {
             Some(path) => {
                 let (Some(dims), Some(voxel_type)) = (&self.dims, &self.voxel_type) else {
                     bail!("--volume {} is a raw file: give --dims XxYxZ and --type uint8|uint16|float32", path.display());
@@ -86,22 +88,21 @@ impl SceneArgs {
                     spacing: parse_list(&self.spacing, ',', "--spacing")?,
                     big_endian: self.big_endian,
                 };
-                (read_raw(path, &layout)?, "ramp")
+                (read_raw(path, &layout)?, "ramp", None)
             }
             None => {
                 if self.dims.is_some() || self.voxel_type.is_some() {
                     bail!("--dims and --type describe a raw file: give --volume PATH too");
                 }
                 let to: VoxelType = self.ml_type.parse()?;
-                (marschner_lobb(self.ml_size)?.converted(to), "rings")
+                let full_scale = to.normalisation() as f64;
+                (marschner_lobb(self.ml_size)?.converted(to), "rings", Some([0.0, full_scale]))
             }
         };
-        let window = match &self.window {
-            Some(text) => {
-                let [lo, hi]: [f64; 2] = parse_list(text, ',', "--window")?;
-                [lo, hi]
-            }
-            None => {
+        let window = match (&self.window, signal_window) {
+            (Some(text), _) => parse_list::<f64, 2>(text, ',', "--window")?,
+            (None, Some(window)) => window,
+            (None, None) => {
                 let (lo, hi) = volume.voxels().range();
                 // A constant volume still gets a usable window.
                 if hi > lo {
@@ -171,4 +172,22 @@ fn parse_list<T: std::str::FromStr, const N: usize>(
         .try_into()
         .ok()
         .with_context(|| format!("{flag} '{text}': expected {N} numbers separated by '{sep}'"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    #[derive(Parser)]
+    struct Wrapper {
+        #[command(flatten)]
+        scene: SceneArgs,
+    }
+
+    #[test]
+    fn no_flags_give_the_built_in_scene() {
+        let args = Wrapper::parse_from(["voxcast"]);
+        assert_eq!(args.scene.build().unwrap(), Scene::default_scene().unwrap());
+    }
 }

@@ -8,7 +8,7 @@ use vk::{AccessFlags as A, ImageLayout as L, PipelineStageFlags as S};
 
 use super::context::Context;
 use super::pipeline::{Pipeline, BINDINGS};
-use super::resources::{Buffer, Image, DEVICE, READBACK, UNIFORM};
+use super::resources::{barrier, Buffer, Image, DEVICE, READBACK, UNIFORM};
 use super::{Frame, TableImage, VolumeImage};
 use crate::error::VkContext;
 use crate::{Error, Result};
@@ -122,14 +122,10 @@ pub(crate) struct Targets {
 impl Targets {
     fn new(ctx: &Arc<Context>, size: [u32; 2], uniform_len: u64) -> Result<Targets> {
         let format = vk::Format::R32G32B32A32_SFLOAT;
-        let features = vk::FormatFeatureFlags::STORAGE_IMAGE
-            | vk::FormatFeatureFlags::TRANSFER_SRC
-            | vk::FormatFeatureFlags::TRANSFER_DST;
+        let features = vk::FormatFeatureFlags::STORAGE_IMAGE | vk::FormatFeatureFlags::TRANSFER_SRC;
         ctx.check_format(format, features, "output image")?;
         let pixels = size[0] as u64 * size[1] as u64;
-        let usage = vk::ImageUsageFlags::STORAGE
-            | vk::ImageUsageFlags::TRANSFER_SRC
-            | vk::ImageUsageFlags::TRANSFER_DST;
+        let usage = vk::ImageUsageFlags::STORAGE | vk::ImageUsageFlags::TRANSFER_SRC;
         let extent = vk::Extent3D {
             width: size[0],
             height: size[1],
@@ -150,7 +146,7 @@ impl Targets {
             samples: Buffer::new(
                 ctx,
                 pixels * 4,
-                U::STORAGE_BUFFER | U::TRANSFER_SRC | U::TRANSFER_DST,
+                U::STORAGE_BUFFER | U::TRANSFER_SRC,
                 DEVICE,
                 "sample-count buffer",
             )?,
@@ -256,65 +252,27 @@ pub(crate) fn frame(
     let pixel_bytes = pixels as u64 * 16;
     let timestamps = commands.timestamps;
     commands.submit(|d, cb| unsafe {
-        let flags = vk::DependencyFlags::empty();
-        let buffer_barrier = |buffer, (src, dst)| {
-            vk::BufferMemoryBarrier::default()
-                .src_access_mask(src)
-                .dst_access_mask(dst)
-                .src_queue_family_index(vk::QUEUE_FAMILY_IGNORED)
-                .dst_queue_family_index(vk::QUEUE_FAMILY_IGNORED)
-                .buffer(buffer)
-                .size(vk::WHOLE_SIZE)
-        };
+        let out = &t.output;
         if timestamps != vk::QueryPool::null() {
             d.cmd_reset_query_pool(cb, timestamps, 0, 2);
         }
-        // Start from zeros (old contents are discarded), so pixels the shader skips are defined.
-        let to_general = [t
-            .output
-            .barrier((A::empty(), A::TRANSFER_WRITE), (L::UNDEFINED, L::GENERAL))];
-        d.cmd_pipeline_barrier(
+        // Previous contents are discarded; TRANSFER in the first scope orders the
+        // shader's writes after the previous frame's copies (write-after-read).
+        let to_general = out.barrier((A::empty(), A::SHADER_WRITE), (L::UNDEFINED, L::GENERAL));
+        let stages = (S::HOST | S::TRANSFER, S::COMPUTE_SHADER);
+        barrier(
+            d,
             cb,
-            S::TOP_OF_PIPE,
-            S::TRANSFER,
-            flags,
-            &[],
-            &[],
-            &to_general,
-        );
-        let zero = vk::ClearColorValue { float32: [0.0; 4] };
-        let range = [vk::ImageSubresourceRange::default()
-            .aspect_mask(vk::ImageAspectFlags::COLOR)
-            .level_count(1)
-            .layer_count(1)];
-        d.cmd_clear_color_image(cb, t.output.image, L::GENERAL, &zero, &range);
-        d.cmd_fill_buffer(cb, t.samples.buffer, 0, vk::WHOLE_SIZE, 0);
-        let shader = A::SHADER_READ | A::SHADER_WRITE;
-        let host = [vk::MemoryBarrier::default()
-            .src_access_mask(A::HOST_WRITE)
-            .dst_access_mask(A::UNIFORM_READ)];
-        let buffers = [buffer_barrier(
-            t.samples.buffer,
-            (A::TRANSFER_WRITE, shader),
-        )];
-        let images = [t
-            .output
-            .barrier((A::TRANSFER_WRITE, shader), (L::GENERAL, L::GENERAL))];
-        d.cmd_pipeline_barrier(
-            cb,
-            S::HOST | S::TRANSFER,
-            S::COMPUTE_SHADER,
-            flags,
-            &host,
-            &buffers,
-            &images,
+            stages,
+            (A::HOST_WRITE, A::UNIFORM_READ),
+            &[to_general],
         );
 
-        d.cmd_bind_pipeline(cb, vk::PipelineBindPoint::COMPUTE, pipeline.pipeline);
         let bind = vk::PipelineBindPoint::COMPUTE;
+        d.cmd_bind_pipeline(cb, bind, pipeline.pipeline);
         d.cmd_bind_descriptor_sets(cb, bind, pipeline.layout, 0, &[set], &[]);
         let [gx, gy] = groups(size, pipeline.workgroup);
-        // COMPUTE_SHADER: in the barrier's second scope, so the clears are not timed.
+        // COMPUTE_SHADER: the first stamp waits for the barrier's first scope too.
         if timestamps != vk::QueryPool::null() {
             d.cmd_write_timestamp(cb, S::COMPUTE_SHADER, timestamps, 0);
         }
@@ -323,41 +281,19 @@ pub(crate) fn frame(
             d.cmd_write_timestamp(cb, S::COMPUTE_SHADER, timestamps, 1);
         }
 
-        let buffers = [buffer_barrier(
-            t.samples.buffer,
-            (A::SHADER_WRITE, A::TRANSFER_READ),
-        )];
-        let (src, dst) = (L::GENERAL, L::TRANSFER_SRC_OPTIMAL); // the next frame starts from UNDEFINED
-        let images = [t
-            .output
-            .barrier((A::SHADER_WRITE, A::TRANSFER_READ), (src, dst))];
-        d.cmd_pipeline_barrier(
-            cb,
-            S::COMPUTE_SHADER,
-            S::TRANSFER,
-            flags,
-            &[],
-            &buffers,
-            &images,
-        );
-        d.cmd_copy_image_to_buffer(
-            cb,
-            t.output.image,
-            dst,
-            t.readback.buffer,
-            &[t.output.region(0)],
-        );
+        let (read, src) = ((A::SHADER_WRITE, A::TRANSFER_READ), L::TRANSFER_SRC_OPTIMAL);
+        let to_src = out.barrier(read, (L::GENERAL, src));
+        barrier(d, cb, (S::COMPUTE_SHADER, S::TRANSFER), read, &[to_src]);
+        let readback = t.readback.buffer;
+        d.cmd_copy_image_to_buffer(cb, out.image, src, readback, &[out.region(0)]);
         let copy = vk::BufferCopy {
             src_offset: 0,
             dst_offset: pixel_bytes,
             size: pixels as u64 * 4,
         };
-        d.cmd_copy_buffer(cb, t.samples.buffer, t.readback.buffer, &[copy]);
-        let buffers = [buffer_barrier(
-            t.readback.buffer,
-            (A::TRANSFER_WRITE, A::HOST_READ),
-        )];
-        d.cmd_pipeline_barrier(cb, S::TRANSFER, S::HOST, flags, &[], &buffers, &[]);
+        d.cmd_copy_buffer(cb, t.samples.buffer, readback, &[copy]);
+        let host = (A::TRANSFER_WRITE, A::HOST_READ);
+        barrier(d, cb, (S::TRANSFER, S::HOST), host, &[]);
     })?;
 
     Ok(Frame {

@@ -294,6 +294,22 @@ const LAYERS: vk::ImageSubresourceLayers = vk::ImageSubresourceLayers {
     layer_count: 1,
 };
 
+/// Records one pipeline barrier: a global memory barrier for `access` (buffers need
+/// nothing finer) plus `images` for layout transitions.
+pub(crate) fn barrier(
+    d: &ash::Device,
+    cb: vk::CommandBuffer,
+    (src, dst): (vk::PipelineStageFlags, vk::PipelineStageFlags),
+    (src_access, dst_access): (vk::AccessFlags, vk::AccessFlags),
+    images: &[vk::ImageMemoryBarrier],
+) {
+    let memory = [vk::MemoryBarrier::default()
+        .src_access_mask(src_access)
+        .dst_access_mask(dst_access)];
+    let flags = vk::DependencyFlags::empty();
+    unsafe { d.cmd_pipeline_barrier(cb, src, dst, flags, &memory, &[], images) };
+}
+
 /// Fills `image` from `bytes` through a staging buffer and leaves it in GENERAL,
 /// visible to compute shaders. Waits for completion.
 pub(crate) fn upload(
@@ -303,58 +319,34 @@ pub(crate) fn upload(
     bytes: &[u8],
     what: &str,
 ) -> Result<()> {
-    let staging = Buffer::new(
-        ctx,
-        bytes.len() as u64,
-        vk::BufferUsageFlags::TRANSFER_SRC,
-        UPLOAD,
-        &format!("staging buffer for {what}"),
-    )?;
+    let what = format!("staging buffer for {what}");
+    let usage = vk::BufferUsageFlags::TRANSFER_SRC;
+    let staging = Buffer::new(ctx, bytes.len() as u64, usage, UPLOAD, &what)?;
     staging.write(bytes)?;
-    commands.submit(|d, cb| unsafe {
+    commands.submit(|d, cb| {
         use vk::{AccessFlags as A, ImageLayout as L, PipelineStageFlags as S};
-        let host = [vk::BufferMemoryBarrier::default()
-            .src_access_mask(A::HOST_WRITE)
-            .dst_access_mask(A::TRANSFER_READ)
-            .src_queue_family_index(vk::QUEUE_FAMILY_IGNORED)
-            .dst_queue_family_index(vk::QUEUE_FAMILY_IGNORED)
-            .buffer(staging.buffer)
-            .size(vk::WHOLE_SIZE)];
-        let to_dst = [image.barrier(
+        let to_dst = image.barrier(
             (A::empty(), A::TRANSFER_WRITE),
             (L::UNDEFINED, L::TRANSFER_DST_OPTIMAL),
-        )];
-        let flags = vk::DependencyFlags::empty();
-        let (top, host_stage) = (S::TOP_OF_PIPE, S::HOST);
-        d.cmd_pipeline_barrier(
-            cb,
-            host_stage | top,
-            S::TRANSFER,
-            flags,
-            &[],
-            &host,
-            &to_dst,
         );
-        let region = [image.region(0)];
-        d.cmd_copy_buffer_to_image(
+        barrier(
+            d,
             cb,
-            staging.buffer,
-            image.image,
-            L::TRANSFER_DST_OPTIMAL,
-            &region,
+            (S::HOST, S::TRANSFER),
+            (A::HOST_WRITE, A::TRANSFER_READ),
+            &[to_dst],
         );
-        let to_general = [image.barrier(
-            (A::TRANSFER_WRITE, A::SHADER_READ),
-            (L::TRANSFER_DST_OPTIMAL, L::GENERAL),
-        )];
-        d.cmd_pipeline_barrier(
+        let (buffer, region) = (staging.buffer, [image.region(0)]);
+        let layout = L::TRANSFER_DST_OPTIMAL;
+        unsafe { d.cmd_copy_buffer_to_image(cb, buffer, image.image, layout, &region) };
+        let to_general = image.barrier((A::TRANSFER_WRITE, A::SHADER_READ), (layout, L::GENERAL));
+        let access = (A::TRANSFER_WRITE, A::SHADER_READ);
+        barrier(
+            d,
             cb,
-            S::TRANSFER,
-            S::COMPUTE_SHADER,
-            flags,
-            &[],
-            &[],
-            &to_general,
+            (S::TRANSFER, S::COMPUTE_SHADER),
+            access,
+            &[to_general],
         );
     })
 }
