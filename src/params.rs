@@ -103,21 +103,45 @@ mod tests {
     use super::*;
     use std::mem::{offset_of, size_of};
 
-    /// The std140 offsets of shaders/raycast.comp's `Params` block.
+    include!(concat!(env!("OUT_DIR"), "/params_layout.rs"));
+
+    /// The offset of a field of `RaycastParams` by its name in the shader.
+    fn rust_offset(name: &str) -> usize {
+        match name {
+            "eye" => offset_of!(RaycastParams, eye),
+            "unit_step" => offset_of!(RaycastParams, unit_step),
+            "right" => offset_of!(RaycastParams, right),
+            "sample_step" => offset_of!(RaycastParams, sample_step),
+            "up" => offset_of!(RaycastParams, up),
+            "inv_unit_step" => offset_of!(RaycastParams, inv_unit_step),
+            "forward" => offset_of!(RaycastParams, forward),
+            "termination" => offset_of!(RaycastParams, termination),
+            "box_min" => offset_of!(RaycastParams, box_min),
+            "tf_scale" => offset_of!(RaycastParams, tf_scale),
+            "box_max" => offset_of!(RaycastParams, box_max),
+            "tf_offset" => offset_of!(RaycastParams, tf_offset),
+            "inv_spacing" => offset_of!(RaycastParams, inv_spacing),
+            "tf_last" => offset_of!(RaycastParams, tf_last),
+            "background" => offset_of!(RaycastParams, background),
+            "pad0" => offset_of!(RaycastParams, pad0),
+            "dims" => offset_of!(RaycastParams, dims),
+            "pad1" => offset_of!(RaycastParams, pad1),
+            "image_size" => offset_of!(RaycastParams, image_size),
+            "pixel_scale" => offset_of!(RaycastParams, pixel_scale),
+            "pixel_offset" => offset_of!(RaycastParams, pixel_offset),
+            "pad2" => offset_of!(RaycastParams, pad2),
+            other => panic!("the shader's Params has a member `{other}` that RaycastParams lacks"),
+        }
+    }
+
+    /// The struct's layout equals the shader's, as naga reads it from the SPIR-V.
     #[test]
     fn layout_matches_the_shader() {
-        assert_eq!(size_of::<RaycastParams>(), 176);
-        assert_eq!(offset_of!(RaycastParams, unit_step), 12);
-        assert_eq!(offset_of!(RaycastParams, right), 16);
-        assert_eq!(offset_of!(RaycastParams, forward), 48);
-        assert_eq!(offset_of!(RaycastParams, box_min), 64);
-        assert_eq!(offset_of!(RaycastParams, inv_spacing), 96);
-        assert_eq!(offset_of!(RaycastParams, tf_last), 108);
-        assert_eq!(offset_of!(RaycastParams, background), 112);
-        assert_eq!(offset_of!(RaycastParams, dims), 128);
-        assert_eq!(offset_of!(RaycastParams, image_size), 144);
-        assert_eq!(offset_of!(RaycastParams, pixel_scale), 152);
-        assert_eq!(offset_of!(RaycastParams, pixel_offset), 160);
-        assert_eq!(offset_of!(RaycastParams, pad2), 168);
+        assert_eq!(size_of::<RaycastParams>(), PARAMS_SIZE as usize);
+        // 22 fields on the Rust side: the shader must name every one of them.
+        assert_eq!(PARAMS_MEMBERS.len(), 22);
+        for &(name, offset) in PARAMS_MEMBERS {
+            assert_eq!(rust_offset(name), offset as usize, "member {name}");
+        }
     }
 }

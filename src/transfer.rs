@@ -86,11 +86,26 @@ impl TransferFunction {
             // A translucent shell around rho = 0.5, the level set whose ripples are
             // the signal's rings; blue below it, gold at it, red above.
             "rings" => vec![
-                ControlPoint { x: 0.0, rgba: [0.0, 0.0, 0.0, 0.0] },
-                ControlPoint { x: 0.38, rgba: [0.1, 0.3, 1.0, 0.0] },
-                ControlPoint { x: 0.5, rgba: [1.0, 0.85, 0.3, 0.7] },
-                ControlPoint { x: 0.62, rgba: [1.0, 0.2, 0.1, 0.0] },
-                ControlPoint { x: 1.0, rgba: [1.0, 0.2, 0.1, 0.0] },
+                ControlPoint {
+                    x: 0.0,
+                    rgba: [0.0, 0.0, 0.0, 0.0],
+                },
+                ControlPoint {
+                    x: 0.38,
+                    rgba: [0.1, 0.3, 1.0, 0.0],
+                },
+                ControlPoint {
+                    x: 0.5,
+                    rgba: [1.0, 0.85, 0.3, 0.7],
+                },
+                ControlPoint {
+                    x: 0.62,
+                    rgba: [1.0, 0.2, 0.1, 0.0],
+                },
+                ControlPoint {
+                    x: 1.0,
+                    rgba: [1.0, 0.2, 0.1, 0.0],
+                },
             ],
             "ramp" => vec![
                 ControlPoint {

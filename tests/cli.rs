@@ -31,26 +31,46 @@ fn default_render_writes_the_rings_in_under_ten_seconds() {
     let seconds = started.elapsed().as_secs_f64();
     assert!(out.status.success(), "{}", stderr(&out));
     assert!(seconds < 10.0, "default render took {seconds:.1} s");
-    assert!(stderr(&out).contains("device"), "names the device: {}", stderr(&out));
+    assert!(
+        stderr(&out).contains("device"),
+        "names the device: {}",
+        stderr(&out)
+    );
     let image = image::open(&png).unwrap().to_rgb8();
     assert_eq!(image.dimensions(), (512, 512));
     // Not blank: a good part of the frame shows the volume over the black background.
-    let lit = image.pixels().filter(|p| p.0.iter().any(|&c| c > 40)).count();
+    let lit = image
+        .pixels()
+        .filter(|p| p.0.iter().any(|&c| c > 40))
+        .count();
     assert!(lit > 512 * 512 / 10, "only {lit} lit pixels");
 }
 
 #[test]
 fn json_reports_device_timing_samples_and_bytes() {
     let png = scratch("json.png");
-    let out = voxcast(&["render", "--size", "64x48", "--json", "--out", png.to_str().unwrap()]);
+    let out = voxcast(&[
+        "render",
+        "--size",
+        "64x48",
+        "--json",
+        "--out",
+        png.to_str().unwrap(),
+    ]);
     assert!(out.status.success(), "{}", stderr(&out));
     let stdout = String::from_utf8(out.stdout).unwrap();
     assert_eq!(stdout.lines().count(), 1, "one line of JSON: {stdout}");
     let json: serde_json::Value = serde_json::from_str(&stdout).unwrap();
     assert!(json["gpu_ms"].as_f64().unwrap() > 0.0, "{json}");
     assert!(json["samples"].as_u64().unwrap() > 0, "{json}");
-    assert!(json["device_bytes"].as_u64().unwrap() > 64 * 64 * 64 * 4, "{json}");
-    assert!(json["device"].as_str().is_some() && json["driver"].as_str().is_some(), "{json}");
+    assert!(
+        json["device_bytes"].as_u64().unwrap() > 64 * 64 * 64 * 4,
+        "{json}"
+    );
+    assert!(
+        json["device"].as_str().is_some() && json["driver"].as_str().is_some(),
+        "{json}"
+    );
     assert_eq!(json["settings"]["oversample"], 5);
     assert_eq!(json["settings"]["correction"], "polyfit");
 }
@@ -58,10 +78,23 @@ fn json_reports_device_timing_samples_and_bytes() {
 #[test]
 fn compare_passes_on_the_default_scene_and_cpu_backend_renders() {
     let out = voxcast(&["compare", "--size", "64x48", "--correction", "pow"]);
-    assert!(out.status.success(), "{}{}", String::from_utf8_lossy(&out.stdout), stderr(&out));
+    assert!(
+        out.status.success(),
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        stderr(&out)
+    );
     assert!(String::from_utf8_lossy(&out.stdout).contains("PASS"));
     let png = scratch("cpu.png");
-    let out = voxcast(&["render", "--backend", "cpu", "--size", "32x32", "--out", png.to_str().unwrap()]);
+    let out = voxcast(&[
+        "render",
+        "--backend",
+        "cpu",
+        "--size",
+        "32x32",
+        "--out",
+        png.to_str().unwrap(),
+    ]);
     assert!(out.status.success(), "{}", stderr(&out));
     assert!(png.exists());
 }
@@ -70,7 +103,11 @@ fn compare_passes_on_the_default_scene_and_cpu_backend_renders() {
 fn devices_lists_at_least_one_device() {
     let out = voxcast(&["devices"]);
     assert!(out.status.success(), "{}", stderr(&out));
-    assert!(String::from_utf8_lossy(&out.stdout).lines().next().unwrap().starts_with("0: "));
+    assert!(String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .next()
+        .unwrap()
+        .starts_with("0: "));
 }
 
 /// Every case must fail with a message that says what is wrong, and not panic.
@@ -81,7 +118,14 @@ fn bad_input_fails_with_a_message() {
     let with_nan = scratch("nan.raw");
     let mut floats = vec![0.5f32; 8];
     floats[3] = f32::NAN;
-    std::fs::write(&with_nan, floats.iter().flat_map(|f| f.to_le_bytes()).collect::<Vec<_>>()).unwrap();
+    std::fs::write(
+        &with_nan,
+        floats
+            .iter()
+            .flat_map(|f| f.to_le_bytes())
+            .collect::<Vec<_>>(),
+    )
+    .unwrap();
     let (wrong_size, with_nan) = (wrong_size.to_str().unwrap(), with_nan.to_str().unwrap());
     let cases: &[(&[&str], &str)] = &[
         (&["render", "--oversample", "0"], "oversampl"),
@@ -94,13 +138,55 @@ fn bad_input_fails_with_a_message() {
         (&["render", "--tf", "0.5:1,1"], "transfer-function point"),
         (&["render", "--tf", "nosuchpreset"], "preset"),
         (&["render", "--ml-size", "1"], "at least 2"),
-        (&["render", "--volume", "/nonexistent.raw", "--dims", "2x2x2", "--type", "uint8"], "/nonexistent.raw"),
-        (&["render", "--volume", wrong_size, "--dims", "2x2x2", "--type", "uint8"], "needs 8 bytes"),
-        (&["render", "--volume", wrong_size, "--dims", "100000x100000x100000", "--type", "uint8"], "limit"),
-        (&["render", "--volume", wrong_size, "--dims", "2x2", "--type", "uint8"], "--dims"),
-        (&["render", "--volume", wrong_size, "--dims", "2x2x2", "--type", "int4"], "unknown voxel type"),
+        (
+            &[
+                "render",
+                "--volume",
+                "/nonexistent.raw",
+                "--dims",
+                "2x2x2",
+                "--type",
+                "uint8",
+            ],
+            "/nonexistent.raw",
+        ),
+        (
+            &[
+                "render", "--volume", wrong_size, "--dims", "2x2x2", "--type", "uint8",
+            ],
+            "needs 8 bytes",
+        ),
+        (
+            &[
+                "render",
+                "--volume",
+                wrong_size,
+                "--dims",
+                "100000x100000x100000",
+                "--type",
+                "uint8",
+            ],
+            "limit",
+        ),
+        (
+            &[
+                "render", "--volume", wrong_size, "--dims", "2x2", "--type", "uint8",
+            ],
+            "--dims",
+        ),
+        (
+            &[
+                "render", "--volume", wrong_size, "--dims", "2x2x2", "--type", "int4",
+            ],
+            "unknown voxel type",
+        ),
         (&["render", "--volume", wrong_size], "--dims"),
-        (&["render", "--volume", with_nan, "--dims", "2x2x2", "--type", "float32"], "NaN"),
+        (
+            &[
+                "render", "--volume", with_nan, "--dims", "2x2x2", "--type", "float32",
+            ],
+            "NaN",
+        ),
         (&["render", "--device", "no-such-device"], "no-such-device"),
         (&["render", "--device", "99"], "99"),
         (&["nosuchcommand"], "nosuchcommand"),
@@ -109,8 +195,14 @@ fn bad_input_fails_with_a_message() {
         let out = voxcast(args);
         let message = stderr(&out);
         assert!(!out.status.success(), "{args:?} succeeded");
-        assert!(!message.contains("panicked"), "{args:?} panicked: {message}");
-        assert!(message.contains(expected), "{args:?}: expected '{expected}' in: {message}");
+        assert!(
+            !message.contains("panicked"),
+            "{args:?} panicked: {message}"
+        );
+        assert!(
+            message.contains(expected),
+            "{args:?}: expected '{expected}' in: {message}"
+        );
     }
 }
 

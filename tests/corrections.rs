@@ -17,9 +17,21 @@ fn at_n1_every_correction_gives_the_none_image() {
         let gpu_none = gpu::raycast::render(&gpu, &none).unwrap().image;
         for correction in Correction::ALL {
             let scene = common::scene(VoxelType::F32, projection, 1, correction);
-            assert_eq!(cpu::render::<f32>(&scene).unwrap().image, cpu_none, "CPU {correction}");
-            assert_eq!(cpu::render::<f64>(&scene).unwrap().image, cpu64_none, "CPU f64 {correction}");
-            assert_eq!(gpu::raycast::render(&gpu, &scene).unwrap().image, gpu_none, "GPU {correction}");
+            assert_eq!(
+                cpu::render::<f32>(&scene).unwrap().image,
+                cpu_none,
+                "CPU {correction}"
+            );
+            assert_eq!(
+                cpu::render::<f64>(&scene).unwrap().image,
+                cpu64_none,
+                "CPU f64 {correction}"
+            );
+            assert_eq!(
+                gpu::raycast::render(&gpu, &scene).unwrap().image,
+                gpu_none,
+                "GPU {correction}"
+            );
         }
     }
     common::assert_no_validation_errors(&gpu);
@@ -42,7 +54,11 @@ fn at_n2_polyfit_equals_exact() {
             &gpu::raycast::render(&gpu, &exact).unwrap().image,
         )
         .unwrap();
-        println!("{projection:?}: CPU {:.3e}, GPU {:.3e}", cpu_diff.max(), gpu_diff.max());
+        println!(
+            "{projection:?}: CPU {:.3e}, GPU {:.3e}",
+            cpu_diff.max(),
+            gpu_diff.max()
+        );
         assert!(cpu_diff.max() <= 1e-5, "CPU {cpu_diff:?}");
         assert!(gpu_diff.max() <= 1e-5, "GPU {gpu_diff:?}");
     }
@@ -65,7 +81,10 @@ fn oversampled_rays_take_n_samples_per_unit_sample() {
             if k == 0 {
                 assert_eq!(s, 0, "pixel {pixel} misses at N = 1 but not at N = {n}");
             } else {
-                assert!((k - 1) * n < s && s <= k * n, "pixel {pixel}: {s} samples at N = {n}, {k} at N = 1");
+                assert!(
+                    (k - 1) * n < s && s <= k * n,
+                    "pixel {pixel}: {s} samples at N = {n}, {k} at N = 1"
+                );
             }
         }
     }
@@ -75,15 +94,27 @@ fn oversampled_rays_take_n_samples_per_unit_sample() {
 /// corrects towards; without one it over-composites (the image gets more opaque).
 #[test]
 fn corrections_stay_near_the_unit_image_and_none_does_not() {
-    let unit = cpu::render::<f64>(&common::scene(VoxelType::F32, Projection::Perspective, 1, Correction::None))
-        .unwrap()
-        .image;
+    let unit = cpu::render::<f64>(&common::scene(
+        VoxelType::F32,
+        Projection::Perspective,
+        1,
+        Correction::None,
+    ))
+    .unwrap()
+    .image;
     let error = |correction| {
         let scene = common::scene(VoxelType::F32, Projection::Perspective, 5, correction);
-        difference(&cpu::render::<f64>(&scene).unwrap().image, &unit).unwrap().mean_abs[3]
+        difference(&cpu::render::<f64>(&scene).unwrap().image, &unit)
+            .unwrap()
+            .mean_abs[3]
     };
     let none = error(Correction::None);
-    for correction in [Correction::Pow, Correction::Table, Correction::Polyfit, Correction::Exact] {
+    for correction in [
+        Correction::Pow,
+        Correction::Table,
+        Correction::Polyfit,
+        Correction::Exact,
+    ] {
         let e = error(correction);
         println!("{correction}: mean |alpha - alpha_unit| = {e:.4}; none: {none:.4}");
         assert!(e < none / 3.0, "{correction}: {e} vs none {none}");

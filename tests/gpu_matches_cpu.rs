@@ -24,8 +24,11 @@ const LAVAPIPE_MEAN_ABS: f64 = 1e-6;
 fn every_correction_factor_projection_and_voxel_type() {
     let gpu = common::gpu();
     let lavapipe = common::is_lavapipe(&gpu);
-    let (max_abs, mean_abs) =
-        if lavapipe { (LAVAPIPE_MAX_ABS, LAVAPIPE_MEAN_ABS) } else { (MAX_ABS, MEAN_ABS) };
+    let (max_abs, mean_abs) = if lavapipe {
+        (LAVAPIPE_MAX_ABS, LAVAPIPE_MEAN_ABS)
+    } else {
+        (MAX_ABS, MEAN_ABS)
+    };
     let mut failures = Vec::new();
     let mut worst = (0.0f64, String::new());
     let mut worst_mean = (0.0f64, String::new());
@@ -58,7 +61,8 @@ fn every_correction_factor_projection_and_voxel_type() {
                         if on_gpu.sample_counts != on_cpu.sample_counts {
                             failures.push(format!("{label}: sample counts differ"));
                         }
-                        let exact_path = matches!(correction, Correction::None | Correction::Table) || n == 1;
+                        let exact_path =
+                            matches!(correction, Correction::None | Correction::Table) || n == 1;
                         let bit_exact = exact_path && voxel_type == VoxelType::F32;
                         if bit_exact && diff.max() != 0.0 {
                             failures.push(format!("{label}: expected bit-exact, got {diff:?}"));
@@ -69,8 +73,16 @@ fn every_correction_factor_projection_and_voxel_type() {
         }
     }
     println!("worst max |GPU - CPU|: {:.3e} ({})", worst.0, worst.1);
-    println!("worst mean |GPU - CPU|: {:.3e} ({})", worst_mean.0, worst_mean.1);
-    assert!(failures.is_empty(), "{} of 180 cases failed:\n{}", failures.len(), failures.join("\n"));
+    println!(
+        "worst mean |GPU - CPU|: {:.3e} ({})",
+        worst_mean.0, worst_mean.1
+    );
+    assert!(
+        failures.is_empty(),
+        "{} of 180 cases failed:\n{}",
+        failures.len(),
+        failures.join("\n")
+    );
 }
 
 /// With early termination on, pixels agree within the same bounds except where
@@ -87,8 +99,16 @@ fn early_termination_differs_only_where_a_ray_straddles_the_threshold() {
             let on_gpu = gpu::raycast::render(&gpu, &scene).unwrap();
             let on_cpu = cpu::render::<f32>(&scene).unwrap();
             let leftover = 1.0 - scene.sampling.termination as f64;
-            for (i, (g, c)) in on_gpu.image.pixels.iter().zip(&on_cpu.image.pixels).enumerate() {
-                let d = (0..4).map(|k| (g[k] as f64 - c[k] as f64).abs()).fold(0.0, f64::max);
+            for (i, (g, c)) in on_gpu
+                .image
+                .pixels
+                .iter()
+                .zip(&on_cpu.image.pixels)
+                .enumerate()
+            {
+                let d = (0..4)
+                    .map(|k| (g[k] as f64 - c[k] as f64).abs())
+                    .fold(0.0, f64::max);
                 pixels += 1;
                 if on_gpu.sample_counts[i] == on_cpu.sample_counts[i] {
                     assert!(d <= MAX_ABS, "{correction} N={n} pixel {i}: {d}");
@@ -101,5 +121,8 @@ fn early_termination_differs_only_where_a_ray_straddles_the_threshold() {
     }
     common::assert_no_validation_errors(&gpu);
     println!("{straddling} of {pixels} pixels stopped at a different segment");
-    assert!(straddling * 1000 <= pixels, "{straddling} of {pixels} pixels straddle the threshold");
+    assert!(
+        straddling * 1000 <= pixels,
+        "{straddling} of {pixels} pixels straddle the threshold"
+    );
 }

@@ -96,7 +96,11 @@ impl SceneArgs {
                 }
                 let to: VoxelType = self.ml_type.parse()?;
                 let full_scale = to.normalisation() as f64;
-                (marschner_lobb(self.ml_size)?.converted(to), "rings", Some([0.0, full_scale]))
+                (
+                    marschner_lobb(self.ml_size)?.converted(to),
+                    "rings",
+                    Some([0.0, full_scale]),
+                )
             }
         };
         let window = match (&self.window, signal_window) {

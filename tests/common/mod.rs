@@ -11,7 +11,10 @@ pub const FACTORS: [u32; 6] = [1, 2, 3, 5, 8, 16];
 
 /// A GPU with validation required: a missing device or layer fails the test.
 pub fn gpu() -> Gpu {
-    let options = GpuOptions { device: None, validation: Validation::Required };
+    let options = GpuOptions {
+        device: None,
+        validation: Validation::Required,
+    };
     match Gpu::new(&options) {
         Ok(gpu) => gpu,
         Err(e) => panic!("GPU tests need a Vulkan device and the validation layer: {e}"),
@@ -31,7 +34,12 @@ pub fn is_lavapipe(gpu: &Gpu) -> bool {
 
 /// A small Marschner-Lobb scene: 32^3 in the given voxel type, 61x47 pixels
 /// (not a multiple of the 8x8 workgroup), a background that is not black.
-pub fn scene(voxel_type: VoxelType, projection: Projection, oversample: u32, correction: Correction) -> Scene {
+pub fn scene(
+    voxel_type: VoxelType,
+    projection: Projection,
+    oversample: u32,
+    correction: Correction,
+) -> Scene {
     let volume = marschner_lobb(32).unwrap().converted(voxel_type);
     let (lo, hi) = volume.voxels().range();
     let mut camera = Camera::orbit(volume.extent(), 30.0, 40.0, projection, 61, 47);
@@ -40,6 +48,10 @@ pub fn scene(voxel_type: VoxelType, projection: Projection, oversample: u32, cor
         transfer: TransferFunction::preset("rings", [lo, hi]).unwrap(),
         volume,
         camera,
-        sampling: Sampling { oversample, correction, termination: 0.99 },
+        sampling: Sampling {
+            oversample,
+            correction,
+            termination: 0.99,
+        },
     }
 }
