@@ -11,8 +11,11 @@ use std::path::{Path, PathBuf};
 use glslang::include::{IncludeHandler, IncludeResult, IncludeType};
 use glslang::{Compiler, CompilerOptions, ShaderInput, ShaderSource, ShaderStage};
 
+/// `#define NAME VALUE` pairs for one compilation.
+type Defines = &'static [(&'static str, &'static str)];
+
 /// (output name, entry file, defines). Keep in sync with `src/gpu/raycast.rs` (`shader_for`).
-const VARIANTS: &[(&str, &str, &[(&str, &str)])] = &[
+const VARIANTS: &[(&str, &str, Defines)] = &[
     ("raycast_r8", "raycast.comp", &[("VOXEL_FORMAT", "r8")]),
     ("raycast_r16", "raycast.comp", &[("VOXEL_FORMAT", "r16")]),
     ("raycast_r32f", "raycast.comp", &[("VOXEL_FORMAT", "r32f")]),

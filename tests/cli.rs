@@ -116,7 +116,7 @@ fn bad_input_fails_with_a_message() {
     let wrong_size = scratch("wrong-size.raw");
     std::fs::write(&wrong_size, [0u8; 7]).unwrap();
     let with_nan = scratch("nan.raw");
-    let mut floats = vec![0.5f32; 8];
+    let mut floats = [0.5f32; 8];
     floats[3] = f32::NAN;
     std::fs::write(
         &with_nan,

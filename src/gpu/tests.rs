@@ -31,12 +31,18 @@ fn uniforms(width: u32, bias: u32) -> Vec<u8> {
     bytemuck::cast_slice(&[width, bias]).to_vec()
 }
 
+/// Index into an x-fastest volume of the voxel the probe reads for pixel (x, y).
+fn voxel([dx, dy, dz]: [u32; 3], x: u32, y: u32) -> usize {
+    let z = (x / dx) % dz;
+    ((z * dy + y % dy) * dx + x % dx) as usize
+}
+
 fn ramp_table(n: usize) -> Vec<[f32; 4]> {
     (0..n).map(|i| [0.0, i as f32 / 10.0, 0.0, 1.0]).collect()
 }
 
 /// Renders the probe at `size` and checks every pixel; `value(x, y)` is the
-/// expected normalised voxel at (x % dx, y % dy, 0).
+/// expected normalised voxel at pixel (x, y) (see `voxel`).
 fn check_probe(
     gpu: &Gpu,
     pipeline: &Pipeline,
@@ -79,7 +85,7 @@ fn probe_u8_odd_sizes_and_reuse() {
     let bytes: Vec<u8> = (0..24).map(|i| (i * 10) as u8).collect();
     let volume = gpu.upload_volume(dims, VoxelType::U8, &bytes).unwrap();
     assert_eq!((volume.dims(), volume.voxel_type()), (dims, VoxelType::U8));
-    let value = |x: u32, y: u32| bytes[((y % 3) * 4 + x % 4) as usize] as f32 / 255.0;
+    let value = |x, y| bytes[voxel(dims, x, y)] as f32 / 255.0;
     // Not a multiple of the workgroup; then again at the same size (cached targets); then 1x1.
     let first = check_probe(&gpu, &pipeline, &volume, [13, 7], value);
     let again = check_probe(&gpu, &pipeline, &volume, [13, 7], value);
@@ -100,7 +106,7 @@ fn probe_u16_and_f32() {
         .pipeline(&spirv(PROBE_R16), &[(0, 4), (1, 2)], [4, 2])
         .unwrap();
     let volume = gpu.upload_volume(dims, VoxelType::U16, &bytes).unwrap();
-    let unorm = |x: u32, y: u32| u16s[((y % 2) * 3 + x % 3) as usize] as f32 / 65535.0;
+    let unorm = |x, y| u16s[voxel(dims, x, y)] as f32 / 65535.0;
     let table = gpu.upload_table(&ramp_table(5)).unwrap();
     let frame = gpu
         .dispatch(&pipeline, &volume, &table, &uniforms(5, 7), [5, 4])
@@ -114,13 +120,16 @@ fn probe_u16_and_f32() {
         assert_eq!(n, x + 1000 * y + 7, "uniform bias arrives");
     }
 
-    let floats: [f32; 6] = [-1.5, 0.0, 0.25, 1e6, 3.0, 0.125];
+    let dims = [3, 2, 2];
+    let floats: [f32; 12] = [
+        -1.5, 0.0, 0.25, 1e6, 3.0, 0.125, 7.0, -0.0, 2.5, 9.0, 1e-3, 4.0,
+    ];
     let bytes: Vec<u8> = floats.iter().flat_map(|v| v.to_le_bytes()).collect();
     let pipeline = gpu
         .pipeline(&spirv(PROBE_R32F), &[(0, 16), (1, 16)], [16, 16])
         .unwrap();
     let volume = gpu.upload_volume(dims, VoxelType::F32, &bytes).unwrap();
-    let value = |x: u32, y: u32| floats[((y % 2) * 3 + x % 3) as usize];
+    let value = |x, y| floats[voxel(dims, x, y)];
     check_probe(&gpu, &pipeline, &volume, [17, 3], value);
     assert_clean(&gpu);
 }
@@ -296,4 +305,13 @@ fn validation_from_env_value() {
         Validation::Auto
     );
     assert_eq!(Validation::from_var(Ok("yes".into())), Validation::Auto);
+}
+
+#[test]
+fn handles_are_send_and_sync() {
+    fn check<T: Send + Sync>() {}
+    check::<Gpu>();
+    check::<VolumeImage>();
+    check::<TableImage>();
+    check::<Pipeline>();
 }

@@ -25,7 +25,8 @@ void main() {
         return;
     }
     ivec3 dims = imageSize(volume);
-    float v = imageLoad(volume, ivec3(p.x % dims.x, p.y % dims.y, 0)).r;
+    // z advances every dims.x columns, so all three axes of the layout are checked.
+    float v = imageLoad(volume, ivec3(p.x % dims.x, p.y % dims.y, (p.x / dims.x) % dims.z)).r;
     float g = imageLoad(table, p.x % imageSize(table)).g;
     imageStore(result, p, vec4(v, g, float(p.x), float(p.y)));
     sample_counts[uint(p.y) * params.width + uint(p.x)] = uint(p.x) + 1000u * uint(p.y) + params.bias;
