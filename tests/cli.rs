@@ -217,5 +217,5 @@ fn a_missing_driver_is_a_clear_error() {
     let message = stderr(&out);
     assert!(!out.status.success());
     assert!(!message.contains("panicked"), "{message}");
-    assert!(message.contains("error:"), "{message}");
+    assert!(message.contains("found no driver"), "{message}");
 }

@@ -93,7 +93,15 @@ impl Instance {
                 .push_next(&mut messenger_info);
         }
         let instance =
-            unsafe { entry.create_instance(&create, None) }.vk_context("vkCreateInstance")?;
+            match unsafe { entry.create_instance(&create, None) } {
+                // The loader's answer when it finds no driver at all.
+                Err(vk::Result::ERROR_INCOMPATIBLE_DRIVER) => return Err(Error::NoDevice(
+                    "the Vulkan loader found no driver (install one: scripts/setup.sh installs \
+                     lavapipe; VK_DRIVER_FILES selects a driver file)"
+                        .into(),
+                )),
+                result => result.vk_context("vkCreateInstance")?,
+            };
         let mut owner = Instance {
             entry,
             instance,
@@ -286,7 +294,12 @@ pub(crate) fn choose(candidates: &[Candidate], selector: Option<&DeviceSelector>
             candidates[i].info.name
         ))),
         None => Err(Error::NoDevice(format!(
-            "no device matches {selector:?}; available: {}",
+            "no device matches {}; available: {}",
+            match selector {
+                Some(DeviceSelector::Index(i)) => format!("index {i}"),
+                Some(DeviceSelector::Name(name)) => format!("name '{name}'"),
+                None => "the automatic choice".into(),
+            },
             list()
         ))),
     }
