@@ -19,6 +19,7 @@ const VARIANTS: &[(&str, &str, Defines)] = &[
     ("raycast_r8", "raycast.comp", &[("VOXEL_FORMAT", "r8")]),
     ("raycast_r16", "raycast.comp", &[("VOXEL_FORMAT", "r16")]),
     ("raycast_r32f", "raycast.comp", &[("VOXEL_FORMAT", "r32f")]),
+    ("correction_bench", "correction_bench.comp", &[]),
 ];
 
 /// Resolves `#include "file"` against `shaders/`.
@@ -62,14 +63,22 @@ fn main() {
         twin_defines.push(("NAGA_VALIDATION", "1"));
         let checked = compile(compiler, &shader_dir, file, &twin_defines)
             .and_then(|twin| validate(&twin).map_err(|e| format!("naga rejects the SPIR-V: {e}")))
-            .and_then(|module| uniform_layout(&module, PARAMS_BINDING))
-            .and_then(|layout| Ok((layout, compile(compiler, &shader_dir, file, defines)?)));
+            .and_then(|module| {
+                // Only the ray caster has the Params block.
+                let layout = match *file == "raycast.comp" {
+                    true => Some(uniform_layout(&module, PARAMS_BINDING)?),
+                    false => None,
+                };
+                Ok((layout, compile(compiler, &shader_dir, file, defines)?))
+            });
         match checked {
             Ok((layout, words)) => {
-                if params_layout.as_ref().is_some_and(|known| known != &layout) {
-                    failures.push(format!("{name}: the Params block differs between variants"));
+                if let Some(layout) = layout {
+                    if params_layout.as_ref().is_some_and(|known| known != &layout) {
+                        failures.push(format!("{name}: the Params block differs between variants"));
+                    }
+                    params_layout = Some(layout);
                 }
-                params_layout = Some(layout);
                 let bytes: Vec<u8> = words.iter().flat_map(|w| w.to_le_bytes()).collect();
                 std::fs::write(out_dir.join(format!("{name}.spv")), bytes)
                     .expect("OUT_DIR writable");

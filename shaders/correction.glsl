@@ -8,6 +8,8 @@
 #define CORRECTION_TABLE 2
 #define CORRECTION_POLYFIT 3
 #define CORRECTION_EXACT 4
+#define CORRECTION_POLYFIT_NEWTON 5
+#define CORRECTION_POW_TARGET 6
 
 // The largest oversampling factor: the per-segment corrections keep one
 // segment's samples in a private array of this size.
@@ -22,29 +24,30 @@ float pow_correct(float a, float inv_n) {
     return 1.0 - pow(1.0 - a, inv_n);
 }
 
-// The paper's fast correction. With a[0] the unit sample (the one unit
-// sampling takes), the factor p solves
-//     F(p) = prod_s (1 - p a[s]) - (1 - a[0]) = 0   on [0, 1].
-// F is sampled at p = 0, 1/2, 1 and replaced by the quadratic through those
-// points (the inverse Vandermonde matrix is constant); its root in [0, 1] is
-// taken with the cancellation-free form of the quadratic formula.
-float polyfit_factor(float a[MAX_OVERSAMPLE], int count) {
-    float unit = a[0];
-    if (unit <= 0.0) {
-        return 0.0; // the target 1 - a_u = 1 is met by p = 0 alone
-    }
-    float target = 1.0 - unit;
+// Every per-segment correction solves, for one segment's opacities a[0..count)
+// (a[0] the unit sample, the one unit sampling takes), for one factor p in [0, 1]:
+//     F(p) = prod_s (1 - p a[s]) - target = 0,
+// and composites every sample of the segment with opacity p a[s]. With
+// F(0) = 1 - target = f0 > 0 and F(1) <= 0 there is a root in (0, 1]; F is a
+// product of positive decreasing linear factors, so it is convex and
+// decreasing on [0, 1] and the root is unique.
+
+// The paper's fast approximation of that root: F is sampled at p = 0, 1/2, 1
+// and replaced by the quadratic through those points (the inverse Vandermonde
+// matrix is constant); its root in [0, 1] is taken with the cancellation-free
+// form of the quadratic formula. f0 is passed in because the caller often
+// knows it exactly (the paper's target gives f0 = a_u).
+float fitted_root(float a[MAX_OVERSAMPLE], int count, float target, float f0) {
     float half_product = 1.0;
     float full_product = 1.0;
     for (int s = 0; s < count; ++s) {
         half_product *= 1.0 - 0.5 * a[s];
         full_product *= 1.0 - a[s];
     }
-    float f0 = unit; // F(0) = 1 - (1 - a_u), exactly a_u
     float fh = half_product - target;
     float f1 = full_product - target;
     if (f1 >= 0.0) {
-        return 1.0; // p = 1 is an exact root (a_u = 1, or the other samples are transparent)
+        return 1.0; // p = 1 is an exact root (a sample of opacity 1, or nothing to correct)
     }
     // Q(p) = qa p^2 + qb p + qc through (0, f0), (1/2, fh), (1, f1).
     float qa = 2.0 * (f0 - 2.0 * fh + f1);
@@ -56,16 +59,36 @@ float polyfit_factor(float a[MAX_OVERSAMPLE], int count) {
     return clamp(2.0 * qc / (sqrt(disc) - qb), 0.0, 1.0);
 }
 
-// The true root of the same F, to measure what the fit costs: Newton's method
-// from the fitted root, kept inside a bisection bracket [lo, hi] with
-// F(lo) > 0 > F(hi); it bisects when a Newton step leaves the bracket or does
-// not halve the step before it (as Numerical Recipes' rtsafe).
-float exact_factor(float a[MAX_OVERSAMPLE], int count) {
-    float unit = a[0];
-    if (unit <= 0.0) {
-        return 0.0;
+// F(p) and F'(p) in one pass over the segment, by the product rule.
+vec2 residual_and_slope(float a[MAX_OVERSAMPLE], int count, float target, float p) {
+    float f = 1.0;
+    float df = 0.0;
+    for (int s = 0; s < count; ++s) {
+        float factor = 1.0 - p * a[s];
+        df = df * factor - a[s] * f;
+        f *= factor;
     }
-    float target = 1.0 - unit;
+    return vec2(f - target, df);
+}
+
+// One Newton step on the true F from p, kept in [0, 1]. From the left of the
+// root (F(p) > 0) a Newton step on a convex decreasing function never
+// overshoots; from the right it lands left of the root.
+float newton_step(float a[MAX_OVERSAMPLE], int count, float target, float p) {
+    vec2 fd = residual_and_slope(a, count, target, p);
+    float f = fd.x;
+    float df = fd.y;
+    if (f == 0.0 || !(df < 0.0)) {
+        return p; // at the root, or F flat (all opacities 0): nothing to refine
+    }
+    return clamp(p - f / df, 0.0, 1.0);
+}
+
+// The true root: Newton's method from the fitted root, kept inside a bisection
+// bracket [lo, hi] with F(lo) > 0 > F(hi); it bisects when a Newton step
+// leaves the bracket or does not halve the step before it (as Numerical
+// Recipes' rtsafe), and stops when a step moves p by less than EXACT_TOLERANCE.
+float exact_root(float a[MAX_OVERSAMPLE], int count, float target, float f0) {
     float full_product = 1.0;
     for (int s = 0; s < count; ++s) {
         full_product *= 1.0 - a[s];
@@ -75,18 +98,12 @@ float exact_factor(float a[MAX_OVERSAMPLE], int count) {
     }
     float lo = 0.0;
     float hi = 1.0;
-    float p = polyfit_factor(a, count);
+    float p = fitted_root(a, count, target, f0);
     float last_step = 1.0;
     for (int i = 0; i < EXACT_MAX_ITERATIONS; ++i) {
-        // F(p) and F'(p) in one pass, by the product rule.
-        float f = 1.0;
-        float df = 0.0;
-        for (int s = 0; s < count; ++s) {
-            float factor = 1.0 - p * a[s];
-            df = df * factor - a[s] * f;
-            f *= factor;
-        }
-        f -= target;
+        vec2 fd = residual_and_slope(a, count, target, p);
+        float f = fd.x;
+        float df = fd.y;
         if (f == 0.0) {
             break;
         }
@@ -106,4 +123,71 @@ float exact_factor(float a[MAX_OVERSAMPLE], int count) {
         }
     }
     return p;
+}
+
+// polyfit (Lee & Newman): the paper's target, the unit sample's transmittance
+// 1 - a_u, and the fitted root. a_u = 0 gives p = 0: the target is met with
+// nothing composited, whatever the segment's other samples hold.
+float polyfit_factor(float a[MAX_OVERSAMPLE], int count) {
+    float unit = a[0];
+    if (unit <= 0.0) {
+        return 0.0;
+    }
+    return fitted_root(a, count, 1.0 - unit, unit);
+}
+
+// exact: the paper's target, the true root (what the fit costs in accuracy).
+float exact_factor(float a[MAX_OVERSAMPLE], int count) {
+    float unit = a[0];
+    if (unit <= 0.0) {
+        return 0.0;
+    }
+    return exact_root(a, count, 1.0 - unit, unit);
+}
+
+// polyfit-newton: the paper's target, the fitted root refined by one Newton
+// step on the true F (one more pass over the segment; no pow/exp/log).
+float polyfit_newton_factor(float a[MAX_OVERSAMPLE], int count) {
+    float unit = a[0];
+    if (unit <= 0.0) {
+        return 0.0;
+    }
+    float target = 1.0 - unit;
+    return newton_step(a, count, target, fitted_root(a, count, target, unit));
+}
+
+// pow-target: the segment's transmittance under the pow correction,
+// prod_s (1 - a[s])^(1/N) = (prod_s (1 - a[s]))^(1/N), one pow per segment
+// instead of N, so a segment whose unit sample is transparent still shows
+// what its other samples hold; then the fitted root and one Newton step.
+float pow_target_factor(float a[MAX_OVERSAMPLE], int count, float inv_n) {
+    float full_product = 1.0;
+    for (int s = 0; s < count; ++s) {
+        full_product *= 1.0 - a[s];
+    }
+    float target = pow(full_product, inv_n);
+    float f0 = 1.0 - target;
+    if (f0 <= 0.0) {
+        return 0.0; // a transparent segment
+    }
+    return newton_step(a, count, target, fitted_root(a, count, target, f0));
+}
+
+// The factor p of a per-segment correction (the caller's N > 1).
+float segment_factor(int correction, float a[MAX_OVERSAMPLE], int count, float inv_n) {
+    if (correction == CORRECTION_POLYFIT) {
+        return polyfit_factor(a, count);
+    } else if (correction == CORRECTION_EXACT) {
+        return exact_factor(a, count);
+    } else if (correction == CORRECTION_POLYFIT_NEWTON) {
+        return polyfit_newton_factor(a, count);
+    }
+    return pow_target_factor(a, count, inv_n);
+}
+
+// Front to back, premultiplied: what lies in front hides what comes after.
+void composite(inout vec3 color, inout float alpha, vec3 sample_color, float sample_alpha) {
+    float weight = (1.0 - alpha) * sample_alpha;
+    color += weight * sample_color;
+    alpha += weight;
 }

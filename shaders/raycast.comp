@@ -135,13 +135,6 @@ vec4 sample_ray(Ray ray, float t_enter, int j) {
     return classify(sample_volume((p - params.box_min) * params.inv_spacing));
 }
 
-// Front to back, premultiplied: what lies in front hides what comes after.
-void composite(inout vec3 color, inout float alpha, vec3 sample_color, float sample_alpha) {
-    float weight = (1.0 - alpha) * sample_alpha;
-    color += weight * sample_color;
-    alpha += weight;
-}
-
 // Segments: the ray from its box entry is cut into voxel-length segments;
 // segment k holds samples j = kN .. kN + N - 1, and its first sample (j = kN) is
 // the unit sample, at the very position unit sampling (N = 1) takes. The last
@@ -164,7 +157,7 @@ vec4 march(Ray ray, out uint samples) {
         float inv_n = 1.0 / float(n);
         for (int k = 0; k < segments; ++k) {
             int count = k == segments - 1 ? last_count : n;
-            if (correction == CORRECTION_POLYFIT || correction == CORRECTION_EXACT) {
+            if (correction >= CORRECTION_POLYFIT) { // the per-segment corrections
                 // All N slots are used; those past a partial segment's end are
                 // transparent, a factor 1 in F and nothing when composited, so the
                 // loops have the constant trip count N and unroll into registers.
@@ -176,8 +169,7 @@ vec4 march(Ray ray, out uint samples) {
                 }
                 float p = 1.0; // N = 1: the unit sample alone, uncorrected
                 if (n > 1) {
-                    p = correction == CORRECTION_POLYFIT ? polyfit_factor(segment_alpha, n)
-                                                         : exact_factor(segment_alpha, n);
+                    p = segment_factor(correction, segment_alpha, n, inv_n);
                 }
                 for (int s = 0; s < n; ++s) {
                     composite(color, alpha, segment[s].rgb, p * segment[s].a);

@@ -14,11 +14,16 @@
 //!   length, `a_1` the unit sample), one factor `p` with
 //!   `prod (1 - p a_s) = 1 - a_1`, from a quadratic fit of that polynomial.
 //! - `exact`: the same `p`, but the true root (Newton inside bisection).
+//! - `polyfit-newton`: polyfit's root refined by one Newton step on the true
+//!   polynomial (one more pass over the segment, no pow/exp/log).
+//! - `pow-target`: one `p` per segment aimed at the pow correction's segment
+//!   transmittance `(prod (1 - a_s))^(1/N)` (one pow per segment instead of N),
+//!   so a segment with a transparent unit sample does not vanish.
 //!
 //! At N = 1 every correction is the identity: no arithmetic is applied, so all
 //! of them give the `none` image bit for bit.
 
-use crate::cpu::real::Real;
+use crate::cpu::real::{Real, V3};
 
 /// The largest oversampling factor. Keep in sync with shaders/correction.glsl (MAX_OVERSAMPLE).
 pub const MAX_OVERSAMPLE: u32 = 64;
@@ -28,7 +33,7 @@ pub const EXACT_MAX_ITERATIONS: usize = 64;
 
 /// An opacity correction method.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, clap::ValueEnum, serde::Serialize)]
-#[serde(rename_all = "lowercase")]
+#[serde(rename_all = "kebab-case")]
 pub enum Correction {
     /// The transfer function's opacity at every sample.
     None,
@@ -40,16 +45,23 @@ pub enum Correction {
     Polyfit,
     /// One factor per voxel segment, the true root (Newton + bisection).
     Exact,
+    /// The paper's target and fit, refined by one Newton step on the true polynomial.
+    PolyfitNewton,
+    /// The pow correction's segment transmittance as the target (one pow per
+    /// segment), the fit and one Newton step.
+    PowTarget,
 }
 
 impl Correction {
     /// Every method, in the order reports list them.
-    pub const ALL: [Correction; 5] = [
+    pub const ALL: [Correction; 7] = [
         Correction::None,
         Correction::Pow,
         Correction::Table,
         Correction::Polyfit,
         Correction::Exact,
+        Correction::PolyfitNewton,
+        Correction::PowTarget,
     ];
 
     /// The name used on the command line and in reports.
@@ -60,6 +72,8 @@ impl Correction {
             Correction::Table => "table",
             Correction::Polyfit => "polyfit",
             Correction::Exact => "exact",
+            Correction::PolyfitNewton => "polyfit-newton",
+            Correction::PowTarget => "pow-target",
         }
     }
 
@@ -72,12 +86,20 @@ impl Correction {
             Correction::Table => 2,
             Correction::Polyfit => 3,
             Correction::Exact => 4,
+            Correction::PolyfitNewton => 5,
+            Correction::PowTarget => 6,
         }
     }
 
     /// Whether the method corrects per voxel segment (needs a segment's samples first).
     pub fn is_per_segment(self) -> bool {
-        matches!(self, Correction::Polyfit | Correction::Exact)
+        matches!(
+            self,
+            Correction::Polyfit
+                | Correction::Exact
+                | Correction::PolyfitNewton
+                | Correction::PowTarget
+        )
     }
 }
 
@@ -93,27 +115,26 @@ pub fn pow_correct<R: Real>(a: R, inv_n: R) -> R {
     R::one() - (R::one() - a).powf(inv_n)
 }
 
-/// The paper's fast correction: the root in [0, 1] of the quadratic through
-/// `F(0), F(1/2), F(1)` of `F(p) = prod_s (1 - p a[s]) - (1 - a[0])`.
-/// `a` holds one segment's opacities, `a[0]` the unit sample.
-pub fn polyfit_factor<R: Real>(a: &[R]) -> R {
+// Every per-segment correction solves, for one segment's opacities `a`
+// (`a[0]` the unit sample), for one factor p in [0, 1]:
+//     F(p) = prod_s (1 - p a[s]) - target = 0,
+// and composites every sample with opacity p a[s]. F(0) = 1 - target = f0 > 0
+// and F(1) <= 0; F is convex and decreasing on [0, 1], so the root is unique.
+
+/// The paper's fast approximation of the root: the quadratic through
+/// F(0) = `f0`, F(1/2), F(1), solved in the cancellation-free form.
+pub fn fitted_root<R: Real>(a: &[R], target: R, f0: R) -> R {
     let (one, half, two, three, four) = (R::one(), R::of(0.5), R::of(2.0), R::of(3.0), R::of(4.0));
-    let unit = a[0];
-    if unit <= R::zero() {
-        return R::zero(); // the target 1 - a_u = 1 is met by p = 0 alone
-    }
-    let target = one - unit;
     let mut half_product = one;
     let mut full_product = one;
     for &a_s in a {
         half_product = half_product * (one - half * a_s);
         full_product = full_product * (one - a_s);
     }
-    let f0 = unit; // F(0) = 1 - (1 - a_u), exactly a_u
     let fh = half_product - target;
     let f1 = full_product - target;
     if f1 >= R::zero() {
-        return one; // p = 1 is an exact root (a_u = 1, or the other samples are transparent)
+        return one; // p = 1 is an exact root (a sample of opacity 1, or nothing to correct)
     }
     // Q(p) = qa p^2 + qb p + qc through (0, f0), (1/2, fh), (1, f1).
     let qa = two * (f0 - two * fh + f1);
@@ -124,17 +145,33 @@ pub fn polyfit_factor<R: Real>(a: &[R]) -> R {
     clamp01(two * qc / (disc.sqrt() - qb))
 }
 
-/// The true root of the same F, Newton from the fitted root inside a
-/// bisection bracket (bisecting when Newton leaves the bracket or does not
-/// halve the previous step); stops when a step is below `R::EXACT_TOLERANCE`.
-pub fn exact_factor<R: Real>(a: &[R]) -> R {
+/// F(p) and F'(p) in one pass over the segment, by the product rule.
+pub fn residual_and_slope<R: Real>(a: &[R], target: R, p: R) -> (R, R) {
+    let mut f = R::one();
+    let mut df = R::zero();
+    for &a_s in a {
+        let factor = R::one() - p * a_s;
+        df = df * factor - a_s * f;
+        f = f * factor;
+    }
+    (f - target, df)
+}
+
+/// One Newton step on the true F from p, kept in [0, 1].
+pub fn newton_step<R: Real>(a: &[R], target: R, p: R) -> R {
+    let (f, df) = residual_and_slope(a, target, p);
+    if f == R::zero() || !(df < R::zero()) {
+        return p; // at the root, or F flat (all opacities 0): nothing to refine
+    }
+    clamp01(p - f / df)
+}
+
+/// The true root: Newton from the fitted root inside a bisection bracket
+/// (bisecting when Newton leaves the bracket or does not halve the previous
+/// step); stops when a step is below `R::EXACT_TOLERANCE`.
+pub fn exact_root<R: Real>(a: &[R], target: R, f0: R) -> R {
     let one = R::one();
     let half = R::of(0.5);
-    let unit = a[0];
-    if unit <= R::zero() {
-        return R::zero();
-    }
-    let target = one - unit;
     let mut full_product = one;
     for &a_s in a {
         full_product = full_product * (one - a_s);
@@ -144,18 +181,10 @@ pub fn exact_factor<R: Real>(a: &[R]) -> R {
     }
     let mut lo = R::zero();
     let mut hi = one;
-    let mut p = polyfit_factor(a);
+    let mut p = fitted_root(a, target, f0);
     let mut last_step = one;
     for _ in 0..EXACT_MAX_ITERATIONS {
-        // F(p) and F'(p) in one pass, by the product rule.
-        let mut f = one;
-        let mut df = R::zero();
-        for &a_s in a {
-            let factor = one - p * a_s;
-            df = df * factor - a_s * f;
-            f = f * factor;
-        }
-        f = f - target;
+        let (f, df) = residual_and_slope(a, target, p);
         if f == R::zero() {
             break;
         }
@@ -175,6 +204,73 @@ pub fn exact_factor<R: Real>(a: &[R]) -> R {
         }
     }
     p
+}
+
+/// `polyfit` (Lee & Newman): the target 1 - a_u and the fitted root;
+/// a_u = 0 gives p = 0 whatever the other samples hold.
+pub fn polyfit_factor<R: Real>(a: &[R]) -> R {
+    let unit = a[0];
+    if unit <= R::zero() {
+        return R::zero();
+    }
+    fitted_root(a, R::one() - unit, unit)
+}
+
+/// `exact`: the target 1 - a_u and the true root.
+pub fn exact_factor<R: Real>(a: &[R]) -> R {
+    let unit = a[0];
+    if unit <= R::zero() {
+        return R::zero();
+    }
+    exact_root(a, R::one() - unit, unit)
+}
+
+/// `polyfit-newton`: the target 1 - a_u, the fitted root and one Newton step.
+pub fn polyfit_newton_factor<R: Real>(a: &[R]) -> R {
+    let unit = a[0];
+    if unit <= R::zero() {
+        return R::zero();
+    }
+    let target = R::one() - unit;
+    newton_step(a, target, fitted_root(a, target, unit))
+}
+
+/// The target of `pow-target`: the segment's transmittance under the pow
+/// correction, `(prod_s (1 - a[s]))^(1/N)`.
+pub fn pow_target<R: Real>(a: &[R], inv_n: R) -> R {
+    let mut full_product = R::one();
+    for &a_s in a {
+        full_product = full_product * (R::one() - a_s);
+    }
+    full_product.powf(inv_n)
+}
+
+/// `pow-target`: the pow correction's segment transmittance as the target
+/// (one pow per segment), the fitted root and one Newton step.
+pub fn pow_target_factor<R: Real>(a: &[R], inv_n: R) -> R {
+    let target = pow_target(a, inv_n);
+    let f0 = R::one() - target;
+    if f0 <= R::zero() {
+        return R::zero(); // a transparent segment
+    }
+    newton_step(a, target, fitted_root(a, target, f0))
+}
+
+/// The factor p of a per-segment correction, for N > 1 (`inv_n = 1 / N`).
+pub fn segment_factor<R: Real>(correction: Correction, a: &[R], inv_n: R) -> R {
+    match correction {
+        Correction::Polyfit => polyfit_factor(a),
+        Correction::Exact => exact_factor(a),
+        Correction::PolyfitNewton => polyfit_newton_factor(a),
+        _ => pow_target_factor(a, inv_n),
+    }
+}
+
+/// Front to back, premultiplied: what lies in front hides what comes after.
+pub fn composite<R: Real>(color: &mut V3<R>, alpha: &mut R, sample_color: V3<R>, sample_alpha: R) {
+    let weight = (R::one() - *alpha) * sample_alpha;
+    *color = *color + sample_color * weight;
+    *alpha = *alpha + weight;
 }
 
 /// GLSL's `clamp(x, 0.0, 1.0)`: `min(max(x, 0), 1)`, so +inf gives 1.

@@ -10,6 +10,7 @@ pub mod camera;
 pub mod correction;
 pub mod cpu;
 pub mod error;
+pub mod fit_error;
 pub mod gpu;
 pub mod image;
 pub mod metrics;

@@ -180,7 +180,11 @@ fn bad_input_fails_with_a_message() {
             ],
             "unknown voxel type",
         ),
-        (&["render", "--volume", wrong_size], "--dims"),
+        (&["render", "--volume", wrong_size], "not a NRRD file"),
+        (
+            &["render", "--volume", wrong_size, "--type", "uint8"],
+            "both --dims",
+        ),
         (
             &[
                 "render", "--volume", with_nan, "--dims", "2x2x2", "--type", "float32",

@@ -30,6 +30,7 @@ fn every_correction_factor_projection_and_voxel_type() {
         (MAX_ABS, MEAN_ABS)
     };
     let mut failures = Vec::new();
+    let mut cases = 0;
     let mut worst = (0.0f64, String::new());
     let mut worst_mean = (0.0f64, String::new());
     for voxel_type in [VoxelType::U8, VoxelType::U16, VoxelType::F32] {
@@ -38,6 +39,7 @@ fn every_correction_factor_projection_and_voxel_type() {
                 for correction in Correction::ALL {
                     let mut scene = common::scene(voxel_type, projection, n, correction);
                     scene.sampling.termination = Sampling::NO_TERMINATION;
+                    cases += 1;
                     let label = format!("{} {projection:?} N={n} {correction}", voxel_type.name());
                     let on_gpu = gpu::raycast::render(&gpu, &scene).unwrap();
                     common::assert_no_validation_errors(&gpu);
@@ -79,7 +81,7 @@ fn every_correction_factor_projection_and_voxel_type() {
     );
     assert!(
         failures.is_empty(),
-        "{} of 180 cases failed:\n{}",
+        "{} of {cases} cases failed:\n{}",
         failures.len(),
         failures.join("\n")
     );

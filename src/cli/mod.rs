@@ -30,6 +30,8 @@ enum Command {
     Compare(CompareArgs),
     /// List the Vulkan devices.
     Devices,
+    /// The fit error of the fast corrections over every voxel segment the rays traverse.
+    FitError(FitErrorArgs),
 }
 
 /// Where a frame is computed.
@@ -111,6 +113,15 @@ struct CompareArgs {
     json: bool,
 }
 
+#[derive(clap::Args)]
+struct FitErrorArgs {
+    #[command(flatten)]
+    scene: SceneArgs,
+    /// Print one line of JSON on stdout instead of the table.
+    #[arg(long)]
+    json: bool,
+}
+
 /// Parses the command line, runs it, and maps errors to a message and exit code 1.
 pub fn run() -> ExitCode {
     let cli = Cli::parse();
@@ -118,6 +129,7 @@ pub fn run() -> ExitCode {
         Command::Render(args) => render(args),
         Command::Compare(args) => compare(args),
         Command::Devices => devices(),
+        Command::FitError(args) => fit_error(args),
     };
     match result {
         Ok(code) => code,
@@ -251,6 +263,51 @@ fn compare(args: CompareArgs) -> Result<ExitCode> {
     } else {
         ExitCode::FAILURE
     })
+}
+
+fn fit_error(args: FitErrorArgs) -> Result<ExitCode> {
+    let scene = args.scene.build()?;
+    let report = voxcast::fit_error::fit_error(&scene)?;
+    if args.json {
+        let line = json!({ "command": "fit-error", "settings": settings_json(&scene), "fit_error": report });
+        println!("{line}");
+        return Ok(ExitCode::SUCCESS);
+    }
+    let share = |count: u64| 100.0 * count as f64 / report.segments.max(1) as f64;
+    println!(
+        "x{} oversampling: {} segments, {} non-empty ({:.1}%); {} non-empty with a transparent unit sample ({:.1}% of non-empty; pow gives them mean opacity {:.4})",
+        report.oversample,
+        report.segments,
+        report.non_empty,
+        share(report.non_empty),
+        report.unit_transparent,
+        100.0 * report.unit_transparent as f64 / report.non_empty.max(1) as f64,
+        report.unit_transparent_pow_opacity
+    );
+    println!("over the non-empty segments:");
+    println!(
+        "{:<16} {:<8} {:>10} {:>10} {:>10} {:>9} {:>9}",
+        "method", "error", "mean", "std", "max", ">0.1 %", ">0.01 %"
+    );
+    for m in &report.methods {
+        for (what, e) in [("|dp|", &m.factor), ("|dA|", &m.opacity)] {
+            println!(
+                "{:<16} {:<8} {:>10.3e} {:>10.3e} {:>10.3e} {:>9.4} {:>9.4}",
+                m.method.name(),
+                what,
+                e.mean,
+                e.std,
+                e.max,
+                100.0 * e.above_0_1,
+                100.0 * e.above_0_01
+            );
+        }
+    }
+    println!("histogram of |dp| (bins <1e-8, <1e-7, ..., <1e-1, <=1):");
+    for m in &report.methods {
+        println!("{:<16} {:?}", m.method.name(), m.factor.histogram);
+    }
+    Ok(ExitCode::SUCCESS)
 }
 
 fn devices() -> Result<ExitCode> {

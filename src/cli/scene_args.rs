@@ -8,14 +8,14 @@ use clap::Args;
 use voxcast::correction::MAX_OVERSAMPLE;
 use voxcast::scene::{DEFAULT_AZIMUTH, DEFAULT_ELEVATION, DEFAULT_VOLUME_SIDE};
 use voxcast::transfer::TransferFunction;
-use voxcast::volume::{marschner_lobb, read_raw, RawLayout};
+use voxcast::volume::{marschner_lobb, read_volume, RawLayout};
 use voxcast::{Camera, Correction, Projection, Sampling, Scene, VoxelType};
 
 /// Scene flags: volume, transfer function, camera, sampling. Unset flags keep
 /// the built-in scene's values.
 #[derive(Args, Debug, Clone)]
 pub struct SceneArgs {
-    /// Raw volume file (x fastest); needs --dims and --type.
+    /// Volume file: NRRD (recognised from the file), or raw (x fastest) with --dims and --type.
     #[arg(long, value_name = "PATH")]
     volume: Option<PathBuf>,
     /// Size of the raw volume, e.g. 256x256x128.
@@ -79,16 +79,19 @@ impl SceneArgs {
         // range in the chosen voxel type; a file's window is its data range.
         let (volume, default_tf, signal_window) = match &self.volume {
             Some(path) => {
-                let (Some(dims), Some(voxel_type)) = (&self.dims, &self.voxel_type) else {
-                    bail!("--volume {} is a raw file: give --dims XxYxZ and --type uint8|uint16|float32", path.display());
+                let raw = match (&self.dims, &self.voxel_type) {
+                    (Some(dims), Some(voxel_type)) => Some(RawLayout {
+                        dims: parse_list(dims, 'x', "--dims")?,
+                        voxel_type: voxel_type.parse()?,
+                        spacing: parse_list(&self.spacing, ',', "--spacing")?,
+                        big_endian: self.big_endian,
+                    }),
+                    (None, None) => None,
+                    _ => bail!(
+                        "a raw volume needs both --dims XxYxZ and --type uint8|uint16|float32"
+                    ),
                 };
-                let layout = RawLayout {
-                    dims: parse_list(dims, 'x', "--dims")?,
-                    voxel_type: voxel_type.parse()?,
-                    spacing: parse_list(&self.spacing, ',', "--spacing")?,
-                    big_endian: self.big_endian,
-                };
-                (read_raw(path, &layout)?, "ramp", None)
+                (read_volume(path, raw.as_ref())?, "ramp", None)
             }
             None => {
                 if self.dims.is_some() || self.voxel_type.is_some() {

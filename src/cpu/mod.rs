@@ -23,25 +23,57 @@ pub struct CpuFrame {
     pub sample_counts: Vec<u32>,
 }
 
+/// A scene's data as the CPU ray caster binds it, in precision R: what the
+/// GPU gets as images and constants.
+pub struct Bound<R> {
+    params: Params<R>,
+    spec: Spec,
+    volume: Vec<R>,
+    table: Vec<[R; 4]>,
+    size: [u32; 2],
+}
+
+impl<R: Real> Bound<R> {
+    /// Normalises the voxels as the GPU reads them and builds the table.
+    pub fn new(scene: &Scene) -> Result<Self> {
+        let constants = RaycastParams::new(scene)?;
+        let voxels = scene.volume.voxels();
+        Ok(Bound {
+            params: Params::of(&constants),
+            spec: Spec {
+                oversample: scene.sampling.oversample as usize,
+                correction: scene.sampling.correction,
+                perspective: scene.camera.projection == Projection::Perspective,
+            },
+            volume: (0..voxels.len())
+                .map(|i| R::of(voxels.normalised(i)))
+                .collect(),
+            table: scene.table().iter().map(|e| e.map(R::of)).collect(),
+            size: constants.image_size,
+        })
+    }
+
+    /// The ray caster over this data.
+    pub fn raycaster(&self) -> Raycaster<'_, R> {
+        Raycaster {
+            params: self.params,
+            spec: self.spec,
+            volume: &self.volume,
+            table: &self.table,
+        }
+    }
+
+    /// Image width and height.
+    pub fn size(&self) -> [u32; 2] {
+        self.size
+    }
+}
+
 /// Renders a scene on the CPU in precision R.
 pub fn render<R: Real>(scene: &Scene) -> Result<CpuFrame> {
-    let constants = RaycastParams::new(scene)?;
-    let voxels = scene.volume.voxels();
-    let volume: Vec<R> = (0..voxels.len())
-        .map(|i| R::of(voxels.normalised(i)))
-        .collect();
-    let table: Vec<[R; 4]> = scene.table().iter().map(|e| e.map(R::of)).collect();
-    let caster = Raycaster {
-        params: Params::of(&constants),
-        spec: Spec {
-            oversample: scene.sampling.oversample as usize,
-            correction: scene.sampling.correction,
-            perspective: scene.camera.projection == Projection::Perspective,
-        },
-        volume: &volume,
-        table: &table,
-    };
-    let (width, height) = (scene.camera.width, scene.camera.height);
+    let bound = Bound::<R>::new(scene)?;
+    let caster = bound.raycaster();
+    let [width, height] = bound.size();
     let results: Vec<([f32; 4], u32)> = (0..width * height)
         .into_par_iter()
         .map(|i| {

@@ -3,7 +3,7 @@
 //! lavapipe to rounding (and in f64 give references).
 
 use super::real::{Real, V3};
-use crate::correction::{exact_factor, polyfit_factor, pow_correct, Correction, MAX_OVERSAMPLE};
+use crate::correction::{composite, pow_correct, segment_factor, Correction, MAX_OVERSAMPLE};
 use crate::params::RaycastParams;
 
 /// The shader's uniform block, in precision R.
@@ -71,6 +71,15 @@ pub struct Raycaster<'a, R> {
     pub spec: Spec,
     pub volume: &'a [R],
     pub table: &'a [[R; 4]],
+}
+
+/// How a ray is cut: segments of N samples from the box entry, the last one
+/// holding `last_count` (1..=N) samples.
+#[derive(Debug, Clone, Copy)]
+pub struct SegmentLayout<R> {
+    pub t_enter: R,
+    pub segments: usize,
+    pub last_count: usize,
 }
 
 /// A ray: origin and unit direction, so t is a world distance.
@@ -183,24 +192,69 @@ impl<R: Real> Raycaster<'_, R> {
         self.classify(self.sample_volume((pos - p.box_min) * p.inv_spacing))
     }
 
+    /// How a ray is cut into segments (the first lines of the shader's `march`):
+    /// `None` for a ray that misses the box.
+    pub fn segment_layout(&self, ray: &Ray<R>) -> Option<SegmentLayout<R>> {
+        let n = self.spec.oversample;
+        let (t_enter, t_exit) = self.intersect_box(ray);
+        if t_enter > t_exit {
+            return None;
+        }
+        let unit_length = (t_exit - t_enter) * self.params.inv_unit_step;
+        let segments = unit_length.trunc_i32() as usize + 1;
+        let last_count = n.min(
+            ((unit_length - R::of_int(segments as i64 - 1)) * R::of_int(n as i64)).trunc_i32()
+                as usize
+                + 1,
+        );
+        Some(SegmentLayout {
+            t_enter,
+            segments,
+            last_count,
+        })
+    }
+
+    /// Calls `visit` with the classified opacities of every segment of the
+    /// ray, N slots each (those past a partial segment's end are 0), from the
+    /// box entry to the exit, ignoring early termination.
+    pub fn for_each_segment(&self, ray: &Ray<R>, mut visit: impl FnMut(&[R])) {
+        let n = self.spec.oversample;
+        let Some(layout) = self.segment_layout(ray) else {
+            return;
+        };
+        let mut alphas = [R::zero(); MAX_OVERSAMPLE as usize];
+        for k in 0..layout.segments {
+            let count = if k == layout.segments - 1 {
+                layout.last_count
+            } else {
+                n
+            };
+            for (s, a) in alphas[..n].iter_mut().enumerate() {
+                *a = if s < count {
+                    self.sample_ray(ray, layout.t_enter, k * n + s)[3]
+                } else {
+                    R::zero()
+                };
+            }
+            visit(&alphas[..n]);
+        }
+    }
+
     /// One pixel: composited colour over the background, accumulated opacity,
     /// and the number of samples taken. Segments, partial last segments and
     /// early termination as described in shaders/raycast.comp (`march`).
     pub fn march(&self, ray: &Ray<R>) -> ([R; 4], u32) {
         let n = self.spec.oversample;
         let correction = self.spec.correction;
-        let (t_enter, t_exit) = self.intersect_box(ray);
         let mut color = V3::new(R::zero(), R::zero(), R::zero());
         let mut alpha = R::zero();
         let mut samples = 0u32;
-        if t_enter <= t_exit {
-            let unit_length = (t_exit - t_enter) * self.params.inv_unit_step;
-            let segments = unit_length.trunc_i32() as usize + 1;
-            let last_count = n.min(
-                ((unit_length - R::of_int(segments as i64 - 1)) * R::of_int(n as i64)).trunc_i32()
-                    as usize
-                    + 1,
-            );
+        if let Some(SegmentLayout {
+            t_enter,
+            segments,
+            last_count,
+        }) = self.segment_layout(ray)
+        {
             let inv_n = R::one() / R::of_int(n as i64);
             // One segment's samples (per-segment corrections only).
             let mut segment = [[R::zero(); 4]; MAX_OVERSAMPLE as usize];
@@ -219,14 +273,10 @@ impl<R: Real> Raycaster<'_, R> {
                     }
                     let mut p = R::one(); // N = 1: the unit sample alone, uncorrected
                     if n > 1 {
-                        p = if correction == Correction::Polyfit {
-                            polyfit_factor(&segment_alpha[..n])
-                        } else {
-                            exact_factor(&segment_alpha[..n])
-                        };
+                        p = segment_factor(correction, &segment_alpha[..n], inv_n);
                     }
                     for rgba in &segment[..n] {
-                        composite(&mut color, &mut alpha, rgba, p * rgba[3]);
+                        composite(&mut color, &mut alpha, rgb(rgba), p * rgba[3]);
                     }
                 } else {
                     for s in 0..count {
@@ -236,7 +286,7 @@ impl<R: Real> Raycaster<'_, R> {
                             a = pow_correct(a, inv_n);
                         }
                         // Correction::Table: the table itself holds corrected opacities.
-                        composite(&mut color, &mut alpha, &rgba, a);
+                        composite(&mut color, &mut alpha, rgb(&rgba), a);
                     }
                 }
                 samples += count as u32;
@@ -259,14 +309,12 @@ impl<R: Real> Raycaster<'_, R> {
     }
 }
 
-/// Front to back, premultiplied.
-fn composite<R: Real>(color: &mut V3<R>, alpha: &mut R, rgba: &[R; 4], sample_alpha: R) {
-    let weight = (R::one() - *alpha) * sample_alpha;
-    *color = *color + V3::new(rgba[0], rgba[1], rgba[2]) * weight;
-    *alpha = *alpha + weight;
-}
-
 /// GLSL's `clamp`: `min(max(x, lo), hi)`.
 fn clamp<R: Real>(x: R, lo: R, hi: R) -> R {
     x.max(lo).min(hi)
+}
+
+/// GLSL's `rgba.rgb`.
+fn rgb<R: Real>(rgba: &[R; 4]) -> V3<R> {
+    V3::new(rgba[0], rgba[1], rgba[2])
 }

@@ -21,7 +21,7 @@ pub(crate) struct Commands {
     fence: vk::Fence,
     descriptors: vk::DescriptorPool,
     /// Two timestamps around the dispatch; null when the queue has no timestamps.
-    timestamps: vk::QueryPool,
+    pub(crate) timestamps: vk::QueryPool,
 }
 
 impl Commands {
@@ -45,8 +45,10 @@ impl Commands {
             unsafe { d.allocate_command_buffers(&info) }.vk_context("vkAllocateCommandBuffers")?[0];
         c.fence = unsafe { d.create_fence(&vk::FenceCreateInfo::default(), None) }
             .vk_context("vkCreateFence")?;
+        // One set at a time, of either interface: the ray caster's or a kernel's.
         let sizes: Vec<_> = BINDINGS
             .iter()
+            .chain(&super::kernel::BINDINGS)
             .map(|&ty| vk::DescriptorPoolSize {
                 ty,
                 descriptor_count: 1,
@@ -65,6 +67,20 @@ impl Commands {
                 unsafe { d.create_query_pool(&info, None) }.vk_context("vkCreateQueryPool")?;
         }
         Ok(c)
+    }
+
+    /// A fresh descriptor set of `layout`; frees the previous one (whose submission
+    /// has finished: the host waits for each).
+    pub(crate) fn fresh_set(&self, layout: vk::DescriptorSetLayout) -> Result<vk::DescriptorSet> {
+        let d = &self.ctx.device;
+        let pool = self.descriptors;
+        unsafe { d.reset_descriptor_pool(pool, vk::DescriptorPoolResetFlags::empty()) }
+            .vk_context("vkResetDescriptorPool")?;
+        let layouts = [layout];
+        let info = vk::DescriptorSetAllocateInfo::default()
+            .descriptor_pool(pool)
+            .set_layouts(&layouts);
+        Ok(unsafe { d.allocate_descriptor_sets(&info) }.vk_context("vkAllocateDescriptorSets")?[0])
     }
 
     /// Records with `record`, submits, and waits until the device is done.
@@ -242,7 +258,7 @@ pub(crate) fn frame(
     t.uniforms.write(&bytes)?;
     let set = bind(
         &ctx,
-        commands.descriptors,
+        commands,
         pipeline,
         [volume.image.view, table.image.view, t.output.view],
         t,
@@ -307,20 +323,13 @@ pub(crate) fn frame(
 /// Writes a fresh descriptor set (the previous frame has finished, so the pool can be reset).
 fn bind(
     ctx: &Context,
-    pool: vk::DescriptorPool,
+    commands: &Commands,
     pipeline: &Pipeline,
     views: [vk::ImageView; 3],
     t: &Targets,
 ) -> Result<vk::DescriptorSet> {
     let d = &ctx.device;
-    unsafe { d.reset_descriptor_pool(pool, vk::DescriptorPoolResetFlags::empty()) }
-        .vk_context("vkResetDescriptorPool")?;
-    let layouts = [pipeline.set_layout];
-    let info = vk::DescriptorSetAllocateInfo::default()
-        .descriptor_pool(pool)
-        .set_layouts(&layouts);
-    let set =
-        unsafe { d.allocate_descriptor_sets(&info) }.vk_context("vkAllocateDescriptorSets")?[0];
+    let set = commands.fresh_set(pipeline.set_layout)?;
     let images = views.map(|view| {
         [vk::DescriptorImageInfo::default()
             .image_view(view)
@@ -350,7 +359,7 @@ fn bind(
 }
 
 /// Milliseconds between the two timestamps, or None without timestamp support.
-fn read_timestamps(ctx: &Context, pool: vk::QueryPool) -> Result<Option<f64>> {
+pub(crate) fn read_timestamps(ctx: &Context, pool: vk::QueryPool) -> Result<Option<f64>> {
     if pool == vk::QueryPool::null() {
         return Ok(None);
     }

@@ -1,5 +1,6 @@
 //! The Vulkan compute backend: device setup, volume and table upload, one
-//! compute dispatch per frame with readback and GPU timing.
+//! compute dispatch per frame with readback and GPU timing; generic storage-buffer
+//! kernels (`Gpu::kernel`, `Gpu::run_kernel`) for shader test benches and utilities.
 //!
 //! Ownership: every handle holds an `Arc` to the device owner (`context::Context`),
 //! so nothing outlives the device; the owner waits for the device to go idle and
@@ -9,6 +10,7 @@ pub mod raycast;
 
 mod context;
 mod dispatch;
+mod kernel;
 mod pipeline;
 mod resources;
 #[cfg(test)]
@@ -22,6 +24,7 @@ use crate::volume::VoxelType;
 use crate::{Error, Result};
 use context::Context;
 use dispatch::{Commands, Targets};
+pub use kernel::{Kernel, KernelOutput};
 pub use pipeline::Pipeline;
 use resources::Image;
 

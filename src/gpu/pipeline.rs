@@ -49,7 +49,7 @@ impl Pipeline {
         spec: &[(u32, u32)],
         workgroup: [u32; 2],
     ) -> Result<Pipeline> {
-        let spec = check(ctx, spirv, spec, workgroup)?;
+        let spec = check(ctx, spirv, spec, &workgroup)?;
         let d = &ctx.device;
         let mut p = Pipeline {
             ctx: ctx.clone(),
@@ -58,8 +58,22 @@ impl Pipeline {
             pipeline: vk::Pipeline::null(),
             workgroup,
         };
+        p.set_layout = Self::set_layout(d, &BINDINGS)?;
+        let layouts = [p.set_layout];
+        let info = vk::PipelineLayoutCreateInfo::default().set_layouts(&layouts);
+        p.layout = unsafe { d.create_pipeline_layout(&info, None) }
+            .vk_context("vkCreatePipelineLayout")?;
+        p.pipeline = Self::compile(d, spirv, &spec, p.layout)?;
+        Ok(p)
+    }
+
+    /// A descriptor set layout with one descriptor of each type at bindings 0, 1, ...
+    pub(crate) fn set_layout(
+        d: &ash::Device,
+        types: &[vk::DescriptorType],
+    ) -> Result<vk::DescriptorSetLayout> {
         let bindings: Vec<_> = (0u32..)
-            .zip(BINDINGS)
+            .zip(types.iter().copied())
             .map(|(binding, ty)| {
                 vk::DescriptorSetLayoutBinding::default()
                     .binding(binding)
@@ -69,18 +83,22 @@ impl Pipeline {
             })
             .collect();
         let info = vk::DescriptorSetLayoutCreateInfo::default().bindings(&bindings);
-        p.set_layout = unsafe { d.create_descriptor_set_layout(&info, None) }
-            .vk_context("vkCreateDescriptorSetLayout")?;
-        let layouts = [p.set_layout];
-        let info = vk::PipelineLayoutCreateInfo::default().set_layouts(&layouts);
-        p.layout = unsafe { d.create_pipeline_layout(&info, None) }
-            .vk_context("vkCreatePipelineLayout")?;
+        unsafe { d.create_descriptor_set_layout(&info, None) }
+            .vk_context("vkCreateDescriptorSetLayout")
+    }
 
+    /// The pipeline for `spirv`'s `main` with `spec` (as returned by `check`) and `layout`.
+    pub(crate) fn compile(
+        d: &ash::Device,
+        spirv: &[u32],
+        spec: &[(u32, u32)],
+        layout: vk::PipelineLayout,
+    ) -> Result<vk::Pipeline> {
         let info = vk::ShaderModuleCreateInfo::default().code(spirv);
         let module =
             unsafe { d.create_shader_module(&info, None) }.vk_context("vkCreateShaderModule")?;
         let entries: Vec<_> = (0u32..)
-            .zip(&spec)
+            .zip(spec)
             .map(|(i, &(id, _))| vk::SpecializationMapEntry {
                 constant_id: id,
                 offset: 4 * i,
@@ -98,36 +116,36 @@ impl Pipeline {
             .specialization_info(&specialization);
         let info = [vk::ComputePipelineCreateInfo::default()
             .stage(stage)
-            .layout(p.layout)];
+            .layout(layout)];
         let created = unsafe { d.create_compute_pipelines(vk::PipelineCache::null(), &info, None) };
         // The module is only needed while the pipeline is created.
         unsafe { d.destroy_shader_module(module, None) };
         match created {
-            Ok(pipelines) => p.pipeline = pipelines[0],
+            Ok(pipelines) => Ok(pipelines[0]),
             Err((pipelines, result)) => {
                 for pipeline in pipelines {
                     unsafe { d.destroy_pipeline(pipeline, None) };
                 }
-                return Err(result).vk_context("vkCreateComputePipelines");
+                Err(result).vk_context("vkCreateComputePipelines")
             }
         }
-        Ok(p)
     }
 }
 
 /// Checks the SPIR-V header and the workgroup against the device limits; returns
-/// `spec` with ids 0 and 1 (the workgroup size) added if the caller left them out.
-fn check(
+/// `spec` with the workgroup size added where the caller left it out. `workgroup`
+/// is [x, y] or [x] (y = 1); `workgroup[i]` is specialisation constant id `i`.
+pub(crate) fn check(
     ctx: &Context,
     spirv: &[u32],
     spec: &[(u32, u32)],
-    workgroup: [u32; 2],
+    workgroup: &[u32],
 ) -> Result<Vec<(u32, u32)>> {
     if spirv.first() != Some(&0x0723_0203) {
         return Err(Error::input("not SPIR-V: missing magic number 0x07230203"));
     }
     let l = &ctx.limits;
-    let [x, y] = workgroup;
+    let (x, y) = (workgroup[0], workgroup.get(1).copied().unwrap_or(1));
     if x == 0 || y == 0 {
         return Err(Error::input(format!("workgroup {x}x{y} has a zero side")));
     }
@@ -142,7 +160,7 @@ fn check(
         )));
     }
     let mut spec = spec.to_vec();
-    for (id, value) in [(0, x), (1, y)] {
+    for (id, &value) in (0u32..).zip(workgroup) {
         match spec.iter().find(|&&(i, _)| i == id) {
             None => spec.push((id, value)),
             Some(&(_, v)) if v == value => {}

@@ -314,4 +314,171 @@ fn handles_are_send_and_sync() {
     check::<VolumeImage>();
     check::<TableImage>();
     check::<Pipeline>();
+    check::<Kernel>();
+}
+
+const KERNEL_PROBE: &[u8] = include_bytes!("testdata/kernel_probe.spv");
+
+/// The kernel probe's push constants: offset added to every result, element count.
+fn kernel_push(offset: f32, count: u32) -> Vec<u8> {
+    bytemuck::cast_slice(&[offset.to_bits(), count]).to_vec()
+}
+
+/// Runs the probe (results[i] = values[i] * scale + offset for i < count) over
+/// 0, 1, 2, ... and checks every output float, the unwritten tail included.
+fn check_kernel(gpu: &Gpu, kernel: &Kernel, count: u32, output_floats: usize, scale: f32) {
+    let values: Vec<f32> = (0..count).map(|i| i as f32).collect();
+    let out = gpu
+        .run_kernel(
+            kernel,
+            bytemuck::cast_slice(&values),
+            output_floats * 4,
+            &kernel_push(0.5, count),
+            count,
+        )
+        .unwrap();
+    assert_eq!(out.bytes.len(), output_floats * 4);
+    let results: Vec<f32> = bytemuck::pod_collect_to_vec(&out.bytes);
+    for (i, &r) in results.iter().enumerate() {
+        let expected = if i < count as usize {
+            i as f32 * scale + 0.5
+        } else {
+            0.0 // zero-initialised, never written
+        };
+        assert_eq!(r, expected, "result {i} of {count}");
+    }
+    let ms = out.gpu_ms.expect("lavapipe has timestamps");
+    assert!(ms.is_finite() && ms >= 0.0, "gpu_ms = {ms}");
+}
+
+#[test]
+fn kernel_odd_counts_and_spec_constants() {
+    let gpu = gpu();
+    let code = spirv(KERNEL_PROBE);
+    let kernel = gpu.kernel(&code, &[], 64, 8).unwrap();
+    assert_eq!((kernel.workgroup(), kernel.push_constant_bytes()), (64, 8));
+    check_kernel(&gpu, &kernel, 1000, 1000, 2.0); // not a multiple of 64
+    check_kernel(&gpu, &kernel, 1, 17, 2.0); // one invocation; the rest stays zero
+    check_kernel(&gpu, &kernel, 1000, 1000, 2.0); // again: the descriptor pool is reused
+                                                  // Id 1 is the shader's own (SCALE); id 0 may be given if it matches.
+    let scaled = gpu.kernel(&code, &[(0, 32), (1, 3f32.to_bits())], 32, 8);
+    check_kernel(&gpu, &scaled.unwrap(), 77, 80, 3.0);
+
+    // A ray-caster frame in between: the two interfaces share the descriptor pool.
+    let pipeline = gpu.pipeline(&spirv(PROBE_R8), &[], [8, 8]).unwrap();
+    let volume = gpu.upload_volume([1, 1, 1], VoxelType::U8, &[255]).unwrap();
+    let table = gpu.upload_table(&ramp_table(2)).unwrap();
+    gpu.dispatch(&pipeline, &volume, &table, &uniforms(1, 0), [1, 1])
+        .unwrap();
+    check_kernel(&gpu, &kernel, 65, 65, 2.0);
+    assert_clean(&gpu);
+}
+
+#[test]
+fn kernel_grid_splits_into_rows() {
+    let max = [65535, 65535, 65535];
+    assert_eq!(kernel::grid(1000, 64, max).unwrap(), [16, 1]);
+    assert_eq!(kernel::grid(1, 64, max).unwrap(), [1, 1]);
+    assert_eq!(kernel::grid(65535 * 64, 64, max).unwrap(), [65535, 1]);
+    // 78125 groups: two rows of 39063 cover them.
+    assert_eq!(kernel::grid(5_000_000, 64, max).unwrap(), [39063, 2]);
+    assert!(matches!(
+        kernel::grid(u32::MAX, 1, [1000, 1000, 1]),
+        Err(Error::Unsupported(_))
+    ));
+    assert_eq!(
+        kernel::grid(u32::MAX, 1, [u32::MAX; 3]).unwrap(),
+        [u32::MAX, 1]
+    );
+
+    // More groups than one row holds on lavapipe (65535); NVIDIA allows 2^31 - 1 in x.
+    let gpu = gpu();
+    let kernel = gpu.kernel(&spirv(KERNEL_PROBE), &[], 64, 8).unwrap();
+    check_kernel(&gpu, &kernel, 5_000_000, 5_000_000, 2.0);
+    assert_clean(&gpu);
+}
+
+#[test]
+fn kernel_rejects_bad_runs_before_allocating() {
+    let gpu = gpu();
+    let code = spirv(KERNEL_PROBE);
+    let input = |r: &Result<Kernel>| matches!(r, Err(Error::Input(_)));
+    assert!(input(&gpu.kernel(&code, &[], 0, 8)), "zero workgroup");
+    assert!(
+        input(&gpu.kernel(&code, &[(0, 32)], 64, 8)),
+        "spec != workgroup"
+    );
+    assert!(
+        input(&gpu.kernel(&code, &[], 64, 6)),
+        "push not a multiple of 4"
+    );
+    assert!(input(&gpu.kernel(&[1, 2, 3], &[], 64, 8)), "not SPIR-V");
+    let too_many = gpu.ctx.limits.max_push_constants_size + 4;
+    assert!(matches!(
+        gpu.kernel(&code, &[], 64, too_many),
+        Err(Error::Unsupported(_))
+    ));
+    assert!(matches!(
+        gpu.kernel(&code, &[], 1 << 20, 8),
+        Err(Error::Unsupported(_))
+    ));
+
+    let kernel = gpu.kernel(&code, &[], 64, 8).unwrap();
+    let push = kernel_push(0.0, 4);
+    let run = |input: &[u8], output_len, push: &[u8], n| {
+        gpu.run_kernel(&kernel, input, output_len, push, n)
+    };
+    let is_input = |r: Result<KernelOutput>| matches!(r, Err(Error::Input(_)));
+    assert!(is_input(run(&[0; 16], 16, &push[..4], 4)), "short push");
+    assert!(is_input(run(&[0; 16], 16, &[], 4)), "no push");
+    assert!(is_input(run(&[], 16, &push, 4)), "empty input");
+    assert!(is_input(run(&[0; 16], 0, &push, 4)), "empty output");
+    assert!(
+        is_input(run(&[0; 15], 16, &push, 4)),
+        "input not a multiple of 4"
+    );
+    assert!(
+        is_input(run(&[0; 16], 18, &push, 4)),
+        "output not a multiple of 4"
+    );
+    assert!(is_input(run(&[0; 16], 16, &push, 0)), "no invocations");
+    // One past maxStorageBufferRange (rounded to 4 bytes): refused without allocating.
+    let range = gpu.ctx.limits.max_storage_buffer_range as usize;
+    match run(&[0; 16], (range + 4) & !3, &push, 4) {
+        Err(Error::Unsupported(msg)) => assert!(msg.contains("maxStorageBufferRange"), "{msg}"),
+        Err(Error::OutOfMemory(_)) => {}
+        other => panic!(
+            "expected Unsupported, got {:?}",
+            other.map(|o| o.bytes.len())
+        ),
+    }
+    // Still usable after the refusals.
+    let out = run(bytemuck::cast_slice(&[1f32, 2.0, 3.0, 4.0]), 16, &push, 4).unwrap();
+    assert_eq!(
+        bytemuck::pod_collect_to_vec::<u8, f32>(&out.bytes),
+        [2.0, 4.0, 6.0, 8.0]
+    );
+
+    // A kernel from another Gpu is refused.
+    let other = Gpu::new(&GpuOptions {
+        device: None,
+        validation: Validation::Off,
+    })
+    .unwrap();
+    let foreign = other.kernel(&code, &[], 64, 8).unwrap();
+    let r = gpu.run_kernel(&foreign, &[0; 16], 16, &push, 4);
+    assert!(matches!(r, Err(Error::Input(_))));
+    assert_clean(&gpu);
+}
+
+#[test]
+fn kernel_teardown_is_clean() {
+    let gpu = gpu();
+    let log = gpu.error_log();
+    let kernel = gpu.kernel(&spirv(KERNEL_PROBE), &[], 16, 8).unwrap();
+    check_kernel(&gpu, &kernel, 20, 20, 2.0);
+    drop(gpu); // the kernel keeps the device alive
+    drop(kernel);
+    let errors = log.lock().unwrap().clone();
+    assert!(errors.is_empty(), "{errors:#?}");
 }

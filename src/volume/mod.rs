@@ -24,9 +24,11 @@ impl VoxelType {
     }
 }
 
+mod nrrd;
 mod raw;
 mod synthetic;
 
+pub use nrrd::read_nrrd;
 pub use raw::{read_raw, RawLayout};
 pub use synthetic::marschner_lobb;
 
@@ -37,6 +39,34 @@ use crate::{Error, Result};
 pub const MAX_DIM: u32 = 16384;
 /// The most voxels in a volume (8 GiB of uint8), checked before any allocation.
 pub const MAX_VOXELS: u64 = 1 << 33;
+
+/// Reads a volume file, recognising the format from its first bytes: NRRD
+/// (magic `NRRD`) reads its own header; anything else is a raw file and needs
+/// `raw` to say what it holds.
+pub fn read_volume(path: &std::path::Path, raw: Option<&RawLayout>) -> Result<Volume> {
+    use std::io::Read;
+    let shown = path.display();
+    let mut magic = [0u8; 4];
+    let mut file = std::fs::File::open(path).map_err(|source| Error::Io {
+        path: shown.to_string(),
+        source,
+    })?;
+    let read = file.read(&mut magic).map_err(|source| Error::Io {
+        path: shown.to_string(),
+        source,
+    })?;
+    let is_nrrd = read == 4 && &magic == b"NRRD";
+    match (is_nrrd, raw) {
+        (true, None) => read_nrrd(path),
+        (true, Some(_)) => Err(Error::input(format!(
+            "{shown} is a NRRD file, which describes itself: drop --dims and --type"
+        ))),
+        (false, Some(layout)) => read_raw(path, layout),
+        (false, None) => Err(Error::input(format!(
+            "{shown} is not a NRRD file; for a raw file give --dims XxYxZ and --type uint8|uint16|float32"
+        ))),
+    }
+}
 
 impl std::str::FromStr for VoxelType {
     type Err = Error;
