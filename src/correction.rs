@@ -158,6 +158,8 @@ pub fn residual_and_slope<R: Real>(a: &[R], target: R, p: R) -> (R, R) {
 }
 
 /// One Newton step on the true F from p, kept in [0, 1].
+// `!(df < 0)` as in the shader: a NaN slope must take the early return too.
+#[allow(clippy::neg_cmp_op_on_partial_ord)]
 pub fn newton_step<R: Real>(a: &[R], target: R, p: R) -> R {
     let (f, df) = residual_and_slope(a, target, p);
     if f == R::zero() || !(df < R::zero()) {
