@@ -17,6 +17,11 @@
 // `exact` stops when a step moves p by less than this (or after the cap).
 #define EXACT_TOLERANCE 1e-6
 #define EXACT_MAX_ITERATIONS 64
+// Machine epsilon of float (for the rounding error of F in refine_root).
+#define FLOAT_EPSILON 1.1920929e-7
+// 2^-64 and 2^64, exact in float (pow_target's scaling).
+#define POW2_MINUS_64 5.421011e-20
+#define POW2_64 1.8446744e19
 
 // Lacroute / Lichtenbelt: the opacity of one of n equal sub-steps of a
 // homogeneous voxel length with opacity a. inv_n = 1 / n.
@@ -49,13 +54,18 @@ float fitted_root(float a[MAX_OVERSAMPLE], int count, float target, float f0) {
     if (f1 >= 0.0) {
         return 1.0; // p = 1 is an exact root (a sample of opacity 1, or nothing to correct)
     }
-    // Q(p) = qa p^2 + qb p + qc through (0, f0), (1/2, fh), (1, f1).
-    float qa = 2.0 * (f0 - 2.0 * fh + f1);
+    // Q(p) = qa p^2 + qb p + qc through (0, f0), (1/2, fh), (1, f1):
+    // qa = 2 (f0 - 2 fh + f1), qb = 4 fh - 3 f0 - f1, qc = f0. Its discriminant
+    // qb^2 - 4 qa qc, rewritten in f0, fh, f1, is
+    //     (f0 + f1 - 4 fh)^2 - 4 f0 f1,
+    // a sum of two non-negative terms (f0 > 0 > f1): no cancellation, and it
+    // cannot turn negative by rounding, even where the two roots nearly meet.
     float qb = 4.0 * fh - 3.0 * f0 - f1;
     float qc = f0;
+    float spread = f0 + f1 - 4.0 * fh;
+    float disc = spread * spread - 4.0 * f0 * f1;
     // Q(0) > 0 > Q(1): the root in (0, 1) is the smaller one, 2 qc / (-qb + sqrt(disc)),
-    // whose denominator is a sum of positive terms (qb < 0 whenever qa >= 0).
-    float disc = max(qb * qb - 4.0 * qa * qc, 0.0);
+    // whose denominator is a sum of positive terms (-qb >= f0 - f1 > 0 as F is convex).
     return clamp(2.0 * qc / (sqrt(disc) - qb), 0.0, 1.0);
 }
 
@@ -71,17 +81,25 @@ vec2 residual_and_slope(float a[MAX_OVERSAMPLE], int count, float target, float 
     return vec2(f - target, df);
 }
 
-// One Newton step on the true F from p, kept in [0, 1]. From the left of the
-// root (F(p) > 0) a Newton step on a convex decreasing function never
-// overshoots; from the right it lands left of the root.
-float newton_step(float a[MAX_OVERSAMPLE], int count, float target, float p) {
+// One step from p towards the true root that cannot overshoot it: F is convex
+// and decreasing, so from the left of the root (F(p) > 0) a Newton step stays
+// left of it, and from the right (F(p) < 0) the secant through (0, f0) and
+// (p, F(p)) lies above F and stays right of it (a Newton step there could
+// land anywhere left, even below 0). Where |F(p)| is within F's own rounding
+// error, about count * FLOAT_EPSILON * (target + |F'|) (each factor 1 - p a[s]
+// is rounded near 1, an error the other factors scale as they scale the
+// slope), the step would follow noise, so p is kept.
+float refine_root(float a[MAX_OVERSAMPLE], int count, float target, float f0, float p) {
     vec2 fd = residual_and_slope(a, count, target, p);
     float f = fd.x;
     float df = fd.y;
-    if (f == 0.0 || !(df < 0.0)) {
-        return p; // at the root, or F flat (all opacities 0): nothing to refine
+    if (abs(f) <= float(count) * FLOAT_EPSILON * (target - df) || !(df < 0.0)) {
+        return p; // at the root as far as F can tell, or F flat: nothing to refine
     }
-    return clamp(p - f / df, 0.0, 1.0);
+    if (f > 0.0) {
+        return min(p - f / df, 1.0);
+    }
+    return p * f0 / (f0 - f);
 }
 
 // The true root: Newton's method from the fitted root, kept inside a bisection
@@ -145,32 +163,45 @@ float exact_factor(float a[MAX_OVERSAMPLE], int count) {
     return exact_root(a, count, 1.0 - unit, unit);
 }
 
-// polyfit-newton: the paper's target, the fitted root refined by one Newton
-// step on the true F (one more pass over the segment; no pow/exp/log).
+// polyfit-newton: the paper's target, the fitted root refined by one step on
+// the true F (Newton or secant, one more pass over the segment; no pow/exp/log).
 float polyfit_newton_factor(float a[MAX_OVERSAMPLE], int count) {
     float unit = a[0];
     if (unit <= 0.0) {
         return 0.0;
     }
     float target = 1.0 - unit;
-    return newton_step(a, count, target, fitted_root(a, count, target, unit));
+    return refine_root(a, count, target, unit, fitted_root(a, count, target, unit));
 }
 
 // pow-target: the segment's transmittance under the pow correction,
 // prod_s (1 - a[s])^(1/N) = (prod_s (1 - a[s]))^(1/N), one pow per segment
 // instead of N, so a segment whose unit sample is transparent still shows
-// what its other samples hold; then the fitted root and one Newton step.
-float pow_target_factor(float a[MAX_OVERSAMPLE], int count, float inv_n) {
-    float full_product = 1.0;
+// what its other samples hold; then the fitted root and one refining step.
+float pow_target(float a[MAX_OVERSAMPLE], int count, float inv_n) {
+    // The product underflows float where many samples are nearly opaque (1e-3^13
+    // already does), and its N-th root would then read 0 instead of a fair
+    // opacity: keep it scaled by exact powers of 2. Every factor is 0 or at
+    // least 2^-24, so the scaled product never drops below 2^-88 (no denormals).
+    float product = 1.0;
+    float exponent = 0.0;
     for (int s = 0; s < count; ++s) {
-        full_product *= 1.0 - a[s];
+        product *= 1.0 - a[s];
+        if (product < POW2_MINUS_64) {
+            product *= POW2_64;
+            exponent -= 64.0;
+        }
     }
-    float target = pow(full_product, inv_n);
+    return pow(product, inv_n) * exp2(exponent * inv_n);
+}
+
+float pow_target_factor(float a[MAX_OVERSAMPLE], int count, float inv_n) {
+    float target = pow_target(a, count, inv_n);
     float f0 = 1.0 - target;
     if (f0 <= 0.0) {
         return 0.0; // a transparent segment
     }
-    return newton_step(a, count, target, fitted_root(a, count, target, f0));
+    return refine_root(a, count, target, f0, fitted_root(a, count, target, f0));
 }
 
 // The factor p of a per-segment correction (the caller's N > 1).

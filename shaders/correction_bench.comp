@@ -45,7 +45,8 @@ float segment_opacity(float a[MAX_OVERSAMPLE], int n, float p) {
 }
 
 void main() {
-    uint i = gl_GlobalInvocationID.x;
+    // Large runs come as several rows of workgroups (src/gpu/kernel.rs).
+    uint i = gl_GlobalInvocationID.y * gl_NumWorkGroups.x * gl_WorkGroupSize.x + gl_GlobalInvocationID.x;
     if (i >= push.case_count) {
         return;
     }

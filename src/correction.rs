@@ -14,8 +14,9 @@
 //!   length, `a_1` the unit sample), one factor `p` with
 //!   `prod (1 - p a_s) = 1 - a_1`, from a quadratic fit of that polynomial.
 //! - `exact`: the same `p`, but the true root (Newton inside bisection).
-//! - `polyfit-newton`: polyfit's root refined by one Newton step on the true
-//!   polynomial (one more pass over the segment, no pow/exp/log).
+//! - `polyfit-newton`: polyfit's root refined by one step on the true
+//!   polynomial that cannot overshoot (Newton from the left of the root, the
+//!   secant through p = 0 from the right; one more pass, no pow/exp/log).
 //! - `pow-target`: one `p` per segment aimed at the pow correction's segment
 //!   transmittance `(prod (1 - a_s))^(1/N)` (one pow per segment instead of N),
 //!   so a segment with a transparent unit sample does not vanish.
@@ -45,10 +46,10 @@ pub enum Correction {
     Polyfit,
     /// One factor per voxel segment, the true root (Newton + bisection).
     Exact,
-    /// The paper's target and fit, refined by one Newton step on the true polynomial.
+    /// The paper's target and fit, refined by one step on the true polynomial.
     PolyfitNewton,
     /// The pow correction's segment transmittance as the target (one pow per
-    /// segment), the fit and one Newton step.
+    /// segment), the fit and one refining step.
     PowTarget,
 }
 
@@ -136,12 +137,14 @@ pub fn fitted_root<R: Real>(a: &[R], target: R, f0: R) -> R {
     if f1 >= R::zero() {
         return one; // p = 1 is an exact root (a sample of opacity 1, or nothing to correct)
     }
-    // Q(p) = qa p^2 + qb p + qc through (0, f0), (1/2, fh), (1, f1).
-    let qa = two * (f0 - two * fh + f1);
+    // Q(p) = qa p^2 + qb p + qc through (0, f0), (1/2, fh), (1, f1), with the
+    // discriminant qb^2 - 4 qa qc written as (f0 + f1 - 4 fh)^2 - 4 f0 f1: a sum
+    // of non-negative terms (f0 > 0 > f1), free of cancellation.
     let qb = four * fh - three * f0 - f1;
     let qc = f0;
+    let spread = f0 + f1 - four * fh;
+    let disc = spread * spread - four * f0 * f1;
     // Q(0) > 0 > Q(1): the root in (0, 1) is the smaller one, 2 qc / (-qb + sqrt(disc)).
-    let disc = (qb * qb - four * qa * qc).max(R::zero());
     clamp01(two * qc / (disc.sqrt() - qb))
 }
 
@@ -157,15 +160,21 @@ pub fn residual_and_slope<R: Real>(a: &[R], target: R, p: R) -> (R, R) {
     (f - target, df)
 }
 
-/// One Newton step on the true F from p, kept in [0, 1].
+/// One step from p towards the true root that cannot overshoot it: Newton
+/// from the left (F(p) > 0), the secant through (0, `f0`) and (p, F(p)) from
+/// the right; none where |F(p)| is within F's rounding error, about
+/// `a.len() * eps * (target + |F'|)`, where the step would follow noise.
 // `!(df < 0)` as in the shader: a NaN slope must take the early return too.
 #[allow(clippy::neg_cmp_op_on_partial_ord)]
-pub fn newton_step<R: Real>(a: &[R], target: R, p: R) -> R {
+pub fn refine_root<R: Real>(a: &[R], target: R, f0: R, p: R) -> R {
     let (f, df) = residual_and_slope(a, target, p);
-    if f == R::zero() || !(df < R::zero()) {
-        return p; // at the root, or F flat (all opacities 0): nothing to refine
+    if f.abs() <= R::of_int(a.len() as i64) * R::epsilon() * (target - df) || !(df < R::zero()) {
+        return p; // at the root as far as F can tell, or F flat: nothing to refine
     }
-    clamp01(p - f / df)
+    if f > R::zero() {
+        return (p - f / df).min(R::one());
+    }
+    p * f0 / (f0 - f)
 }
 
 /// The true root: Newton from the fitted root inside a bisection bracket
@@ -227,35 +236,42 @@ pub fn exact_factor<R: Real>(a: &[R]) -> R {
     exact_root(a, R::one() - unit, unit)
 }
 
-/// `polyfit-newton`: the target 1 - a_u, the fitted root and one Newton step.
+/// `polyfit-newton`: the target 1 - a_u, the fitted root and one refining step.
 pub fn polyfit_newton_factor<R: Real>(a: &[R]) -> R {
     let unit = a[0];
     if unit <= R::zero() {
         return R::zero();
     }
     let target = R::one() - unit;
-    newton_step(a, target, fitted_root(a, target, unit))
+    refine_root(a, target, unit, fitted_root(a, target, unit))
 }
 
 /// The target of `pow-target`: the segment's transmittance under the pow
-/// correction, `(prod_s (1 - a[s]))^(1/N)`.
+/// correction, `(prod_s (1 - a[s]))^(1/N)`. The product is kept scaled by exact powers of 2, as it underflows where
+/// many samples are nearly opaque (its N-th root would then read 0).
 pub fn pow_target<R: Real>(a: &[R], inv_n: R) -> R {
-    let mut full_product = R::one();
+    let (low, scale) = (R::of(5.421011e-20), R::of(1.8446744e19)); // 2^-64, 2^64
+    let mut product = R::one();
+    let mut exponent = R::zero();
     for &a_s in a {
-        full_product = full_product * (R::one() - a_s);
+        product = product * (R::one() - a_s);
+        if product < low {
+            product = product * scale;
+            exponent = exponent - R::of(64.0);
+        }
     }
-    full_product.powf(inv_n)
+    product.powf(inv_n) * (exponent * inv_n).exp2()
 }
 
 /// `pow-target`: the pow correction's segment transmittance as the target
-/// (one pow per segment), the fitted root and one Newton step.
+/// (one pow per segment), the fitted root and one refining step.
 pub fn pow_target_factor<R: Real>(a: &[R], inv_n: R) -> R {
     let target = pow_target(a, inv_n);
     let f0 = R::one() - target;
     if f0 <= R::zero() {
         return R::zero(); // a transparent segment
     }
-    newton_step(a, target, fitted_root(a, target, f0))
+    refine_root(a, target, f0, fitted_root(a, target, f0))
 }
 
 /// The factor p of a per-segment correction, for N > 1 (`inv_n = 1 / N`).

@@ -177,7 +177,12 @@ impl Totals {
             0.0
         };
         let target = pow_target(a, inv_n);
-        let exact_pow = exact_root(a, target, 1.0 - target);
+        // (A target of 1 leaves nothing to correct: p = 0, as pow-target has it.)
+        let exact_pow = if target < 1.0 {
+            exact_root(a, target, 1.0 - target)
+        } else {
+            0.0
+        };
         let fits = [
             (polyfit_factor(a), exact_unit),
             (polyfit_newton_factor(a), exact_unit),

@@ -8,6 +8,7 @@
 
 pub mod camera;
 pub mod correction;
+pub mod correction_bench;
 pub mod cpu;
 pub mod error;
 pub mod fit_error;

@@ -244,6 +244,12 @@ impl<R: Real> Raycaster<'_, R> {
     /// and the number of samples taken. Segments, partial last segments and
     /// early termination as described in shaders/raycast.comp (`march`).
     pub fn march(&self, ray: &Ray<R>) -> ([R; 4], u32) {
+        self.march_observed(ray, |_| {})
+    }
+
+    /// `march`, calling `observe` with the accumulated opacity after every
+    /// composited sample (for tests of the compositing invariants).
+    pub fn march_observed(&self, ray: &Ray<R>, mut observe: impl FnMut(R)) -> ([R; 4], u32) {
         let n = self.spec.oversample;
         let correction = self.spec.correction;
         let mut color = V3::new(R::zero(), R::zero(), R::zero());
@@ -277,6 +283,7 @@ impl<R: Real> Raycaster<'_, R> {
                     }
                     for rgba in &segment[..n] {
                         composite(&mut color, &mut alpha, rgb(rgba), p * rgba[3]);
+                        observe(alpha);
                     }
                 } else {
                     for s in 0..count {
@@ -287,6 +294,7 @@ impl<R: Real> Raycaster<'_, R> {
                         }
                         // Correction::Table: the table itself holds corrected opacities.
                         composite(&mut color, &mut alpha, rgb(&rgba), a);
+                        observe(alpha);
                     }
                 }
                 samples += count as u32;
