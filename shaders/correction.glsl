@@ -8,7 +8,7 @@
 #define CORRECTION_TABLE 2
 #define CORRECTION_POLYFIT 3
 #define CORRECTION_EXACT 4
-#define CORRECTION_POLYFIT_NEWTON 5
+#define CORRECTION_POLYFIT_REFINED 5
 #define CORRECTION_POW_TARGET 6
 
 // The largest oversampling factor: the per-segment corrections keep one
@@ -81,14 +81,15 @@ vec2 residual_and_slope(float a[MAX_OVERSAMPLE], int count, float target, float 
     return vec2(f - target, df);
 }
 
-// One step from p towards the true root that cannot overshoot it: F is convex
-// and decreasing, so from the left of the root (F(p) > 0) a Newton step stays
-// left of it, and from the right (F(p) < 0) the secant through (0, f0) and
-// (p, F(p)) lies above F and stays right of it (a Newton step there could
-// land anywhere left, even below 0). Where |F(p)| is within F's own rounding
-// error, about count * FLOAT_EPSILON * (target + |F'|) (each factor 1 - p a[s]
-// is rounded near 1, an error the other factors scale as they scale the
-// slope), the step would follow noise, so p is kept.
+// One step from p towards the true root: the root next to p of the quadratic
+// with F's value f and slope df at p and its value f0 at 0. F is convex and so
+// is that quadratic (its curvature c >= 0 as F lies above its tangents), so
+// from the right of the root (f < 0) the step lands in (0, p); from the left
+// it moves right (Newton where the quadratic has no root). A plain Newton step
+// from the right can land anywhere left, even below 0. Where |F(p)| is within
+// F's own rounding error, about count * FLOAT_EPSILON * (target + |F'|) (each
+// factor 1 - p a[s] is rounded near 1, an error the other factors scale as
+// they scale the slope), the step would follow noise, so p is kept.
 float refine_root(float a[MAX_OVERSAMPLE], int count, float target, float f0, float p) {
     vec2 fd = residual_and_slope(a, count, target, p);
     float f = fd.x;
@@ -96,10 +97,12 @@ float refine_root(float a[MAX_OVERSAMPLE], int count, float target, float f0, fl
     if (abs(f) <= float(count) * FLOAT_EPSILON * (target - df) || !(df < 0.0)) {
         return p; // at the root as far as F can tell, or F flat: nothing to refine
     }
-    if (f > 0.0) {
-        return min(p - f / df, 1.0);
-    }
-    return p * f0 / (f0 - f);
+    float c = (f0 - f + df * p) / (p * p);
+    float disc = df * df - 4.0 * c * f;
+    // The root nearest p, in the form without cancellation (df < 0). A NaN
+    // disc (p so small that c overflows) fails the test and takes Newton.
+    float h = disc >= 0.0 ? -2.0 * f / (df - sqrt(disc)) : -f / df;
+    return clamp(p + h, 0.0, 1.0);
 }
 
 // The true root: Newton's method from the fitted root, kept inside a bisection
@@ -163,9 +166,9 @@ float exact_factor(float a[MAX_OVERSAMPLE], int count) {
     return exact_root(a, count, 1.0 - unit, unit);
 }
 
-// polyfit-newton: the paper's target, the fitted root refined by one step on
-// the true F (Newton or secant, one more pass over the segment; no pow/exp/log).
-float polyfit_newton_factor(float a[MAX_OVERSAMPLE], int count) {
+// polyfit-refined: the paper's target, the fitted root refined by one step on
+// the true F (refine_root: one more pass over the segment, one sqrt; no pow/exp/log).
+float polyfit_refined_factor(float a[MAX_OVERSAMPLE], int count) {
     float unit = a[0];
     if (unit <= 0.0) {
         return 0.0;
@@ -210,8 +213,8 @@ float segment_factor(int correction, float a[MAX_OVERSAMPLE], int count, float i
         return polyfit_factor(a, count);
     } else if (correction == CORRECTION_EXACT) {
         return exact_factor(a, count);
-    } else if (correction == CORRECTION_POLYFIT_NEWTON) {
-        return polyfit_newton_factor(a, count);
+    } else if (correction == CORRECTION_POLYFIT_REFINED) {
+        return polyfit_refined_factor(a, count);
     }
     return pow_target_factor(a, count, inv_n);
 }

@@ -19,9 +19,9 @@ layout(constant_id = 1) const int OVERSAMPLE = 2;
 
 // Case i: word 0 the sample count (1..=N), words 1..MAX_OVERSAMPLE the opacities' bits.
 #define CASE_WORDS (1 + MAX_OVERSAMPLE)
-// Result i: p of polyfit, exact, polyfit-newton, pow-target; then the
+// Result i: p of polyfit, exact, polyfit-refined, pow-target; then the
 // segment's composited opacity under none, pow, polyfit, exact,
-// polyfit-newton, pow-target.
+// polyfit-refined, pow-target.
 #define RESULT_FLOATS 10
 
 layout(std430, set = 0, binding = 0) readonly buffer Cases {
@@ -60,7 +60,7 @@ void main() {
     float inv_n = 1.0 / float(n);
     float p_polyfit = segment_factor(CORRECTION_POLYFIT, a, n, inv_n);
     float p_exact = segment_factor(CORRECTION_EXACT, a, n, inv_n);
-    float p_newton = segment_factor(CORRECTION_POLYFIT_NEWTON, a, n, inv_n);
+    float p_refined = segment_factor(CORRECTION_POLYFIT_REFINED, a, n, inv_n);
     float p_pow_target = segment_factor(CORRECTION_POW_TARGET, a, n, inv_n);
     vec3 color = vec3(0.0);
     float pow_alpha = 0.0;
@@ -70,12 +70,12 @@ void main() {
     uint out_base = i * RESULT_FLOATS;
     results[out_base + 0] = p_polyfit;
     results[out_base + 1] = p_exact;
-    results[out_base + 2] = p_newton;
+    results[out_base + 2] = p_refined;
     results[out_base + 3] = p_pow_target;
     results[out_base + 4] = segment_opacity(a, n, 1.0);
     results[out_base + 5] = pow_alpha;
     results[out_base + 6] = segment_opacity(a, n, p_polyfit);
     results[out_base + 7] = segment_opacity(a, n, p_exact);
-    results[out_base + 8] = segment_opacity(a, n, p_newton);
+    results[out_base + 8] = segment_opacity(a, n, p_refined);
     results[out_base + 9] = segment_opacity(a, n, p_pow_target);
 }

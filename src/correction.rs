@@ -14,9 +14,9 @@
 //!   length, `a_1` the unit sample), one factor `p` with
 //!   `prod (1 - p a_s) = 1 - a_1`, from a quadratic fit of that polynomial.
 //! - `exact`: the same `p`, but the true root (Newton inside bisection).
-//! - `polyfit-newton`: polyfit's root refined by one step on the true
-//!   polynomial that cannot overshoot (Newton from the left of the root, the
-//!   secant through p = 0 from the right; one more pass, no pow/exp/log).
+//! - `polyfit-refined`: polyfit's root refined by one step on the true
+//!   polynomial: the root of the quadratic with its value and slope at the
+//!   fitted root and its value at 0 (one more pass, one sqrt; no pow/exp/log).
 //! - `pow-target`: one `p` per segment aimed at the pow correction's segment
 //!   transmittance `(prod (1 - a_s))^(1/N)` (one pow per segment instead of N),
 //!   so a segment with a transparent unit sample does not vanish.
@@ -47,7 +47,7 @@ pub enum Correction {
     /// One factor per voxel segment, the true root (Newton + bisection).
     Exact,
     /// The paper's target and fit, refined by one step on the true polynomial.
-    PolyfitNewton,
+    PolyfitRefined,
     /// The pow correction's segment transmittance as the target (one pow per
     /// segment), the fit and one refining step.
     PowTarget,
@@ -61,7 +61,7 @@ impl Correction {
         Correction::Table,
         Correction::Polyfit,
         Correction::Exact,
-        Correction::PolyfitNewton,
+        Correction::PolyfitRefined,
         Correction::PowTarget,
     ];
 
@@ -73,7 +73,7 @@ impl Correction {
             Correction::Table => "table",
             Correction::Polyfit => "polyfit",
             Correction::Exact => "exact",
-            Correction::PolyfitNewton => "polyfit-newton",
+            Correction::PolyfitRefined => "polyfit-refined",
             Correction::PowTarget => "pow-target",
         }
     }
@@ -87,7 +87,7 @@ impl Correction {
             Correction::Table => 2,
             Correction::Polyfit => 3,
             Correction::Exact => 4,
-            Correction::PolyfitNewton => 5,
+            Correction::PolyfitRefined => 5,
             Correction::PowTarget => 6,
         }
     }
@@ -98,7 +98,7 @@ impl Correction {
             self,
             Correction::Polyfit
                 | Correction::Exact
-                | Correction::PolyfitNewton
+                | Correction::PolyfitRefined
                 | Correction::PowTarget
         )
     }
@@ -160,10 +160,10 @@ pub fn residual_and_slope<R: Real>(a: &[R], target: R, p: R) -> (R, R) {
     (f - target, df)
 }
 
-/// One step from p towards the true root that cannot overshoot it: Newton
-/// from the left (F(p) > 0), the secant through (0, `f0`) and (p, F(p)) from
-/// the right; none where |F(p)| is within F's rounding error, about
-/// `a.len() * eps * (target + |F'|)`, where the step would follow noise.
+/// One step from p towards the true root: the root next to p of the quadratic
+/// with F's value and slope at p and its value `f0` at 0 (Newton where that
+/// quadratic has no root). None where |F(p)| is within F's rounding error,
+/// about `a.len() * eps * (target + |F'|)`, where the step would follow noise.
 // `!(df < 0)` as in the shader: a NaN slope must take the early return too.
 #[allow(clippy::neg_cmp_op_on_partial_ord)]
 pub fn refine_root<R: Real>(a: &[R], target: R, f0: R, p: R) -> R {
@@ -171,10 +171,14 @@ pub fn refine_root<R: Real>(a: &[R], target: R, f0: R, p: R) -> R {
     if f.abs() <= R::of_int(a.len() as i64) * R::epsilon() * (target - df) || !(df < R::zero()) {
         return p; // at the root as far as F can tell, or F flat: nothing to refine
     }
-    if f > R::zero() {
-        return (p - f / df).min(R::one());
-    }
-    p * f0 / (f0 - f)
+    let c = (f0 - f + df * p) / (p * p);
+    let disc = df * df - R::of(4.0) * c * f;
+    let h = if disc >= R::zero() {
+        -R::of(2.0) * f / (df - disc.sqrt())
+    } else {
+        -f / df
+    };
+    clamp01(p + h)
 }
 
 /// The true root: Newton from the fitted root inside a bisection bracket
@@ -236,8 +240,8 @@ pub fn exact_factor<R: Real>(a: &[R]) -> R {
     exact_root(a, R::one() - unit, unit)
 }
 
-/// `polyfit-newton`: the target 1 - a_u, the fitted root and one refining step.
-pub fn polyfit_newton_factor<R: Real>(a: &[R]) -> R {
+/// `polyfit-refined`: the target 1 - a_u, the fitted root and one refining step.
+pub fn polyfit_refined_factor<R: Real>(a: &[R]) -> R {
     let unit = a[0];
     if unit <= R::zero() {
         return R::zero();
@@ -279,7 +283,7 @@ pub fn segment_factor<R: Real>(correction: Correction, a: &[R], inv_n: R) -> R {
     match correction {
         Correction::Polyfit => polyfit_factor(a),
         Correction::Exact => exact_factor(a),
-        Correction::PolyfitNewton => polyfit_newton_factor(a),
+        Correction::PolyfitRefined => polyfit_refined_factor(a),
         _ => pow_target_factor(a, inv_n),
     }
 }

@@ -23,7 +23,7 @@ const WORKGROUP: u32 = 64;
 pub const SEGMENT_METHODS: [Correction; 4] = [
     Correction::Polyfit,
     Correction::Exact,
-    Correction::PolyfitNewton,
+    Correction::PolyfitRefined,
     Correction::PowTarget,
 ];
 

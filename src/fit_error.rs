@@ -7,7 +7,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::correction::{
-    exact_root, polyfit_factor, polyfit_newton_factor, pow_target, pow_target_factor, Correction,
+    exact_root, polyfit_factor, polyfit_refined_factor, pow_target, pow_target_factor, Correction,
 };
 use crate::cpu::Bound;
 use crate::scene::Scene;
@@ -68,7 +68,7 @@ pub struct FitError {
     pub unit_transparent: u64,
     /// The mean opacity the pow correction gives those segments (what they lose).
     pub unit_transparent_pow_opacity: f64,
-    /// polyfit, polyfit-newton, pow-target.
+    /// polyfit, polyfit-refined, pow-target.
     pub methods: Vec<MethodError>,
 }
 
@@ -129,7 +129,7 @@ impl Accumulator {
 /// The fast methods measured, in report order.
 const METHODS: [Correction; 3] = [
     Correction::Polyfit,
-    Correction::PolyfitNewton,
+    Correction::PolyfitRefined,
     Correction::PowTarget,
 ];
 
@@ -185,7 +185,7 @@ impl Totals {
         };
         let fits = [
             (polyfit_factor(a), exact_unit),
-            (polyfit_newton_factor(a), exact_unit),
+            (polyfit_refined_factor(a), exact_unit),
             (pow_target_factor(a, inv_n), exact_pow),
         ];
         for (i, (fit, exact)) in fits.into_iter().enumerate() {

@@ -4,7 +4,7 @@
 
 use proptest::prelude::*;
 use voxcast::correction::{
-    exact_factor, exact_root, polyfit_factor, polyfit_newton_factor, pow_correct, pow_target,
+    exact_factor, exact_root, polyfit_factor, polyfit_refined_factor, pow_correct, pow_target,
     pow_target_factor, MAX_OVERSAMPLE,
 };
 use voxcast::cpu::Bound;
@@ -47,7 +47,7 @@ fn factors_f32(a: &[f32]) -> [f32; 4] {
     [
         polyfit_factor(a),
         exact_factor(a),
-        polyfit_newton_factor(a),
+        polyfit_refined_factor(a),
         pow_target_factor(a, inv_n),
     ]
 }
@@ -56,7 +56,7 @@ fn factors_f32(a: &[f32]) -> [f32; 4] {
 /// segments weighted to near-opaque ones was 0.495 (N = 8): homogeneous
 /// near-opaque segments are the worst case, where the fitted root tends to
 /// 1 / (2 - 2^(2 - N)) while the exact one tends to 1, so the gap approaches
-/// 1/2 and never reached it. polyfit-newton and pow-target stayed below 0.46.
+/// 1/2 and never reached it. polyfit-refined and pow-target stayed below 0.46.
 const FAST_ROOT_BOUND: f64 = 0.5;
 
 proptest! {
@@ -68,7 +68,7 @@ proptest! {
     fn factors_lie_in_the_unit_interval(a in segment()) {
         let a32: Vec<f32> = a.iter().map(|&x| x as f32).collect();
         let inv_n = 1.0 / a.len() as f64;
-        let f64s = [polyfit_factor(&a), exact_factor(&a), polyfit_newton_factor(&a), pow_target_factor(&a, inv_n)];
+        let f64s = [polyfit_factor(&a), exact_factor(&a), polyfit_refined_factor(&a), pow_target_factor(&a, inv_n)];
         for p in f64s {
             prop_assert!((0.0..=1.0).contains(&p), "p = {p}");
         }
@@ -105,7 +105,7 @@ proptest! {
     fn fast_roots_lie_near_the_exact_ones(a in segment()) {
         let exact = exact_factor(&a);
         prop_assert!((polyfit_factor(&a) - exact).abs() < FAST_ROOT_BOUND);
-        prop_assert!((polyfit_newton_factor(&a) - exact).abs() < FAST_ROOT_BOUND);
+        prop_assert!((polyfit_refined_factor(&a) - exact).abs() < FAST_ROOT_BOUND);
         let target = pow_target(&a, 1.0 / a.len() as f64);
         let exact_pow = if target < 1.0 { exact_root(&a, target, 1.0 - target) } else { 0.0 };
         prop_assert!((pow_target_factor(&a, 1.0 / a.len() as f64) - exact_pow).abs() < FAST_ROOT_BOUND);
