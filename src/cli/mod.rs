@@ -1,7 +1,16 @@
 //! Command-line parsing (clap) and the subcommands.
 
+/// `println!` that returns an error instead of panicking when stdout is
+/// closed (e.g. piped into `head`).
+macro_rules! out {
+    ($($arg:tt)*) => {
+        writeln!(std::io::stdout().lock(), $($arg)*).context("writing to stdout")?
+    };
+}
+
 mod scene_args;
 
+use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Instant;
@@ -206,7 +215,7 @@ fn render(args: RenderArgs) -> Result<ExitCode> {
             "device_bytes": device_bytes,
             "out": args.out.display().to_string(),
         });
-        println!("{line}");
+        out!("{line}");
     }
     Ok(ExitCode::SUCCESS)
 }
@@ -236,22 +245,22 @@ fn compare(args: CompareArgs) -> Result<ExitCode> {
             "mean_tolerance": args.mean_tolerance,
             "pass": pass,
         });
-        println!("{line}");
+        out!("{line}");
     } else {
         for (c, name) in ["R", "G", "B", "A"].iter().enumerate() {
-            println!(
+            out!(
                 "{name}: max {:.3e}  mean {:.3e}",
                 diff.max_abs[c], diff.mean_abs[c]
             );
         }
-        println!(
+        out!(
             "worst pixel {:?}; {} of {} pixels differ; {} pixels took a different number of samples",
             diff.worst_pixel,
             diff.differing_pixels,
             gpu_frame.image.pixels.len(),
             sample_mismatches
         );
-        println!(
+        out!(
             "{} (tolerance: max {:.1e}, mean {:.1e})",
             if pass { "PASS" } else { "FAIL" },
             args.max_tolerance,
@@ -270,11 +279,11 @@ fn fit_error(args: FitErrorArgs) -> Result<ExitCode> {
     let report = voxcast::fit_error::fit_error(&scene)?;
     if args.json {
         let line = json!({ "command": "fit-error", "settings": settings_json(&scene), "fit_error": report });
-        println!("{line}");
+        out!("{line}");
         return Ok(ExitCode::SUCCESS);
     }
     let share = |count: u64| 100.0 * count as f64 / report.segments.max(1) as f64;
-    println!(
+    out!(
         "x{} oversampling: {} segments, {} non-empty ({:.1}%); {} non-empty with a transparent unit sample ({:.1}% of non-empty; pow gives them mean opacity {:.4})",
         report.oversample,
         report.segments,
@@ -284,14 +293,14 @@ fn fit_error(args: FitErrorArgs) -> Result<ExitCode> {
         100.0 * report.unit_transparent as f64 / report.non_empty.max(1) as f64,
         report.unit_transparent_pow_opacity
     );
-    println!("over the non-empty segments:");
-    println!(
+    out!("over the non-empty segments:");
+    out!(
         "{:<16} {:<8} {:>10} {:>10} {:>10} {:>9} {:>9}",
         "method", "error", "mean", "std", "max", ">0.1 %", ">0.01 %"
     );
     for m in &report.methods {
         for (what, e) in [("|dp|", &m.factor), ("|dA|", &m.opacity)] {
-            println!(
+            out!(
                 "{:<16} {:<8} {:>10.3e} {:>10.3e} {:>10.3e} {:>9.4} {:>9.4}",
                 m.method.name(),
                 what,
@@ -303,9 +312,9 @@ fn fit_error(args: FitErrorArgs) -> Result<ExitCode> {
             );
         }
     }
-    println!("histogram of |dp| (bins <1e-8, <1e-7, ..., <1e-1, <=1):");
+    out!("histogram of |dp| (bins <1e-8, <1e-7, ..., <1e-1, <=1):");
     for m in &report.methods {
-        println!("{:<16} {:?}", m.method.name(), m.factor.histogram);
+        out!("{:<16} {:?}", m.method.name(), m.factor.histogram);
     }
     Ok(ExitCode::SUCCESS)
 }
@@ -316,7 +325,7 @@ fn devices() -> Result<ExitCode> {
         bail!("the Vulkan loader reports no devices; install a driver (scripts/setup.sh installs lavapipe)");
     }
     for d in devices {
-        println!(
+        out!(
             "{}: {} ({}; {} {}; Vulkan {}; vendor 0x{:04x} device 0x{:04x})",
             d.index,
             d.name,
