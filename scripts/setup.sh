@@ -4,7 +4,8 @@
 # validation layer. Quiet, and only what is missing. Needs root (or sudo).
 set -euo pipefail
 
-packages=(libvulkan1 mesa-vulkan-drivers vulkan-validationlayers)
+# fonts-dejavu-core: the font of the study's trade plot.
+packages=(libvulkan1 mesa-vulkan-drivers vulkan-validationlayers fonts-dejavu-core)
 missing=()
 for p in "${packages[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")

@@ -9,6 +9,7 @@
 // VOXEL_FORMAT (r8, r16 or r32f) is defined by build.rs: one SPIR-V module per
 // native voxel type, because storage images that are read need a format.
 #extension GL_GOOGLE_include_directive : require
+#extension GL_EXT_control_flow_attributes : require
 
 #include "correction.glsl"
 
@@ -163,7 +164,7 @@ vec4 march(Ray ray, out uint samples) {
                 // loops have the constant trip count N and unroll into registers.
                 vec4 segment[MAX_OVERSAMPLE];
                 float segment_alpha[MAX_OVERSAMPLE];
-                for (int s = 0; s < n; ++s) {
+                [[unroll]] for (int s = 0; s < n; ++s) {
                     segment[s] = s < count ? sample_ray(ray, span.x, k * n + s) : vec4(0.0);
                     segment_alpha[s] = segment[s].a;
                 }
@@ -171,18 +172,23 @@ vec4 march(Ray ray, out uint samples) {
                 if (n > 1) {
                     p = segment_factor(correction, segment_alpha, n, inv_n);
                 }
-                for (int s = 0; s < n; ++s) {
+                [[unroll]] for (int s = 0; s < n; ++s) {
                     composite(color, alpha, segment[s].rgb, p * segment[s].a);
                 }
             } else {
-                for (int s = 0; s < count; ++s) {
-                    vec4 rgba = sample_ray(ray, span.x, k * n + s);
-                    float a = rgba.a;
-                    if (correction == CORRECTION_POW && n > 1) {
-                        a = pow_correct(a, inv_n);
+                // The constant trip count N (with the samples past a partial
+                // segment's end skipped) lets the driver unroll this loop as it
+                // does the per-segment ones: the methods are timed alike.
+                [[unroll]] for (int s = 0; s < n; ++s) {
+                    if (s < count) {
+                        vec4 rgba = sample_ray(ray, span.x, k * n + s);
+                        float a = rgba.a;
+                        if (correction == CORRECTION_POW && n > 1) {
+                            a = pow_correct(a, inv_n);
+                        }
+                        // CORRECTION_TABLE: the table itself holds corrected opacities.
+                        composite(color, alpha, rgba.rgb, a);
                     }
-                    // CORRECTION_TABLE: the table itself holds corrected opacities.
-                    composite(color, alpha, rgba.rgb, a);
                 }
             }
             samples += uint(count);

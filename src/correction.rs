@@ -26,8 +26,13 @@
 
 use crate::cpu::real::{Real, V3};
 
-/// The largest oversampling factor. Keep in sync with shaders/correction.glsl (MAX_OVERSAMPLE).
+/// The largest oversampling factor of the per-segment corrections, which keep
+/// a segment's samples in an array. Keep in sync with shaders/correction.glsl (MAX_OVERSAMPLE).
 pub const MAX_OVERSAMPLE: u32 = 64;
+
+/// The largest oversampling factor of the per-sample corrections (none, pow,
+/// table), used for converged references.
+pub const MAX_OVERSAMPLE_PER_SAMPLE: u32 = 1024;
 
 /// `exact` gives up after this many steps. Keep in sync with shaders/correction.glsl.
 pub const EXACT_MAX_ITERATIONS: usize = 64;

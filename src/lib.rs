@@ -17,6 +17,7 @@ pub mod image;
 pub mod metrics;
 pub mod params;
 pub mod scene;
+pub mod study;
 pub mod transfer;
 pub mod volume;
 

@@ -62,3 +62,50 @@ pub fn difference(a: &Image, b: &Image) -> Result<Difference> {
         differing_pixels: differing,
     })
 }
+
+/// How far an image is from a reference, over the RGB channels (the colour
+/// composited over the background: what a viewer sees).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct ImageError {
+    /// Root mean square error.
+    pub rmse: f64,
+    /// Largest absolute error.
+    pub max_abs: f64,
+    /// Peak signal-to-noise ratio in dB for a peak of 1 (infinite for identical images).
+    pub psnr: f64,
+    /// Structural similarity of the 8-bit images (1 = identical), from `image-compare`.
+    pub ssim: f64,
+}
+
+/// The error of `image` against `reference`.
+pub fn image_error(image: &Image, reference: &Image) -> Result<ImageError> {
+    if (image.width, image.height) != (reference.width, reference.height) {
+        return Err(Error::input(format!(
+            "cannot compare a {}x{} image with a {}x{} reference",
+            image.width, image.height, reference.width, reference.height
+        )));
+    }
+    let mut sum_sq = 0.0f64;
+    let mut max_abs = 0.0f64;
+    for (p, q) in image.pixels.iter().zip(&reference.pixels) {
+        for c in 0..3 {
+            let d = p[c] as f64 - q[c] as f64;
+            sum_sq += d * d;
+            max_abs = max_abs.max(d.abs());
+        }
+    }
+    let rmse = (sum_sq / (3 * image.pixels.len().max(1)) as f64).sqrt();
+    let ssim = image_compare::rgb_similarity_structure(
+        &image_compare::Algorithm::MSSIMSimple,
+        &image.to_rgb8(),
+        &reference.to_rgb8(),
+    )
+    .map_err(|e| Error::input(format!("SSIM: {e}")))?
+    .score;
+    Ok(ImageError {
+        rmse,
+        max_abs,
+        psnr: -20.0 * rmse.log10(),
+        ssim,
+    })
+}

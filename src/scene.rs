@@ -2,7 +2,7 @@
 //! plan. Nothing else.
 
 use crate::camera::{Camera, Projection};
-use crate::correction::{Correction, MAX_OVERSAMPLE};
+use crate::correction::{Correction, MAX_OVERSAMPLE, MAX_OVERSAMPLE_PER_SAMPLE};
 use crate::transfer::TransferFunction;
 use crate::volume::{marschner_lobb, Volume};
 use crate::{Error, Result};
@@ -86,10 +86,16 @@ impl Scene {
     pub fn validate(&self) -> Result<()> {
         self.camera.validate()?;
         let s = &self.sampling;
-        if !(1..=MAX_OVERSAMPLE).contains(&s.oversample) {
+        // Per-segment corrections keep a segment in a private array.
+        let max = if s.correction.is_per_segment() {
+            MAX_OVERSAMPLE
+        } else {
+            MAX_OVERSAMPLE_PER_SAMPLE
+        };
+        if !(1..=max).contains(&s.oversample) {
             return Err(Error::input(format!(
-                "oversampling {} is outside 1..={MAX_OVERSAMPLE}",
-                s.oversample
+                "oversampling {} is outside 1..={max} for the {} correction",
+                s.oversample, s.correction
             )));
         }
         if !(s.termination > 0.0 && s.termination.is_finite()) {

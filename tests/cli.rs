@@ -223,3 +223,65 @@ fn a_missing_driver_is_a_clear_error() {
     assert!(!message.contains("panicked"), "{message}");
     assert!(message.contains("found no driver"), "{message}");
 }
+
+#[test]
+fn study_writes_every_output() {
+    let out = scratch("study");
+    let _ = std::fs::remove_dir_all(&out);
+    let run = voxcast(&[
+        "study",
+        "--ml-size",
+        "16",
+        "--size",
+        "24x16",
+        "--factors",
+        "1,2,4",
+        "--frames",
+        "2",
+        "--warmup",
+        "1",
+        "--reference-n",
+        "32",
+        "--image-n",
+        "2",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(
+        run.status.success(),
+        "{}{}",
+        String::from_utf8_lossy(&run.stdout),
+        stderr(&run)
+    );
+    for file in [
+        "study.json",
+        "study.md",
+        "trade.png",
+        "images/converged-reference.png",
+        "images/analytic-reference.png",
+    ] {
+        assert!(out.join(file).exists(), "{file} missing");
+    }
+    for method in [
+        "none",
+        "pow",
+        "table",
+        "polyfit",
+        "exact",
+        "polyfit-refined",
+        "pow-target",
+    ] {
+        assert!(out.join(format!("images/{method}-x2.png")).exists());
+        assert!(out
+            .join(format!("images/{method}-x2-difference.png"))
+            .exists());
+    }
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("study.json")).unwrap()).unwrap();
+    assert_eq!(json["timings"].as_array().unwrap().len(), 7 * 3);
+    assert_eq!(json["errors"].as_array().unwrap().len(), 7 * 3);
+    assert_eq!(json["reference_converged"], true);
+    assert!(json["timings"][0]["median_ms"].as_f64().unwrap() > 0.0);
+    let md = std::fs::read_to_string(out.join("study.md")).unwrap();
+    assert!(md.contains("RMSE against the converged reference") && md.contains("pow / polyfit"));
+}

@@ -9,6 +9,7 @@ macro_rules! out {
 }
 
 mod scene_args;
+mod study;
 
 use std::io::Write;
 use std::path::PathBuf;
@@ -41,6 +42,8 @@ enum Command {
     Devices,
     /// The fit error of the fast corrections over every voxel segment the rays traverse.
     FitError(FitErrorArgs),
+    /// Time and error of every method at every N, side by side; writes a report folder.
+    Study(study::StudyArgs),
 }
 
 /// Where a frame is computed.
@@ -55,14 +58,14 @@ enum Backend {
 }
 
 #[derive(clap::Args)]
-struct DeviceArgs {
+pub(crate) struct DeviceArgs {
     /// Vulkan device: an index from `voxcast devices`, or part of its name.
     #[arg(long, value_name = "NAME|INDEX")]
     device: Option<String>,
 }
 
 impl DeviceArgs {
-    fn open(&self) -> Result<Gpu> {
+    pub(crate) fn open(&self) -> Result<Gpu> {
         let mut options = GpuOptions::from_env();
         options.device = self.device.as_ref().map(|d| match d.parse::<usize>() {
             Ok(i) => DeviceSelector::Index(i),
@@ -139,6 +142,7 @@ pub fn run() -> ExitCode {
         Command::Compare(args) => compare(args),
         Command::Devices => devices(),
         Command::FitError(args) => fit_error(args),
+        Command::Study(args) => study::run(args),
     };
     match result {
         Ok(code) => code,
@@ -150,7 +154,7 @@ pub fn run() -> ExitCode {
 }
 
 /// Fails when the validation layer reported errors during the run.
-fn check_validation(gpu: &Gpu) -> Result<()> {
+pub(crate) fn check_validation(gpu: &Gpu) -> Result<()> {
     let errors = gpu.take_validation_errors();
     if !errors.is_empty() {
         bail!(
@@ -250,7 +254,8 @@ fn compare(args: CompareArgs) -> Result<ExitCode> {
         for (c, name) in ["R", "G", "B", "A"].iter().enumerate() {
             out!(
                 "{name}: max {:.3e}  mean {:.3e}",
-                diff.max_abs[c], diff.mean_abs[c]
+                diff.max_abs[c],
+                diff.mean_abs[c]
             );
         }
         out!(
@@ -296,7 +301,13 @@ fn fit_error(args: FitErrorArgs) -> Result<ExitCode> {
     out!("over the non-empty segments:");
     out!(
         "{:<16} {:<8} {:>10} {:>10} {:>10} {:>9} {:>9}",
-        "method", "error", "mean", "std", "max", ">0.1 %", ">0.01 %"
+        "method",
+        "error",
+        "mean",
+        "std",
+        "max",
+        ">0.1 %",
+        ">0.01 %"
     );
     for m in &report.methods {
         for (what, e) in [("|dp|", &m.factor), ("|dA|", &m.opacity)] {
@@ -341,7 +352,7 @@ fn devices() -> Result<ExitCode> {
 }
 
 /// The scene's settings as reported in JSON.
-fn settings_json(scene: &Scene) -> serde_json::Value {
+pub(crate) fn settings_json(scene: &Scene) -> serde_json::Value {
     let v = &scene.volume;
     let c = &scene.camera;
     json!({

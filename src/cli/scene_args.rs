@@ -5,8 +5,7 @@ use std::path::PathBuf;
 use anyhow::{bail, Context, Result};
 use clap::Args;
 
-use voxcast::correction::MAX_OVERSAMPLE;
-use voxcast::scene::{DEFAULT_AZIMUTH, DEFAULT_ELEVATION, DEFAULT_VOLUME_SIDE};
+use voxcast::scene::{DEFAULT_AZIMUTH, DEFAULT_ELEVATION, DEFAULT_IMAGE_SIZE, DEFAULT_VOLUME_SIDE};
 use voxcast::transfer::TransferFunction;
 use voxcast::volume::{marschner_lobb, read_volume, RawLayout};
 use voxcast::{Camera, Correction, Projection, Sampling, Scene, VoxelType};
@@ -55,9 +54,9 @@ pub struct SceneArgs {
     /// Vertical field of view, degrees (perspective).
     #[arg(long)]
     fov: Option<f32>,
-    /// Image size.
-    #[arg(long, value_name = "WxH", default_value = "512x512")]
-    size: String,
+    /// Image size [default: 512x512; study: 256x256].
+    #[arg(long, value_name = "WxH")]
+    size: Option<String>,
     /// Background colour, e.g. 0.1,0.1,0.1.
     #[arg(long, value_name = "R,G,B", default_value = "0,0,0")]
     background: String,
@@ -67,14 +66,55 @@ pub struct SceneArgs {
     /// Opacity correction.
     #[arg(long, value_enum, default_value_t = Sampling::default().correction)]
     correction: Correction,
-    /// Early ray termination: stop a ray once its opacity reaches this (above 1: never).
-    #[arg(long, value_name = "OPACITY", default_value_t = Sampling::default().termination)]
-    termination: f32,
+    /// Early ray termination: stop a ray once its opacity reaches this (above 1:
+    /// never) [default: 0.99; study: off].
+    #[arg(long, value_name = "OPACITY")]
+    termination: Option<f32>,
+}
+
+/// Defaults that differ between subcommands.
+#[derive(Debug, Clone, Copy)]
+pub struct Defaults {
+    /// Image size.
+    pub size: [u32; 2],
+    /// Early-termination opacity.
+    pub termination: f32,
+}
+
+impl Defaults {
+    /// `render`, `compare`, `fit-error`: the built-in scene's.
+    pub const RENDER: Defaults = Defaults {
+        size: DEFAULT_IMAGE_SIZE,
+        termination: 0.99,
+    };
 }
 
 impl SceneArgs {
-    /// Builds and validates the scene.
+    /// Builds and validates the scene with the render defaults.
     pub fn build(&self) -> Result<Scene> {
+        self.build_with(Defaults::RENDER)
+    }
+
+    /// True when no volume file is given: the built-in Marschner-Lobb volume.
+    pub fn is_built_in(&self) -> bool {
+        self.volume.is_none()
+    }
+
+    /// The volume file, if any.
+    pub fn volume_path(&self) -> Option<&std::path::Path> {
+        self.volume.as_deref()
+    }
+
+    /// This scene with another volume file (for studies over several scans).
+    pub fn with_volume(&self, path: PathBuf) -> SceneArgs {
+        SceneArgs {
+            volume: Some(path),
+            ..self.clone()
+        }
+    }
+
+    /// Builds and validates the scene.
+    pub fn build_with(&self, defaults: Defaults) -> Result<Scene> {
         // The built-in signal lies in [0, 1] by definition: its window is that
         // range in the chosen voxel type; a file's window is its data range.
         let (volume, default_tf, signal_window) = match &self.volume {
@@ -125,7 +165,10 @@ impl SceneArgs {
         } else {
             TransferFunction::preset(tf_text, window)?
         };
-        let [width, height]: [u32; 2] = parse_list(&self.size, 'x', "--size")?;
+        let [width, height]: [u32; 2] = match &self.size {
+            Some(text) => parse_list(text, 'x', "--size")?,
+            None => defaults.size,
+        };
         let mut camera = Camera::orbit(
             volume.extent(),
             self.azimuth,
@@ -141,16 +184,10 @@ impl SceneArgs {
         if camera.background.iter().any(|c| !(0.0..=1.0).contains(c)) {
             bail!("--background channels must lie in [0, 1]");
         }
-        if !(1..=MAX_OVERSAMPLE).contains(&self.oversample) {
-            bail!(
-                "--oversample {} is outside 1..={MAX_OVERSAMPLE}",
-                self.oversample
-            );
-        }
         let sampling = Sampling {
             oversample: self.oversample,
             correction: self.correction,
-            termination: self.termination,
+            termination: self.termination.unwrap_or(defaults.termination),
         };
         let scene = Scene {
             volume,

@@ -30,7 +30,7 @@ mod synthetic;
 
 pub use nrrd::read_nrrd;
 pub use raw::{read_raw, RawLayout};
-pub use synthetic::marschner_lobb;
+pub use synthetic::{marschner_lobb, marschner_lobb_value};
 
 use crate::{Error, Result};
 
