@@ -120,3 +120,28 @@ fn corrections_stay_near_the_unit_image_and_none_does_not() {
         assert!(e < none / 3.0, "{correction}: {e} vs none {none}");
     }
 }
+
+/// The paper's target: with the exact root, every segment composites to the
+/// unit sample's opacity, so the image's accumulated opacity is the
+/// unit-sampling image's (f64, early termination off).
+#[test]
+fn exact_reproduces_the_unit_images_opacity() {
+    let mut unit = common::scene(VoxelType::F32, Projection::Perspective, 1, Correction::None);
+    unit.sampling.termination = Sampling::NO_TERMINATION;
+    let unit_image = cpu::render::<f64>(&unit).unwrap().image;
+    for n in [2, 5, 16] {
+        let mut scene = unit.clone();
+        scene.sampling.oversample = n;
+        scene.sampling.correction = Correction::Exact;
+        let image = cpu::render::<f64>(&scene).unwrap().image;
+        let d = difference(&image, &unit_image).unwrap();
+        println!(
+            "N = {n}: mean |alpha - alpha_unit| = {:.1e}, max {:.1e}",
+            d.mean_abs[3], d.max_abs[3]
+        );
+        // The exact root stops at |dp| < 1e-12 in f64; measured: mean 4e-9 and
+        // max 4.5e-7 at N = 5 (segments whose root is ill-conditioned), 0 at
+        // N = 2 and 16. The bound leaves 2x over the worst.
+        assert!(d.max_abs[3] < 1e-6, "N = {n}: {d:?}");
+    }
+}

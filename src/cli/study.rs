@@ -334,8 +334,8 @@ fn markdown(
     );
     table(
         &mut md,
-        "Frame time relative to `none` at the same N: median of per-round ratios (quartiles)",
-        &|t, _| match (t.ratio_to_none, t.ratio_quartiles) {
+        "Frame time relative to `none` at the same N: median of per-round ratios (range over the rounds)",
+        &|t, _| match (t.ratio_to_none, t.ratio_range) {
             (Some(r), Some(q)) => format!("{r:.3} ({:.3}-{:.3})", q[0], q[1]),
             _ => "-".into(),
         },

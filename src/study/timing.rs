@@ -27,6 +27,9 @@ pub struct Timing {
     pub ratio_to_none: Option<f64>,
     /// Quartiles of that ratio.
     pub ratio_quartiles: Option<[f64; 2]>,
+    /// Smallest and largest of that ratio: the spread a repeated run's median
+    /// ratio is expected within.
+    pub ratio_range: Option<[f64; 2]>,
     /// Samples taken per frame.
     pub samples: u64,
     /// Samples per second at the median time.
@@ -103,6 +106,9 @@ pub fn time_methods(
                 ratio_quartiles: ratios
                     .as_ref()
                     .map(|r| [quantile(r, 0.25), quantile(r, 0.75)]),
+                ratio_range: ratios
+                    .as_ref()
+                    .map(|r| [quantile(r, 0.0), quantile(r, 1.0)]),
                 samples,
                 samples_per_second: samples as f64 / (median_ms / 1e3),
             }
