@@ -15,8 +15,9 @@ use voxcast::{cpu, gpu, Correction, Projection, Sampling, VoxelType};
 const MAX_ABS: f64 = 1e-3;
 const MEAN_ABS: f64 = 1e-5;
 /// The bar on lavapipe, which rounds like the CPU except in pow, sqrt, division
-/// and UNORM conversion: measured worst cases 1.9e-6 (max, uint16 N=16 pow) and
-/// 9.5e-8 (mean, uint8 N=8 pow); these bounds leave 5-10x headroom.
+/// and UNORM conversion: measured worst cases 1.6e-6 (max, uint16 perspective
+/// N=16 pow) and 5.9e-8 (mean, uint16 orthographic N=16 pow); these bounds
+/// leave 6-17x headroom.
 const LAVAPIPE_MAX_ABS: f64 = 1e-5;
 const LAVAPIPE_MEAN_ABS: f64 = 1e-6;
 
