@@ -285,8 +285,8 @@ pub(crate) fn frame(
         );
 
         let bind = vk::PipelineBindPoint::COMPUTE;
-        d.cmd_bind_pipeline(cb, bind, pipeline.pipeline);
-        d.cmd_bind_descriptor_sets(cb, bind, pipeline.layout, 0, &[set], &[]);
+        d.cmd_bind_pipeline(cb, bind, pipeline.handles.pipeline);
+        d.cmd_bind_descriptor_sets(cb, bind, pipeline.handles.layout, 0, &[set], &[]);
         let [gx, gy] = groups(size, pipeline.workgroup);
         // COMPUTE_SHADER: the first stamp waits for the barrier's first scope too.
         if timestamps != vk::QueryPool::null() {
@@ -329,7 +329,7 @@ fn bind(
     t: &Targets,
 ) -> Result<vk::DescriptorSet> {
     let d = &ctx.device;
-    let set = commands.fresh_set(pipeline.set_layout)?;
+    let set = commands.fresh_set(pipeline.handles.set_layout)?;
     let images = views.map(|view| {
         [vk::DescriptorImageInfo::default()
             .image_view(view)

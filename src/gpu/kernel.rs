@@ -9,10 +9,9 @@ use vk::{AccessFlags as A, BufferUsageFlags as U, PipelineStageFlags as S};
 
 use super::context::Context;
 use super::dispatch::read_timestamps;
-use super::pipeline::{check as check_shader, Pipeline};
+use super::pipeline::{check as check_shader, Handles};
 use super::resources::{barrier, Buffer, DEVICE, READBACK, UPLOAD};
 use super::Gpu;
-use crate::error::VkContext;
 use crate::{Error, Result};
 
 /// The kernel interface, set 0, compute stage: 0 input (readonly), 1 output; std430.
@@ -23,10 +22,7 @@ pub(crate) const BINDINGS: [vk::DescriptorType; 2] = [vk::DescriptorType::STORAG
 /// push-constant block (stage COMPUTE, offset 0) of up to `maxPushConstantsSize`
 /// bytes (at least 128 on every device). Made by `Gpu::kernel`, run by `Gpu::run_kernel`.
 pub struct Kernel {
-    ctx: Arc<Context>,
-    set_layout: vk::DescriptorSetLayout,
-    layout: vk::PipelineLayout,
-    pipeline: vk::Pipeline,
+    handles: Handles,
     workgroup: u32,
     push_bytes: u32,
 }
@@ -40,18 +36,6 @@ impl Kernel {
     /// The push-constant block's size in bytes (0: none); `run_kernel` wants exactly this many.
     pub fn push_constant_bytes(&self) -> u32 {
         self.push_bytes
-    }
-}
-
-impl Drop for Kernel {
-    fn drop(&mut self) {
-        // Null handles (a failed `Gpu::kernel`) are no-ops.
-        unsafe {
-            let d = &self.ctx.device;
-            d.destroy_pipeline(self.pipeline, None);
-            d.destroy_pipeline_layout(self.layout, None);
-            d.destroy_descriptor_set_layout(self.set_layout, None);
-        }
     }
 }
 
@@ -90,30 +74,12 @@ impl Gpu {
                 "push constants of {push_constant_bytes} bytes exceed maxPushConstantsSize {max}"
             )));
         }
-        let d = &ctx.device;
-        let mut k = Kernel {
-            ctx: ctx.clone(),
-            set_layout: vk::DescriptorSetLayout::null(),
-            layout: vk::PipelineLayout::null(),
-            pipeline: vk::Pipeline::null(),
+        let handles = Handles::build(ctx, spirv, &spec, &BINDINGS, push_constant_bytes)?;
+        Ok(Kernel {
+            handles,
             workgroup,
             push_bytes: push_constant_bytes,
-        };
-        k.set_layout = Pipeline::set_layout(d, &BINDINGS)?;
-        let layouts = [k.set_layout];
-        let ranges = [vk::PushConstantRange {
-            stage_flags: vk::ShaderStageFlags::COMPUTE,
-            offset: 0,
-            size: push_constant_bytes,
-        }];
-        let mut info = vk::PipelineLayoutCreateInfo::default().set_layouts(&layouts);
-        if push_constant_bytes > 0 {
-            info = info.push_constant_ranges(&ranges);
-        }
-        k.layout = unsafe { d.create_pipeline_layout(&info, None) }
-            .vk_context("vkCreatePipelineLayout")?;
-        k.pipeline = Pipeline::compile(d, spirv, &spec, k.layout)?;
-        Ok(k)
+        })
     }
 
     /// Uploads `input` (non-empty) to binding 0, zero-fills binding 1 (`output_len`
@@ -138,7 +104,7 @@ impl Gpu {
         push_constants: &[u8],
         invocations: u32,
     ) -> Result<KernelOutput> {
-        if !Arc::ptr_eq(&kernel.ctx, &self.ctx) {
+        if !Arc::ptr_eq(&kernel.handles.ctx, &self.ctx) {
             return Err(Error::input("the kernel must come from this Gpu"));
         }
         let ctx = &self.ctx;
@@ -171,7 +137,7 @@ impl Gpu {
 
         let mut state = self.state();
         let commands = &mut state.0;
-        let set = commands.fresh_set(kernel.set_layout)?;
+        let set = commands.fresh_set(kernel.handles.set_layout)?;
         let info = |b: &Buffer| {
             [vk::DescriptorBufferInfo::default()
                 .buffer(b.buffer)
@@ -216,11 +182,11 @@ impl Gpu {
             );
 
             let bind = vk::PipelineBindPoint::COMPUTE;
-            d.cmd_bind_pipeline(cb, bind, kernel.pipeline);
-            d.cmd_bind_descriptor_sets(cb, bind, kernel.layout, 0, &[set], &[]);
+            d.cmd_bind_pipeline(cb, bind, kernel.handles.pipeline);
+            d.cmd_bind_descriptor_sets(cb, bind, kernel.handles.layout, 0, &[set], &[]);
             if !push_constants.is_empty() {
                 let stage = vk::ShaderStageFlags::COMPUTE;
-                d.cmd_push_constants(cb, kernel.layout, stage, 0, push_constants);
+                d.cmd_push_constants(cb, kernel.handles.layout, stage, 0, push_constants);
             }
             if timed {
                 d.cmd_write_timestamp(cb, S::COMPUTE_SHADER, timestamps, 0);

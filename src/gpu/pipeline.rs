@@ -19,12 +19,64 @@ pub(crate) const BINDINGS: [vk::DescriptorType; 5] = [
     vk::DescriptorType::STORAGE_BUFFER, // 4: per-pixel sample counts, u32, written
 ];
 
-/// A compute pipeline for the ray caster's interface, ready for `Gpu::dispatch`.
-pub struct Pipeline {
-    ctx: Arc<Context>,
+/// The three handles every compute pipeline owns, destroyed together; null
+/// handles (a creation that failed half-way) are no-ops.
+pub(crate) struct Handles {
+    pub(crate) ctx: Arc<Context>,
     pub(crate) set_layout: vk::DescriptorSetLayout,
     pub(crate) layout: vk::PipelineLayout,
     pub(crate) pipeline: vk::Pipeline,
+}
+
+impl Handles {
+    /// A set layout with one descriptor of each of `bindings`, a pipeline
+    /// layout with `push_constant_bytes` (0: none) and the compiled pipeline.
+    pub(crate) fn build(
+        ctx: &Arc<Context>,
+        spirv: &[u32],
+        spec: &[(u32, u32)],
+        bindings: &[vk::DescriptorType],
+        push_constant_bytes: u32,
+    ) -> Result<Handles> {
+        let d = &ctx.device;
+        let mut h = Handles {
+            ctx: ctx.clone(),
+            set_layout: vk::DescriptorSetLayout::null(),
+            layout: vk::PipelineLayout::null(),
+            pipeline: vk::Pipeline::null(),
+        };
+        h.set_layout = Pipeline::set_layout(d, bindings)?;
+        let layouts = [h.set_layout];
+        let ranges = [vk::PushConstantRange {
+            stage_flags: vk::ShaderStageFlags::COMPUTE,
+            offset: 0,
+            size: push_constant_bytes,
+        }];
+        let mut info = vk::PipelineLayoutCreateInfo::default().set_layouts(&layouts);
+        if push_constant_bytes > 0 {
+            info = info.push_constant_ranges(&ranges);
+        }
+        h.layout = unsafe { d.create_pipeline_layout(&info, None) }
+            .vk_context("vkCreatePipelineLayout")?;
+        h.pipeline = Pipeline::compile(d, spirv, spec, h.layout)?;
+        Ok(h)
+    }
+}
+
+impl Drop for Handles {
+    fn drop(&mut self) {
+        unsafe {
+            let d = &self.ctx.device;
+            d.destroy_pipeline(self.pipeline, None);
+            d.destroy_pipeline_layout(self.layout, None);
+            d.destroy_descriptor_set_layout(self.set_layout, None);
+        }
+    }
+}
+
+/// A compute pipeline for the ray caster's interface, ready for `Gpu::dispatch`.
+pub struct Pipeline {
+    pub(crate) handles: Handles,
     pub(crate) workgroup: [u32; 2],
 }
 
@@ -40,7 +92,7 @@ impl Pipeline {
     }
 
     pub(crate) fn ctx(&self) -> &Arc<Context> {
-        &self.ctx
+        &self.handles.ctx
     }
 
     pub(crate) fn new(
@@ -50,21 +102,8 @@ impl Pipeline {
         workgroup: [u32; 2],
     ) -> Result<Pipeline> {
         let spec = check(ctx, spirv, spec, &workgroup)?;
-        let d = &ctx.device;
-        let mut p = Pipeline {
-            ctx: ctx.clone(),
-            set_layout: vk::DescriptorSetLayout::null(),
-            layout: vk::PipelineLayout::null(),
-            pipeline: vk::Pipeline::null(),
-            workgroup,
-        };
-        p.set_layout = Self::set_layout(d, &BINDINGS)?;
-        let layouts = [p.set_layout];
-        let info = vk::PipelineLayoutCreateInfo::default().set_layouts(&layouts);
-        p.layout = unsafe { d.create_pipeline_layout(&info, None) }
-            .vk_context("vkCreatePipelineLayout")?;
-        p.pipeline = Self::compile(d, spirv, &spec, p.layout)?;
-        Ok(p)
+        let handles = Handles::build(ctx, spirv, &spec, &BINDINGS, 0)?;
+        Ok(Pipeline { handles, workgroup })
     }
 
     /// A descriptor set layout with one descriptor of each type at bindings 0, 1, ...
@@ -179,15 +218,4 @@ pub(crate) fn check(
         }
     }
     Ok(spec)
-}
-
-impl Drop for Pipeline {
-    fn drop(&mut self) {
-        unsafe {
-            let d = &self.ctx.device;
-            d.destroy_pipeline(self.pipeline, None);
-            d.destroy_pipeline_layout(self.layout, None);
-            d.destroy_descriptor_set_layout(self.set_layout, None);
-        }
-    }
 }

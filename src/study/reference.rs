@@ -22,13 +22,19 @@ pub fn unit_reference(scene: &Scene) -> Result<Image> {
 /// The converged reference: N samples per voxel length with the exact
 /// exponential (pow) correction, in f64, without early termination.
 pub fn converged_reference(scene: &Scene, oversample: u32) -> Result<Image> {
+    Ok(cpu::render::<f64>(&exponential(scene, oversample))?.image)
+}
+
+/// The scene sampled N times per voxel length with the exact exponential
+/// (pow) correction and no early termination: how every reference composites.
+fn exponential(scene: &Scene, oversample: u32) -> Scene {
     let mut s = scene.clone();
     s.sampling = Sampling {
         oversample,
         correction: Correction::Pow,
         termination: Sampling::NO_TERMINATION,
     };
-    Ok(cpu::render::<f64>(&s)?.image)
+    s
 }
 
 /// The Marschner-Lobb signal itself integrated along each ray: the continuous
@@ -37,13 +43,7 @@ pub fn converged_reference(scene: &Scene, oversample: u32) -> Result<Image> {
 /// voxel length with the exact exponential correction, in f64. The scene's
 /// volume must be the built-in signal (its box spans [-1, 1]^3).
 pub fn analytic_marschner_lobb(scene: &Scene, oversample: u32) -> Result<Image> {
-    let mut s = scene.clone();
-    s.sampling = Sampling {
-        oversample,
-        correction: Correction::Pow,
-        termination: Sampling::NO_TERMINATION,
-    };
-    let bound = Bound::<f64>::new(&s)?;
+    let bound = Bound::<f64>::new(&exponential(scene, oversample))?;
     let caster = bound.raycaster();
     let [width, height] = bound.size();
     let half = caster.params.box_max; // the box is centred: [-half, half] is [-1, 1]^3
