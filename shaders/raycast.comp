@@ -142,8 +142,8 @@ vec4 sample_ray(Ray ray, float t_enter, int j) {
 // segment may be partial: where the ray leaves mid-voxel it holds only the
 // samples before the exit (at least its unit sample, as unit sampling takes
 // it), and the per-segment corrections then solve for those samples against
-// the same unit target (the missing samples count as transparent). Early termination is tested after whole segments, for
-// every method alike.
+// the same unit target (the missing samples count as transparent). Early
+// termination is tested after whole segments, for every method alike.
 vec4 march(Ray ray, out uint samples) {
     int n = OVERSAMPLE;
     int correction = CORRECTION;

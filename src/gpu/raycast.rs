@@ -5,6 +5,7 @@ use std::io::Cursor;
 
 use super::{Gpu, Pipeline, TableImage, VolumeImage};
 use crate::camera::Projection;
+use crate::correction::MAX_OVERSAMPLE;
 use crate::image::Image;
 use crate::params::RaycastParams;
 use crate::scene::Scene;
@@ -83,6 +84,15 @@ impl PreparedScene {
     /// Uploads the volume (in its native type) and the table, builds the pipeline.
     pub fn new(gpu: &Gpu, scene: &Scene) -> Result<Self> {
         let params = RaycastParams::new(scene)?;
+        // The shader unrolls its sample loops N times (constant trip count):
+        // beyond MAX_OVERSAMPLE the pipeline would take minutes to compile.
+        // Larger N (converged references) is for the CPU renderer.
+        if scene.sampling.oversample > MAX_OVERSAMPLE {
+            return Err(Error::input(format!(
+                "oversampling {} exceeds the GPU's {MAX_OVERSAMPLE} (larger N renders with --backend cpu or cpu-f64)",
+                scene.sampling.oversample
+            )));
+        }
         let volume = &scene.volume;
         let volume_image = gpu.upload_volume(
             volume.dims(),
