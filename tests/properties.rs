@@ -3,6 +3,7 @@
 //! near-one opacities, N = 1, 2 and 64).
 
 use proptest::prelude::*;
+use proptest::test_runner::RngSeed;
 use voxcast::correction::{
     exact_factor, exact_root, polyfit_factor, polyfit_refined_factor, pow_correct, pow_target,
     pow_target_factor, MAX_OVERSAMPLE,
@@ -10,6 +11,20 @@ use voxcast::correction::{
 use voxcast::cpu::Bound;
 use voxcast::transfer::{ControlPoint, TransferFunction};
 use voxcast::{Camera, Correction, Projection, Sampling, Scene, Volume, Voxels};
+
+/// A fixed seed keeps CI repeatable; `VOXCAST_PROPTEST_SEED=N` explores other
+/// inputs (a failure is saved in tests/properties.proptest-regressions).
+fn config(cases: u32) -> ProptestConfig {
+    let seed = std::env::var("VOXCAST_PROPTEST_SEED")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(20261212);
+    ProptestConfig {
+        cases,
+        rng_seed: RngSeed::Fixed(seed),
+        ..ProptestConfig::default()
+    }
+}
 
 /// One opacity, drawn mostly from the places where arithmetic breaks.
 fn opacity() -> impl Strategy<Value = f64> {
@@ -60,7 +75,7 @@ fn factors_f32(a: &[f32]) -> [f32; 4] {
 const FAST_ROOT_BOUND: f64 = 0.5;
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 4000, ..ProptestConfig::default() })]
+    #![proptest_config(config(4000))]
 
     /// 0 <= p <= 1 and finite, for every method in f32 and f64, and the
     /// composited opacity of the segment stays in [0, 1].
@@ -169,7 +184,7 @@ fn scene() -> impl Strategy<Value = Scene> {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 300, ..ProptestConfig::default() })]
+    #![proptest_config(config(300))]
 
     /// Along every ray: no NaN or Inf, accumulated opacity in [0, 1] and
     /// non-decreasing, final colour finite.
