@@ -464,9 +464,9 @@ fn rays_that_miss_graze_and_run_along_the_box_faces() {
             }
         }
     }
-    // Grazing: a perspective ray that clips a corner of the box, in and out
-    // within one step, still takes its unit sample and nothing breaks.
-    render_everywhere(
+    // Grazing: perspective rays that clip the box's silhouette, in and out
+    // within one voxel length, still take their unit sample and nothing breaks.
+    let grazing = render_everywhere(
         &gpu,
         "grazing",
         |n, c| {
@@ -483,6 +483,15 @@ fn rays_that_miss_graze_and_run_along_the_box_faces() {
         },
         &[1, 16],
     );
+    // At N = 16 a ray that stays less than a voxel length in the box takes
+    // 1..=15 samples (one partial segment): some must.
+    let short_rays = grazing
+        .iter()
+        .filter(|(scene, _)| scene.sampling.oversample == 16)
+        .flat_map(|(_, frame)| frame.sample_counts.iter())
+        .filter(|&&s| (1..16).contains(&s))
+        .count();
+    assert!(short_rays > 0, "no ray grazed the box");
 }
 
 #[test]
