@@ -9,13 +9,196 @@ mod timing;
 
 pub use plot::{trade_plot, Series};
 pub use reference::{analytic_marschner_lobb, converged_reference, unit_reference};
-pub use report::{heat_map, write_markdown};
+pub use report::{heat_map, markdown, trade_series, write_markdown};
 pub use timing::{time_methods, Progress, Timing};
 
 use serde::Serialize;
 
 use crate::correction::Correction;
-use crate::metrics::ImageError;
+use crate::gpu::Gpu;
+use crate::image::Image;
+use crate::metrics::{image_error, ImageError};
+use crate::scene::Scene;
+use crate::{Error, Result};
+
+/// A scene to study, with the label the reports give it.
+#[derive(Debug, Clone)]
+pub struct StudyScene {
+    /// How reports name it (a file path, or the built-in scene's name).
+    pub label: String,
+    /// The scene (its N and correction are replaced by the study's).
+    pub scene: Scene,
+    /// The volume is the built-in Marschner-Lobb signal: measure against the
+    /// analytically integrated signal too.
+    pub marschner_lobb: bool,
+}
+
+/// One extra scene's timings.
+#[derive(Debug, Clone, Serialize)]
+pub struct SceneTimings {
+    /// The scene's label.
+    pub scene: String,
+    /// Its timings.
+    pub timings: Vec<Timing>,
+}
+
+/// The images a study compared, for writing out.
+#[derive(Debug, Clone)]
+pub struct StudyImages {
+    /// The unit-sampling reference.
+    pub unit: Image,
+    /// The converged reference.
+    pub converged: Image,
+    /// The analytic reference (Marschner-Lobb only).
+    pub analytic: Option<Image>,
+    /// The last GPU frame of every method at every N.
+    pub frames: Vec<MethodImage>,
+}
+
+/// A method's image at one N.
+pub type MethodImage = (Correction, u32, Image);
+
+/// Everything a study measured.
+#[derive(Debug, Clone, Serialize)]
+pub struct Study {
+    /// The main scene's label.
+    pub scene: String,
+    /// The methods, in timing order.
+    pub methods: Vec<Correction>,
+    /// The oversampling factors.
+    pub factors: Vec<u32>,
+    /// Timed frames per method and factor.
+    pub frames: usize,
+    /// Untimed rounds first.
+    pub warmup: usize,
+    /// The main scene's timings.
+    pub timings: Vec<Timing>,
+    /// Timings of the extra scenes.
+    pub extra_scenes: Vec<SceneTimings>,
+    /// The paper's speed figures, per scene and N.
+    pub speed: Vec<SpeedRow>,
+    /// The main scene's errors, per method and N.
+    pub errors: Vec<ErrorRow>,
+    /// The converged reference against twice its N.
+    pub reference_check: ReferenceCheck,
+    /// Whether that error is below every method's.
+    pub reference_converged: bool,
+    /// The images (not serialised).
+    #[serde(skip)]
+    pub images: StudyImages,
+}
+
+/// Runs a study: times every method at every N on `main` and the `extra`
+/// scenes (GPU), then measures the main scene's frames against the references
+/// (CPU, f64).
+pub fn run(
+    gpu: &Gpu,
+    main: &StudyScene,
+    extra: &[StudyScene],
+    options: &StudyOptions,
+    progress: &dyn Progress,
+) -> Result<Study> {
+    if options.factors.is_empty() || options.frames == 0 || options.methods.is_empty() {
+        return Err(Error::input(
+            "the study needs at least one method, one factor and one frame",
+        ));
+    }
+    let time_scene = |s: &StudyScene| -> Result<(Vec<Timing>, Vec<MethodImage>)> {
+        let (mut timings, mut frames) = (Vec::new(), Vec::new());
+        for &n in &options.factors {
+            progress.phase(&format!("timing {} x{n}", short(&s.label)));
+            let mut scene = s.scene.clone();
+            scene.sampling.oversample = n;
+            let (t, f) = time_methods(
+                gpu,
+                &scene,
+                &options.methods,
+                options.frames,
+                options.warmup,
+                progress,
+            )?;
+            timings.extend(t);
+            frames.extend(options.methods.iter().zip(f).map(|(&m, f)| (m, n, f.image)));
+        }
+        Ok((timings, frames))
+    };
+    let (timings, frames) = time_scene(main)?;
+    let mut speed: Vec<SpeedRow> = options
+        .factors
+        .iter()
+        .map(|&n| SpeedRow::from_timings(&main.label, n, &timings))
+        .collect();
+    let mut extra_scenes = Vec::new();
+    for s in extra {
+        let (t, _) = time_scene(s)?;
+        speed.extend(
+            options
+                .factors
+                .iter()
+                .map(|&n| SpeedRow::from_timings(&s.label, n, &t)),
+        );
+        extra_scenes.push(SceneTimings {
+            scene: s.label.clone(),
+            timings: t,
+        });
+    }
+
+    progress.phase("references (CPU, f64)");
+    let unit = unit_reference(&main.scene)?;
+    let converged = converged_reference(&main.scene, options.reference_n)?;
+    let double = converged_reference(&main.scene, 2 * options.reference_n)?;
+    let reference_check = ReferenceCheck {
+        oversample: options.reference_n,
+        vs_double: image_error(&converged, &double)?,
+    };
+    let analytic = match main.marschner_lobb {
+        true => Some(analytic_marschner_lobb(&main.scene, options.reference_n)?),
+        false => None,
+    };
+    let errors = frames
+        .iter()
+        .map(|(method, n, image)| {
+            Ok(ErrorRow {
+                method: *method,
+                oversample: *n,
+                vs_unit: image_error(image, &unit)?,
+                vs_converged: image_error(image, &converged)?,
+                vs_analytic: analytic
+                    .as_ref()
+                    .map(|a| image_error(image, a))
+                    .transpose()?,
+            })
+        })
+        .collect::<Result<Vec<_>>>()?;
+    let smallest = errors
+        .iter()
+        .map(|e| e.vs_converged.rmse)
+        .fold(f64::INFINITY, f64::min);
+    Ok(Study {
+        scene: main.label.clone(),
+        methods: options.methods.clone(),
+        factors: options.factors.clone(),
+        frames: options.frames,
+        warmup: options.warmup,
+        timings,
+        extra_scenes,
+        speed,
+        errors,
+        reference_converged: reference_check.vs_double.rmse < smallest,
+        reference_check,
+        images: StudyImages {
+            unit,
+            converged,
+            analytic,
+            frames,
+        },
+    })
+}
+
+/// The file name of a path-like label.
+pub(crate) fn short(label: &str) -> &str {
+    label.rsplit('/').next().unwrap_or(label)
+}
 
 /// What to measure.
 #[derive(Debug, Clone)]

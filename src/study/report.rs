@@ -2,7 +2,11 @@
 
 use std::fmt::Write;
 
+use super::{short, ErrorRow, Series, SpeedRow, Study, Timing};
+use crate::correction::Correction;
+use crate::gpu::DeviceInfo;
 use crate::image::Image;
+use crate::metrics::ImageError;
 
 /// A heat map of |image - reference| (largest over RGB): black at 0, through
 /// red and yellow to white at `full_scale` and above.
@@ -28,4 +32,229 @@ pub fn write_markdown(out: &mut String, header: &[&str], rows: &[Vec<String>]) {
         let _ = writeln!(out, "| {} |", row.join(" | "));
     }
     let _ = writeln!(out);
+}
+
+/// The trade plot's lines: per method, (median GPU ms, RMSE against the
+/// converged reference, N) for each factor.
+pub fn trade_series(study: &Study) -> Vec<Series> {
+    study
+        .methods
+        .iter()
+        .map(|&m| {
+            let points = study
+                .factors
+                .iter()
+                .filter_map(|&n| {
+                    let t = study
+                        .timings
+                        .iter()
+                        .find(|t| t.method == m && t.oversample == n)?;
+                    let e = study
+                        .errors
+                        .iter()
+                        .find(|e| e.method == m && e.oversample == n)?;
+                    Some((t.median_ms, e.vs_converged.rmse, n))
+                })
+                .collect();
+            (m.name().to_string(), points)
+        })
+        .collect()
+}
+
+fn sci(x: f64) -> String {
+    format!("{x:.2e}")
+}
+
+/// The study's tables as Markdown: timings, ratios, samples per second,
+/// errors against each reference, all metrics at `image_n`, the paper's speed
+/// figures (with min / avg / max over several scenes) and the reference check.
+pub fn markdown(study: &Study, info: &DeviceInfo, image_n: u32, seconds: f64) -> String {
+    let (label, methods, timings, speed, errors) = (
+        &study.scene,
+        &study.methods,
+        &study.timings,
+        &study.speed,
+        &study.errors,
+    );
+    let (check, converged) = (&study.reference_check, study.reference_converged);
+    let mut md = String::new();
+    let _ = writeln!(md, "# voxcast study: {label}\n");
+    let _ = writeln!(
+        md,
+        "Device: {} ({}; {} {}; Vulkan {}); {} CPUs. {} timed frames per method and factor after {} warm-up rounds, methods interleaved frame by frame; GPU times from timestamp queries. {:.0} s in all.\n",
+        info.name, info.device_type, info.driver_name, info.driver_info, info.api_version,
+        std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1), study.frames, study.warmup, seconds
+    );
+    let header: Vec<String> = std::iter::once("method".to_string())
+        .chain(study.factors.iter().map(|n| format!("x{n}")))
+        .collect();
+    let header: Vec<&str> = header.iter().map(String::as_str).collect();
+    let cell = |m: Correction, n: u32, f: &dyn Fn(&Timing, &ErrorRow) -> String| match (
+        timings.iter().find(|t| t.method == m && t.oversample == n),
+        errors.iter().find(|e| e.method == m && e.oversample == n),
+    ) {
+        (Some(t), Some(e)) => f(t, e),
+        (Some(t), None) => f(t, &errors[0]),
+        _ => "-".into(),
+    };
+    let table = |md: &mut String, title: &str, f: &dyn Fn(&Timing, &ErrorRow) -> String| {
+        let _ = writeln!(md, "## {title}\n");
+        let rows: Vec<Vec<String>> = methods
+            .iter()
+            .map(|&m| {
+                std::iter::once(m.name().to_string())
+                    .chain(study.factors.iter().map(|&n| cell(m, n, f)))
+                    .collect()
+            })
+            .collect();
+        write_markdown(md, &header, &rows);
+    };
+    table(
+        &mut md,
+        "GPU time per frame: median ms (quartiles)",
+        &|t, _| {
+            format!(
+                "{:.2} ({:.2}-{:.2})",
+                t.median_ms, t.quartiles_ms[0], t.quartiles_ms[1]
+            )
+        },
+    );
+    table(
+        &mut md,
+        "Frame time relative to `none` at the same N: median of per-round ratios (range over the rounds)",
+        &|t, _| match (t.ratio_to_none, t.ratio_range) {
+            (Some(r), Some(q)) => format!("{r:.3} ({:.3}-{:.3})", q[0], q[1]),
+            _ => "-".into(),
+        },
+    );
+    table(&mut md, "Samples per second (millions)", &|t, _| {
+        format!("{:.0}", t.samples_per_second / 1e6)
+    });
+    table(&mut md, "RMSE against the converged reference", &|_, e| {
+        sci(e.vs_converged.rmse)
+    });
+    table(
+        &mut md,
+        "RMSE against the unit-sampling image (N = 1, no correction)",
+        &|_, e| sci(e.vs_unit.rmse),
+    );
+    if errors.iter().any(|e| e.vs_analytic.is_some()) {
+        table(
+            &mut md,
+            "RMSE against the analytically integrated Marschner-Lobb signal",
+            &|_, e| e.vs_analytic.map_or("-".into(), |a| sci(a.rmse)),
+        );
+    }
+    let at: Vec<&ErrorRow> = errors.iter().filter(|e| e.oversample == image_n).collect();
+    if !at.is_empty() {
+        let _ = writeln!(
+            md,
+            "## All metrics at x{} against the converged reference\n",
+            image_n
+        );
+        let rows: Vec<Vec<String>> = at
+            .iter()
+            .map(|e| {
+                let ImageError {
+                    rmse,
+                    max_abs,
+                    psnr,
+                    ssim,
+                } = e.vs_converged;
+                vec![
+                    e.method.name().into(),
+                    sci(rmse),
+                    sci(max_abs),
+                    format!("{psnr:.1}"),
+                    format!("{ssim:.5}"),
+                ]
+            })
+            .collect();
+        write_markdown(
+            &mut md,
+            &["method", "RMSE", "max abs", "PSNR dB", "SSIM"],
+            &rows,
+        );
+    }
+    let _ = writeln!(
+        md,
+        "## The paper's speed figures (ratios of median GPU frame times)\n"
+    );
+    let fmt = |x: Option<f64>| x.map_or("-".into(), |v| format!("{v:.2}"));
+    let rows: Vec<Vec<String>> = speed
+        .iter()
+        .map(|s| {
+            vec![
+                short(&s.scene).into(),
+                format!("x{}", s.oversample),
+                fmt(s.correction_speedup),
+                fmt(s.frame_speedup_vs_pow),
+                fmt(s.frame_speedup_vs_table),
+            ]
+        })
+        .collect();
+    write_markdown(
+        &mut md,
+        &[
+            "scene",
+            "N",
+            "correction cost: pow / polyfit",
+            "frame: pow / polyfit",
+            "frame: table / polyfit",
+        ],
+        &rows,
+    );
+    let scenes: std::collections::BTreeSet<&str> = speed.iter().map(|s| s.scene.as_str()).collect();
+    if scenes.len() > 1 {
+        let _ = writeln!(md, "Over {} scenes (min / avg / max):\n", scenes.len());
+        let rows: Vec<Vec<String>> = study
+            .factors
+            .iter()
+            .map(|&n| {
+                let stat = |f: &dyn Fn(&SpeedRow) -> Option<f64>| {
+                    let v: Vec<f64> = speed
+                        .iter()
+                        .filter(|s| s.oversample == n)
+                        .filter_map(f)
+                        .collect();
+                    if v.is_empty() {
+                        return "-".into();
+                    }
+                    let (lo, hi) = v
+                        .iter()
+                        .fold((f64::INFINITY, 0.0f64), |(a, b), &x| (a.min(x), b.max(x)));
+                    format!(
+                        "{lo:.2} / {:.2} / {hi:.2}",
+                        v.iter().sum::<f64>() / v.len() as f64
+                    )
+                };
+                vec![
+                    format!("x{n}"),
+                    stat(&|s| s.correction_speedup),
+                    stat(&|s| s.frame_speedup_vs_pow),
+                    stat(&|s| s.frame_speedup_vs_table),
+                ]
+            })
+            .collect();
+        write_markdown(
+            &mut md,
+            &[
+                "N",
+                "correction cost: pow / polyfit",
+                "frame: pow / polyfit",
+                "frame: table / polyfit",
+            ],
+            &rows,
+        );
+    }
+    let _ = writeln!(
+        md,
+        "Converged reference: CPU, f64, pow at N = {}, no early termination; its RMSE against N = {} is {} ({}: every method's error is {}).\n",
+        check.oversample,
+        2 * check.oversample,
+        sci(check.vs_double.rmse),
+        if converged { "converged" } else { "NOT converged" },
+        if converged { "larger" } else { "not all larger" }
+    );
+    md
 }

@@ -36,16 +36,17 @@ pub struct Timing {
     pub samples_per_second: f64,
 }
 
-/// Called once per frame rendered (for a progress bar).
+/// Told of the study's progress (for a progress bar).
 pub trait Progress {
-    /// One more frame.
+    /// One more frame rendered.
     fn tick(&self);
+    /// A new phase begins.
+    fn phase(&self, _what: &str) {}
 }
 
-impl<F: Fn()> Progress for F {
-    fn tick(&self) {
-        self()
-    }
+/// No progress report.
+impl Progress for () {
+    fn tick(&self) {}
 }
 
 /// Times `methods` on `scene` at its N: `warmup` untimed rounds, then
