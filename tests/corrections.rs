@@ -145,3 +145,81 @@ fn exact_reproduces_the_unit_images_opacity() {
         assert!(d.max_abs[3] < 1e-6, "N = {n}: {d:?}");
     }
 }
+
+/// The paper's target on a front surface, along one ray: a volume whose
+/// value rises linearly along the ray, opacity rising with it and colour
+/// going from red (low values) to blue (high). Each segment's unit sample is
+/// its least opaque, so `exact` composites the unit image's opacity exactly,
+/// but hands it to the segment's later, bluer samples: its colour is biased
+/// towards blue against both the unit image and the converged one, where pow
+/// stays close to the converged image.
+#[test]
+fn on_a_rising_edge_exact_keeps_the_unit_opacity_but_shifts_the_colour() {
+    use voxcast::transfer::{ControlPoint, TransferFunction};
+    use voxcast::{Camera, Scene, Volume, Voxels};
+    let n = 16u32;
+    let values = (0..n * 4 * 4)
+        .map(|i| (i % n) as f32 / (n - 1) as f32)
+        .collect();
+    let volume = Volume::new([n, 4, 4], [1.0; 3], Voxels::F32(values)).unwrap();
+    let transfer = TransferFunction::new(
+        vec![
+            ControlPoint {
+                x: 0.0,
+                rgba: [1.0, 0.0, 0.0, 0.0],
+            },
+            ControlPoint {
+                x: 1.0,
+                rgba: [0.0, 0.0, 1.0, 0.6],
+            },
+        ],
+        [0.0, 1.0],
+    )
+    .unwrap();
+    // Looking along +x through the middle of the box: the ray enters at value 0.
+    let camera = Camera::orbit(volume.extent(), 180.0, 0.0, Projection::Orthographic, 1, 1);
+    let render = |oversample, correction| {
+        let scene = Scene {
+            volume: volume.clone(),
+            transfer: transfer.clone(),
+            camera: camera.clone(),
+            sampling: Sampling {
+                oversample,
+                correction,
+                termination: Sampling::NO_TERMINATION,
+            },
+        };
+        cpu::render::<f64>(&scene).unwrap().image.pixels[0]
+    };
+    let unit = render(1, Correction::None);
+    let exact = render(5, Correction::Exact);
+    let pow = render(5, Correction::Pow);
+    let converged = render(512, Correction::Pow);
+    let blue_share = |p: [f32; 4]| p[2] / (p[0] + p[2]);
+    println!("unit {unit:?}\nexact {exact:?}\npow {pow:?}\nconverged {converged:?}");
+    println!(
+        "blue share: unit {:.4}, exact {:.4}, pow {:.4}, converged {:.4}",
+        blue_share(unit),
+        blue_share(exact),
+        blue_share(pow),
+        blue_share(converged)
+    );
+    assert!(
+        (exact[3] - unit[3]).abs() < 1e-6,
+        "exact keeps the unit opacity"
+    );
+    assert!(blue_share(exact) > blue_share(unit) && blue_share(exact) > blue_share(converged));
+    // Measured: exact is 0.028 off the converged colour, pow 0.0004 (70x);
+    // the bound asks for a clear 4x so that the test tracks the bias, not noise.
+    let off = |p: [f32; 4]| {
+        (0..3)
+            .map(|c| (p[c] - converged[c]).abs())
+            .fold(0.0, f32::max)
+    };
+    assert!(
+        off(exact) > 4.0 * off(pow),
+        "exact {} vs pow {}",
+        off(exact),
+        off(pow)
+    );
+}
