@@ -40,6 +40,9 @@ pub struct Camera {
 
 /// The largest image side voxcast accepts before asking a device.
 pub const MAX_IMAGE_SIDE: u32 = 16384;
+/// The most pixels in an image (8192 x 8192): a frame and its readback take
+/// 20 bytes a pixel, so this bounds them at 1.3 GB.
+pub const MAX_PIXELS: u64 = 1 << 26;
 
 /// The camera as the ray caster uses it: `right` and `up` are scaled so that
 /// screen coordinates in [-1, 1] reach the edges of the view.
@@ -98,6 +101,13 @@ impl Camera {
                     "image {name} {side} is outside 1..={MAX_IMAGE_SIDE}"
                 )));
             }
+        }
+        let pixels = self.width as u64 * self.height as u64;
+        if pixels > MAX_PIXELS {
+            return Err(Error::input(format!(
+                "image {}x{} has {pixels} pixels, more than voxcast's limit of {MAX_PIXELS}",
+                self.width, self.height
+            )));
         }
         let finite = [self.eye, self.target, self.up]
             .iter()

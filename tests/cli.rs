@@ -138,6 +138,8 @@ fn bad_input_fails_with_a_message() {
         (&["render", "--tf", "0.5:1,1"], "transfer-function point"),
         (&["render", "--tf", "nosuchpreset"], "preset"),
         (&["render", "--ml-size", "1"], "at least 2"),
+        (&["render", "--ml-size", "2048"], "GiB"),
+        (&["render", "--size", "16384x16384"], "pixels"),
         (
             &[
                 "render",

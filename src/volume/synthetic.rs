@@ -1,14 +1,26 @@
 //! Synthetic volumes with known content.
 
 use super::{Volume, Voxels};
-use crate::Result;
+use crate::{Error, Result};
+
+/// The largest synthetic volume voxcast builds in memory (a 1024^3 float volume).
+pub const MAX_SYNTHETIC_BYTES: u64 = 1 << 32;
 
 /// The Marschner-Lobb test signal (Marschner & Lobb 1994) on an n^3 float grid
 /// over [-1, 1]^3, with f_M = 6 and alpha = 0.25:
 /// `rho = ((1 - sin(pi z / 2)) + alpha (1 + cos(2 pi f_M cos(pi r / 2)))) / (2 (1 + alpha))`,
 /// `r = sqrt(x^2 + y^2)`. Values lie in [0, 1].
 pub fn marschner_lobb(n: u32) -> Result<Volume> {
-    let count = super::checked_voxel_count([n, n, n])? as usize;
+    let count = super::checked_voxel_count([n, n, n])?;
+    // Float voxels: 4 bytes each, made in memory (a file's size bounds a read volume).
+    if count * 4 > MAX_SYNTHETIC_BYTES {
+        return Err(Error::input(format!(
+            "a {n}^3 float volume needs {} GiB; voxcast makes synthetic volumes up to {} GiB",
+            count * 4 >> 30,
+            MAX_SYNTHETIC_BYTES >> 30
+        )));
+    }
+    let count = count as usize;
     let mut voxels = Vec::with_capacity(count);
     let coordinate = |i: u32| -1.0 + 2.0 * i as f64 / (n - 1) as f64;
     for k in 0..n {
