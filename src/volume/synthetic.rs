@@ -16,7 +16,7 @@ pub fn marschner_lobb(n: u32) -> Result<Volume> {
     if count * 4 > MAX_SYNTHETIC_BYTES {
         return Err(Error::input(format!(
             "a {n}^3 float volume needs {} GiB; voxcast makes synthetic volumes up to {} GiB",
-            count * 4 >> 30,
+            (count * 4) >> 30,
             MAX_SYNTHETIC_BYTES >> 30
         )));
     }
