@@ -287,3 +287,22 @@ fn study_writes_every_output() {
     let md = std::fs::read_to_string(out.join("study.md")).unwrap();
     assert!(md.contains("RMSE against the converged reference") && md.contains("pow / polyfit"));
 }
+
+/// Output piped into a reader that has gone (e.g. `| head -0`): an error
+/// message and a non-zero exit, not a panic.
+#[test]
+fn a_closed_stdout_is_an_error_not_a_panic() {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_voxcast"))
+        .args(["fit-error", "--size", "16x16", "--ml-size", "16"])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Close the read end before the command has computed anything to print.
+    drop(child.stdout.take());
+    let out = child.wait_with_output().unwrap();
+    let message = stderr(&out);
+    assert!(!out.status.success(), "{message}");
+    assert!(!message.contains("panicked"), "{message}");
+    assert!(message.contains("writing to stdout"), "{message}");
+}
