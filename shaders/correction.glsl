@@ -37,6 +37,25 @@ float pow_correct(float a, float inv_n) {
 // product of positive decreasing linear factors, so it is convex and
 // decreasing on [0, 1] and the root is unique.
 
+// The root in [0, 1] of the quadratic through (0, f0), (1/2, fh), (1, f1).
+float quadratic_root(float f0, float fh, float f1) {
+    if (f1 >= 0.0) {
+        return 1.0; // p = 1 is an exact root (a sample of opacity 1, or nothing to correct)
+    }
+    // Q(p) = qa p^2 + qb p + qc with qa = 2 (f0 - 2 fh + f1), qb = 4 fh - 3 f0 - f1,
+    // qc = f0. Its discriminant qb^2 - 4 qa qc, rewritten in f0, fh, f1, is
+    //     (f0 + f1 - 4 fh)^2 - 4 f0 f1,
+    // a sum of two non-negative terms (f0 > 0 > f1): no cancellation, and it
+    // cannot turn negative by rounding, even where the two roots nearly meet.
+    float qb = 4.0 * fh - 3.0 * f0 - f1;
+    float qc = f0;
+    float spread = f0 + f1 - 4.0 * fh;
+    float disc = spread * spread - 4.0 * f0 * f1;
+    // Q(0) > 0 > Q(1): the root in (0, 1) is the smaller one, 2 qc / (-qb + sqrt(disc)),
+    // whose denominator is a sum of positive terms (-qb >= f0 - f1 > 0 as F is convex).
+    return clamp(2.0 * qc / (sqrt(disc) - qb), 0.0, 1.0);
+}
+
 // The paper's fast approximation of that root: F is sampled at p = 0, 1/2, 1
 // and replaced by the quadratic through those points (the inverse Vandermonde
 // matrix is constant); its root in [0, 1] is taken with the cancellation-free
@@ -49,24 +68,7 @@ float fitted_root(float a[MAX_OVERSAMPLE], int count, float target, float f0) {
         half_product *= 1.0 - 0.5 * a[s];
         full_product *= 1.0 - a[s];
     }
-    float fh = half_product - target;
-    float f1 = full_product - target;
-    if (f1 >= 0.0) {
-        return 1.0; // p = 1 is an exact root (a sample of opacity 1, or nothing to correct)
-    }
-    // Q(p) = qa p^2 + qb p + qc through (0, f0), (1/2, fh), (1, f1):
-    // qa = 2 (f0 - 2 fh + f1), qb = 4 fh - 3 f0 - f1, qc = f0. Its discriminant
-    // qb^2 - 4 qa qc, rewritten in f0, fh, f1, is
-    //     (f0 + f1 - 4 fh)^2 - 4 f0 f1,
-    // a sum of two non-negative terms (f0 > 0 > f1): no cancellation, and it
-    // cannot turn negative by rounding, even where the two roots nearly meet.
-    float qb = 4.0 * fh - 3.0 * f0 - f1;
-    float qc = f0;
-    float spread = f0 + f1 - 4.0 * fh;
-    float disc = spread * spread - 4.0 * f0 * f1;
-    // Q(0) > 0 > Q(1): the root in (0, 1) is the smaller one, 2 qc / (-qb + sqrt(disc)),
-    // whose denominator is a sum of positive terms (-qb >= f0 - f1 > 0 as F is convex).
-    return clamp(2.0 * qc / (sqrt(disc) - qb), 0.0, 1.0);
+    return quadratic_root(f0, half_product - target, full_product - target);
 }
 
 // F(p) and F'(p) in one pass over the segment, by the product rule.
@@ -181,30 +183,39 @@ float polyfit_refined_factor(float a[MAX_OVERSAMPLE], int count) {
 // prod_s (1 - a[s])^(1/N) = (prod_s (1 - a[s]))^(1/N), one pow per segment
 // instead of N, so a segment whose unit sample is transparent still shows
 // what its other samples hold; then the fitted root and one refining step.
-float pow_target(float a[MAX_OVERSAMPLE], int count, float inv_n) {
+// Also gives the segment's products prod (1 - a[s] / 2) and prod (1 - a[s]),
+// which the fit needs: one pass over the segment for both.
+float pow_target(float a[MAX_OVERSAMPLE], int count, float inv_n, out float half_product,
+                 out float full_product) {
     // The product underflows float where many samples are nearly opaque (1e-3^13
     // already does), and its N-th root would then read 0 instead of a fair
     // opacity: keep it scaled by exact powers of 2. Every factor is 0 or at
     // least 2^-24, so the scaled product never drops below 2^-88 (no denormals).
+    half_product = 1.0;
     float product = 1.0;
     float exponent = 0.0;
     for (int s = 0; s < count; ++s) {
+        half_product *= 1.0 - 0.5 * a[s];
         product *= 1.0 - a[s];
         if (product < POW2_MINUS_64) {
             product *= POW2_64;
             exponent -= 64.0;
         }
     }
+    full_product = ldexp(product, int(exponent));
     return pow(product, inv_n) * exp2(exponent * inv_n);
 }
 
 float pow_target_factor(float a[MAX_OVERSAMPLE], int count, float inv_n) {
-    float target = pow_target(a, count, inv_n);
+    float half_product;
+    float full_product;
+    float target = pow_target(a, count, inv_n, half_product, full_product);
     float f0 = 1.0 - target;
     if (f0 <= 0.0) {
         return 0.0; // a transparent segment
     }
-    return refine_root(a, count, target, f0, fitted_root(a, count, target, f0));
+    float p = quadratic_root(f0, half_product - target, full_product - target);
+    return refine_root(a, count, target, f0, p);
 }
 
 // The factor p of a per-segment correction (the caller's N > 1).

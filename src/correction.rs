@@ -130,19 +130,23 @@ pub fn pow_correct<R: Real>(a: R, inv_n: R) -> R {
 /// The paper's fast approximation of the root: the quadratic through
 /// F(0) = `f0`, F(1/2), F(1), solved in the cancellation-free form.
 pub fn fitted_root<R: Real>(a: &[R], target: R, f0: R) -> R {
-    let (one, half, two, three, four) = (R::one(), R::of(0.5), R::of(2.0), R::of(3.0), R::of(4.0));
+    let (one, half) = (R::one(), R::of(0.5));
     let mut half_product = one;
     let mut full_product = one;
     for &a_s in a {
         half_product = half_product * (one - half * a_s);
         full_product = full_product * (one - a_s);
     }
-    let fh = half_product - target;
-    let f1 = full_product - target;
+    quadratic_root(f0, half_product - target, full_product - target)
+}
+
+/// The root in [0, 1] of the quadratic through (0, f0), (1/2, fh), (1, f1).
+pub fn quadratic_root<R: Real>(f0: R, fh: R, f1: R) -> R {
+    let (two, three, four) = (R::of(2.0), R::of(3.0), R::of(4.0));
     if f1 >= R::zero() {
-        return one; // p = 1 is an exact root (a sample of opacity 1, or nothing to correct)
+        return R::one(); // p = 1 is an exact root (a sample of opacity 1, or nothing to correct)
     }
-    // Q(p) = qa p^2 + qb p + qc through (0, f0), (1/2, fh), (1, f1), with the
+    // Q(p) = qa p^2 + qb p + qc through the three points, with the
     // discriminant qb^2 - 4 qa qc written as (f0 + f1 - 4 fh)^2 - 4 f0 f1: a sum
     // of non-negative terms (f0 > 0 > f1), free of cancellation.
     let qb = four * fh - three * f0 - f1;
@@ -256,31 +260,45 @@ pub fn polyfit_refined_factor<R: Real>(a: &[R]) -> R {
 }
 
 /// The target of `pow-target`: the segment's transmittance under the pow
-/// correction, `(prod_s (1 - a[s]))^(1/N)`. The product is kept scaled by exact powers of 2, as it underflows where
-/// many samples are nearly opaque (its N-th root would then read 0).
+/// correction, `(prod_s (1 - a[s]))^(1/N)`.
 pub fn pow_target<R: Real>(a: &[R], inv_n: R) -> R {
+    pow_target_and_products(a, inv_n).0
+}
+
+/// The pow target and the segment's products `prod (1 - a[s] / 2)` and
+/// `prod (1 - a[s])` that the fit needs, in one pass. The product is kept
+/// scaled by exact powers of 2, as it underflows where many samples are
+/// nearly opaque (its N-th root would then read 0).
+pub fn pow_target_and_products<R: Real>(a: &[R], inv_n: R) -> (R, R, R) {
+    let (one, half) = (R::one(), R::of(0.5));
     let (low, scale) = (R::of(5.421011e-20), R::of(1.8446744e19)); // 2^-64, 2^64
-    let mut product = R::one();
+    let mut half_product = one;
+    let mut product = one;
     let mut exponent = R::zero();
     for &a_s in a {
-        product = product * (R::one() - a_s);
+        half_product = half_product * (one - half * a_s);
+        product = product * (one - a_s);
         if product < low {
             product = product * scale;
             exponent = exponent - R::of(64.0);
         }
     }
-    product.powf(inv_n) * (exponent * inv_n).exp2()
+    // GLSL's ldexp(product, int(exponent)): exact (or 0 where it underflows).
+    let full_product = product * R::of(2.0).powi(exponent.trunc_i32());
+    let target = product.powf(inv_n) * (exponent * inv_n).exp2();
+    (target, half_product, full_product)
 }
 
 /// `pow-target`: the pow correction's segment transmittance as the target
 /// (one pow per segment), the fitted root and one refining step.
 pub fn pow_target_factor<R: Real>(a: &[R], inv_n: R) -> R {
-    let target = pow_target(a, inv_n);
+    let (target, half_product, full_product) = pow_target_and_products(a, inv_n);
     let f0 = R::one() - target;
     if f0 <= R::zero() {
         return R::zero(); // a transparent segment
     }
-    refine_root(a, target, f0, fitted_root(a, target, f0))
+    let p = quadratic_root(f0, half_product - target, full_product - target);
+    refine_root(a, target, f0, p)
 }
 
 /// The factor p of a per-segment correction, for N > 1 (`inv_n = 1 / N`).
