@@ -24,6 +24,8 @@ pub struct Sampling {
 impl Sampling {
     /// A termination threshold that no ray reaches.
     pub const NO_TERMINATION: f32 = 2.0;
+    /// The default early-termination opacity.
+    pub const DEFAULT_TERMINATION: f32 = 0.99;
 }
 
 impl Default for Sampling {
@@ -31,7 +33,7 @@ impl Default for Sampling {
         Sampling {
             oversample: 5,
             correction: Correction::Polyfit,
-            termination: 0.99,
+            termination: Sampling::DEFAULT_TERMINATION,
         }
     }
 }

@@ -85,7 +85,7 @@ impl Defaults {
     /// `render`, `compare`, `fit-error`: the built-in scene's.
     pub const RENDER: Defaults = Defaults {
         size: DEFAULT_IMAGE_SIZE,
-        termination: 0.99,
+        termination: Sampling::DEFAULT_TERMINATION,
     };
 }
 

@@ -335,12 +335,7 @@ fn bind(
             .image_view(view)
             .image_layout(L::GENERAL)]
     });
-    let buffer = |b: &Buffer| {
-        [vk::DescriptorBufferInfo::default()
-            .buffer(b.buffer)
-            .range(b.size)]
-    };
-    let (uniforms, samples) = (buffer(&t.uniforms), buffer(&t.samples));
+    let (uniforms, samples) = (t.uniforms.descriptor(), t.samples.descriptor());
     let write = |binding: u32| {
         vk::WriteDescriptorSet::default()
             .dst_set(set)

@@ -138,12 +138,7 @@ impl Gpu {
         let mut state = self.state();
         let commands = &mut state.0;
         let set = commands.fresh_set(kernel.handles.set_layout)?;
-        let info = |b: &Buffer| {
-            [vk::DescriptorBufferInfo::default()
-                .buffer(b.buffer)
-                .range(b.size)]
-        };
-        let (src_info, dst_info) = (info(&src), info(&dst));
+        let (src_info, dst_info) = (src.descriptor(), dst.descriptor());
         let write = |binding: u32| {
             vk::WriteDescriptorSet::default()
                 .dst_set(set)

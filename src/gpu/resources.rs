@@ -85,6 +85,13 @@ pub(crate) struct Buffer {
 }
 
 impl Buffer {
+    /// The whole buffer as a descriptor's buffer info.
+    pub fn descriptor(&self) -> [vk::DescriptorBufferInfo; 1] {
+        [vk::DescriptorBufferInfo::default()
+            .buffer(self.buffer)
+            .range(self.size)]
+    }
+
     pub fn new(
         ctx: &Arc<Context>,
         size: u64,
