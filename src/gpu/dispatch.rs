@@ -7,7 +7,7 @@ use ash::vk;
 use vk::{AccessFlags as A, ImageLayout as L, PipelineStageFlags as S};
 
 use super::context::Context;
-use super::pipeline::{Pipeline, BINDINGS};
+use super::pipeline::{descriptor_write, Pipeline, BINDINGS};
 use super::resources::{barrier, Buffer, Image, DEVICE, READBACK, UNIFORM};
 use super::{Frame, TableImage, VolumeImage};
 use crate::error::VkContext;
@@ -336,12 +336,7 @@ fn bind(
             .image_layout(L::GENERAL)]
     });
     let (uniforms, samples) = (t.uniforms.descriptor(), t.samples.descriptor());
-    let write = |binding: u32| {
-        vk::WriteDescriptorSet::default()
-            .dst_set(set)
-            .dst_binding(binding)
-            .descriptor_type(BINDINGS[binding as usize])
-    };
+    let write = |binding| descriptor_write(set, &BINDINGS, binding);
     let writes = [
         write(0).image_info(&images[0]),
         write(1).image_info(&images[1]),

@@ -9,7 +9,7 @@ use vk::{AccessFlags as A, BufferUsageFlags as U, PipelineStageFlags as S};
 
 use super::context::Context;
 use super::dispatch::read_timestamps;
-use super::pipeline::{check as check_shader, Handles};
+use super::pipeline::{check as check_shader, descriptor_write, Handles};
 use super::resources::{barrier, Buffer, DEVICE, READBACK, UPLOAD};
 use super::Gpu;
 use crate::{Error, Result};
@@ -139,12 +139,7 @@ impl Gpu {
         let commands = &mut state.0;
         let set = commands.fresh_set(kernel.handles.set_layout)?;
         let (src_info, dst_info) = (src.descriptor(), dst.descriptor());
-        let write = |binding: u32| {
-            vk::WriteDescriptorSet::default()
-                .dst_set(set)
-                .dst_binding(binding)
-                .descriptor_type(BINDINGS[binding as usize])
-        };
+        let write = |binding| descriptor_write(set, &BINDINGS, binding);
         let writes = [
             write(0).buffer_info(&src_info),
             write(1).buffer_info(&dst_info),

@@ -19,6 +19,19 @@ pub(crate) const BINDINGS: [vk::DescriptorType; 5] = [
     vk::DescriptorType::STORAGE_BUFFER, // 4: per-pixel sample counts, u32, written
 ];
 
+/// A descriptor write to `binding` of `set`, whose layout has one descriptor
+/// of each of `types` (the caller adds the image or buffer info).
+pub(crate) fn descriptor_write<'a>(
+    set: vk::DescriptorSet,
+    types: &[vk::DescriptorType],
+    binding: u32,
+) -> vk::WriteDescriptorSet<'a> {
+    vk::WriteDescriptorSet::default()
+        .dst_set(set)
+        .dst_binding(binding)
+        .descriptor_type(types[binding as usize])
+}
+
 /// The three handles every compute pipeline owns, destroyed together; null
 /// handles (a creation that failed half-way) are no-ops.
 pub(crate) struct Handles {
