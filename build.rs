@@ -18,6 +18,16 @@ type Defines = &'static [(&'static str, &'static str)];
 const VARIANTS: &[(&str, &str, Defines)] = &[
     ("raycast_r8", "raycast.comp", &[("VOXEL_FORMAT", "r8")]),
     ("raycast_r16", "raycast.comp", &[("VOXEL_FORMAT", "r16")]),
+    (
+        "raycast_r8_snorm",
+        "raycast.comp",
+        &[("VOXEL_FORMAT", "r8_snorm")],
+    ),
+    (
+        "raycast_r16_snorm",
+        "raycast.comp",
+        &[("VOXEL_FORMAT", "r16_snorm")],
+    ),
     ("raycast_r32f", "raycast.comp", &[("VOXEL_FORMAT", "r32f")]),
     ("correction_bench", "correction_bench.comp", &[]),
 ];

@@ -129,3 +129,69 @@ fn early_termination_differs_only_where_a_ray_straddles_the_threshold() {
         "{straddling} of {pixels} pixels straddle the threshold"
     );
 }
+
+/// Signed volumes stay signed on the GPU (R8_SNORM, R16_SNORM): the signal
+/// spread over the whole signed range, negative half included, with the window
+/// over the raw values, matches the CPU within the same bounds.
+#[test]
+fn signed_voxel_types_cover_their_negative_half() {
+    use voxcast::volume::{Volume, Voxels};
+    let gpu = common::gpu();
+    let (max_abs, mean_abs) = if common::is_lavapipe(&gpu) {
+        (LAVAPIPE_MAX_ABS, LAVAPIPE_MEAN_ABS)
+    } else {
+        (MAX_ABS, MEAN_ABS)
+    };
+    let float = common::scene(VoxelType::F32, Projection::Perspective, 1, Correction::None);
+    let signal: Vec<f32> = (0..float.volume.voxels().len())
+        .map(|i| 2.0 * float.volume.voxels().normalised(i) - 1.0)
+        .collect();
+    let volumes = [
+        Voxels::I8(signal.iter().map(|v| (v * 127.0).round() as i8).collect()),
+        Voxels::I16(
+            signal
+                .iter()
+                .map(|v| (v * 32767.0).round() as i16)
+                .collect(),
+        ),
+    ];
+    for voxels in volumes {
+        let volume = Volume::new(float.volume.dims(), [1.0; 3], voxels).unwrap();
+        let (lo, hi) = volume.voxels().range();
+        assert!(lo < -100.0, "the test needs negative voxels, got {lo}");
+        for (n, correction) in [
+            (1, Correction::None),
+            (5, Correction::Polyfit),
+            (5, Correction::Pow),
+        ] {
+            let mut scene = common::scene(VoxelType::F32, Projection::Perspective, n, correction);
+            scene.transfer.window = [lo, hi];
+            scene.volume = volume.clone();
+            scene.sampling.termination = Sampling::NO_TERMINATION;
+            let on_gpu = gpu::raycast::render(&gpu, &scene).unwrap();
+            common::assert_no_validation_errors(&gpu);
+            let on_cpu = cpu::render::<f32>(&scene).unwrap();
+            let diff = difference(&on_gpu.image, &on_cpu.image).unwrap();
+            let label = format!("{} N={n} {correction}", volume.voxel_type().name());
+            assert!(
+                diff.max() <= max_abs && diff.mean() <= mean_abs,
+                "{label}: {diff:?}"
+            );
+            // The signed window must show the same picture as the float volume.
+            let mut reference =
+                common::scene(VoxelType::F32, Projection::Perspective, n, correction);
+            reference.sampling.termination = Sampling::NO_TERMINATION;
+            let expected = cpu::render::<f32>(&reference).unwrap();
+            let quantised = difference(&on_cpu.image, &expected.image).unwrap();
+            // Quantisation to 8 or 16 bits moves the rings: measured worst
+            // channel differences 1.14e-2 (int8) and 4.6e-5 (int16) on lavapipe;
+            // the bounds leave 2-3x headroom, and each is far below the other
+            // type's error, so a wrong scale or offset fails.
+            let bound = match volume.voxel_type() {
+                VoxelType::I8 => 3e-2,
+                _ => 1.5e-4,
+            };
+            assert!(quantised.max() <= bound, "{label} vs float: {quantised:?}");
+        }
+    }
+}

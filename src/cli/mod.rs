@@ -106,6 +106,13 @@ struct RenderArgs {
     /// Print one line of JSON on stdout: device, settings, timings, samples, bytes.
     #[arg(long)]
     json: bool,
+    /// Frames to render of the same scene (GPU: uploaded and compiled once);
+    /// the PNG is the last one. With --json: each frame's wall-clock and GPU
+    /// ms, and their medians over frames 2..K (lavapipe compiles pipelines
+    /// lazily, so the first frame can take seconds).
+    #[arg(long, value_name = "K", default_value_t = 1,
+          value_parser = clap::value_parser!(u32).range(1..=100_000))]
+    frames: u32,
 }
 
 #[derive(clap::Args)]
@@ -168,41 +175,84 @@ pub(crate) fn check_validation(gpu: &Gpu) -> Result<()> {
 
 fn render(args: RenderArgs) -> Result<ExitCode> {
     let scene = args.scene.build()?;
+    let frames = args.frames as usize;
     let started = Instant::now();
-    let (image, samples, gpu_ms, device_bytes, device) = match args.backend {
+    // Per frame: wall-clock ms (dispatch, wait and readback; the CPU
+    // renderers: the whole render) and GPU timestamp ms where the queue has them.
+    let mut frame_ms = Vec::with_capacity(frames);
+    let mut frame_gpu_ms = Vec::with_capacity(frames);
+    let mut prepare_ms = None;
+    let (image, samples, device_bytes, device) = match args.backend {
         Backend::Gpu => {
             let gpu = args.device.open()?;
-            let frame = gpu::raycast::render(&gpu, &scene)?;
+            let prepare_started = Instant::now();
+            let prepared = gpu::raycast::PreparedScene::new(&gpu, &scene)?;
+            prepare_ms = Some(prepare_started.elapsed().as_secs_f64() * 1e3);
+            let mut last = None;
+            for _ in 0..frames {
+                let frame_started = Instant::now();
+                let frame = prepared.frame(&gpu)?;
+                frame_ms.push(frame_started.elapsed().as_secs_f64() * 1e3);
+                frame_gpu_ms.push(frame.gpu_ms);
+                last = Some(frame);
+            }
             check_validation(&gpu)?;
+            let frame = last.expect("at least one frame");
             let samples = frame.sample_counts.iter().map(|&s| s as u64).sum::<u64>();
             (
                 frame.image,
                 samples,
-                frame.gpu_ms,
                 Some(frame.device_bytes),
                 Some(gpu.info().clone()),
             )
         }
         Backend::Cpu | Backend::CpuF64 => {
-            let frame = match args.backend {
-                Backend::Cpu => cpu::render::<f32>(&scene)?,
-                _ => cpu::render::<f64>(&scene)?,
-            };
+            let mut last = None;
+            for _ in 0..frames {
+                let frame_started = Instant::now();
+                let frame = match args.backend {
+                    Backend::Cpu => cpu::render::<f32>(&scene)?,
+                    _ => cpu::render::<f64>(&scene)?,
+                };
+                frame_ms.push(frame_started.elapsed().as_secs_f64() * 1e3);
+                frame_gpu_ms.push(None);
+                last = Some(frame);
+            }
+            let frame = last.expect("at least one frame");
             let samples = frame.sample_counts.iter().map(|&s| s as u64).sum::<u64>();
-            (frame.image, samples, None, None, None)
+            (frame.image, samples, None, None)
         }
     };
     let wall_ms = started.elapsed().as_secs_f64() * 1e3;
+    let gpu_ms = frame_gpu_ms[0];
+    let frame_gpu_ms: Option<Vec<f64>> = frame_gpu_ms.into_iter().collect();
+    // Medians over the frames after the first (the first alone when K = 1).
+    let steady = |values: &[f64]| {
+        median(if values.len() > 1 {
+            &values[1..]
+        } else {
+            values
+        })
+    };
+    let median_frame_ms = steady(&frame_ms);
+    let median_gpu_ms = frame_gpu_ms.as_deref().map(steady);
     image.save_png(&args.out)?;
+    let timing = match (frames, median_gpu_ms) {
+        (1, Some(ms)) => format!(", GPU {ms:.3} ms"),
+        (1, None) => String::new(),
+        (k, gpu) => format!(
+            ", {k} frames, first {:.1} ms, median of the rest {median_frame_ms:.1} ms{}",
+            frame_ms[0],
+            gpu.map(|ms| format!(" (GPU {ms:.3} ms)"))
+                .unwrap_or_default()
+        ),
+    };
     eprintln!(
-        "voxcast: wrote {} ({}x{}, {} samples{})",
+        "voxcast: wrote {} ({}x{}, {} samples{timing})",
         args.out.display(),
         image.width,
         image.height,
         samples,
-        gpu_ms
-            .map(|ms| format!(", GPU {ms:.3} ms"))
-            .unwrap_or_default()
     );
     if args.json {
         let line = json!({
@@ -215,6 +265,13 @@ fn render(args: RenderArgs) -> Result<ExitCode> {
             "settings": settings_json(&scene),
             "gpu_ms": gpu_ms,
             "wall_ms": wall_ms,
+            "frames": frames,
+            "prepare_ms": prepare_ms,
+            "frame_ms": frame_ms,
+            "frame_gpu_ms": frame_gpu_ms,
+            "first_frame_ms": frame_ms[0],
+            "median_frame_ms": median_frame_ms,
+            "median_gpu_ms": median_gpu_ms,
             "samples": samples,
             "device_bytes": device_bytes,
             "out": args.out.display().to_string(),
@@ -222,6 +279,18 @@ fn render(args: RenderArgs) -> Result<ExitCode> {
         out!("{line}");
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// The median of a non-empty list (the mean of the middle two for even lengths).
+fn median(values: &[f64]) -> f64 {
+    let mut sorted = values.to_vec();
+    sorted.sort_by(f64::total_cmp);
+    let mid = sorted.len() / 2;
+    if sorted.len() % 2 == 1 {
+        sorted[mid]
+    } else {
+        0.5 * (sorted[mid - 1] + sorted[mid])
+    }
 }
 
 fn compare(args: CompareArgs) -> Result<ExitCode> {

@@ -21,7 +21,7 @@ pub struct SceneArgs {
     #[arg(long, value_name = "XxYxZ")]
     dims: Option<String>,
     /// Voxel type of the raw volume.
-    #[arg(long = "type", value_name = "uint8|uint16|float32")]
+    #[arg(long = "type", value_name = "uint8|uint16|int8|int16|float32")]
     voxel_type: Option<String>,
     /// Voxel spacing of the raw volume, e.g. 1,1,2.5.
     #[arg(long, value_name = "X,Y,Z", default_value = "1,1,1")]
@@ -33,7 +33,11 @@ pub struct SceneArgs {
     #[arg(long, value_name = "N", default_value_t = DEFAULT_VOLUME_SIDE)]
     ml_size: u32,
     /// The built-in volume's voxel type (its values are converted to it).
-    #[arg(long, value_name = "uint8|uint16|float32", default_value = "float32")]
+    #[arg(
+        long,
+        value_name = "uint8|uint16|int8|int16|float32",
+        default_value = "float32"
+    )]
     ml_type: String,
     /// Transfer function: a preset (rings, ramp) or points `x:r,g,b,a;...` with
     /// x in [0, 1] across the window. Default: rings for the built-in volume, ramp for files.
@@ -128,7 +132,7 @@ impl SceneArgs {
                     }),
                     (None, None) => None,
                     _ => bail!(
-                        "a raw volume needs both --dims XxYxZ and --type uint8|uint16|float32"
+                        "a raw volume needs both --dims XxYxZ and --type uint8|uint16|int8|int16|float32"
                     ),
                 };
                 (read_volume(path, raw.as_ref())?, "ramp", None)

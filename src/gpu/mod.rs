@@ -252,6 +252,8 @@ impl Gpu {
         let format = match voxel_type {
             VoxelType::U8 => vk::Format::R8_UNORM,
             VoxelType::U16 => vk::Format::R16_UNORM,
+            VoxelType::I8 => vk::Format::R8_SNORM,
+            VoxelType::I16 => vk::Format::R16_SNORM,
             VoxelType::F32 => vk::Format::R32_SFLOAT,
         };
         if voxel_type != VoxelType::F32 && !self.ctx.extended_formats {

@@ -38,6 +38,8 @@ pub fn shader_for(voxel_type: VoxelType) -> Result<Vec<u32>> {
     let bytes: &[u8] = match voxel_type {
         VoxelType::U8 => include_bytes!(concat!(env!("OUT_DIR"), "/raycast_r8.spv")),
         VoxelType::U16 => include_bytes!(concat!(env!("OUT_DIR"), "/raycast_r16.spv")),
+        VoxelType::I8 => include_bytes!(concat!(env!("OUT_DIR"), "/raycast_r8_snorm.spv")),
+        VoxelType::I16 => include_bytes!(concat!(env!("OUT_DIR"), "/raycast_r16_snorm.spv")),
         VoxelType::F32 => include_bytes!(concat!(env!("OUT_DIR"), "/raycast_r32f.spv")),
     };
     ash::util::read_spv(&mut Cursor::new(bytes))

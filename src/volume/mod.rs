@@ -1,14 +1,20 @@
 //! Volumes: a grid of voxels in their native type, with spacing.
 
 /// The native type of a volume's voxels. On the GPU each maps to a storage
-/// image format (uint8 -> R8_UNORM, uint16 -> R16_UNORM, float32 -> R32_SFLOAT),
-/// so unsigned integer volumes are read as normalised values in [0, 1].
+/// image format (uint8 -> R8_UNORM, uint16 -> R16_UNORM, int8 -> R8_SNORM,
+/// int16 -> R16_SNORM, float32 -> R32_SFLOAT), so integer volumes are read as
+/// normalised values: unsigned in [0, 1], signed in [-1, 1].
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum VoxelType {
     /// 8-bit unsigned, read as value / 255.
     U8,
     /// 16-bit unsigned, read as value / 65535.
     U16,
+    /// 8-bit signed, read as max(value / 127, -1) (Vulkan's SNORM rule: -128
+    /// and -127 both read as -1).
+    I8,
+    /// 16-bit signed, read as max(value / 32767, -1).
+    I16,
     /// 32-bit IEEE float, read as is.
     F32,
 }
@@ -17,8 +23,8 @@ impl VoxelType {
     /// Bytes per voxel.
     pub fn size(self) -> usize {
         match self {
-            VoxelType::U8 => 1,
-            VoxelType::U16 => 2,
+            VoxelType::U8 | VoxelType::I8 => 1,
+            VoxelType::U16 | VoxelType::I16 => 2,
             VoxelType::F32 => 4,
         }
     }
@@ -63,7 +69,7 @@ pub fn read_volume(path: &std::path::Path, raw: Option<&RawLayout>) -> Result<Vo
         ))),
         (false, Some(layout)) => read_raw(path, layout),
         (false, None) => Err(Error::input(format!(
-            "{shown} is not a NRRD file; for a raw file give --dims XxYxZ and --type uint8|uint16|float32"
+            "{shown} is not a NRRD file; for a raw file give --dims XxYxZ and --type uint8|uint16|int8|int16|float32"
         ))),
     }
 }
@@ -74,9 +80,11 @@ impl std::str::FromStr for VoxelType {
         match s {
             "uint8" | "u8" => Ok(VoxelType::U8),
             "uint16" | "u16" => Ok(VoxelType::U16),
+            "int8" | "i8" => Ok(VoxelType::I8),
+            "int16" | "i16" => Ok(VoxelType::I16),
             "float32" | "f32" | "float" => Ok(VoxelType::F32),
             other => Err(Error::input(format!(
-                "unknown voxel type '{other}' (expected uint8, uint16 or float32)"
+                "unknown voxel type '{other}' (expected uint8, uint16, int8, int16 or float32)"
             ))),
         }
     }
@@ -88,15 +96,20 @@ impl VoxelType {
         match self {
             VoxelType::U8 => "uint8",
             VoxelType::U16 => "uint16",
+            VoxelType::I8 => "int8",
+            VoxelType::I16 => "int16",
             VoxelType::F32 => "float32",
         }
     }
 
-    /// The value a voxel reads as in a shader: UNORM formats give value / (2^bits - 1).
+    /// The value a voxel reads as in a shader: UNORM formats give value / (2^bits - 1),
+    /// SNORM formats value / (2^(bits-1) - 1) (clamped at -1).
     pub fn normalisation(self) -> f32 {
         match self {
             VoxelType::U8 => 255.0,
             VoxelType::U16 => 65535.0,
+            VoxelType::I8 => 127.0,
+            VoxelType::I16 => 32767.0,
             VoxelType::F32 => 1.0,
         }
     }
@@ -109,6 +122,10 @@ pub enum Voxels {
     U8(Vec<u8>),
     /// 16-bit unsigned voxels.
     U16(Vec<u16>),
+    /// 8-bit signed voxels.
+    I8(Vec<i8>),
+    /// 16-bit signed voxels.
+    I16(Vec<i16>),
     /// 32-bit float voxels (finite: checked on construction).
     F32(Vec<f32>),
 }
@@ -119,6 +136,8 @@ impl Voxels {
         match self {
             Voxels::U8(_) => VoxelType::U8,
             Voxels::U16(_) => VoxelType::U16,
+            Voxels::I8(_) => VoxelType::I8,
+            Voxels::I16(_) => VoxelType::I16,
             Voxels::F32(_) => VoxelType::F32,
         }
     }
@@ -128,6 +147,8 @@ impl Voxels {
         match self {
             Voxels::U8(v) => v.len(),
             Voxels::U16(v) => v.len(),
+            Voxels::I8(v) => v.len(),
+            Voxels::I16(v) => v.len(),
             Voxels::F32(v) => v.len(),
         }
     }
@@ -137,11 +158,13 @@ impl Voxels {
         self.len() == 0
     }
 
-    /// Voxel `i` as the shader reads it: normalised for UNORM types.
+    /// Voxel `i` as the shader reads it: normalised for UNORM and SNORM types.
     pub fn normalised(&self, i: usize) -> f32 {
         match self {
             Voxels::U8(v) => v[i] as f32 / 255.0,
             Voxels::U16(v) => v[i] as f32 / 65535.0,
+            Voxels::I8(v) => (v[i] as f32 / 127.0).max(-1.0),
+            Voxels::I16(v) => (v[i] as f32 / 32767.0).max(-1.0),
             Voxels::F32(v) => v[i],
         }
     }
@@ -151,6 +174,8 @@ impl Voxels {
         match self {
             Voxels::U8(v) => v.clone(),
             Voxels::U16(v) => v.iter().flat_map(|x| x.to_le_bytes()).collect(),
+            Voxels::I8(v) => v.iter().map(|&x| x as u8).collect(),
+            Voxels::I16(v) => v.iter().flat_map(|x| x.to_le_bytes()).collect(),
             Voxels::F32(v) => v.iter().flat_map(|x| x.to_le_bytes()).collect(),
         }
     }
@@ -165,6 +190,8 @@ impl Voxels {
         match self {
             Voxels::U8(v) => fold(v.iter().map(|&x| x as f64)),
             Voxels::U16(v) => fold(v.iter().map(|&x| x as f64)),
+            Voxels::I8(v) => fold(v.iter().map(|&x| x as f64)),
+            Voxels::I16(v) => fold(v.iter().map(|&x| x as f64)),
             Voxels::F32(v) => fold(v.iter().map(|&x| x as f64)),
         }
     }
@@ -246,8 +273,9 @@ impl Volume {
     }
 
     /// This volume with its voxels converted to another type, rescaled so the
-    /// normalised values agree (for tests across formats): `U8`/`U16` values map
-    /// to [0, 1]; from `F32`, values are clamped to [0, 1] first.
+    /// normalised values agree (for tests across formats): integer values map
+    /// to [0, 1] (signed types use their non-negative half); from `F32`, values
+    /// are clamped to [0, 1] first.
     pub fn converted(&self, to: VoxelType) -> Volume {
         let n = self.voxels.len();
         let value = |i: usize| self.voxels.normalised(i).clamp(0.0, 1.0);
@@ -259,6 +287,14 @@ impl Volume {
             (VoxelType::U16, _) => Voxels::U16(
                 (0..n)
                     .map(|i| (value(i) * 65535.0).round() as u16)
+                    .collect(),
+            ),
+            (VoxelType::I8, _) => {
+                Voxels::I8((0..n).map(|i| (value(i) * 127.0).round() as i8).collect())
+            }
+            (VoxelType::I16, _) => Voxels::I16(
+                (0..n)
+                    .map(|i| (value(i) * 32767.0).round() as i16)
                     .collect(),
             ),
             (VoxelType::F32, _) => Voxels::F32((0..n).map(|i| self.voxels.normalised(i)).collect()),

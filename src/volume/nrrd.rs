@@ -250,7 +250,7 @@ fn three<T>(s: &str, parse: impl Fn(&str) -> Option<T>) -> Option<[T; 3]> {
     values.try_into().ok()
 }
 
-/// The voxel type from any of teem's spellings of the three types voxcast reads.
+/// The voxel type from any of teem's spellings of the five types voxcast reads.
 fn parse_type(value: &str) -> Parsed<VoxelType> {
     let spelled = value
         .split_whitespace()
@@ -262,9 +262,13 @@ fn parse_type(value: &str) -> Parsed<VoxelType> {
         "ushort" | "unsigned short" | "unsigned short int" | "uint16" | "uint16_t" => {
             Ok(VoxelType::U16)
         }
+        "signed char" | "int8" | "int8_t" => Ok(VoxelType::I8),
+        "short" | "short int" | "signed short" | "signed short int" | "int16" | "int16_t" => {
+            Ok(VoxelType::I16)
+        }
         "float" => Ok(VoxelType::F32),
         _ => Err(format!(
-            "NRRD type '{value}' is not supported yet (voxcast reads uint8, uint16 and float32)"
+            "NRRD type '{value}' is not supported yet (voxcast reads uint8, uint16, int8, int16 and float32)"
         )),
     }
 }
@@ -476,18 +480,17 @@ mod tests {
             ("uint16", VoxelType::U16),
             ("uint16_t", VoxelType::U16),
             ("float", VoxelType::F32),
+            ("signed char", VoxelType::I8),
+            ("int8", VoxelType::I8),
+            ("short", VoxelType::I16),
+            ("Signed Short Int", VoxelType::I16),
+            ("int16_t", VoxelType::I16),
         ] {
             assert_eq!(parse_type(spelled), Ok(t), "{spelled}");
         }
         for other in [
-            "int8",
-            "signed char",
-            "short",
-            "int16",
-            "int",
-            "uint32",
-            "double",
-            "block",
+            "char", // not one of teem's spellings: plain char has the platform's signedness
+            "int", "uint32", "double", "block",
         ] {
             let e = parse_type(other).unwrap_err();
             assert!(

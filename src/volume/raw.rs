@@ -71,6 +71,20 @@ pub(crate) fn decode(bytes: &[u8], voxel_type: VoxelType, big_endian: bool) -> V
                 })
                 .collect(),
         ),
+        VoxelType::I8 => Voxels::I8(bytes.iter().map(|&b| b as i8).collect()),
+        VoxelType::I16 => Voxels::I16(
+            bytes
+                .chunks_exact(2)
+                .map(|c| {
+                    let b = [c[0], c[1]];
+                    if big_endian {
+                        i16::from_be_bytes(b)
+                    } else {
+                        i16::from_le_bytes(b)
+                    }
+                })
+                .collect(),
+        ),
         VoxelType::F32 => Voxels::F32(
             bytes
                 .chunks_exact(4)
