@@ -6,8 +6,15 @@
 // (which does not fuse multiply-adds) and the f32 CPU reference agree to
 // rounding.
 //
-// VOXEL_FORMAT (r8, r16 or r32f) is defined by build.rs: one SPIR-V module per
-// native voxel type, because storage images that are read need a format.
+// The host (src/shader.rs) compiles one module per variant, defining:
+//   VOXEL_FORMAT  r8, r16, r8_snorm, r16_snorm or r32f: storage images that are
+//                 read need a format qualifier, a compile-time token;
+//   CORRECTION    the opacity correction (CORRECTION_* in correction.glsl):
+//                 only its code is compiled in;
+//   LIGHTING      1: gradient-based Blinn-Phong shading with a headlight;
+//   JITTER        1: a seeded per-pixel offset of the ray start.
+// Numbers that shape no code (N, projection, workgroup) are specialization
+// constants.
 #extension GL_GOOGLE_include_directive : require
 #extension GL_EXT_control_flow_attributes : require
 
@@ -24,7 +31,6 @@ layout(local_size_x_id = 0, local_size_y_id = 1, local_size_z = 1) in;
 // Specialization constants: each pipeline carries only the code its scene uses.
 // Keep in sync with src/gpu/raycast.rs (SpecId).
 layout(constant_id = 2) const int OVERSAMPLE = 1;   // N, samples per voxel length, 1..=MAX_OVERSAMPLE
-layout(constant_id = 3) const int CORRECTION = CORRECTION_NONE;
 layout(constant_id = 4) const int PERSPECTIVE = 0;  // 0: orthographic, 1: perspective
 
 // Keep in sync with src/gpu/params.rs (RaycastParams); std140.
@@ -39,7 +45,8 @@ layout(std140, set = 0, binding = 3) uniform Params {
     vec3 background;   float pad0;
     ivec3 dims;        int pad1;
     uvec2 image_size;  vec2 pixel_scale;    // pixels; 2 / image_size
-    uvec2 pixel_offset; uvec2 pad2;         // first pixel of this dispatch
+    uvec2 pixel_offset; uint jitter_seed; uint pad2; // first pixel of this dispatch; JITTER's seed
+    vec4 shading;      // LIGHTING: ambient, diffuse, specular, shininess
 } params;
 
 layout(set = 0, binding = 0, VOXEL_FORMAT) uniform readonly image3D volume;
@@ -130,11 +137,73 @@ vec4 classify(float value) {
     return lo + f * (hi - lo);
 }
 
-// The classified sample number j (counted from the box entry) along the ray.
-vec4 sample_ray(Ray ray, float t_enter, int j) {
-    vec3 p = ray.origin + (t_enter + float(j) * params.sample_step) * ray.dir;
-    return classify(sample_volume((p - params.box_min) * params.inv_spacing));
+#if LIGHTING
+// Blinn-Phong with a headlight (light and eye along -dir, so the half vector
+// is the light): the normal is the value gradient by central differences one
+// voxel apart, in world units; both sides of a surface are lit alike. Where
+// the gradient vanishes the sample keeps its colour, unshaded.
+vec3 shade(vec3 rgb, vec3 v, vec3 dir) {
+    vec3 g = vec3(
+        sample_volume(v + vec3(1.0, 0.0, 0.0)) - sample_volume(v - vec3(1.0, 0.0, 0.0)),
+        sample_volume(v + vec3(0.0, 1.0, 0.0)) - sample_volume(v - vec3(0.0, 1.0, 0.0)),
+        sample_volume(v + vec3(0.0, 0.0, 1.0)) - sample_volume(v - vec3(0.0, 0.0, 1.0)));
+    g = g * params.inv_spacing;
+    float length2 = dot(g, g);
+    if (length2 == 0.0) {
+        return rgb;
+    }
+    float facing = abs(dot(g, dir)) / sqrt(length2);
+    float diffuse = params.shading.x + params.shading.y * facing;
+    float specular = params.shading.z * pow(facing, params.shading.w);
+    return min(rgb * diffuse + vec3(specular), vec3(1.0));
 }
+#endif
+
+// The classified (and, with LIGHTING, shaded) sample number j (counted from
+// the ray's start) along the ray.
+vec4 sample_ray(Ray ray, float t_start, int j) {
+    vec3 p = ray.origin + (t_start + float(j) * params.sample_step) * ray.dir;
+    vec3 v = (p - params.box_min) * params.inv_spacing;
+    vec4 rgba = classify(sample_volume(v));
+#if LIGHTING
+    if (rgba.a > 0.0) { // transparent samples composite nothing: skip their gradient
+        rgba.rgb = shade(rgba.rgb, v, ray.dir);
+    }
+#endif
+    return rgba;
+}
+
+#if JITTER
+// PCG hash (Jarzynski & Olano 2020): integer-exact on every device and on the CPU.
+uint pcg_hash(uint v) {
+    uint state = v * 747796405u + 2891336453u;
+    uint word = ((state >> ((state >> 28u) + 4u)) ^ state) * 277803737u;
+    return (word >> 22u) ^ word;
+}
+
+// The pixel's offset of the ray start in [0, 1) unit steps: 24 random bits,
+// exact in float.
+float jitter_offset(uvec2 pixel) {
+    uint h = pcg_hash((pixel.y * params.image_size.x + pixel.x) ^ pcg_hash(params.jitter_seed));
+    return float(h >> 8u) * (1.0 / 16777216.0);
+}
+#endif
+
+#if CORRECTION >= CORRECTION_POLYFIT
+// The per-segment correction's factor, chosen at compile time so the module
+// holds only that method's code.
+float correction_factor(float a[MAX_OVERSAMPLE], int count, float inv_n) {
+#if CORRECTION == CORRECTION_POLYFIT
+    return polyfit_factor(a, count);
+#elif CORRECTION == CORRECTION_EXACT
+    return exact_factor(a, count);
+#elif CORRECTION == CORRECTION_POLYFIT_REFINED
+    return polyfit_refined_factor(a, count);
+#else
+    return pow_target_factor(a, count, inv_n);
+#endif
+}
+#endif
 
 // Segments: the ray from its box entry is cut into voxel-length segments;
 // segment k holds samples j = kN .. kN + N - 1, and its first sample (j = kN) is
@@ -144,10 +213,14 @@ vec4 sample_ray(Ray ray, float t_enter, int j) {
 // it), and the per-segment corrections then solve for those samples against
 // the same unit target (the missing samples count as transparent). Early
 // termination is tested after whole segments, for every method alike.
-vec4 march(Ray ray, out uint samples) {
+// With JITTER the segments start at a per-pixel offset of [0, 1) unit steps
+// past the box entry (a ray shorter than its offset takes no sample).
+vec4 march(Ray ray, uvec2 pixel, out uint samples) {
     int n = OVERSAMPLE;
-    int correction = CORRECTION;
     vec2 span = intersect_box(ray);
+#if JITTER
+    span.x += jitter_offset(pixel) * params.unit_step;
+#endif
     vec3 color = vec3(0.0);
     float alpha = 0.0;
     samples = 0u;
@@ -158,7 +231,8 @@ vec4 march(Ray ray, out uint samples) {
         float inv_n = 1.0 / float(n);
         for (int k = 0; k < segments; ++k) {
             int count = k == segments - 1 ? last_count : n;
-            if (correction >= CORRECTION_POLYFIT) { // the per-segment corrections
+#if CORRECTION >= CORRECTION_POLYFIT // the per-segment corrections
+            {
                 // All N slots are used; those past a partial segment's end are
                 // transparent, a factor 1 in F and nothing when composited, so the
                 // loops have the constant trip count N and unroll into registers.
@@ -170,12 +244,14 @@ vec4 march(Ray ray, out uint samples) {
                 }
                 float p = 1.0; // N = 1: the unit sample alone, uncorrected
                 if (n > 1) {
-                    p = segment_factor(correction, segment_alpha, n, inv_n);
+                    p = correction_factor(segment_alpha, n, inv_n);
                 }
                 [[unroll]] for (int s = 0; s < n; ++s) {
                     composite(color, alpha, segment[s].rgb, p * segment[s].a);
                 }
-            } else {
+            }
+#else
+            {
                 // The constant trip count N (with the samples past a partial
                 // segment's end skipped) lets the driver unroll this loop as it
                 // does the per-segment ones: the methods are timed alike.
@@ -183,14 +259,17 @@ vec4 march(Ray ray, out uint samples) {
                     if (s < count) {
                         vec4 rgba = sample_ray(ray, span.x, k * n + s);
                         float a = rgba.a;
-                        if (correction == CORRECTION_POW && n > 1) {
+#if CORRECTION == CORRECTION_POW
+                        if (n > 1) {
                             a = pow_correct(a, inv_n);
                         }
+#endif
                         // CORRECTION_TABLE: the table itself holds corrected opacities.
                         composite(color, alpha, rgba.rgb, a);
                     }
                 }
             }
+#endif
             samples += uint(count);
             if (alpha >= params.termination) {
                 break;
@@ -207,7 +286,7 @@ void main() {
     }
     Ray ray = camera_ray(pixel);
     uint samples;
-    vec4 result = march(ray, samples);
+    vec4 result = march(ray, pixel, samples);
     imageStore(out_image, ivec2(pixel), result);
     sample_counts[pixel.y * params.image_size.x + pixel.x] = samples;
 }

@@ -83,7 +83,8 @@ impl Correction {
         }
     }
 
-    /// The value of the shader's CORRECTION specialization constant.
+    /// The value of the shaders' CORRECTION (a `#define` in the ray caster, a
+    /// run-time value in the correction bench).
     /// Keep in sync with shaders/correction.glsl (CORRECTION_*).
     pub fn shader_code(self) -> u32 {
         match self {

@@ -3,8 +3,6 @@
 //! on the GPU for a batch of segments, and the same evaluation with the CPU
 //! port (src/correction.rs), so tests pin the shader's arithmetic itself.
 
-use std::io::Cursor;
-
 use crate::correction::{composite, pow_correct, segment_factor, Correction, MAX_OVERSAMPLE};
 use crate::cpu::real::V3;
 use crate::gpu::Gpu;
@@ -58,9 +56,7 @@ fn check(oversample: u32, cases: &[Vec<f32>]) -> Result<()> {
 /// Runs the cases (1..=N opacities each) through the shader's functions.
 pub fn run_gpu(gpu: &Gpu, oversample: u32, cases: &[Vec<f32>]) -> Result<Vec<BenchResult>> {
     check(oversample, cases)?;
-    let bytes: &[u8] = include_bytes!(concat!(env!("OUT_DIR"), "/correction_bench.spv"));
-    let spirv = ash::util::read_spv(&mut Cursor::new(bytes))
-        .map_err(|e| Error::input(format!("embedded SPIR-V is malformed: {e}")))?;
+    let spirv = crate::shader::correction_bench()?;
     let kernel = gpu.kernel(&spirv, &[(SPEC_OVERSAMPLE, oversample)], WORKGROUP, 4)?;
     let mut words = vec![0u32; cases.len() * CASE_WORDS];
     for (case, row) in cases.iter().zip(words.chunks_exact_mut(CASE_WORDS)) {

@@ -28,6 +28,9 @@ pub enum Error {
         /// Which call, doing what.
         context: String,
     },
+    /// A shader failed to compile: a bug in voxcast, with glslang's log.
+    #[error("shader compilation failed (a bug in voxcast): {0}")]
+    Shader(String),
     /// Bad input: a malformed file, an absurd size, a bad parameter.
     #[error("{0}")]
     Input(String),

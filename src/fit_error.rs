@@ -211,7 +211,8 @@ pub fn fit_error(scene: &Scene) -> Result<FitError> {
         .map(|y| {
             let mut totals = Totals::default();
             for x in 0..width {
-                caster.for_each_segment(&caster.camera_ray([x, y]), |a| totals.add(a));
+                let ray = caster.camera_ray([x, y]);
+                caster.for_each_segment(&ray, [x, y], |a| totals.add(a));
             }
             totals
         })

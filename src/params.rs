@@ -55,8 +55,13 @@ pub struct RaycastParams {
     pub pixel_scale: [f32; 2],
     /// First pixel of this dispatch (for images split into several dispatches).
     pub pixel_offset: [u32; 2],
+    /// The jitter seed (scenes with jitter).
+    pub jitter_seed: u32,
     /// std140 padding.
-    pub pad2: [u32; 2],
+    pub pad2: u32,
+    /// Lighting: ambient, diffuse, specular coefficients and the shininess
+    /// exponent (scenes with lighting; zero otherwise).
+    pub shading: [f32; 4],
 }
 
 impl RaycastParams {
@@ -93,7 +98,11 @@ impl RaycastParams {
             image_size: [camera.width, camera.height],
             pixel_scale: [2.0 / camera.width as f32, 2.0 / camera.height as f32],
             pixel_offset: [0, 0],
-            pad2: [0, 0],
+            jitter_seed: scene.sampling.jitter.unwrap_or(0),
+            pad2: 0,
+            shading: scene.lighting.map_or([0.0; 4], |l| {
+                [l.ambient, l.diffuse, l.specular, l.shininess]
+            }),
         })
     }
 }
@@ -102,8 +111,6 @@ impl RaycastParams {
 mod tests {
     use super::*;
     use std::mem::{offset_of, size_of};
-
-    include!(concat!(env!("OUT_DIR"), "/params_layout.rs"));
 
     /// The offset of a field of `RaycastParams` by its name in the shader.
     fn rust_offset(name: &str) -> usize {
@@ -129,7 +136,9 @@ mod tests {
             "image_size" => offset_of!(RaycastParams, image_size),
             "pixel_scale" => offset_of!(RaycastParams, pixel_scale),
             "pixel_offset" => offset_of!(RaycastParams, pixel_offset),
+            "jitter_seed" => offset_of!(RaycastParams, jitter_seed),
             "pad2" => offset_of!(RaycastParams, pad2),
+            "shading" => offset_of!(RaycastParams, shading),
             other => panic!("the shader's Params has a member `{other}` that RaycastParams lacks"),
         }
     }
@@ -137,11 +146,12 @@ mod tests {
     /// The struct's layout equals the shader's, as naga reads it from the SPIR-V.
     #[test]
     fn layout_matches_the_shader() {
-        assert_eq!(size_of::<RaycastParams>(), PARAMS_SIZE as usize);
-        // 22 fields on the Rust side: the shader must name every one of them.
-        assert_eq!(PARAMS_MEMBERS.len(), 22);
-        for &(name, offset) in PARAMS_MEMBERS {
-            assert_eq!(rust_offset(name), offset as usize, "member {name}");
+        let (members, size) = crate::shader::tests::params_layout();
+        assert_eq!(size_of::<RaycastParams>(), size as usize);
+        // 24 fields on the Rust side: the shader must name every one of them.
+        assert_eq!(members.len(), 24);
+        for (name, offset) in &members {
+            assert_eq!(rust_offset(name), *offset as usize, "member {name}");
         }
     }
 }

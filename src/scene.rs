@@ -19,6 +19,10 @@ pub struct Sampling {
     /// fully opaque in floating point (which changes nothing in the image);
     /// any value above 1 (e.g. `Sampling::NO_TERMINATION`) turns it off.
     pub termination: f32,
+    /// Seeded jitter: each ray starts a pseudo-random [0, 1) unit steps past
+    /// its box entry (the same seed gives the same image), trading wood-grain
+    /// banding for noise. `None`: every ray starts at its box entry.
+    pub jitter: Option<u32>,
 }
 
 impl Sampling {
@@ -34,6 +38,33 @@ impl Default for Sampling {
             oversample: 5,
             correction: Correction::Polyfit,
             termination: Sampling::DEFAULT_TERMINATION,
+            jitter: None,
+        }
+    }
+}
+
+/// Gradient-based Blinn-Phong shading with a headlight: a sample's colour
+/// becomes `rgb (ambient + diffuse |n.l|) + specular |n.l|^shininess`, with the
+/// normal from central differences of the volume.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Lighting {
+    /// Ambient coefficient.
+    pub ambient: f32,
+    /// Diffuse coefficient.
+    pub diffuse: f32,
+    /// Specular coefficient.
+    pub specular: f32,
+    /// Specular exponent.
+    pub shininess: f32,
+}
+
+impl Default for Lighting {
+    fn default() -> Self {
+        Lighting {
+            ambient: 0.3,
+            diffuse: 0.7,
+            specular: 0.3,
+            shininess: 32.0,
         }
     }
 }
@@ -47,8 +78,10 @@ pub struct Scene {
     pub transfer: TransferFunction,
     /// The camera and its film.
     pub camera: Camera,
-    /// N, correction, early termination.
+    /// N, correction, early termination, jitter.
     pub sampling: Sampling,
+    /// Shading; `None` (the default) composites the transfer function's colours as they are.
+    pub lighting: Option<Lighting>,
 }
 
 /// Side of the built-in Marschner-Lobb volume.
@@ -81,6 +114,7 @@ impl Scene {
             volume,
             camera,
             sampling: Sampling::default(),
+            lighting: None,
         })
     }
 
@@ -99,6 +133,16 @@ impl Scene {
                 "oversampling {} is outside 1..={max} for the {} correction",
                 s.oversample, s.correction
             )));
+        }
+        if let Some(l) = &self.lighting {
+            let coefficients = [l.ambient, l.diffuse, l.specular];
+            if coefficients.iter().any(|c| !(c.is_finite() && *c >= 0.0))
+                || !(l.shininess.is_finite() && l.shininess > 0.0)
+            {
+                return Err(Error::input(format!(
+                    "lighting coefficients must be finite and non-negative and the shininess positive, got {l:?}"
+                )));
+            }
         }
         if !(s.termination > 0.0 && s.termination.is_finite()) {
             return Err(Error::input(format!(

@@ -187,7 +187,9 @@ fn on_a_rising_edge_exact_keeps_the_unit_opacity_but_shifts_the_colour() {
                 oversample,
                 correction,
                 termination: Sampling::NO_TERMINATION,
+                jitter: None,
             },
+            lighting: None,
         };
         cpu::render::<f64>(&scene).unwrap().image.pixels[0]
     };

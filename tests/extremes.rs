@@ -294,7 +294,9 @@ fn scene_with(
             oversample: n,
             correction,
             termination: 0.99,
+            jitter: None,
         },
+        lighting: None,
     }
 }
 

@@ -195,3 +195,85 @@ fn signed_voxel_types_cover_their_negative_half() {
         }
     }
 }
+
+/// Lighting (gradients, Blinn-Phong) and jitter (the hash, the offset start)
+/// match the CPU port within the same bounds, with every correction, and
+/// change the image (so the features are really on).
+#[test]
+fn lighting_and_jitter_match_the_cpu() {
+    let gpu = common::gpu();
+    let (max_abs, mean_abs) = if common::is_lavapipe(&gpu) {
+        (LAVAPIPE_MAX_ABS, LAVAPIPE_MEAN_ABS)
+    } else {
+        (MAX_ABS, MEAN_ABS)
+    };
+    let mut failures = Vec::new();
+    for voxel_type in [VoxelType::U8, VoxelType::F32] {
+        for correction in Correction::ALL {
+            for (lighting, jitter) in [(true, false), (false, true), (true, true)] {
+                let mut scene = common::scene(voxel_type, Projection::Perspective, 5, correction);
+                scene.sampling.termination = Sampling::NO_TERMINATION;
+                let plain = cpu::render::<f32>(&scene).unwrap();
+                scene.lighting = lighting.then(voxcast::Lighting::default);
+                scene.sampling.jitter = jitter.then_some(12345);
+                let on_gpu = gpu::raycast::render(&gpu, &scene).unwrap();
+                common::assert_no_validation_errors(&gpu);
+                let on_cpu = cpu::render::<f32>(&scene).unwrap();
+                let label = format!(
+                    "{} {correction} lighting={lighting} jitter={jitter}",
+                    voxel_type.name()
+                );
+                let diff = difference(&on_gpu.image, &on_cpu.image).unwrap();
+                if diff.max() > max_abs || diff.mean() > mean_abs {
+                    failures.push(format!("{label}: {diff:?}"));
+                }
+                if on_gpu.sample_counts != on_cpu.sample_counts {
+                    failures.push(format!("{label}: sample counts differ"));
+                }
+                let change = difference(&on_cpu.image, &plain.image).unwrap();
+                if change.mean() < 1e-4 {
+                    failures.push(format!("{label}: the feature changes nothing: {change:?}"));
+                }
+            }
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+/// Jitter is seeded: the same seed gives the same image, another seed another
+/// image, and both keep the expected sample count (every ray starts within one
+/// unit step of its entry).
+#[test]
+fn jitter_is_reproducible_per_seed() {
+    let gpu = common::gpu();
+    let mut scene = common::scene(
+        VoxelType::F32,
+        Projection::Perspective,
+        5,
+        Correction::Polyfit,
+    );
+    scene.sampling.termination = Sampling::NO_TERMINATION; // compare whole rays
+    let plain = gpu::raycast::render(&gpu, &scene).unwrap();
+    scene.sampling.jitter = Some(1);
+    let a = gpu::raycast::render(&gpu, &scene).unwrap();
+    let again = gpu::raycast::render(&gpu, &scene).unwrap();
+    scene.sampling.jitter = Some(2);
+    let b = gpu::raycast::render(&gpu, &scene).unwrap();
+    assert_eq!(a.image.pixels, again.image.pixels);
+    assert_ne!(a.image.pixels, b.image.pixels);
+    for (frame, seed) in [(&a, 1), (&b, 2)] {
+        for (i, (&jittered, &unjittered)) in frame
+            .sample_counts
+            .iter()
+            .zip(&plain.sample_counts)
+            .enumerate()
+        {
+            // An offset of u < 1 unit steps removes at most N = 5 samples.
+            assert!(
+                jittered <= unjittered && jittered + 5 >= unjittered,
+                "seed {seed} pixel {i}: {jittered} samples jittered, {unjittered} not"
+            );
+        }
+    }
+    common::assert_no_validation_errors(&gpu);
+}

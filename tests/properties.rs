@@ -178,7 +178,9 @@ fn scene() -> impl Strategy<Value = Scene> {
                     oversample: n,
                     correction: Correction::ALL[method],
                     termination: 0.99,
+                    jitter: None,
                 },
+                lighting: None,
             }
         })
 }
@@ -196,7 +198,8 @@ proptest! {
             for x in 0..scene.camera.width {
                 let mut previous = 0.0f32;
                 let mut ok = true;
-                let (rgba, _) = caster.march_observed(&caster.camera_ray([x, y]), |alpha| {
+                let ray = caster.camera_ray([x, y]);
+                let (rgba, _) = caster.march_observed(&ray, [x, y], |alpha| {
                     ok &= alpha.is_finite() && (0.0..=1.0).contains(&alpha) && alpha >= previous;
                     previous = alpha;
                 });

@@ -192,12 +192,14 @@ impl SceneArgs {
             oversample: self.oversample,
             correction: self.correction,
             termination: self.termination.unwrap_or(defaults.termination),
+            jitter: None,
         };
         let scene = Scene {
             volume,
             transfer,
             camera,
             sampling,
+            lighting: None,
         };
         scene.validate()?;
         Ok(scene)

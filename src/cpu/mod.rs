@@ -44,6 +44,8 @@ impl<R: Real> Bound<R> {
                 oversample: scene.sampling.oversample as usize,
                 correction: scene.sampling.correction,
                 perspective: scene.camera.projection == Projection::Perspective,
+                lighting: scene.lighting.is_some(),
+                jitter: scene.sampling.jitter.is_some(),
             },
             volume: (0..voxels.len())
                 .map(|i| R::of(voxels.normalised(i)))
@@ -77,8 +79,9 @@ pub fn render<R: Real>(scene: &Scene) -> Result<CpuFrame> {
     let results: Vec<([f32; 4], u32)> = (0..width * height)
         .into_par_iter()
         .map(|i| {
-            let ray = caster.camera_ray([i % width, i / width]);
-            let (rgba, samples) = caster.march(&ray);
+            let pixel = [i % width, i / width];
+            let ray = caster.camera_ray(pixel);
+            let (rgba, samples) = caster.march(&ray, pixel);
             (rgba.map(R::as_f32), samples)
         })
         .collect();

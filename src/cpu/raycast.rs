@@ -25,7 +25,10 @@ pub struct Params<R> {
     pub tf_last: R,
     pub background: V3<R>,
     pub dims: [i32; 3],
+    pub image_size: [u32; 2],
     pub pixel_scale: [R; 2],
+    pub jitter_seed: u32,
+    pub shading: [R; 4],
 }
 
 impl<R: Real> Params<R> {
@@ -48,12 +51,15 @@ impl<R: Real> Params<R> {
             tf_last: R::of(p.tf_last),
             background: V3::of(p.background),
             dims: p.dims,
+            image_size: p.image_size,
             pixel_scale: p.pixel_scale.map(R::of),
+            jitter_seed: p.jitter_seed,
+            shading: p.shading.map(R::of),
         }
     }
 }
 
-/// The shader's specialization constants.
+/// The shader's variant defines and specialization constants.
 #[derive(Debug, Clone, Copy)]
 pub struct Spec {
     /// N.
@@ -62,6 +68,10 @@ pub struct Spec {
     pub correction: Correction,
     /// Perspective (true) or orthographic.
     pub perspective: bool,
+    /// LIGHTING.
+    pub lighting: bool,
+    /// JITTER.
+    pub jitter: bool,
 }
 
 /// What a pipeline binds: constants, the volume (normalised values, x fastest)
@@ -185,18 +195,68 @@ impl<R: Real> Raycaster<'_, R> {
         std::array::from_fn(|c| lo[c] + f * (hi[c] - lo[c]))
     }
 
-    /// The classified sample number j (counted from the box entry) along the ray.
-    fn sample_ray(&self, ray: &Ray<R>, t_enter: R, j: usize) -> [R; 4] {
+    /// Blinn-Phong with a headlight, the normal by central differences (LIGHTING).
+    fn shade(&self, rgb: V3<R>, v: V3<R>, dir: V3<R>) -> V3<R> {
         let p = &self.params;
-        let pos = ray.origin + ray.dir * (t_enter + R::of_int(j as i64) * p.sample_step);
-        self.classify(self.sample_volume((pos - p.box_min) * p.inv_spacing))
+        let (one, zero) = (R::one(), R::zero());
+        let (ex, ey, ez) = (
+            V3::new(one, zero, zero),
+            V3::new(zero, one, zero),
+            V3::new(zero, zero, one),
+        );
+        let mut g = V3::new(
+            self.sample_volume(v + ex) - self.sample_volume(v - ex),
+            self.sample_volume(v + ey) - self.sample_volume(v - ey),
+            self.sample_volume(v + ez) - self.sample_volume(v - ez),
+        );
+        g = g * p.inv_spacing;
+        let length2 = g.dot(g);
+        if length2 == R::zero() {
+            return rgb;
+        }
+        let facing = g.dot(dir).abs() / length2.sqrt();
+        let diffuse = p.shading[0] + p.shading[1] * facing;
+        let specular = p.shading[2] * facing.powf(p.shading[3]);
+        let lit = rgb * diffuse;
+        V3::new(
+            (lit.x + specular).min(one),
+            (lit.y + specular).min(one),
+            (lit.z + specular).min(one),
+        )
     }
 
-    /// How a ray is cut into segments (the first lines of the shader's `march`):
-    /// `None` for a ray that misses the box.
-    pub fn segment_layout(&self, ray: &Ray<R>) -> Option<SegmentLayout<R>> {
+    /// The classified (and, with LIGHTING, shaded) sample number j (counted
+    /// from the ray's start) along the ray.
+    fn sample_ray(&self, ray: &Ray<R>, t_start: R, j: usize) -> [R; 4] {
+        let p = &self.params;
+        let pos = ray.origin + ray.dir * (t_start + R::of_int(j as i64) * p.sample_step);
+        let v = (pos - p.box_min) * p.inv_spacing;
+        let mut rgba = self.classify(self.sample_volume(v));
+        if self.spec.lighting && rgba[3] > R::zero() {
+            let lit = self.shade(rgb(&rgba), v, ray.dir);
+            rgba = [lit.x, lit.y, lit.z, rgba[3]];
+        }
+        rgba
+    }
+
+    /// The pixel's offset of the ray start in [0, 1) unit steps (JITTER).
+    pub fn jitter_offset(&self, pixel: [u32; 2]) -> R {
+        let index = pixel[1]
+            .wrapping_mul(self.params.image_size[0])
+            .wrapping_add(pixel[0]);
+        let h = pcg_hash(index ^ pcg_hash(self.params.jitter_seed));
+        R::of_int((h >> 8) as i64) * R::of(1.0 / 16777216.0)
+    }
+
+    /// How a pixel's ray is cut into segments (the first lines of the shader's
+    /// `march`): `None` for a ray that misses the box (or, with jitter, ends
+    /// before its offset start).
+    pub fn segment_layout(&self, ray: &Ray<R>, pixel: [u32; 2]) -> Option<SegmentLayout<R>> {
         let n = self.spec.oversample;
-        let (t_enter, t_exit) = self.intersect_box(ray);
+        let (mut t_enter, t_exit) = self.intersect_box(ray);
+        if self.spec.jitter {
+            t_enter = t_enter + self.jitter_offset(pixel) * self.params.unit_step;
+        }
         if t_enter > t_exit {
             return None;
         }
@@ -217,9 +277,9 @@ impl<R: Real> Raycaster<'_, R> {
     /// Calls `visit` with the classified opacities of every segment of the
     /// ray, N slots each (those past a partial segment's end are 0), from the
     /// box entry to the exit, ignoring early termination.
-    pub fn for_each_segment(&self, ray: &Ray<R>, mut visit: impl FnMut(&[R])) {
+    pub fn for_each_segment(&self, ray: &Ray<R>, pixel: [u32; 2], mut visit: impl FnMut(&[R])) {
         let n = self.spec.oversample;
-        let Some(layout) = self.segment_layout(ray) else {
+        let Some(layout) = self.segment_layout(ray, pixel) else {
             return;
         };
         let mut alphas = [R::zero(); MAX_OVERSAMPLE as usize];
@@ -243,13 +303,18 @@ impl<R: Real> Raycaster<'_, R> {
     /// One pixel: composited colour over the background, accumulated opacity,
     /// and the number of samples taken. Segments, partial last segments and
     /// early termination as described in shaders/raycast.comp (`march`).
-    pub fn march(&self, ray: &Ray<R>) -> ([R; 4], u32) {
-        self.march_observed(ray, |_| {})
+    pub fn march(&self, ray: &Ray<R>, pixel: [u32; 2]) -> ([R; 4], u32) {
+        self.march_observed(ray, pixel, |_| {})
     }
 
     /// `march`, calling `observe` with the accumulated opacity after every
     /// composited sample (for tests of the compositing invariants).
-    pub fn march_observed(&self, ray: &Ray<R>, mut observe: impl FnMut(R)) -> ([R; 4], u32) {
+    pub fn march_observed(
+        &self,
+        ray: &Ray<R>,
+        pixel: [u32; 2],
+        mut observe: impl FnMut(R),
+    ) -> ([R; 4], u32) {
         let n = self.spec.oversample;
         let correction = self.spec.correction;
         let mut color = V3::new(R::zero(), R::zero(), R::zero());
@@ -259,7 +324,7 @@ impl<R: Real> Raycaster<'_, R> {
             t_enter,
             segments,
             last_count,
-        }) = self.segment_layout(ray)
+        }) = self.segment_layout(ray, pixel)
         {
             let inv_n = R::one() / R::of_int(n as i64);
             // One segment's samples (per-segment corrections only).
@@ -315,6 +380,13 @@ impl<R: Real> Raycaster<'_, R> {
             samples,
         )
     }
+}
+
+/// PCG hash (Jarzynski & Olano 2020), as the shader's `pcg_hash`.
+pub fn pcg_hash(v: u32) -> u32 {
+    let state = v.wrapping_mul(747796405).wrapping_add(2891336453);
+    let word = ((state >> ((state >> 28) + 4)) ^ state).wrapping_mul(277803737);
+    (word >> 22) ^ word
 }
 
 /// GLSL's `clamp`: `min(max(x, lo), hi)`.

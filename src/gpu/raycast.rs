@@ -1,7 +1,6 @@
 //! The ray caster on the GPU: a scene becomes a pipeline specialised to it
-//! (voxel format, N, correction, projection), its resources, and frames.
-
-use std::io::Cursor;
+//! (a module compiled for its voxel format, correction, lighting and jitter;
+//! specialization constants for N and the projection), its resources, and frames.
 
 use super::{Gpu, Pipeline, TableImage, VolumeImage};
 use crate::camera::Projection;
@@ -9,7 +8,7 @@ use crate::correction::MAX_OVERSAMPLE;
 use crate::image::Image;
 use crate::params::RaycastParams;
 use crate::scene::Scene;
-use crate::volume::VoxelType;
+use crate::shader::{self, RaycastVariant};
 use crate::{Error, Result};
 
 /// Specialization-constant ids. Keep in sync with shaders/raycast.comp.
@@ -22,8 +21,6 @@ pub enum SpecId {
     WorkgroupY = 1,
     /// OVERSAMPLE: N.
     Oversample = 2,
-    /// CORRECTION: `Correction::shader_code`.
-    Correction = 3,
     /// PERSPECTIVE: 0 orthographic, 1 perspective.
     Perspective = 4,
 }
@@ -32,18 +29,14 @@ pub enum SpecId {
 /// lavapipe (whose subgroups are 8 wide).
 pub const WORKGROUP: [u32; 2] = [8, 8];
 
-/// The SPIR-V of the ray caster for a voxel type (compiled and validated by build.rs).
-/// Keep in sync with build.rs (VARIANTS).
-pub fn shader_for(voxel_type: VoxelType) -> Result<Vec<u32>> {
-    let bytes: &[u8] = match voxel_type {
-        VoxelType::U8 => include_bytes!(concat!(env!("OUT_DIR"), "/raycast_r8.spv")),
-        VoxelType::U16 => include_bytes!(concat!(env!("OUT_DIR"), "/raycast_r16.spv")),
-        VoxelType::I8 => include_bytes!(concat!(env!("OUT_DIR"), "/raycast_r8_snorm.spv")),
-        VoxelType::I16 => include_bytes!(concat!(env!("OUT_DIR"), "/raycast_r16_snorm.spv")),
-        VoxelType::F32 => include_bytes!(concat!(env!("OUT_DIR"), "/raycast_r32f.spv")),
-    };
-    ash::util::read_spv(&mut Cursor::new(bytes))
-        .map_err(|e| Error::input(format!("embedded SPIR-V is malformed: {e}")))
+/// The module a scene needs: only the features it uses are compiled in.
+pub fn variant(scene: &Scene) -> RaycastVariant {
+    RaycastVariant {
+        voxel_type: scene.volume.voxel_type(),
+        correction: scene.sampling.correction,
+        lighting: scene.lighting.is_some(),
+        jitter: scene.sampling.jitter.is_some(),
+    }
 }
 
 /// The specialization constants of a scene's pipeline.
@@ -53,10 +46,6 @@ pub fn spec_constants(scene: &Scene) -> Vec<(u32, u32)> {
         (SpecId::WorkgroupX as u32, WORKGROUP[0]),
         (SpecId::WorkgroupY as u32, WORKGROUP[1]),
         (SpecId::Oversample as u32, scene.sampling.oversample),
-        (
-            SpecId::Correction as u32,
-            scene.sampling.correction.shader_code(),
-        ),
         (SpecId::Perspective as u32, perspective as u32),
     ]
 }
@@ -103,7 +92,7 @@ impl PreparedScene {
         )?;
         let table = gpu.upload_table(&scene.table())?;
         let pipeline = gpu.pipeline(
-            &shader_for(volume.voxel_type())?,
+            &shader::raycast(variant(scene))?,
             &spec_constants(scene),
             WORKGROUP,
         )?;
@@ -113,6 +102,11 @@ impl PreparedScene {
             pipeline,
             params,
         })
+    }
+
+    /// Device memory the volume occupies (in its native voxel type).
+    pub fn volume_bytes(&self) -> u64 {
+        self.volume.device_bytes()
     }
 
     /// Renders one frame.

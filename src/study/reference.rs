@@ -33,6 +33,7 @@ fn exponential(scene: &Scene, oversample: u32) -> Scene {
         oversample,
         correction: Correction::Pow,
         termination: Sampling::NO_TERMINATION,
+        ..s.sampling
     };
     s
 }
@@ -57,10 +58,11 @@ pub fn analytic_marschner_lobb(scene: &Scene, oversample: u32) -> Result<Image> 
     let pixels = (0..width * height)
         .into_par_iter()
         .map(|i| {
-            let ray = caster.camera_ray([i % width, i / width]);
+            let pixel = [i % width, i / width];
+            let ray = caster.camera_ray(pixel);
             let mut color = V3::new(0.0, 0.0, 0.0);
             let mut alpha = 0.0f64;
-            if let Some(layout) = caster.segment_layout(&ray) {
+            if let Some(layout) = caster.segment_layout(&ray, pixel) {
                 let samples = (layout.segments - 1) * n + layout.last_count;
                 for j in 0..samples {
                     let p = ray.origin + ray.dir * (layout.t_enter + j as f64 * step);

@@ -20,6 +20,15 @@ pub enum VoxelType {
 }
 
 impl VoxelType {
+    /// Every voxel type.
+    pub const ALL: [VoxelType; 5] = [
+        VoxelType::U8,
+        VoxelType::U16,
+        VoxelType::I8,
+        VoxelType::I16,
+        VoxelType::F32,
+    ];
+
     /// Bytes per voxel.
     pub fn size(self) -> usize {
         match self {

@@ -52,6 +52,8 @@ pub fn scene(
             oversample,
             correction,
             termination: 0.99,
+            jitter: None,
         },
+        lighting: None,
     }
 }

@@ -1,0 +1,318 @@
+//! The compute shaders, compiled from GLSL to SPIR-V with glslang at run time,
+//! one module per *variant*: the features a scene uses are `#define`d in and
+//! everything else is left out by the preprocessor, so a pipeline carries only
+//! its scene's code (no pow/exp/log without a method or lighting that needs
+//! them, no gradient loads without lighting). N, the projection and the
+//! workgroup stay specialization constants (numbers, not code).
+//!
+//! Modules are compiled once per process and variant and cached. The tests in
+//! this module validate every variant with naga and reflect the uniform block.
+
+use std::collections::HashMap;
+use std::sync::{Arc, Mutex, OnceLock};
+
+use glslang::include::{IncludeHandler, IncludeResult, IncludeType};
+use glslang::{Compiler, CompilerOptions, ShaderInput, ShaderSource, ShaderStage};
+
+use crate::correction::Correction;
+use crate::volume::VoxelType;
+use crate::{Error, Result};
+
+/// The shader sources, embedded so the binary runs from anywhere.
+const SOURCES: &[(&str, &str)] = &[
+    ("raycast.comp", include_str!("../shaders/raycast.comp")),
+    (
+        "correction.glsl",
+        include_str!("../shaders/correction.glsl"),
+    ),
+    (
+        "correction_bench.comp",
+        include_str!("../shaders/correction_bench.comp"),
+    ),
+];
+
+/// What one ray-caster module is compiled for: the code-shaping features of a
+/// scene.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct RaycastVariant {
+    /// The storage-image format of the volume (a compile-time token in GLSL).
+    pub voxel_type: VoxelType,
+    /// The opacity correction: only its code is compiled in.
+    pub correction: Correction,
+    /// Gradient-based Blinn-Phong shading.
+    pub lighting: bool,
+    /// Seeded per-pixel jitter of the ray start.
+    pub jitter: bool,
+}
+
+impl RaycastVariant {
+    /// Every variant (for tests that validate them all).
+    pub fn all() -> Vec<RaycastVariant> {
+        let mut all = Vec::new();
+        for voxel_type in VoxelType::ALL {
+            for correction in Correction::ALL {
+                for lighting in [false, true] {
+                    for jitter in [false, true] {
+                        all.push(RaycastVariant {
+                            voxel_type,
+                            correction,
+                            lighting,
+                            jitter,
+                        });
+                    }
+                }
+            }
+        }
+        all
+    }
+
+    /// The preprocessor definitions of this variant.
+    pub fn defines(&self) -> Vec<(&'static str, String)> {
+        let format = match self.voxel_type {
+            VoxelType::U8 => "r8",
+            VoxelType::U16 => "r16",
+            VoxelType::I8 => "r8_snorm",
+            VoxelType::I16 => "r16_snorm",
+            VoxelType::F32 => "r32f",
+        };
+        vec![
+            ("VOXEL_FORMAT", format.to_string()),
+            ("CORRECTION", self.correction.shader_code().to_string()),
+            ("LIGHTING", (self.lighting as u32).to_string()),
+            ("JITTER", (self.jitter as u32).to_string()),
+        ]
+    }
+}
+
+/// The ray caster's SPIR-V for a variant (compiled on first use).
+pub fn raycast(variant: RaycastVariant) -> Result<Arc<Vec<u32>>> {
+    static CACHE: OnceLock<Mutex<HashMap<RaycastVariant, Arc<Vec<u32>>>>> = OnceLock::new();
+    let cache = CACHE.get_or_init(Default::default);
+    if let Some(words) = cache.lock().expect("shader cache").get(&variant) {
+        return Ok(words.clone());
+    }
+    let words = Arc::new(compile("raycast.comp", &variant.defines())?);
+    cache
+        .lock()
+        .expect("shader cache")
+        .insert(variant, words.clone());
+    Ok(words)
+}
+
+/// The correction benchmark kernel's SPIR-V (every method, chosen at run time).
+pub fn correction_bench() -> Result<Arc<Vec<u32>>> {
+    static MODULE: OnceLock<Arc<Vec<u32>>> = OnceLock::new();
+    if let Some(words) = MODULE.get() {
+        return Ok(words.clone());
+    }
+    let words = Arc::new(compile("correction_bench.comp", &[])?);
+    Ok(MODULE.get_or_init(|| words).clone())
+}
+
+/// Compiles one of the embedded shaders with `#define`s. A failure is a bug in
+/// voxcast's shaders, reported with glslang's log.
+pub fn compile(file: &str, defines: &[(&str, String)]) -> Result<Vec<u32>> {
+    let failed = |e: String| Error::Shader(format!("shaders/{file} with {defines:?}: {e}"));
+    let text = source(file).ok_or_else(|| failed("no such embedded shader".into()))?;
+    let compiler = Compiler::acquire().ok_or_else(|| failed("glslang did not start".into()))?;
+    let source = ShaderSource::from(text.to_string());
+    let defines: Vec<(&str, Option<&str>)> = defines
+        .iter()
+        .map(|(k, v)| (*k, Some(v.as_str())))
+        .collect();
+    let mut includes = Embedded;
+    let input = ShaderInput::new(
+        &source,
+        ShaderStage::Compute,
+        &CompilerOptions::default(),
+        Some(&defines[..]),
+        Some(&mut includes),
+    )
+    .map_err(|e| failed(e.to_string()))?;
+    let shader = compiler
+        .create_shader(input)
+        .map_err(|e| failed(e.to_string()))?;
+    shader.compile().map_err(|e| failed(e.to_string()))
+}
+
+fn source(name: &str) -> Option<&'static str> {
+    SOURCES.iter().find(|(n, _)| *n == name).map(|(_, s)| *s)
+}
+
+/// Resolves `#include "file"` against the embedded sources.
+struct Embedded;
+
+impl IncludeHandler for Embedded {
+    fn include(
+        &mut self,
+        _ty: IncludeType,
+        header_name: &str,
+        _includer_name: &str,
+        _include_depth: usize,
+    ) -> Option<IncludeResult> {
+        source(header_name).map(|data| IncludeResult {
+            name: header_name.to_string(),
+            data: data.to_string(),
+        })
+    }
+}
+
+/// What a module contains, counted from its SPIR-V instructions: the evidence
+/// that a pipeline carries only its scene's code.
+#[derive(Debug, Clone, Default, PartialEq, Eq, serde::Serialize)]
+pub struct Inventory {
+    /// GLSL.std.450 `Pow`, `Exp`, `Exp2`, `Log`, `Log2` instructions.
+    pub transcendentals: usize,
+    /// Call sites of `sample_volume` (trilinear volume reads: 1 for the
+    /// sample, 6 more for a central-difference gradient).
+    pub volume_samples: usize,
+    /// The functions in the module, by their GLSL names (main included).
+    pub functions: Vec<String>,
+    /// Instructions in all.
+    pub instructions: usize,
+}
+
+/// Counts what a SPIR-V module contains (see `Inventory`).
+pub fn inventory(words: &[u32]) -> Inventory {
+    const OP_NAME: u32 = 5;
+    const OP_EXT_INST: u32 = 12;
+    const OP_FUNCTION: u32 = 54;
+    const OP_FUNCTION_CALL: u32 = 57;
+    // GLSL.std.450: Pow 26, Exp 27, Log 28, Exp2 29, Log2 30.
+    const TRANSCENDENTAL: std::ops::RangeInclusive<u32> = 26..=30;
+    let mut names = HashMap::new();
+    let mut found = Inventory::default();
+    let mut at = 5; // the header's five words
+    while at < words.len() {
+        let count = (words[at] >> 16) as usize;
+        let opcode = words[at] & 0xffff;
+        if count == 0 || at + count > words.len() {
+            break; // malformed; what was counted stands
+        }
+        let operands = &words[at + 1..at + count];
+        found.instructions += 1;
+        match opcode {
+            // OpName: target id, nul-terminated UTF-8. glslang names functions
+            // by their signature, e.g. `sample_volume(vf3;`: keep the name.
+            OP_NAME if !operands.is_empty() => {
+                let bytes: Vec<u8> = operands[1..].iter().flat_map(|w| w.to_le_bytes()).collect();
+                let text = String::from_utf8_lossy(&bytes);
+                let name = text.split(['\0', '(']).next().unwrap_or_default();
+                names.insert(operands[0], name.to_string());
+            }
+            // OpFunction: result type, result id, control, type.
+            OP_FUNCTION if operands.len() > 1 => found
+                .functions
+                .push(names.get(&operands[1]).cloned().unwrap_or_default()),
+            // OpFunctionCall: result type, result id, callee, arguments.
+            OP_FUNCTION_CALL
+                if operands.len() > 2
+                    && names
+                        .get(&operands[2])
+                        .is_some_and(|n| n == "sample_volume") =>
+            {
+                found.volume_samples += 1
+            }
+            // OpExtInst: result type, result, set, instruction, operands. The
+            // only set the shaders import is GLSL.std.450.
+            OP_EXT_INST if operands.len() > 3 && TRANSCENDENTAL.contains(&operands[3]) => {
+                found.transcendentals += 1
+            }
+            _ => {}
+        }
+        at += count;
+    }
+    found
+}
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+
+    fn naga_module(words: &[u32]) -> naga::Module {
+        let bytes: Vec<u8> = words.iter().flat_map(|w| w.to_le_bytes()).collect();
+        naga::front::spv::parse_u8_slice(&bytes, &naga::front::spv::Options::default())
+            .unwrap_or_else(|e| panic!("naga cannot read the SPIR-V: {e}"))
+    }
+
+    fn validate(words: &[u32]) -> naga::Module {
+        let module = naga_module(words);
+        naga::valid::Validator::new(
+            naga::valid::ValidationFlags::all(),
+            naga::valid::Capabilities::all(),
+        )
+        .validate(&module)
+        .unwrap_or_else(|e| panic!("naga rejects the SPIR-V: {:?}", e.into_inner()));
+        module
+    }
+
+    /// naga cannot parse the spec-constant workgroup size that
+    /// `local_size_x_id` produces, so it validates a twin built with
+    /// NAGA_VALIDATION (a literal size, all else the same).
+    fn twin(file: &str, defines: &[(&'static str, String)]) -> Vec<u32> {
+        let mut defines = defines.to_vec();
+        defines.push(("NAGA_VALIDATION", "1".into()));
+        compile(file, &defines).unwrap()
+    }
+
+    #[test]
+    fn every_variant_compiles_and_validates() {
+        let all = RaycastVariant::all();
+        assert_eq!(all.len(), 5 * 7 * 2 * 2);
+        for variant in all {
+            raycast(variant).unwrap();
+            validate(&twin("raycast.comp", &variant.defines()));
+        }
+        validate(&twin("correction_bench.comp", &[]));
+        correction_bench().unwrap();
+    }
+
+    /// The members of the uniform block at (set 0, binding 3) as (name, offset),
+    /// by naga reflection, and the block's size.
+    pub(crate) fn params_layout() -> (Vec<(String, u32)>, u32) {
+        let variant = RaycastVariant {
+            voxel_type: VoxelType::F32,
+            correction: Correction::Polyfit,
+            lighting: true,
+            jitter: true,
+        };
+        let module = validate(&twin("raycast.comp", &variant.defines()));
+        let global = module
+            .global_variables
+            .iter()
+            .map(|(_, g)| g)
+            .find(|g| {
+                g.space == naga::AddressSpace::Uniform
+                    && g.binding
+                        .as_ref()
+                        .is_some_and(|b| b.group == 0 && b.binding == 3)
+            })
+            .expect("a uniform block at set 0, binding 3");
+        match &module.types[global.ty].inner {
+            naga::TypeInner::Struct { members, span } => (
+                members
+                    .iter()
+                    .map(|m| (m.name.clone().unwrap_or_default(), m.offset))
+                    .collect(),
+                *span,
+            ),
+            other => panic!("binding 3 is not a struct: {other:?}"),
+        }
+    }
+
+    #[test]
+    fn inventory_counts_what_a_module_holds() {
+        let words = compile("correction_bench.comp", &[]).unwrap();
+        let found = inventory(&words);
+        // The bench kernel holds every method, pow-target's pow and exp2 included.
+        assert!(found.transcendentals >= 2, "{found:?}");
+        for name in ["main", "pow_target", "exact_root", "segment_factor"] {
+            assert!(
+                found.functions.iter().any(|f| f == name),
+                "{name}: {found:?}"
+            );
+        }
+        assert_eq!(found.volume_samples, 0, "{found:?}"); // buffers only
+        assert_eq!(inventory(&words[..5]), Inventory::default());
+    }
+}
