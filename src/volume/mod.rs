@@ -43,7 +43,7 @@ mod nrrd;
 mod raw;
 mod synthetic;
 
-pub use nrrd::read_nrrd;
+pub use nrrd::{read_nrrd, read_nrrd_bytes};
 pub use raw::{read_raw, RawLayout};
 pub use synthetic::{marschner_lobb, marschner_lobb_value};
 

@@ -31,7 +31,19 @@ pub fn read_raw(path: &Path, layout: &RawLayout) -> Result<Volume> {
     let count =
         checked_voxel_count(layout.dims).map_err(|e| Error::input(format!("{shown}: {e}")))?;
     let expected = count * layout.voxel_type.size() as u64;
-    let actual = std::fs::metadata(path).map_err(io)?.len();
+    let file = std::fs::File::open(path).map_err(io)?;
+    let metadata = file.metadata().map_err(io)?;
+    if !metadata.is_file() {
+        let what = if metadata.is_dir() {
+            "a directory"
+        } else {
+            "not a regular file"
+        };
+        return Err(Error::input(format!(
+            "{shown}: is {what}, not a volume file"
+        )));
+    }
+    let actual = metadata.len();
     if actual != expected {
         let [x, y, z] = layout.dims;
         return Err(Error::input(format!(
@@ -39,9 +51,12 @@ pub fn read_raw(path: &Path, layout: &RawLayout) -> Result<Volume> {
             layout.voxel_type.name()
         )));
     }
-    let mut bytes = Vec::with_capacity(expected as usize);
-    std::fs::File::open(path)
-        .map_err(io)?
+    let mut bytes = Vec::new();
+    bytes
+        .try_reserve_exact(expected as usize)
+        .map_err(|_| Error::OutOfMemory(format!("{shown}: {expected} bytes of voxels")))?;
+    // One byte more than expected tells a file that grew meanwhile.
+    file.take(expected + 1)
         .read_to_end(&mut bytes)
         .map_err(io)?;
     if bytes.len() as u64 != expected {
