@@ -79,6 +79,53 @@ impl TransferFunction {
             .collect()
     }
 
+    /// A transfer function from separate colour points `(x, rgb)` and opacity
+    /// points `(x, a)` (each sorted by x; a repeated x is a step): both are
+    /// piecewise linear, so control points at the union of their positions
+    /// (two at a step) give exactly the same function.
+    pub fn from_channels(
+        colors: &[(f32, [f32; 3])],
+        opacities: &[(f32, f32)],
+        window: [f64; 2],
+    ) -> Result<Self> {
+        if colors.is_empty() || opacities.is_empty() {
+            return Err(Error::input(
+                "a transfer function needs at least one colour and one opacity point",
+            ));
+        }
+        for (name, xs) in [
+            ("colour", colors.iter().map(|c| c.0).collect::<Vec<_>>()),
+            ("opacity", opacities.iter().map(|o| o.0).collect()),
+        ] {
+            if let Some(i) = (1..xs.len()).find(|&i| xs[i].is_nan() || xs[i] < xs[i - 1]) {
+                return Err(Error::input(format!(
+                    "{name} points must be sorted by x (point {i} at {} after {})",
+                    xs[i],
+                    xs[i - 1]
+                )));
+            }
+        }
+        let mut xs: Vec<f32> = colors
+            .iter()
+            .map(|c| c.0)
+            .chain(opacities.iter().map(|o| o.0))
+            .collect();
+        xs.sort_by(f32::total_cmp);
+        xs.dedup();
+        let mut points = Vec::new();
+        for x in xs {
+            let (c_left, c_right) = (left_limit(colors, x), right_limit(colors, x));
+            let (a_left, a_right) = (left_limit(opacities, x), right_limit(opacities, x));
+            let left = [c_left[0], c_left[1], c_left[2], a_left];
+            let right = [c_right[0], c_right[1], c_right[2], a_right];
+            points.push(ControlPoint { x, rgba: left });
+            if right != left {
+                points.push(ControlPoint { x, rgba: right });
+            }
+        }
+        TransferFunction::new(points, window)
+    }
+
     /// A named preset: `rings` (made for the Marschner-Lobb signal: a shell
     /// around 0.5) or `ramp` (opacity rising with the value, for scans).
     pub fn preset(name: &str, window: [f64; 2]) -> Result<Self> {
@@ -178,6 +225,47 @@ impl TransferFunction {
     }
 }
 
+/// A value that can be interpolated linearly.
+trait Lerp: Copy {
+    fn lerp(self, to: Self, t: f32) -> Self;
+}
+
+impl Lerp for f32 {
+    fn lerp(self, to: f32, t: f32) -> f32 {
+        self + t * (to - self)
+    }
+}
+
+impl Lerp for [f32; 3] {
+    fn lerp(self, to: Self, t: f32) -> Self {
+        std::array::from_fn(|c| self[c].lerp(to[c], t))
+    }
+}
+
+/// The piecewise-linear function through `points` just left of x.
+fn left_limit<T: Lerp>(points: &[(f32, T)], x: f32) -> T {
+    let j = points.partition_point(|p| p.0 < x); // first point at or after x
+    match j {
+        0 => points[0].1,
+        j if j == points.len() => points[j - 1].1,
+        j => segment(points[j - 1], points[j], x),
+    }
+}
+
+/// The piecewise-linear function through `points` just right of x.
+fn right_limit<T: Lerp>(points: &[(f32, T)], x: f32) -> T {
+    let j = points.partition_point(|p| p.0 <= x); // first point after x
+    match j {
+        0 => points[0].1,
+        j if j == points.len() => points[j - 1].1,
+        j => segment(points[j - 1], points[j], x),
+    }
+}
+
+fn segment<T: Lerp>(a: (f32, T), b: (f32, T), x: f32) -> T {
+    a.1.lerp(b.1, (x - a.0) / (b.0 - a.0))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -205,6 +293,29 @@ mod tests {
             assert!((back - p[3] as f64).abs() < 1e-6);
         }
         assert_eq!(tf.corrected_table(1), plain);
+    }
+
+    #[test]
+    fn separate_channels_merge_exactly() {
+        let colors = [(0.0, [1.0, 0.0, 0.0]), (1.0, [0.0, 0.0, 1.0])];
+        // A step at 0.5: transparent below, 0.8 above.
+        let opacities = [(0.0, 0.0), (0.5, 0.0), (0.5, 0.8), (1.0, 0.8)];
+        let tf = TransferFunction::from_channels(&colors, &opacities, [0.0, 1.0]).unwrap();
+        for (x, rgba) in [
+            (0.25, [0.75, 0.0, 0.25, 0.0]),
+            (0.75, [0.25, 0.0, 0.75, 0.8]),
+            (0.5, [0.5, 0.0, 0.5, 0.8]),
+        ] {
+            let got = tf.evaluate(x);
+            assert!(
+                (0..4).all(|c| (got[c] - rgba[c]).abs() < 1e-6),
+                "{x}: {got:?}"
+            );
+        }
+        assert_eq!(tf.points().len(), 4); // 0, 0.5 (left and right), 1
+        assert!(TransferFunction::from_channels(&colors, &[], [0.0, 1.0]).is_err());
+        let unsorted = [(0.5, 0.0), (0.2, 1.0)];
+        assert!(TransferFunction::from_channels(&colors, &unsorted, [0.0, 1.0]).is_err());
     }
 
     #[test]

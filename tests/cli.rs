@@ -185,7 +185,7 @@ fn bad_input_fails_with_a_message() {
         (&["render", "--volume", wrong_size], "not a NRRD file"),
         (
             &["render", "--volume", wrong_size, "--type", "uint8"],
-            "both --dims",
+            "both its dims (--dims",
         ),
         (
             &[

@@ -434,5 +434,9 @@ pub(crate) fn settings_json(scene: &Scene) -> serde_json::Value {
         "oversample": scene.sampling.oversample,
         "correction": scene.sampling.correction,
         "termination": scene.sampling.termination,
+        "jitter_seed": scene.sampling.jitter,
+        "lighting": scene.lighting.map(|l| json!({
+            "ambient": l.ambient, "diffuse": l.diffuse, "specular": l.specular, "shininess": l.shininess,
+        })),
     })
 }

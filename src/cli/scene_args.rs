@@ -1,19 +1,26 @@
-//! The scene flags shared by every subcommand that renders.
+//! The scene flags shared by every subcommand that renders. They build a
+//! `SceneFile` of their own, laid over the `--scene` file (if any) key by key,
+//! so a flag always wins over the file and the file over the defaults.
 
 use std::path::PathBuf;
 
 use anyhow::{bail, Context, Result};
 use clap::Args;
 
-use voxcast::scene::{DEFAULT_AZIMUTH, DEFAULT_ELEVATION, DEFAULT_IMAGE_SIZE, DEFAULT_VOLUME_SIDE};
-use voxcast::transfer::TransferFunction;
-use voxcast::volume::{marschner_lobb, read_volume, RawLayout};
-use voxcast::{Camera, Correction, Projection, Sampling, Scene, VoxelType};
+use voxcast::scene_file::{
+    CameraSection, Defaults, LightingSection, SamplingSection, SceneFile, TransferSection,
+    VolumeSection,
+};
+use voxcast::{Correction, Projection, Scene};
 
-/// Scene flags: volume, transfer function, camera, sampling. Unset flags keep
-/// the built-in scene's values.
-#[derive(Args, Debug, Clone)]
+/// Scene flags: a scene file, and volume, transfer function, camera and
+/// sampling flags that override it. Unset, everything keeps the built-in
+/// scene's values.
+#[derive(Args, Debug, Clone, Default)]
 pub struct SceneArgs {
+    /// Scene file (TOML: volume, transfer, camera, sampling, lighting); the other flags override it.
+    #[arg(long, value_name = "PATH")]
+    scene: Option<PathBuf>,
     /// Volume file: NRRD (recognised from the file), or raw (x fastest) with --dims and --type.
     #[arg(long, value_name = "PATH")]
     volume: Option<PathBuf>,
@@ -23,74 +30,83 @@ pub struct SceneArgs {
     /// Voxel type of the raw volume.
     #[arg(long = "type", value_name = "uint8|uint16|int8|int16|float32")]
     voxel_type: Option<String>,
-    /// Voxel spacing of the raw volume, e.g. 1,1,2.5.
-    #[arg(long, value_name = "X,Y,Z", default_value = "1,1,1")]
-    spacing: String,
+    /// Voxel spacing of the raw volume, e.g. 1,1,2.5 [default: 1,1,1].
+    #[arg(long, value_name = "X,Y,Z")]
+    spacing: Option<String>,
     /// The raw volume's multi-byte voxels are big-endian.
     #[arg(long)]
     big_endian: bool,
-    /// Side of the built-in Marschner-Lobb volume (when no --volume is given).
-    #[arg(long, value_name = "N", default_value_t = DEFAULT_VOLUME_SIDE)]
-    ml_size: u32,
-    /// The built-in volume's voxel type (its values are converted to it).
-    #[arg(
-        long,
-        value_name = "uint8|uint16|int8|int16|float32",
-        default_value = "float32"
-    )]
-    ml_type: String,
+    /// Side of the built-in Marschner-Lobb volume (when no volume file is given) [default: 64].
+    #[arg(long, value_name = "N")]
+    ml_size: Option<u32>,
+    /// The built-in volume's voxel type (its values are converted to it) [default: float32].
+    #[arg(long, value_name = "uint8|uint16|int8|int16|float32")]
+    ml_type: Option<String>,
     /// Transfer function: a preset (rings, ramp) or points `x:r,g,b,a;...` with
     /// x in [0, 1] across the window. Default: rings for the built-in volume, ramp for files.
     #[arg(long, value_name = "PRESET|POINTS")]
     tf: Option<String>,
+    /// Transfer function from a ParaView colour-map preset (JSON with RGBPoints and Points).
+    #[arg(long, value_name = "PATH")]
+    paraview: Option<PathBuf>,
+    /// Which preset of a ParaView file holding several.
+    #[arg(long, value_name = "NAME")]
+    paraview_name: Option<String>,
     /// Raw values mapped to the transfer function's ends (default: the data's range).
-    #[arg(long, value_name = "LO,HI")]
+    #[arg(long, value_name = "LO,HI", allow_hyphen_values = true)]
     window: Option<String>,
-    /// Camera projection.
-    #[arg(long, value_enum, default_value_t = Projection::Perspective)]
-    projection: Projection,
-    /// Camera azimuth around the volume's z axis, degrees.
-    #[arg(long, default_value_t = DEFAULT_AZIMUTH, allow_negative_numbers = true)]
-    azimuth: f32,
-    /// Camera elevation above the x-y plane, degrees.
-    #[arg(long, default_value_t = DEFAULT_ELEVATION, allow_negative_numbers = true)]
-    elevation: f32,
-    /// Vertical field of view, degrees (perspective).
+    /// Camera projection [default: perspective].
+    #[arg(long, value_enum)]
+    projection: Option<Projection>,
+    /// Camera azimuth around the volume's z axis, degrees [default: 30].
+    #[arg(long, allow_negative_numbers = true)]
+    azimuth: Option<f32>,
+    /// Camera elevation above the x-y plane, degrees [default: 45].
+    #[arg(long, allow_negative_numbers = true)]
+    elevation: Option<f32>,
+    /// Camera distance from the volume's centre [default: frames the volume].
+    #[arg(long)]
+    distance: Option<f32>,
+    /// Camera eye, world units (the volume is centred on the origin, z up), instead of an orbit.
+    #[arg(long, value_name = "X,Y,Z", allow_hyphen_values = true)]
+    eye: Option<String>,
+    /// The point the eye looks at [default: 0,0,0].
+    #[arg(long, value_name = "X,Y,Z", allow_hyphen_values = true)]
+    target: Option<String>,
+    /// Up on screen [default: 0,0,1].
+    #[arg(long, value_name = "X,Y,Z", allow_hyphen_values = true)]
+    up: Option<String>,
+    /// Vertical field of view, degrees (perspective) [default: 30].
     #[arg(long)]
     fov: Option<f32>,
     /// Image size [default: 512x512; study: 256x256].
     #[arg(long, value_name = "WxH")]
     size: Option<String>,
-    /// Background colour, e.g. 0.1,0.1,0.1.
-    #[arg(long, value_name = "R,G,B", default_value = "0,0,0")]
-    background: String,
-    /// N: samples per voxel length.
-    #[arg(long, value_name = "N", default_value_t = Sampling::default().oversample)]
-    oversample: u32,
-    /// Opacity correction.
-    #[arg(long, value_enum, default_value_t = Sampling::default().correction)]
-    correction: Correction,
+    /// Background colour [default: 0,0,0].
+    #[arg(long, value_name = "R,G,B")]
+    background: Option<String>,
+    /// N: samples per voxel length [default: 5].
+    #[arg(long, value_name = "N")]
+    oversample: Option<u32>,
+    /// Opacity correction [default: polyfit].
+    #[arg(long, value_enum)]
+    correction: Option<Correction>,
     /// Early ray termination: stop a ray once its opacity reaches this (above 1:
     /// never) [default: 0.99; study: off].
     #[arg(long, value_name = "OPACITY")]
     termination: Option<f32>,
-}
-
-/// Defaults that differ between subcommands.
-#[derive(Debug, Clone, Copy)]
-pub struct Defaults {
-    /// Image size.
-    pub size: [u32; 2],
-    /// Early-termination opacity.
-    pub termination: f32,
-}
-
-impl Defaults {
-    /// `render`, `compare`, `fit-error`: the built-in scene's.
-    pub const RENDER: Defaults = Defaults {
-        size: DEFAULT_IMAGE_SIZE,
-        termination: Sampling::DEFAULT_TERMINATION,
-    };
+    /// Seeded jitter of the ray starts (the same seed, the same image).
+    #[arg(long, value_name = "SEED")]
+    jitter: Option<u32>,
+    /// Turn off a scene file's jitter.
+    #[arg(long, conflicts_with = "jitter")]
+    no_jitter: bool,
+    /// Gradient-based Blinn-Phong shading with a headlight.
+    #[arg(long)]
+    lighting: bool,
+    /// Turn off a scene file's lighting.
+    #[arg(long, conflicts_with = "lighting")]
+    no_lighting: bool,
 }
 
 impl SceneArgs {
@@ -99,14 +115,26 @@ impl SceneArgs {
         self.build_with(Defaults::RENDER)
     }
 
-    /// True when no volume file is given: the built-in Marschner-Lobb volume.
-    pub fn is_built_in(&self) -> bool {
-        self.volume.is_none()
+    /// The scene file with the flags laid over it.
+    fn merged(&self) -> Result<SceneFile> {
+        let file = match &self.scene {
+            Some(path) => SceneFile::read(path)?,
+            None => SceneFile::default(),
+        };
+        Ok(file.overlay(self.flags()?))
     }
 
-    /// The volume file, if any.
-    pub fn volume_path(&self) -> Option<&std::path::Path> {
-        self.volume.as_deref()
+    /// True when no volume file is given: the built-in Marschner-Lobb volume.
+    pub fn is_built_in(&self) -> Result<bool> {
+        Ok(self.merged()?.volume.path.is_none())
+    }
+
+    /// A label for the scene's volume: its file, or the built-in signal.
+    pub fn volume_label(&self) -> Result<String> {
+        Ok(match self.merged()?.volume.path {
+            Some(path) => path.display().to_string(),
+            None => "built-in Marschner-Lobb".into(),
+        })
     }
 
     /// This scene with another volume file (for studies over several scans).
@@ -119,90 +147,93 @@ impl SceneArgs {
 
     /// Builds and validates the scene.
     pub fn build_with(&self, defaults: Defaults) -> Result<Scene> {
-        // The built-in signal lies in [0, 1] by definition: its window is that
-        // range in the chosen voxel type; a file's window is its data range.
-        let (volume, default_tf, signal_window) = match &self.volume {
-            Some(path) => {
-                let raw = match (&self.dims, &self.voxel_type) {
-                    (Some(dims), Some(voxel_type)) => Some(RawLayout {
-                        dims: parse_list(dims, 'x', "--dims")?,
-                        voxel_type: voxel_type.parse()?,
-                        spacing: parse_list(&self.spacing, ',', "--spacing")?,
-                        big_endian: self.big_endian,
-                    }),
-                    (None, None) => None,
-                    _ => bail!(
-                        "a raw volume needs both --dims XxYxZ and --type uint8|uint16|int8|int16|float32"
-                    ),
-                };
-                (read_volume(path, raw.as_ref())?, "ramp", None)
-            }
-            None => {
-                if self.dims.is_some() || self.voxel_type.is_some() {
-                    bail!("--dims and --type describe a raw file: give --volume PATH too");
-                }
-                let to: VoxelType = self.ml_type.parse()?;
-                let full_scale = to.normalisation() as f64;
-                (
-                    marschner_lobb(self.ml_size)?.converted(to),
-                    "rings",
-                    Some([0.0, full_scale]),
-                )
-            }
-        };
-        let window = match (&self.window, signal_window) {
-            (Some(text), _) => parse_list::<f64, 2>(text, ',', "--window")?,
-            (None, Some(window)) => window,
-            (None, None) => {
-                let (lo, hi) = volume.voxels().range();
-                // A constant volume still gets a usable window.
-                if hi > lo {
-                    [lo, hi]
-                } else {
-                    [lo, lo + 1.0]
-                }
-            }
-        };
-        let tf_text = self.tf.as_deref().unwrap_or(default_tf);
-        let transfer = if tf_text.contains(':') {
-            TransferFunction::new(TransferFunction::parse_points(tf_text)?, window)?
-        } else {
-            TransferFunction::preset(tf_text, window)?
-        };
-        let [width, height]: [u32; 2] = match &self.size {
-            Some(text) => parse_list(text, 'x', "--size")?,
-            None => defaults.size,
-        };
-        let mut camera = Camera::orbit(
-            volume.extent(),
-            self.azimuth,
-            self.elevation,
-            self.projection,
-            width,
-            height,
-        );
-        if let Some(fov) = self.fov {
-            camera.fov_y_degrees = fov;
+        Ok(self.merged()?.build(defaults)?)
+    }
+
+    /// The flags as a scene file of their own (unset flags: no key).
+    fn flags(&self) -> Result<SceneFile> {
+        if self.ml_type.is_some() && self.voxel_type.is_some() {
+            bail!("--type describes a raw file and --ml-type the built-in volume: give one");
         }
-        camera.background = parse_list(&self.background, ',', "--background")?;
-        if camera.background.iter().any(|c| !(0.0..=1.0).contains(c)) {
-            bail!("--background channels must lie in [0, 1]");
+        if (self.dims.is_some() || self.voxel_type.is_some()) && self.volume.is_none() {
+            bail!("--dims and --type describe a raw file: give --volume PATH too");
         }
-        let sampling = Sampling {
-            oversample: self.oversample,
-            correction: self.correction,
-            termination: self.termination.unwrap_or(defaults.termination),
-            jitter: None,
+        let triple = |text: &Option<String>, flag| -> Result<Option<[f32; 3]>> {
+            text.as_deref()
+                .map(|t| parse_list(t, ',', flag))
+                .transpose()
         };
-        let scene = Scene {
-            volume,
-            transfer,
-            camera,
-            sampling,
-            lighting: None,
-        };
-        scene.validate()?;
-        Ok(scene)
+        Ok(SceneFile {
+            volume: VolumeSection {
+                path: self.volume.clone(),
+                dims: self
+                    .dims
+                    .as_deref()
+                    .map(|t| parse_list(t, 'x', "--dims"))
+                    .transpose()?,
+                voxel_type: self.voxel_type.clone().or(self.ml_type.clone()),
+                spacing: triple(&self.spacing, "--spacing")?,
+                big_endian: self.big_endian.then_some(true),
+                marschner_lobb_size: self.ml_size,
+                window: self
+                    .window
+                    .as_deref()
+                    .map(|t| parse_list(t, ',', "--window"))
+                    .transpose()?,
+            },
+            transfer: TransferSection {
+                preset: self.tf.clone().filter(|t| !t.contains(':')),
+                points: self.tf.clone().filter(|t| t.contains(':')),
+                paraview: self.paraview.clone(),
+                paraview_name: self.paraview_name.clone(),
+                ..TransferSection::default()
+            },
+            camera: CameraSection {
+                projection: self.projection.map(|p| {
+                    match p {
+                        Projection::Perspective => "perspective",
+                        Projection::Orthographic => "orthographic",
+                    }
+                    .to_string()
+                }),
+                azimuth: self.azimuth,
+                elevation: self.elevation,
+                distance: self.distance,
+                eye: triple(&self.eye, "--eye")?,
+                target: triple(&self.target, "--target")?,
+                up: triple(&self.up, "--up")?,
+                fov: self.fov,
+                view_height: None,
+                size: self
+                    .size
+                    .as_deref()
+                    .map(|t| parse_list(t, 'x', "--size"))
+                    .transpose()?,
+                background: triple(&self.background, "--background")?,
+            },
+            sampling: SamplingSection {
+                oversample: self.oversample,
+                correction: self.correction.map(|c| c.name().to_string()),
+                termination: self.termination,
+                jitter: match (self.jitter, self.no_jitter) {
+                    (Some(_), _) => Some(true),
+                    (None, true) => Some(false),
+                    (None, false) => None,
+                },
+                jitter_seed: self.jitter,
+            },
+            lighting: match (self.lighting, self.no_lighting) {
+                (true, _) => Some(LightingSection {
+                    enabled: Some(true),
+                    ..LightingSection::default()
+                }),
+                (false, true) => Some(LightingSection {
+                    enabled: Some(false),
+                    ..LightingSection::default()
+                }),
+                (false, false) => None,
+            },
+        })
     }
 }
 
@@ -239,5 +270,36 @@ mod tests {
     fn no_flags_give_the_built_in_scene() {
         let args = Wrapper::parse_from(["voxcast"]);
         assert_eq!(args.scene.build().unwrap(), Scene::default_scene().unwrap());
+    }
+
+    #[test]
+    fn flags_override_a_scene_file() {
+        let dir = std::env::temp_dir().join(format!("voxcast-scene-args-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("scene.toml");
+        std::fs::write(
+            &path,
+            "[sampling]\noversample = 3\ncorrection = \"exact\"\n[lighting]\n[camera]\nsize = [20, 10]\n",
+        )
+        .unwrap();
+        let scene_flag = path.to_str().unwrap();
+        let file_only = Wrapper::parse_from(["voxcast", "--scene", scene_flag]);
+        let scene = file_only.scene.build().unwrap();
+        assert_eq!(scene.sampling.oversample, 3);
+        assert!(scene.lighting.is_some());
+        let overridden = Wrapper::parse_from([
+            "voxcast",
+            "--scene",
+            scene_flag,
+            "--oversample",
+            "8",
+            "--no-lighting",
+        ]);
+        let scene = overridden.scene.build().unwrap();
+        assert_eq!(scene.sampling.oversample, 8);
+        assert_eq!(scene.sampling.correction, Correction::Exact); // from the file
+        assert_eq!(scene.lighting, None);
+        assert_eq!((scene.camera.width, scene.camera.height), (20, 10));
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

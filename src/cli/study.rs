@@ -9,8 +9,9 @@ use std::time::Instant;
 use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 
-use super::scene_args::{Defaults, SceneArgs};
+use super::scene_args::SceneArgs;
 use super::{check_validation, settings_json, DeviceArgs};
+use voxcast::scene_file::Defaults;
 use voxcast::study::{
     self, heat_map, markdown, trade_plot, trade_series, Progress, StudyOptions, StudyScene,
 };
@@ -86,14 +87,9 @@ pub fn run(args: StudyArgs) -> Result<ExitCode> {
         reference_n: args.reference_n,
     };
     let main = StudyScene {
-        label: args
-            .scene
-            .volume_path()
-            .map_or("built-in Marschner-Lobb".into(), |p| {
-                p.display().to_string()
-            }),
+        label: args.scene.volume_label()?,
         scene: args.scene.build_with(STUDY_DEFAULTS)?,
-        marschner_lobb: args.scene.is_built_in(),
+        marschner_lobb: args.scene.is_built_in()?,
     };
     let extra = args
         .scenes
