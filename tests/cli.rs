@@ -306,3 +306,34 @@ fn a_closed_stdout_is_an_error_not_a_panic() {
     assert!(!message.contains("panicked"), "{message}");
     assert!(message.contains("writing to stdout"), "{message}");
 }
+
+#[test]
+fn scaling_writes_its_report() {
+    let out = scratch("scaling");
+    let _ = std::fs::remove_dir_all(&out);
+    let run = voxcast(&["scaling", "--quick", "--out", out.to_str().unwrap()]);
+    assert!(run.status.success(), "{}", stderr(&run));
+    for file in ["scaling.json", "scaling.md", "scaling.png"] {
+        assert!(out.join(file).exists(), "{file} missing");
+    }
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("scaling.json")).unwrap()).unwrap();
+    let points = json["points"].as_array().unwrap();
+    assert_eq!(points.len(), 9); // three sweeps of three points
+    for p in points {
+        assert!(p["median_ms"].as_f64().unwrap() > 0.0 && p["samples"].as_u64().unwrap() > 0);
+    }
+    // Samples grow with pixels: the sweep's points are ordered by image side.
+    let samples: Vec<u64> = points[..3]
+        .iter()
+        .map(|p| p["samples"].as_u64().unwrap())
+        .collect();
+    assert!(
+        samples[0] < samples[1] && samples[1] < samples[2],
+        "{samples:?}"
+    );
+    // Volume memory is the voxels' native size (uint8) at least.
+    let last = &points[8];
+    let side = last["volume_side"].as_u64().unwrap();
+    assert!(last["volume_bytes"].as_u64().unwrap() >= side.pow(3));
+}

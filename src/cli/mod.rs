@@ -8,6 +8,7 @@ macro_rules! out {
     };
 }
 
+mod scaling;
 mod scene_args;
 mod study;
 
@@ -44,6 +45,8 @@ enum Command {
     FitError(FitErrorArgs),
     /// Time and error of every method at every N, side by side; writes a report folder.
     Study(study::StudyArgs),
+    /// Frame time against pixels, N and volume size, and device memory; writes a report folder.
+    Scaling(scaling::ScalingArgs),
 }
 
 /// Where a frame is computed.
@@ -150,6 +153,7 @@ pub fn run() -> ExitCode {
         Command::Devices => devices(),
         Command::FitError(args) => fit_error(args),
         Command::Study(args) => study::run(args),
+        Command::Scaling(args) => scaling::run(args),
     };
     match result {
         Ok(code) => code,

@@ -79,6 +79,11 @@ pub fn trade_plot(path: &Path, title: &str, y_label: &str, series: &[Series]) ->
             .map_err(plot_error)?;
         root.present().map_err(plot_error)?;
     }
+    save(path, width, height, buffer)
+}
+
+/// Writes an RGB pixel buffer as a PNG.
+fn save(path: &Path, width: u32, height: u32, buffer: Vec<u8>) -> Result<()> {
     let image = image::RgbImage::from_raw(width, height, buffer).expect("buffer matches the size");
     image.save(path).map_err(|e| Error::Io {
         path: path.display().to_string(),
@@ -104,4 +109,132 @@ fn register_font() -> Result<()> {
         })
         .clone()
         .map_err(Error::Input)
+}
+
+/// The scaling plot: four log-log panels (time against pixels, N and voxels,
+/// device memory against voxels), each with the line a cost proportional to
+/// the samples taken would follow through the sweep's first point.
+pub fn scaling_plot(path: &Path, title: &str, points: &[super::ScalingPoint]) -> Result<()> {
+    register_font()?;
+    let (width, height) = (1200u32, 900u32);
+    let mut buffer = vec![255u8; (width * height * 3) as usize];
+    {
+        let root = BitMapBackend::with_buffer(&mut buffer, (width, height)).into_drawing_area();
+        let root = root.titled(title, ("sans-serif", 22)).map_err(plot_error)?;
+        let panels = root.split_evenly((2, 2));
+        type Axis = fn(&super::ScalingPoint) -> f64;
+        let specs: [(&str, &str, &str, Axis, Axis); 4] = [
+            (
+                "pixels",
+                "pixels",
+                "ms per frame",
+                |p| (p.image_side as f64).powi(2),
+                |p| p.median_ms,
+            ),
+            (
+                "oversample",
+                "N (samples per voxel)",
+                "ms per frame",
+                |p| p.oversample as f64,
+                |p| p.median_ms,
+            ),
+            (
+                "volume",
+                "voxels",
+                "ms per frame",
+                |p| (p.volume_side as f64).powi(3),
+                |p| p.median_ms,
+            ),
+            (
+                "volume",
+                "voxels",
+                "device MiB (volume)",
+                |p| (p.volume_side as f64).powi(3),
+                |p| p.volume_bytes as f64 / (1 << 20) as f64,
+            ),
+        ];
+        for (panel, (sweep, x_label, y_label, x_of, y_of)) in panels.iter().zip(specs) {
+            let rows: Vec<&super::ScalingPoint> =
+                points.iter().filter(|p| p.sweep == sweep).collect();
+            if rows.is_empty() {
+                continue;
+            }
+            let memory = y_label.starts_with("device");
+            // Proportional to samples (time) through the first point, or to
+            // voxels (memory) through the last (small images round up to
+            // the device's alignment).
+            let first = rows[0];
+            let last = rows[rows.len() - 1];
+            let linear = |p: &super::ScalingPoint| {
+                if memory {
+                    y_of(last) * x_of(p) / x_of(last)
+                } else {
+                    y_of(first) * p.samples as f64 / first.samples.max(1) as f64
+                }
+            };
+            let xs = rows.iter().map(|p| x_of(p));
+            let ys = rows.iter().flat_map(|p| [y_of(p), linear(p)]);
+            let (x_lo, x_hi) = xs.fold((f64::INFINITY, 0.0f64), |(a, b), x| (a.min(x), b.max(x)));
+            let (y_lo, y_hi) = ys.fold((f64::INFINITY, 0.0f64), |(a, b), y| (a.min(y), b.max(y)));
+            let mut chart = ChartBuilder::on(panel)
+                .margin(12)
+                .x_label_area_size(40)
+                .y_label_area_size(70)
+                .build_cartesian_2d(
+                    (x_lo * 0.8..x_hi * 1.25).log_scale(),
+                    (y_lo.max(1e-6) * 0.6..y_hi * 1.6).log_scale(),
+                )
+                .map_err(plot_error)?;
+            chart
+                .configure_mesh()
+                .light_line_style(WHITE)
+                .x_labels(6)
+                .y_labels(6)
+                .x_desc(x_label)
+                .y_desc(y_label)
+                .x_label_formatter(&|x| format!("{x:.0e}"))
+                .y_label_formatter(&|y| format!("{y:.2}"))
+                .draw()
+                .map_err(plot_error)?;
+            let reference = if memory {
+                "proportional to voxels"
+            } else {
+                "proportional to samples"
+            };
+            chart
+                .draw_series(LineSeries::new(
+                    rows.iter().map(|p| (x_of(p), linear(p))),
+                    BLACK.mix(0.4).stroke_width(1),
+                ))
+                .map_err(plot_error)?
+                .label(reference)
+                .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK.mix(0.4)));
+            let color = Palette99::pick(0).to_rgba();
+            chart
+                .draw_series(LineSeries::new(
+                    rows.iter().map(|p| (x_of(p), y_of(p))),
+                    color.stroke_width(2),
+                ))
+                .map_err(plot_error)?
+                .label("measured")
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
+                });
+            chart
+                .draw_series(
+                    rows.iter()
+                        .map(|p| Circle::new((x_of(p), y_of(p)), 4, color.filled())),
+                )
+                .map_err(plot_error)?;
+            chart
+                .configure_series_labels()
+                .background_style(WHITE.mix(0.8))
+                .border_style(BLACK)
+                .position(SeriesLabelPosition::UpperLeft)
+                .draw()
+                .map_err(plot_error)?;
+        }
+        root.present().map_err(plot_error)?;
+    }
+    save(path, width, height, buffer)
 }

@@ -45,7 +45,7 @@ mod synthetic;
 
 pub use nrrd::{read_nrrd, read_nrrd_bytes};
 pub use raw::{read_raw, RawLayout};
-pub use synthetic::{marschner_lobb, marschner_lobb_value};
+pub use synthetic::{marschner_lobb, marschner_lobb_as, marschner_lobb_value};
 
 use crate::{Error, Result};
 
