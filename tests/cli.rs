@@ -337,3 +337,33 @@ fn scaling_writes_its_report() {
     let side = last["volume_side"].as_u64().unwrap();
     assert!(last["volume_bytes"].as_u64().unwrap() >= side.pow(3));
 }
+
+/// scripts/gpu-bench.sh is ready for a real GPU: here it runs on lavapipe,
+/// quick, with the test's binary.
+#[test]
+fn gpu_bench_script_writes_a_report() {
+    let out = scratch("gpu-bench");
+    let _ = std::fs::remove_dir_all(&out);
+    let run = Command::new("bash")
+        .arg(concat!(env!("CARGO_MANIFEST_DIR"), "/scripts/gpu-bench.sh"))
+        .arg("--quick")
+        .env("VOXCAST_BIN", env!("CARGO_BIN_EXE_voxcast"))
+        .env("OUT", &out)
+        .output()
+        .unwrap();
+    assert!(run.status.success(), "{}", stderr(&run));
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    for expected in [
+        "# voxcast on ",
+        "samples/s",
+        "| polyfit |",
+        "## Time against N",
+        "Devices:",
+    ] {
+        assert!(
+            report.contains(expected),
+            "{expected} missing from:\n{report}"
+        );
+    }
+    assert!(out.join("study/trade.png").exists() && out.join("scaling/scaling.png").exists());
+}
