@@ -186,12 +186,14 @@ fn render(args: RenderArgs) -> Result<ExitCode> {
     let mut frame_ms = Vec::with_capacity(frames);
     let mut frame_gpu_ms = Vec::with_capacity(frames);
     let mut prepare_ms = None;
+    let mut volume_bytes = None;
     let (image, samples, device_bytes, device) = match args.backend {
         Backend::Gpu => {
             let gpu = args.device.open()?;
             let prepare_started = Instant::now();
             let prepared = gpu::raycast::PreparedScene::new(&gpu, &scene)?;
             prepare_ms = Some(prepare_started.elapsed().as_secs_f64() * 1e3);
+            volume_bytes = Some(prepared.volume_bytes());
             let mut last = None;
             for _ in 0..frames {
                 let frame_started = Instant::now();
@@ -278,11 +280,27 @@ fn render(args: RenderArgs) -> Result<ExitCode> {
             "median_gpu_ms": median_gpu_ms,
             "samples": samples,
             "device_bytes": device_bytes,
+            "volume_device_bytes": volume_bytes,
+            "shader": shader_json(&scene)?,
             "out": args.out.display().to_string(),
         });
         out!("{line}");
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// The variant a scene's pipeline is compiled for and what its module holds.
+fn shader_json(scene: &Scene) -> Result<serde_json::Value> {
+    let variant = gpu::raycast::variant(scene);
+    let words = voxcast::shader::raycast(variant)?;
+    Ok(json!({
+        "voxel_format": variant.voxel_type.name(),
+        "correction": variant.correction,
+        "lighting": variant.lighting,
+        "jitter": variant.jitter,
+        "spirv_words": words.len(),
+        "inventory": voxcast::shader::inventory(&words),
+    }))
 }
 
 /// The median of a non-empty list (the mean of the middle two for even lengths).
