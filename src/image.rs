@@ -37,7 +37,7 @@ impl Image {
     pub fn save_png(&self, path: &Path) -> Result<()> {
         self.to_rgb8().save(path).map_err(|e| Error::Io {
             path: path.display().to_string(),
-            source: std::io::Error::other(e),
+            cause: std::io::Error::other(e),
         })
     }
 }

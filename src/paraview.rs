@@ -52,7 +52,7 @@ pub fn read_preset(path: &Path, name: Option<&str>) -> Result<Preset> {
     let shown = path.display().to_string();
     let io = |source| Error::Io {
         path: shown.clone(),
-        source,
+        cause: source,
     };
     let length = std::fs::metadata(path).map_err(io)?.len();
     if length > MAX_PRESET_FILE_BYTES {

@@ -195,7 +195,7 @@ impl SceneFile {
         let shown = path.display().to_string();
         let io = |source| Error::Io {
             path: shown.clone(),
-            source,
+            cause: source,
         };
         let length = std::fs::metadata(path).map_err(io)?.len();
         if length > MAX_SCENE_FILE_BYTES {

@@ -237,12 +237,12 @@ fn bad_input_is_an_error_naming_the_file() {
             "at least 2 voxels",
         ),
         (
-            "int16.nrrd",
+            "int32.nrrd",
             nrrd(
-                "type: short\ndimension: 3\nsizes: 4 4 2\nencoding: raw",
+                "type: int\ndimension: 3\nsizes: 4 4 2\nencoding: raw",
                 &cube,
             ),
-            "NRRD type 'short' is not supported yet",
+            "NRRD type 'int' is not supported yet",
         ),
         (
             "ascii.nrrd",

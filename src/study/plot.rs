@@ -87,7 +87,7 @@ fn save(path: &Path, width: u32, height: u32, buffer: Vec<u8>) -> Result<()> {
     let image = image::RgbImage::from_raw(width, height, buffer).expect("buffer matches the size");
     image.save(path).map_err(|e| Error::Io {
         path: path.display().to_string(),
-        source: std::io::Error::other(e),
+        cause: std::io::Error::other(e),
     })
 }
 

@@ -64,11 +64,11 @@ pub fn read_volume(path: &std::path::Path, raw: Option<&RawLayout>) -> Result<Vo
     let mut magic = [0u8; 4];
     let mut file = std::fs::File::open(path).map_err(|source| Error::Io {
         path: shown.to_string(),
-        source,
+        cause: source,
     })?;
     let read = file.read(&mut magic).map_err(|source| Error::Io {
         path: shown.to_string(),
-        source,
+        cause: source,
     })?;
     let is_nrrd = read == 4 && &magic == b"NRRD";
     match (is_nrrd, raw) {

@@ -180,7 +180,7 @@ fn quoted(value: &str) -> String {
 fn io_error(label: &str, source: io::Error) -> Error {
     Error::Io {
         path: label.to_string(),
-        source,
+        cause: source,
     }
 }
 

@@ -26,7 +26,7 @@ pub fn read_raw(path: &Path, layout: &RawLayout) -> Result<Volume> {
     let shown = path.display().to_string();
     let io = |source| Error::Io {
         path: shown.clone(),
-        source,
+        cause: source,
     };
     let count =
         checked_voxel_count(layout.dims).map_err(|e| Error::input(format!("{shown}: {e}")))?;
