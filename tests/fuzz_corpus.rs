@@ -36,6 +36,16 @@ fn transfer_points_corpus() {
     assert!(replay("transfer_points", targets::transfer_points) >= 5);
 }
 
+#[test]
+fn scene_file_corpus() {
+    assert!(replay("scene_file", targets::scene_file) >= 5);
+}
+
+#[test]
+fn paraview_preset_corpus() {
+    assert!(replay("paraview_preset", targets::paraview_preset) >= 3);
+}
+
 /// The seeds reach the readers' success paths, not only their errors.
 #[test]
 fn nrrd_seeds_include_valid_files() {
