@@ -9,9 +9,9 @@ pub mod scaling;
 mod timing;
 
 pub use plot::{scaling_plot, trade_plot, Series};
-pub use scaling::{ScalingOptions, ScalingPoint};
 pub use reference::{analytic_marschner_lobb, converged_reference, unit_reference};
 pub use report::{heat_map, markdown, trade_series, write_markdown};
+pub use scaling::{ScalingOptions, ScalingPoint};
 pub use timing::{time_methods, Progress, Timing};
 
 use serde::Serialize;
