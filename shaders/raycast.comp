@@ -12,7 +12,9 @@
 //   CORRECTION    the opacity correction (CORRECTION_* in correction.glsl):
 //                 only its code is compiled in;
 //   LIGHTING      1: gradient-based Blinn-Phong shading with a headlight;
-//   JITTER        1: a seeded per-pixel offset of the ray start.
+//   JITTER        1: a seeded per-pixel offset of the ray start;
+//   SKIP_EMPTY    1: empty-space skipping, leaping over voxel segments whose
+//                 brick holds no opacity (the empty-space grid at binding 5).
 // Numbers that shape no code (N, projection, workgroup) are specialization
 // constants.
 #extension GL_GOOGLE_include_directive : require
@@ -43,11 +45,17 @@ layout(std140, set = 0, binding = 3) uniform Params {
     vec3 box_max;      float tf_offset;     // opposite corner; ... and offset
     vec3 inv_spacing;  float tf_last;       // world -> voxel coordinates; table length - 1
     vec3 background;   float pad0;
-    ivec3 dims;        int pad1;
+    ivec3 dims;        int brick_shift;     // voxels; SKIP_EMPTY: log2 of the brick size in cells
     uvec2 image_size;  vec2 pixel_scale;    // pixels; 2 / image_size
-    uvec2 pixel_offset; uint jitter_seed; uint pad2; // first pixel of this dispatch; JITTER's seed
+    ivec3 brick_dims;  uint jitter_seed;    // SKIP_EMPTY: bricks along x, y, z; JITTER's seed
     vec4 shading;      // LIGHTING: ambient, diffuse, specular, shininess
 } params;
+
+// The tile of the image this dispatch renders (large images are split into
+// several submissions): its first pixel. Keep in sync with src/gpu/dispatch.rs.
+layout(push_constant) uniform Tile {
+    uvec2 pixel_offset;
+} tile;
 
 layout(set = 0, binding = 0, VOXEL_FORMAT) uniform readonly image3D volume;
 layout(set = 0, binding = 1, rgba32f) uniform readonly image1D transfer_table;
@@ -56,6 +64,11 @@ layout(set = 0, binding = 2, rgba32f) uniform writeonly image2D out_image;
 layout(std430, set = 0, binding = 4) buffer SampleCounts {
     uint sample_counts[];
 };
+#if SKIP_EMPTY
+// The empty-space grid (src/bricks.rs): per brick the chessboard distance in
+// bricks to the nearest occupied brick (0: occupied, sample it).
+layout(set = 0, binding = 5, r8ui) uniform readonly uimage3D empty_space;
+#endif
 
 struct Ray {
     vec3 origin;
@@ -173,6 +186,51 @@ vec4 sample_ray(Ray ray, float t_start, int j) {
     return rgba;
 }
 
+#if SKIP_EMPTY
+// How far a leap past an empty brick stays inside it, in voxels: a bound on
+// the rounding of sample positions (about 1e-3 voxels at 8192 voxels).
+#define LEAP_MARGIN 0.0625
+
+// How many voxel segments from segment k on composite nothing: 0 when the
+// brick of segment k's unit sample's cell is occupied. A segment's samples stay
+// within one cell of its unit sample's on every axis, and the bricks' value
+// ranges cover one cell around their own (src/bricks.rs), so every sample of a
+// segment whose unit sample lies in an empty brick has opacity 0 exactly. The
+// unit sample's position is computed as sample_ray computes it. A brick at
+// distance d has only empty bricks within d - 1 of it, so the leap runs on to
+// the last segment whose unit sample is sure (by LEAP_MARGIN) to stay in that
+// cube, stepping `segment_voxels` (voxels per segment along the ray) at a time.
+// The leap only saves tests: it passes no segment the test would sample, so
+// devices that round its division differently still sample the same segments.
+int empty_segments(Ray ray, float t_start, int k, vec3 segment_voxels) {
+    vec3 p = ray.origin + (t_start + float(k * OVERSAMPLE) * params.sample_step) * ray.dir;
+    vec3 v = (p - params.box_min) * params.inv_spacing;
+    vec3 c = clamp(v, vec3(0.0), vec3(params.dims - 1));
+    ivec3 b = min(ivec3(c), params.dims - 2) >> params.brick_shift;
+    int d = int(imageLoad(empty_space, b).r);
+    if (d == 0) {
+        return 0;
+    }
+    // The cube's cells span [lo, hi) of clamped coordinates; where it reaches
+    // the volume's faces it reaches past them (positions there clamp into it).
+    float size = float(1 << params.brick_shift);
+    float steps = 1.0e6;
+    for (int axis = 0; axis < 3; ++axis) {
+        int first = b[axis] - (d - 1);
+        int last = b[axis] + (d - 1);
+        float lo = first <= 0 ? -1.0e30 : float(first) * size;
+        float hi = last >= params.brick_dims[axis] - 1 ? 1.0e30 : float(last + 1) * size;
+        float step = segment_voxels[axis];
+        if (step > 0.0) {
+            steps = min(steps, (hi - v[axis] - LEAP_MARGIN) / step);
+        } else if (step < 0.0) {
+            steps = min(steps, (v[axis] - lo - LEAP_MARGIN) / -step);
+        }
+    }
+    return 1 + int(max(steps, 0.0));
+}
+#endif
+
 #if JITTER
 // PCG hash (Jarzynski & Olano 2020): integer-exact on every device and on the CPU.
 uint pcg_hash(uint v) {
@@ -188,6 +246,10 @@ float jitter_offset(uvec2 pixel) {
     return float(h >> 8u) * (1.0 / 16777216.0);
 }
 #endif
+
+// The corrections with the paper's target 1 - a_u, under which a segment whose
+// unit sample is transparent composites nothing (p = 0).
+#define UNIT_TARGET (CORRECTION == CORRECTION_POLYFIT || CORRECTION == CORRECTION_EXACT || CORRECTION == CORRECTION_POLYFIT_REFINED)
 
 #if CORRECTION >= CORRECTION_POLYFIT
 // The per-segment correction's factor, chosen at compile time so the module
@@ -215,6 +277,14 @@ float correction_factor(float a[MAX_OVERSAMPLE], int count, float inv_n) {
 // termination is tested after whole segments, for every method alike.
 // With JITTER the segments start at a per-pixel offset of [0, 1) unit steps
 // past the box entry (a ray shorter than its offset takes no sample).
+// With SKIP_EMPTY whole segments whose brick is empty are leapt over (k
+// advances, so every other sample keeps its position; skipped segments take
+// and count no samples), in a loop of their own: on SIMD devices (lavapipe
+// runs both sides of a divergent branch) lanes in empty space leap ahead
+// cheaply while the others wait, and every pass of the outer loop samples.
+// With the paper's target (UNIT_TARGET) the leap also takes each remaining
+// segment's unit sample and passes on where it is transparent (p = 0: the
+// segment composites nothing): one sample taken and counted instead of N.
 vec4 march(Ray ray, uvec2 pixel, out uint samples) {
     int n = OVERSAMPLE;
     vec2 span = intersect_box(ray);
@@ -229,7 +299,40 @@ vec4 march(Ray ray, uvec2 pixel, out uint samples) {
         int segments = int(unit_length) + 1;
         int last_count = min(n, int((unit_length - float(segments - 1)) * float(n)) + 1);
         float inv_n = 1.0 / float(n);
-        for (int k = 0; k < segments; ++k) {
+#if SKIP_EMPTY
+        vec3 segment_voxels = ray.dir * (float(n) * params.sample_step) * params.inv_spacing;
+#endif
+        int k = 0;
+        while (k < segments) {
+#if SKIP_EMPTY
+#if UNIT_TARGET
+            vec4 unit_sample = vec4(0.0);
+#endif
+            while (k < segments) {
+                int leap = empty_segments(ray, span.x, k, segment_voxels);
+#if UNIT_TARGET
+                if (leap == 0) {
+                    // The paper's target gives a segment whose unit sample is
+                    // transparent p = 0: it composites nothing, whatever its other
+                    // samples hold, so they need not be taken.
+                    unit_sample = sample_ray(ray, span.x, k * n);
+                    samples += 1u;
+                    if (unit_sample.a > 0.0) {
+                        break;
+                    }
+                    leap = 1;
+                }
+#else
+                if (leap == 0) {
+                    break;
+                }
+#endif
+                k += leap;
+            }
+            if (k >= segments) {
+                break;
+            }
+#endif
             int count = k == segments - 1 ? last_count : n;
 #if CORRECTION >= CORRECTION_POLYFIT // the per-segment corrections
             {
@@ -239,7 +342,13 @@ vec4 march(Ray ray, uvec2 pixel, out uint samples) {
                 vec4 segment[MAX_OVERSAMPLE];
                 float segment_alpha[MAX_OVERSAMPLE];
                 [[unroll]] for (int s = 0; s < n; ++s) {
+#if SKIP_EMPTY && UNIT_TARGET
+                    // The unit sample is the leap's (taken and counted there).
+                    segment[s] = s == 0 ? unit_sample
+                                        : s < count ? sample_ray(ray, span.x, k * n + s) : vec4(0.0);
+#else
                     segment[s] = s < count ? sample_ray(ray, span.x, k * n + s) : vec4(0.0);
+#endif
                     segment_alpha[s] = segment[s].a;
                 }
                 float p = 1.0; // N = 1: the unit sample alone, uncorrected
@@ -270,7 +379,12 @@ vec4 march(Ray ray, uvec2 pixel, out uint samples) {
                 }
             }
 #endif
+#if SKIP_EMPTY && UNIT_TARGET
+            samples += uint(count - 1);
+#else
             samples += uint(count);
+#endif
+            ++k;
             if (alpha >= params.termination) {
                 break;
             }
@@ -280,7 +394,16 @@ vec4 march(Ray ray, uvec2 pixel, out uint samples) {
 }
 
 void main() {
-    uvec2 pixel = gl_GlobalInvocationID.xy + params.pixel_offset;
+    // Within a workgroup, every 8 consecutive invocations along x (one SIMD
+    // vector on lavapipe) take a 4x2 block of pixels rather than a row of 8:
+    // closer rays, which take more alike numbers of samples. A permutation of
+    // the workgroup's pixels (where its width is a multiple of 8 and its
+    // height even; otherwise the identity), so the image is the same.
+    uvec2 l = gl_LocalInvocationID.xy;
+    if (gl_WorkGroupSize.x % 8u == 0u && gl_WorkGroupSize.y % 2u == 0u) {
+        l = uvec2((l.x & ~7u) | (l.x & 3u) | ((l.y & 1u) << 2), (l.y & ~1u) | ((l.x >> 2) & 1u));
+    }
+    uvec2 pixel = gl_WorkGroupID.xy * gl_WorkGroupSize.xy + l + tile.pixel_offset;
     if (pixel.x >= params.image_size.x || pixel.y >= params.image_size.y) {
         return;
     }

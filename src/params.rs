@@ -4,6 +4,7 @@
 
 use bytemuck::{Pod, Zeroable};
 
+use crate::bricks::{bricks_along, BRICK_SIZE};
 use crate::scene::Scene;
 use crate::transfer::TABLE_SIZE;
 use crate::Result;
@@ -47,18 +48,16 @@ pub struct RaycastParams {
     pub pad0: f32,
     /// Volume size in voxels.
     pub dims: [i32; 3],
-    /// std140 padding.
-    pub pad1: i32,
+    /// log2 of the empty-space bricks' size in cells (see `bricks`).
+    pub brick_shift: i32,
     /// Image size in pixels.
     pub image_size: [u32; 2],
     /// 2 / image size.
     pub pixel_scale: [f32; 2],
-    /// First pixel of this dispatch (for images split into several dispatches).
-    pub pixel_offset: [u32; 2],
+    /// Empty-space bricks along x, y, z (see `bricks`).
+    pub brick_dims: [i32; 3],
     /// The jitter seed (scenes with jitter).
     pub jitter_seed: u32,
-    /// std140 padding.
-    pub pad2: u32,
     /// Lighting: ambient, diffuse, specular coefficients and the shininess
     /// exponent (scenes with lighting; zero otherwise).
     pub shading: [f32; 4],
@@ -94,12 +93,11 @@ impl RaycastParams {
             background: camera.background,
             pad0: 0.0,
             dims: volume.dims().map(|d| d as i32),
-            pad1: 0,
+            brick_shift: BRICK_SIZE.trailing_zeros() as i32,
             image_size: [camera.width, camera.height],
             pixel_scale: [2.0 / camera.width as f32, 2.0 / camera.height as f32],
-            pixel_offset: [0, 0],
+            brick_dims: volume.dims().map(|d| bricks_along(d, BRICK_SIZE) as i32),
             jitter_seed: scene.sampling.jitter.unwrap_or(0),
-            pad2: 0,
             shading: scene.lighting.map_or([0.0; 4], |l| {
                 [l.ambient, l.diffuse, l.specular, l.shininess]
             }),
@@ -132,12 +130,11 @@ mod tests {
             "background" => offset_of!(RaycastParams, background),
             "pad0" => offset_of!(RaycastParams, pad0),
             "dims" => offset_of!(RaycastParams, dims),
-            "pad1" => offset_of!(RaycastParams, pad1),
+            "brick_shift" => offset_of!(RaycastParams, brick_shift),
             "image_size" => offset_of!(RaycastParams, image_size),
             "pixel_scale" => offset_of!(RaycastParams, pixel_scale),
-            "pixel_offset" => offset_of!(RaycastParams, pixel_offset),
+            "brick_dims" => offset_of!(RaycastParams, brick_dims),
             "jitter_seed" => offset_of!(RaycastParams, jitter_seed),
-            "pad2" => offset_of!(RaycastParams, pad2),
             "shading" => offset_of!(RaycastParams, shading),
             other => panic!("the shader's Params has a member `{other}` that RaycastParams lacks"),
         }
@@ -148,8 +145,8 @@ mod tests {
     fn layout_matches_the_shader() {
         let (members, size) = crate::shader::tests::params_layout();
         assert_eq!(size_of::<RaycastParams>(), size as usize);
-        // 24 fields on the Rust side: the shader must name every one of them.
-        assert_eq!(members.len(), 24);
+        // 23 fields on the Rust side: the shader must name every one of them.
+        assert_eq!(members.len(), 23);
         for (name, offset) in &members {
             assert_eq!(rust_offset(name), *offset as usize, "member {name}");
         }

@@ -23,6 +23,11 @@ pub struct Sampling {
     /// its box entry (the same seed gives the same image), trading wood-grain
     /// banding for noise. `None`: every ray starts at its box entry.
     pub jitter: Option<u32>,
+    /// Empty-space skipping: leap over voxel segments whose brick holds no
+    /// opacity under the transfer function (`crate::bricks`). The image is
+    /// the same bit for bit; only fewer samples are taken. On by default;
+    /// off for comparisons.
+    pub skip_empty: bool,
 }
 
 impl Sampling {
@@ -39,6 +44,7 @@ impl Default for Sampling {
             correction: Correction::Polyfit,
             termination: Sampling::DEFAULT_TERMINATION,
             jitter: None,
+            skip_empty: true,
         }
     }
 }

@@ -490,6 +490,7 @@ impl SceneFile {
             correction,
             termination: s.termination.unwrap_or(defaults.termination),
             jitter,
+            skip_empty: true,
         })
     }
 }

@@ -43,6 +43,8 @@ pub struct RaycastVariant {
     pub lighting: bool,
     /// Seeded per-pixel jitter of the ray start.
     pub jitter: bool,
+    /// Empty-space skipping over the bricks of the empty-space grid (binding 5).
+    pub skip_empty: bool,
 }
 
 impl RaycastVariant {
@@ -53,12 +55,15 @@ impl RaycastVariant {
             for correction in Correction::ALL {
                 for lighting in [false, true] {
                     for jitter in [false, true] {
-                        all.push(RaycastVariant {
-                            voxel_type,
-                            correction,
-                            lighting,
-                            jitter,
-                        });
+                        for skip_empty in [false, true] {
+                            all.push(RaycastVariant {
+                                voxel_type,
+                                correction,
+                                lighting,
+                                jitter,
+                                skip_empty,
+                            });
+                        }
                     }
                 }
             }
@@ -80,6 +85,7 @@ impl RaycastVariant {
             ("CORRECTION", self.correction.shader_code().to_string()),
             ("LIGHTING", (self.lighting as u32).to_string()),
             ("JITTER", (self.jitter as u32).to_string()),
+            ("SKIP_EMPTY", (self.skip_empty as u32).to_string()),
         ]
     }
 }
@@ -258,7 +264,7 @@ pub(crate) mod tests {
     #[test]
     fn every_variant_compiles_and_validates() {
         let all = RaycastVariant::all();
-        assert_eq!(all.len(), 5 * 7 * 2 * 2);
+        assert_eq!(all.len(), 5 * 7 * 2 * 2 * 2);
         for variant in all {
             raycast(variant).unwrap();
             validate(&twin("raycast.comp", &variant.defines()));
@@ -275,6 +281,7 @@ pub(crate) mod tests {
             correction: Correction::Polyfit,
             lighting: true,
             jitter: true,
+            skip_empty: true,
         };
         let module = validate(&twin("raycast.comp", &variant.defines()));
         let global = module

@@ -37,6 +37,7 @@ fn scene(volume: Volume) -> Scene {
             correction: Correction::Polyfit,
             termination: Sampling::NO_TERMINATION,
             jitter: None,
+            skip_empty: false, // every segment sampled: the counts measure the steps
         },
         lighting: None,
     }

@@ -188,6 +188,7 @@ fn on_a_rising_edge_exact_keeps_the_unit_opacity_but_shifts_the_colour() {
                 correction,
                 termination: Sampling::NO_TERMINATION,
                 jitter: None,
+                skip_empty: true,
             },
             lighting: None,
         };

@@ -295,6 +295,7 @@ fn scene_with(
             correction,
             termination: 0.99,
             jitter: None,
+            skip_empty: true,
         },
         lighting: None,
     }

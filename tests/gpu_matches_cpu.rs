@@ -253,6 +253,7 @@ fn jitter_is_reproducible_per_seed() {
         Correction::Polyfit,
     );
     scene.sampling.termination = Sampling::NO_TERMINATION; // compare whole rays
+    scene.sampling.skip_empty = false; // every segment sampled, wherever the bricks lie
     let plain = gpu::raycast::render(&gpu, &scene).unwrap();
     scene.sampling.jitter = Some(1);
     let a = gpu::raycast::render(&gpu, &scene).unwrap();

@@ -179,6 +179,7 @@ fn scene() -> impl Strategy<Value = Scene> {
                     correction: Correction::ALL[method],
                     termination: 0.99,
                     jitter: None,
+                    skip_empty: true,
                 },
                 lighting: None,
             }

@@ -6,6 +6,7 @@ pub mod real;
 
 use rayon::prelude::*;
 
+use crate::bricks::{BrickRanges, BRICK_SIZE};
 use crate::camera::Projection;
 use crate::image::Image;
 use crate::params::RaycastParams;
@@ -24,20 +25,36 @@ pub struct CpuFrame {
 }
 
 /// A scene's data as the CPU ray caster binds it, in precision R: what the
-/// GPU gets as images and constants.
+/// GPU gets as images, buffers and constants.
 pub struct Bound<R> {
     params: Params<R>,
     spec: Spec,
     volume: Vec<R>,
     table: Vec<[R; 4]>,
+    /// The empty-space grid's distances (none without `skip_empty`).
+    empty_space: Vec<u8>,
     size: [u32; 2],
 }
 
 impl<R: Real> Bound<R> {
-    /// Normalises the voxels as the GPU reads them and builds the table.
+    /// Normalises the voxels as the GPU reads them, builds the table and
+    /// (with `skip_empty`) the empty-space grid, as the GPU's `PreparedScene`.
     pub fn new(scene: &Scene) -> Result<Self> {
-        let constants = RaycastParams::new(scene)?;
+        Self::with_brick_size(scene, BRICK_SIZE)
+    }
+
+    /// `new` with bricks of `brick_size` cells per axis.
+    pub fn with_brick_size(scene: &Scene, brick_size: u32) -> Result<Self> {
+        let mut constants = RaycastParams::new(scene)?;
         let voxels = scene.volume.voxels();
+        let table = scene.table();
+        let mut empty_space = Vec::new();
+        if scene.sampling.skip_empty {
+            let ranges = BrickRanges::new(&scene.volume, brick_size)?;
+            empty_space = ranges.empty_space(&table, &constants).distances().to_vec();
+            constants.brick_shift = ranges.shift() as i32;
+            constants.brick_dims = ranges.dims().map(|d| d as i32);
+        }
         Ok(Bound {
             params: Params::of(&constants),
             spec: Spec {
@@ -46,11 +63,13 @@ impl<R: Real> Bound<R> {
                 perspective: scene.camera.projection == Projection::Perspective,
                 lighting: scene.lighting.is_some(),
                 jitter: scene.sampling.jitter.is_some(),
+                skip_empty: scene.sampling.skip_empty,
             },
             volume: (0..voxels.len())
                 .map(|i| R::of(voxels.normalised(i)))
                 .collect(),
-            table: scene.table().iter().map(|e| e.map(R::of)).collect(),
+            table: table.iter().map(|e| e.map(R::of)).collect(),
+            empty_space,
             size: constants.image_size,
         })
     }
@@ -62,6 +81,7 @@ impl<R: Real> Bound<R> {
             spec: self.spec,
             volume: &self.volume,
             table: &self.table,
+            empty_space: &self.empty_space,
         }
     }
 

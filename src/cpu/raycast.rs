@@ -6,6 +6,10 @@ use super::real::{Real, V3};
 use crate::correction::{composite, pow_correct, segment_factor, Correction, MAX_OVERSAMPLE};
 use crate::params::RaycastParams;
 
+/// How far a leap past an empty brick stays inside it, in voxels (the shader's
+/// LEAP_MARGIN).
+pub const LEAP_MARGIN: f32 = 0.0625;
+
 /// The shader's uniform block, in precision R.
 #[derive(Debug, Clone, Copy)]
 pub struct Params<R> {
@@ -25,8 +29,10 @@ pub struct Params<R> {
     pub tf_last: R,
     pub background: V3<R>,
     pub dims: [i32; 3],
+    pub brick_shift: i32,
     pub image_size: [u32; 2],
     pub pixel_scale: [R; 2],
+    pub brick_dims: [i32; 3],
     pub jitter_seed: u32,
     pub shading: [R; 4],
 }
@@ -51,8 +57,10 @@ impl<R: Real> Params<R> {
             tf_last: R::of(p.tf_last),
             background: V3::of(p.background),
             dims: p.dims,
+            brick_shift: p.brick_shift,
             image_size: p.image_size,
             pixel_scale: p.pixel_scale.map(R::of),
+            brick_dims: p.brick_dims,
             jitter_seed: p.jitter_seed,
             shading: p.shading.map(R::of),
         }
@@ -72,15 +80,19 @@ pub struct Spec {
     pub lighting: bool,
     /// JITTER.
     pub jitter: bool,
+    /// SKIP_EMPTY.
+    pub skip_empty: bool,
 }
 
-/// What a pipeline binds: constants, the volume (normalised values, x fastest)
-/// and the transfer-function table.
+/// What a pipeline binds: constants, the volume (normalised values, x
+/// fastest), the transfer-function table and (SKIP_EMPTY) the empty-space
+/// grid (`crate::bricks::EmptySpace::words`).
 pub struct Raycaster<'a, R> {
     pub params: Params<R>,
     pub spec: Spec,
     pub volume: &'a [R],
     pub table: &'a [[R; 4]],
+    pub empty_space: &'a [u8],
 }
 
 /// How a ray is cut: segments of N samples from the box entry, the last one
@@ -239,6 +251,59 @@ impl<R: Real> Raycaster<'_, R> {
         rgba
     }
 
+    /// How many voxel segments from segment k on composite nothing: 0 when
+    /// the brick of segment k's unit sample's cell is occupied, else 1 plus
+    /// the segments after it whose unit samples surely stay in the cube of
+    /// empty bricks around it (SKIP_EMPTY; the shader's `empty_segments`, see
+    /// src/bricks.rs).
+    pub fn empty_segments(
+        &self,
+        ray: &Ray<R>,
+        t_start: R,
+        k: usize,
+        segment_voxels: V3<R>,
+    ) -> usize {
+        let p = &self.params;
+        let n = self.spec.oversample;
+        let pos = ray.origin + ray.dir * (t_start + R::of_int((k * n) as i64) * p.sample_step);
+        let v = (pos - p.box_min) * p.inv_spacing;
+        let dims = p.dims;
+        let v = [v.x, v.y, v.z];
+        let step = [segment_voxels.x, segment_voxels.y, segment_voxels.z];
+        let b: [i32; 3] = std::array::from_fn(|a| {
+            let c = clamp(v[a], R::zero(), R::of_int(dims[a] as i64 - 1));
+            c.trunc_i32().min(dims[a] - 2) >> p.brick_shift
+        });
+        let [bx, by, _] = p.brick_dims;
+        let index = ((b[2] * by + b[1]) * bx + b[0]) as usize; // imageLoad(empty_space, b)
+        let d = self.empty_space[index] as i32;
+        if d == 0 {
+            return 0;
+        }
+        let size = R::of_int(1 << p.brick_shift);
+        let margin = R::of(LEAP_MARGIN);
+        let mut steps = R::of(1.0e6);
+        for a in 0..3 {
+            let (first, last) = (b[a] - (d - 1), b[a] + (d - 1));
+            let lo = if first <= 0 {
+                R::of(-1.0e30)
+            } else {
+                R::of_int(first as i64) * size
+            };
+            let hi = if last >= p.brick_dims[a] - 1 {
+                R::of(1.0e30)
+            } else {
+                R::of_int(last as i64 + 1) * size
+            };
+            if step[a] > R::zero() {
+                steps = steps.min((hi - v[a] - margin) / step[a]);
+            } else if step[a] < R::zero() {
+                steps = steps.min((v[a] - lo - margin) / -step[a]);
+            }
+        }
+        1 + steps.max(R::zero()).trunc_i32() as usize
+    }
+
     /// The pixel's offset of the ray start in [0, 1) unit steps (JITTER).
     pub fn jitter_offset(&self, pixel: [u32; 2]) -> R {
         let index = pixel[1]
@@ -327,15 +392,45 @@ impl<R: Real> Raycaster<'_, R> {
         }) = self.segment_layout(ray, pixel)
         {
             let inv_n = R::one() / R::of_int(n as i64);
+            let segment_voxels =
+                ray.dir * (R::of_int(n as i64) * self.params.sample_step) * self.params.inv_spacing;
             // One segment's samples (per-segment corrections only).
             let mut segment = [[R::zero(); 4]; MAX_OVERSAMPLE as usize];
             let mut segment_alpha = [R::zero(); MAX_OVERSAMPLE as usize];
-            for k in 0..segments {
+            // With skipping and the paper's target, the leap takes each segment's
+            // unit sample and passes on where it is transparent (p = 0).
+            let unit_first = self.spec.skip_empty && unit_target(correction);
+            let mut unit_sample = [R::zero(); 4];
+            let mut k = 0;
+            while k < segments {
+                if self.spec.skip_empty {
+                    // Leap over empty segments (their samples would all be transparent).
+                    while k < segments {
+                        let mut leap = self.empty_segments(ray, t_enter, k, segment_voxels);
+                        if leap == 0 {
+                            if !unit_first {
+                                break;
+                            }
+                            unit_sample = self.sample_ray(ray, t_enter, k * n);
+                            samples += 1;
+                            if unit_sample[3] > R::zero() {
+                                break;
+                            }
+                            leap = 1;
+                        }
+                        k += leap;
+                    }
+                    if k >= segments {
+                        break;
+                    }
+                }
                 let count = if k == segments - 1 { last_count } else { n };
                 if correction.is_per_segment() {
                     // All N slots, the ones past a partial segment's end transparent.
                     for s in 0..n {
-                        segment[s] = if s < count {
+                        segment[s] = if unit_first && s == 0 {
+                            unit_sample // taken and counted by the leap
+                        } else if s < count {
                             self.sample_ray(ray, t_enter, k * n + s)
                         } else {
                             [R::zero(); 4]
@@ -362,7 +457,8 @@ impl<R: Real> Raycaster<'_, R> {
                         observe(alpha);
                     }
                 }
-                samples += count as u32;
+                samples += count as u32 - unit_first as u32;
+                k += 1;
                 if alpha >= self.params.termination {
                     break;
                 }
@@ -380,6 +476,15 @@ impl<R: Real> Raycaster<'_, R> {
             samples,
         )
     }
+}
+
+/// The corrections with the paper's target `1 - a_u` (the shader's
+/// UNIT_TARGET): a segment whose unit sample is transparent gets p = 0.
+fn unit_target(correction: Correction) -> bool {
+    matches!(
+        correction,
+        Correction::Polyfit | Correction::Exact | Correction::PolyfitRefined
+    )
 }
 
 /// PCG hash (Jarzynski & Olano 2020), as the shader's `pcg_hash`.

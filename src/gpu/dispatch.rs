@@ -1,5 +1,6 @@
 //! Command recording and submission: one reusable command buffer, fence,
-//! descriptor pool and timestamp pool; the per-size frame targets; one frame.
+//! descriptor pool and timestamp pool; the per-size frame targets; one frame,
+//! as one submission per tile of rows and one readback.
 
 use std::sync::Arc;
 
@@ -7,9 +8,9 @@ use ash::vk;
 use vk::{AccessFlags as A, ImageLayout as L, PipelineStageFlags as S};
 
 use super::context::Context;
-use super::pipeline::{descriptor_write, Pipeline, BINDINGS};
+use super::pipeline::{descriptor_write, Pipeline, BINDINGS, TILE_PUSH_BYTES};
 use super::resources::{barrier, Buffer, Image, DEVICE, READBACK, UNIFORM};
-use super::{Frame, TableImage, VolumeImage};
+use super::{Frame, FrameInputs};
 use crate::error::VkContext;
 use crate::{Error, Result};
 
@@ -189,8 +190,15 @@ impl Targets {
     }
 }
 
-/// Checks the frame against the device limits before anything is allocated.
-fn check(ctx: &Context, pipeline: &Pipeline, uniform_len: usize, size: [u32; 2]) -> Result<u64> {
+/// Checks the frame (tiles of `tile_rows` rows) against the device limits
+/// before anything is allocated.
+fn check(
+    ctx: &Context,
+    pipeline: &Pipeline,
+    uniform_len: usize,
+    size: [u32; 2],
+    tile_rows: u32,
+) -> Result<u64> {
     let l = &ctx.limits;
     let [w, h] = size;
     if w == 0 || h == 0 {
@@ -220,7 +228,7 @@ fn check(ctx: &Context, pipeline: &Pipeline, uniform_len: usize, size: [u32; 2])
             l.max_storage_buffer_range
         ));
     }
-    let groups = groups(size, pipeline.workgroup);
+    let groups = groups([w, tile_rows.min(h)], pipeline.workgroup);
     let max = l.max_compute_work_group_count;
     if groups[0] > max[0] || groups[1] > max[1] {
         return unsupported(format!(
@@ -234,17 +242,30 @@ fn groups([w, h]: [u32; 2], [x, y]: [u32; 2]) -> [u32; 2] {
     [w.div_ceil(x), h.div_ceil(y)]
 }
 
-/// Binds everything, dispatches, copies the results back and reads them.
+/// The rows per tile: `rows` rounded up to a multiple of the workgroup height
+/// (so tiles meet at workgroup boundaries), at least one workgroup, at most the image.
+pub(crate) fn tile_rows(rows: u32, workgroup: [u32; 2], height: u32) -> u32 {
+    let wy = workgroup[1].max(1);
+    rows.max(1)
+        .div_ceil(wy)
+        .saturating_mul(wy)
+        .min(height.div_ceil(wy) * wy)
+}
+
+/// Binds everything, dispatches the image in tiles of `tile_rows` rows (one
+/// submission each), copies the results back after the last and reads them.
 pub(crate) fn frame(
     commands: &mut Commands,
     targets: &mut Option<Targets>,
     pipeline: &Pipeline,
-    (volume, table): (&VolumeImage, &TableImage),
+    inputs: FrameInputs,
     uniforms: &[u8],
     size: [u32; 2],
+    tile_rows: u32,
 ) -> Result<Frame> {
     let ctx = commands.ctx.clone();
-    let padded = check(&ctx, pipeline, uniforms.len(), size)?;
+    let rows = self::tile_rows(tile_rows, pipeline.workgroup, size[1]);
+    let padded = check(&ctx, pipeline, uniforms.len(), size, rows)?;
     let reuse = matches!(targets, Some(t) if t.size == size && t.uniforms.size == padded);
     if !reuse {
         *targets = None; // free the old ones before allocating new ones
@@ -256,67 +277,97 @@ pub(crate) fn frame(
     let mut bytes = uniforms.to_vec();
     bytes.resize(padded as usize, 0);
     t.uniforms.write(&bytes)?;
-    let set = bind(
-        &ctx,
-        commands,
-        pipeline,
-        [volume.image.view, table.image.view, t.output.view],
-        t,
-    )?;
+    let (volume, table) = (inputs.volume, inputs.table);
+    let views = [
+        volume.image.view,
+        table.image.view,
+        t.output.view,
+        inputs
+            .empty_space
+            .map_or(vk::ImageView::null(), |e| e.image.view),
+    ];
+    let set = bind(&ctx, commands, pipeline, views, t)?;
 
     let pixels = size[0] as usize * size[1] as usize;
     let pixel_bytes = pixels as u64 * 16;
     let timestamps = commands.timestamps;
-    commands.submit(|d, cb| unsafe {
-        let out = &t.output;
-        if timestamps != vk::QueryPool::null() {
-            d.cmd_reset_query_pool(cb, timestamps, 0, 2);
-        }
-        // Previous contents are discarded; TRANSFER in the first scope orders the
-        // shader's writes after the previous frame's copies (write-after-read).
-        let to_general = out.barrier((A::empty(), A::SHADER_WRITE), (L::UNDEFINED, L::GENERAL));
-        let stages = (S::HOST | S::TRANSFER, S::COMPUTE_SHADER);
-        barrier(
-            d,
-            cb,
-            stages,
-            (A::HOST_WRITE, A::UNIFORM_READ),
-            &[to_general],
-        );
+    let tiles = size[1].div_ceil(rows);
+    let mut gpu_ms = Some(0.0);
+    for tile in 0..tiles {
+        let (first, last) = (tile == 0, tile + 1 == tiles);
+        let offset = [0u32, tile * rows];
+        let height = rows.min(size[1] - offset[1]);
+        commands.submit(|d, cb| unsafe {
+            let out = &t.output;
+            if timestamps != vk::QueryPool::null() {
+                d.cmd_reset_query_pool(cb, timestamps, 0, 2);
+            }
+            if first {
+                // Previous contents are discarded; TRANSFER in the first scope orders
+                // the shader's writes after the previous frame's copies (write-after-read).
+                let to_general =
+                    out.barrier((A::empty(), A::SHADER_WRITE), (L::UNDEFINED, L::GENERAL));
+                let stages = (S::HOST | S::TRANSFER, S::COMPUTE_SHADER);
+                barrier(
+                    d,
+                    cb,
+                    stages,
+                    (A::HOST_WRITE, A::UNIFORM_READ),
+                    &[to_general],
+                );
+            }
+            // Later tiles write other pixels than the earlier ones, and each
+            // submission finishes before the next starts (the host waits).
 
-        let bind = vk::PipelineBindPoint::COMPUTE;
-        d.cmd_bind_pipeline(cb, bind, pipeline.handles.pipeline);
-        d.cmd_bind_descriptor_sets(cb, bind, pipeline.handles.layout, 0, &[set], &[]);
-        let [gx, gy] = groups(size, pipeline.workgroup);
-        // COMPUTE_SHADER: the first stamp waits for the barrier's first scope too.
-        if timestamps != vk::QueryPool::null() {
-            d.cmd_write_timestamp(cb, S::COMPUTE_SHADER, timestamps, 0);
-        }
-        d.cmd_dispatch(cb, gx, gy, 1);
-        if timestamps != vk::QueryPool::null() {
-            d.cmd_write_timestamp(cb, S::COMPUTE_SHADER, timestamps, 1);
-        }
+            let bind = vk::PipelineBindPoint::COMPUTE;
+            let layout = pipeline.handles.layout;
+            d.cmd_bind_pipeline(cb, bind, pipeline.handles.pipeline);
+            d.cmd_bind_descriptor_sets(cb, bind, layout, 0, &[set], &[]);
+            let push: &[u8] = bytemuck::cast_slice(&offset);
+            debug_assert_eq!(push.len() as u32, TILE_PUSH_BYTES);
+            d.cmd_push_constants(cb, layout, vk::ShaderStageFlags::COMPUTE, 0, push);
+            let [gx, gy] = groups([size[0], height], pipeline.workgroup);
+            // COMPUTE_SHADER: the first stamp waits for the barrier's first scope too.
+            if timestamps != vk::QueryPool::null() {
+                d.cmd_write_timestamp(cb, S::COMPUTE_SHADER, timestamps, 0);
+            }
+            d.cmd_dispatch(cb, gx, gy, 1);
+            if timestamps != vk::QueryPool::null() {
+                d.cmd_write_timestamp(cb, S::COMPUTE_SHADER, timestamps, 1);
+            }
+            if !last {
+                return;
+            }
 
-        let (read, src) = ((A::SHADER_WRITE, A::TRANSFER_READ), L::TRANSFER_SRC_OPTIMAL);
-        let to_src = out.barrier(read, (L::GENERAL, src));
-        barrier(d, cb, (S::COMPUTE_SHADER, S::TRANSFER), read, &[to_src]);
-        let readback = t.readback.buffer;
-        d.cmd_copy_image_to_buffer(cb, out.image, src, readback, &[out.region(0)]);
-        let copy = vk::BufferCopy {
-            src_offset: 0,
-            dst_offset: pixel_bytes,
-            size: pixels as u64 * 4,
+            let (read, src) = ((A::SHADER_WRITE, A::TRANSFER_READ), L::TRANSFER_SRC_OPTIMAL);
+            let to_src = out.barrier(read, (L::GENERAL, src));
+            barrier(d, cb, (S::COMPUTE_SHADER, S::TRANSFER), read, &[to_src]);
+            let readback = t.readback.buffer;
+            d.cmd_copy_image_to_buffer(cb, out.image, src, readback, &[out.region(0)]);
+            let copy = vk::BufferCopy {
+                src_offset: 0,
+                dst_offset: pixel_bytes,
+                size: pixels as u64 * 4,
+            };
+            d.cmd_copy_buffer(cb, t.samples.buffer, readback, &[copy]);
+            let host = (A::TRANSFER_WRITE, A::HOST_READ);
+            barrier(d, cb, (S::TRANSFER, S::HOST), host, &[]);
+        })?;
+        gpu_ms = match (gpu_ms, read_timestamps(&ctx, timestamps)?) {
+            (Some(sum), Some(ms)) => Some(sum + ms),
+            _ => None,
         };
-        d.cmd_copy_buffer(cb, t.samples.buffer, readback, &[copy]);
-        let host = (A::TRANSFER_WRITE, A::HOST_READ);
-        barrier(d, cb, (S::TRANSFER, S::HOST), host, &[]);
-    })?;
+    }
 
+    let inputs_bytes = volume.image.device_bytes
+        + table.image.device_bytes
+        + inputs.empty_space.map_or(0, |e| e.device_bytes());
     Ok(Frame {
         pixels: t.readback.read(0, pixels)?,
         sample_counts: t.readback.read(pixel_bytes, pixels)?,
-        gpu_ms: read_timestamps(&ctx, timestamps)?,
-        device_bytes: volume.image.device_bytes + table.image.device_bytes + t.device_bytes(),
+        gpu_ms,
+        device_bytes: inputs_bytes + t.device_bytes(),
+        tiles,
     })
 }
 
@@ -325,7 +376,7 @@ fn bind(
     ctx: &Context,
     commands: &Commands,
     pipeline: &Pipeline,
-    views: [vk::ImageView; 3],
+    views: [vk::ImageView; 4],
     t: &Targets,
 ) -> Result<vk::DescriptorSet> {
     let d = &ctx.device;
@@ -337,13 +388,18 @@ fn bind(
     });
     let (uniforms, samples) = (t.uniforms.descriptor(), t.samples.descriptor());
     let write = |binding| descriptor_write(set, &BINDINGS, binding);
-    let writes = [
+    let mut writes = vec![
         write(0).image_info(&images[0]),
         write(1).image_info(&images[1]),
         write(2).image_info(&images[2]),
         write(3).buffer_info(&uniforms),
         write(4).buffer_info(&samples),
     ];
+    // Binding 5 only where there is an empty-space grid: pipelines without
+    // SKIP_EMPTY do not use it, and need not have it written.
+    if views[3] != vk::ImageView::null() {
+        writes.push(write(5).image_info(&images[3]));
+    }
     unsafe { d.update_descriptor_sets(&writes, &[]) };
     Ok(set)
 }

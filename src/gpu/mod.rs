@@ -1,5 +1,6 @@
-//! The Vulkan compute backend: device setup, volume and table upload, one
-//! compute dispatch per frame with readback and GPU timing; generic storage-buffer
+//! The Vulkan compute backend: device setup, volume, table and empty-space
+//! upload, frames as one compute dispatch per tile (large images are split
+//! into several submissions) with one readback and GPU timing; generic storage-buffer
 //! kernels (`Gpu::kernel`, `Gpu::run_kernel`) for shader test benches and utilities.
 //!
 //! Ownership: every handle holds an `Arc` to the device owner (`context::Context`),
@@ -159,6 +160,39 @@ impl TableImage {
     }
 }
 
+/// The empty-space grid on the device (binding 5), for empty-space
+/// skipping: a 3D R8_UINT image, one texel per brick holding its distance to
+/// the nearest occupied brick (`crate::bricks::EmptySpace::distances`). An
+/// image rather than a storage buffer: lavapipe's image loads are much
+/// cheaper than its indexed buffer loads.
+pub struct EmptySpaceImage {
+    image: Image,
+}
+
+impl EmptySpaceImage {
+    /// Device memory the image occupies.
+    pub fn device_bytes(&self) -> u64 {
+        self.image.device_bytes
+    }
+    /// Bricks along x, y, z.
+    pub fn dims(&self) -> [u32; 3] {
+        let e = self.image.extent;
+        [e.width, e.height, e.depth]
+    }
+}
+
+/// What a ray-caster frame binds besides its targets.
+#[derive(Clone, Copy)]
+pub struct FrameInputs<'a> {
+    /// Binding 0.
+    pub volume: &'a VolumeImage,
+    /// Binding 1.
+    pub table: &'a TableImage,
+    /// Binding 5, which pipelines with SKIP_EMPTY read; `None` leaves it
+    /// unwritten (for pipelines without, which do not declare it).
+    pub empty_space: Option<&'a EmptySpaceImage>,
+}
+
 /// One rendered frame, read back to the host.
 #[derive(Debug, Clone)]
 pub struct Frame {
@@ -166,11 +200,14 @@ pub struct Frame {
     pub pixels: Vec<[f32; 4]>,
     /// Samples taken per pixel, width * height.
     pub sample_counts: Vec<u32>,
-    /// Dispatch time from GPU timestamps; None if the queue has none.
+    /// Dispatch time from GPU timestamps, summed over the tiles; None if the
+    /// queue has none.
     pub gpu_ms: Option<f64>,
-    /// Device memory of everything the frame used: volume, table, output image,
-    /// sample-count, uniform and readback buffers.
+    /// Device memory of everything the frame used: volume, table, empty space,
+    /// output image, sample-count, uniform and readback buffers.
     pub device_bytes: u64,
+    /// Submissions (tiles) the frame took.
+    pub tiles: u32,
 }
 
 /// A Vulkan device with a compute queue, ready to upload and render.
@@ -270,6 +307,45 @@ impl Gpu {
         Ok(VolumeImage { image, voxel_type })
     }
 
+    /// Uploads an empty-space grid: `distances` x-fastest, one byte per brick
+    /// of a grid of `dims` bricks.
+    pub fn upload_empty_space(&self, dims: [u32; 3], distances: &[u8]) -> Result<EmptySpaceImage> {
+        let count = dims.iter().map(|&d| d as u64).product::<u64>();
+        if count == 0 || count != distances.len() as u64 {
+            return Err(Error::input(format!(
+                "an empty-space grid of {dims:?} bricks needs {count} bytes, got {}",
+                distances.len()
+            )));
+        }
+        let max = self.ctx.limits.max_image_dimension3_d;
+        if dims.iter().any(|&d| d > max) {
+            return Err(Error::Unsupported(format!(
+                "empty-space grid {dims:?} exceeds maxImageDimension3D {max}"
+            )));
+        }
+        let extent = vk::Extent3D {
+            width: dims[0],
+            height: dims[1],
+            depth: dims[2],
+        };
+        let (ty, format) = (vk::ImageType::TYPE_3D, vk::Format::R8_UINT);
+        let image = self.upload_image(ty, format, extent, distances, "empty-space grid")?;
+        Ok(EmptySpaceImage { image })
+    }
+
+    /// Overwrites an empty-space grid of the same size (a new transfer function).
+    pub fn update_empty_space(&self, grid: &EmptySpaceImage, distances: &[u8]) -> Result<()> {
+        let count = grid.dims().iter().map(|&d| d as usize).product::<usize>();
+        if distances.len() != count {
+            return Err(Error::input(format!(
+                "{} empty-space bytes for a grid of {count}",
+                distances.len()
+            )));
+        }
+        let what = "empty-space grid";
+        resources::upload(&self.ctx, &mut self.state().0, &grid.image, distances, what)
+    }
+
     /// Uploads a transfer-function table (at least 2 RGBA entries) as a 1D RGBA32F image.
     pub fn upload_table(&self, table: &[[f32; 4]]) -> Result<TableImage> {
         if table.len() < 2 {
@@ -326,8 +402,9 @@ impl Gpu {
         Pipeline::new(&self.ctx, spirv, spec, workgroup)
     }
 
-    /// One frame: binds everything, dispatches ceil(w/wx) x ceil(h/wy) workgroups, reads back.
-    /// The output image and buffers are kept for the next frame of the same size.
+    /// One frame in one submission: binds everything (no empty-space grid),
+    /// dispatches ceil(w/wx) x ceil(h/wy) workgroups, reads back. The output
+    /// image and buffers are kept for the next frame of the same size.
     pub fn dispatch(
         &self,
         pipeline: &Pipeline,
@@ -336,13 +413,43 @@ impl Gpu {
         uniforms: &[u8],
         size: [u32; 2],
     ) -> Result<Frame> {
-        let ours = [pipeline.ctx(), volume.image.ctx(), table.image.ctx()];
+        let inputs = FrameInputs {
+            volume,
+            table,
+            empty_space: None,
+        };
+        self.dispatch_tiled(pipeline, inputs, uniforms, size, size[1])
+    }
+
+    /// One frame split into bands of `tile_rows` rows (rounded up to a
+    /// multiple of the workgroup height), each dispatched in a submission of
+    /// its own (with a fence the host waits for), so that no submission runs
+    /// long; the image is read back once, after the last. The image is the
+    /// same for any tiling.
+    pub fn dispatch_tiled(
+        &self,
+        pipeline: &Pipeline,
+        inputs: FrameInputs,
+        uniforms: &[u8],
+        size: [u32; 2],
+        tile_rows: u32,
+    ) -> Result<Frame> {
+        let mut ours = vec![
+            pipeline.ctx(),
+            inputs.volume.image.ctx(),
+            inputs.table.image.ctx(),
+        ];
+        if let Some(e) = inputs.empty_space {
+            ours.push(e.image.ctx());
+        }
         if !ours.iter().all(|c| Arc::ptr_eq(c, &self.ctx)) {
             return Err(Error::input(
-                "pipeline, volume and table must come from this Gpu",
+                "pipeline, volume, table and empty-space grid must come from this Gpu",
             ));
         }
         let (commands, targets) = &mut *self.state();
-        dispatch::frame(commands, targets, pipeline, (volume, table), uniforms, size)
+        dispatch::frame(
+            commands, targets, pipeline, inputs, uniforms, size, tile_rows,
+        )
     }
 }

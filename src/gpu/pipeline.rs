@@ -10,14 +10,19 @@ use crate::error::VkContext;
 use crate::{Error, Result};
 
 /// The shader interface, set 0, compute stage. Keep in sync with shaders/raycast.comp
-/// (and src/gpu/testdata/probe.comp).
-pub(crate) const BINDINGS: [vk::DescriptorType; 5] = [
+/// (and src/gpu/testdata/probe.comp, which uses bindings 0 to 4).
+pub(crate) const BINDINGS: [vk::DescriptorType; 6] = [
     vk::DescriptorType::STORAGE_IMAGE, // 0: volume, 3D, R8_UNORM / R16_UNORM / R32_SFLOAT
     vk::DescriptorType::STORAGE_IMAGE, // 1: transfer function table, 1D, RGBA32F
     vk::DescriptorType::STORAGE_IMAGE, // 2: output, 2D, RGBA32F, written by the shader
     vk::DescriptorType::UNIFORM_BUFFER, // 3: the caller's uniform bytes
     vk::DescriptorType::STORAGE_BUFFER, // 4: per-pixel sample counts, u32, written
+    vk::DescriptorType::STORAGE_IMAGE, // 5: empty-space grid, 3D, R8_UINT, read (SKIP_EMPTY)
 ];
+
+/// The ray caster's push constants: the first pixel of the tile a dispatch
+/// renders (`Tile` in shaders/raycast.comp).
+pub(crate) const TILE_PUSH_BYTES: u32 = 8;
 
 /// A descriptor write to `binding` of `set`, whose layout has one descriptor
 /// of each of `types` (the caller adds the image or buffer info).
@@ -115,7 +120,7 @@ impl Pipeline {
         workgroup: [u32; 2],
     ) -> Result<Pipeline> {
         let spec = check(ctx, spirv, spec, &workgroup)?;
-        let handles = Handles::build(ctx, spirv, &spec, &BINDINGS, 0)?;
+        let handles = Handles::build(ctx, spirv, &spec, &BINDINGS, TILE_PUSH_BYTES)?;
         Ok(Pipeline { handles, workgroup })
     }
 

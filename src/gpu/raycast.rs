@@ -1,8 +1,11 @@
 //! The ray caster on the GPU: a scene becomes a pipeline specialised to it
-//! (a module compiled for its voxel format, correction, lighting and jitter;
-//! specialization constants for N and the projection), its resources, and frames.
+//! (a module compiled for its voxel format, correction, lighting, jitter and
+//! empty-space skipping; specialization constants for N and the projection),
+//! its resources (volume, table, empty-space grid), and frames, split into
+//! submissions of bounded work.
 
-use super::{Gpu, Pipeline, TableImage, VolumeImage};
+use super::{EmptySpaceImage, FrameInputs, Gpu, Pipeline, TableImage, VolumeImage};
+use crate::bricks::{BrickRanges, BRICK_SIZE};
 use crate::camera::Projection;
 use crate::correction::MAX_OVERSAMPLE;
 use crate::image::Image;
@@ -25,9 +28,19 @@ pub enum SpecId {
     Perspective = 4,
 }
 
-/// Workgroup shape (pixels). 8x8 is a common good default on GPUs and on
-/// lavapipe (whose subgroups are 8 wide).
+/// Workgroup shape (pixels), chosen by measurement on lavapipe (README,
+/// "Speed"): lavapipe runs 8 consecutive invocations along x as one SIMD
+/// vector, so widths below 8 waste lanes (4x8 takes 1.9x the time of 8x8),
+/// and larger groups cost a little less per group.
 pub const WORKGROUP: [u32; 2] = [8, 8];
+
+/// The most samples one submission may take, estimated as pixels x the
+/// samples of a ray along the box's diagonal (no early termination, no
+/// skipping, so real frames take far fewer): 2^27, under 70 ms at 2 billion
+/// samples per second. Larger frames are split into bands of rows; on
+/// lavapipe the 3-5 submissions of a 512x512 frame of a 128^3 or 256^3
+/// volume at x5 cost no measurable time over one (README, "Speed").
+pub const MAX_SAMPLES_PER_SUBMISSION: u64 = 1 << 27;
 
 /// The module a scene needs: only the features it uses are compiled in.
 pub fn variant(scene: &Scene) -> RaycastVariant {
@@ -36,15 +49,21 @@ pub fn variant(scene: &Scene) -> RaycastVariant {
         correction: scene.sampling.correction,
         lighting: scene.lighting.is_some(),
         jitter: scene.sampling.jitter.is_some(),
+        skip_empty: scene.sampling.skip_empty,
     }
 }
 
 /// The specialization constants of a scene's pipeline.
 pub fn spec_constants(scene: &Scene) -> Vec<(u32, u32)> {
+    spec_constants_for(scene, WORKGROUP)
+}
+
+/// The specialization constants of a scene's pipeline with another workgroup.
+pub fn spec_constants_for(scene: &Scene, workgroup: [u32; 2]) -> Vec<(u32, u32)> {
     let perspective = scene.camera.projection == Projection::Perspective;
     vec![
-        (SpecId::WorkgroupX as u32, WORKGROUP[0]),
-        (SpecId::WorkgroupY as u32, WORKGROUP[1]),
+        (SpecId::WorkgroupX as u32, workgroup[0]),
+        (SpecId::WorkgroupY as u32, workgroup[1]),
         (SpecId::Oversample as u32, scene.sampling.oversample),
         (SpecId::Perspective as u32, perspective as u32),
     ]
@@ -61,20 +80,70 @@ pub struct GpuFrame {
     pub gpu_ms: Option<f64>,
     /// Device memory used by the frame's resources.
     pub device_bytes: u64,
+    /// Submissions (bands of rows) the frame was split into.
+    pub tiles: u32,
+}
+
+/// The knobs of a prepared scene that shape its speed, not its image.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Tuning {
+    /// Workgroup shape in pixels.
+    pub workgroup: [u32; 2],
+    /// Empty-space brick size in cells per axis (a power of two).
+    pub brick_size: u32,
+    /// The work budget of one submission (see `MAX_SAMPLES_PER_SUBMISSION`).
+    pub max_samples_per_submission: u64,
+}
+
+impl Default for Tuning {
+    fn default() -> Self {
+        Tuning {
+            workgroup: WORKGROUP,
+            brick_size: BRICK_SIZE,
+            max_samples_per_submission: MAX_SAMPLES_PER_SUBMISSION,
+        }
+    }
+}
+
+/// Rows per submission for a frame of `params` under a work budget: pixels x
+/// the samples of a ray along the box's diagonal, at least one row.
+pub fn tile_rows(params: &RaycastParams, oversample: u32, budget: u64) -> u32 {
+    let extent: f64 = (0..3)
+        .map(|a| (params.box_max[a] - params.box_min[a]) as f64)
+        .map(|e| e * e)
+        .sum::<f64>()
+        .sqrt();
+    let per_ray = ((extent / params.unit_step as f64).ceil() as u64 + 1) * oversample as u64;
+    let per_row = per_ray * params.image_size[0] as u64;
+    (budget / per_row.max(1)).clamp(1, u32::MAX as u64) as u32
 }
 
 /// A scene uploaded and compiled, ready to render any number of frames.
 pub struct PreparedScene {
     volume: VolumeImage,
     table: TableImage,
+    /// The volume's brick value ranges (kept to rebuild the empty-space grid
+    /// when the transfer function changes) and the grid on the device.
+    bricks: Option<(BrickRanges, EmptySpaceImage)>,
     pipeline: Pipeline,
     params: RaycastParams,
+    variant: RaycastVariant,
+    spec: Vec<(u32, u32)>,
+    tuning: Tuning,
+    tile_rows: u32,
 }
 
 impl PreparedScene {
-    /// Uploads the volume (in its native type) and the table, builds the pipeline.
+    /// Uploads the volume (in its native type), the table and (with
+    /// `skip_empty`) the empty-space grid, builds the pipeline.
     pub fn new(gpu: &Gpu, scene: &Scene) -> Result<Self> {
-        let params = RaycastParams::new(scene)?;
+        Self::with_tuning(gpu, scene, Tuning::default())
+    }
+
+    /// `new` with another workgroup, brick size or submission budget (for
+    /// measurements; the image is the same for any tuning).
+    pub fn with_tuning(gpu: &Gpu, scene: &Scene, tuning: Tuning) -> Result<Self> {
+        let mut params = RaycastParams::new(scene)?;
         // The shader unrolls its sample loops N times (constant trip count):
         // beyond MAX_OVERSAMPLE the pipeline would take minutes to compile.
         // Larger N (converged references) is for the CPU renderer.
@@ -90,18 +159,75 @@ impl PreparedScene {
             volume.voxel_type(),
             &volume.voxels().to_le_bytes(),
         )?;
-        let table = gpu.upload_table(&scene.table())?;
-        let pipeline = gpu.pipeline(
-            &shader::raycast(variant(scene))?,
-            &spec_constants(scene),
-            WORKGROUP,
-        )?;
+        let table_entries = scene.table();
+        let table = gpu.upload_table(&table_entries)?;
+        let bricks = if scene.sampling.skip_empty {
+            let ranges = BrickRanges::new(volume, tuning.brick_size)?;
+            let empty_space = ranges.empty_space(&table_entries, &params);
+            params.brick_shift = ranges.shift() as i32;
+            params.brick_dims = ranges.dims().map(|d| d as i32);
+            let grid = gpu.upload_empty_space(empty_space.dims(), empty_space.distances())?;
+            Some((ranges, grid))
+        } else {
+            None
+        };
+        let variant = variant(scene);
+        let spec = spec_constants_for(scene, tuning.workgroup);
+        let pipeline = gpu.pipeline(&shader::raycast(variant)?, &spec, tuning.workgroup)?;
+        let oversample = scene.sampling.oversample;
         Ok(PreparedScene {
             volume: volume_image,
             table,
+            bricks,
             pipeline,
+            tile_rows: tile_rows(&params, oversample, tuning.max_samples_per_submission),
             params,
+            variant,
+            spec,
+            tuning,
         })
+    }
+
+    /// Replaces the transfer function (and the camera and the constants that
+    /// shape no code) with `scene`'s, whose volume, variant and
+    /// specialization constants (N, projection) must be this one's: uploads
+    /// the new table and rebuilds the empty-space grid from the volume's brick
+    /// ranges, without touching the volume or the pipeline.
+    pub fn set_transfer(&mut self, gpu: &Gpu, scene: &Scene) -> Result<()> {
+        let same_pipeline = variant(scene) == self.variant
+            && spec_constants_for(scene, self.tuning.workgroup) == self.spec;
+        if !same_pipeline || scene.volume.dims() != self.volume.dims() {
+            return Err(Error::input(
+                "set_transfer needs a scene with the same volume and pipeline",
+            ));
+        }
+        let mut params = RaycastParams::new(scene)?;
+        let table_entries = scene.table();
+        let table = gpu.upload_table(&table_entries)?;
+        if let Some((ranges, grid)) = &self.bricks {
+            let empty_space = ranges.empty_space(&table_entries, &params);
+            params.brick_shift = ranges.shift() as i32;
+            params.brick_dims = ranges.dims().map(|d| d as i32);
+            gpu.update_empty_space(grid, empty_space.distances())?;
+        }
+        self.table = table;
+        self.tile_rows = tile_rows(
+            &params,
+            scene.sampling.oversample,
+            self.tuning.max_samples_per_submission,
+        );
+        self.params = params;
+        Ok(())
+    }
+
+    /// The constants the frames are rendered with.
+    pub fn params(&self) -> &RaycastParams {
+        &self.params
+    }
+
+    /// Rows per submission under the tuning's budget.
+    pub fn tile_rows(&self) -> u32 {
+        self.tile_rows
     }
 
     /// Device memory the volume occupies (in its native voxel type).
@@ -109,16 +235,22 @@ impl PreparedScene {
         self.volume.device_bytes()
     }
 
-    /// Renders one frame.
+    /// Renders one frame, in submissions of `tile_rows()` rows.
     pub fn frame(&self, gpu: &Gpu) -> Result<GpuFrame> {
+        self.frame_tiled(gpu, self.tile_rows)
+    }
+
+    /// Renders one frame in submissions of `rows` rows (rounded up to whole
+    /// workgroups): the same image for any `rows`.
+    pub fn frame_tiled(&self, gpu: &Gpu, rows: u32) -> Result<GpuFrame> {
         let size = self.params.image_size;
-        let frame = gpu.dispatch(
-            &self.pipeline,
-            &self.volume,
-            &self.table,
-            bytemuck::bytes_of(&self.params),
-            size,
-        )?;
+        let inputs = FrameInputs {
+            volume: &self.volume,
+            table: &self.table,
+            empty_space: self.bricks.as_ref().map(|(_, grid)| grid),
+        };
+        let uniforms = bytemuck::bytes_of(&self.params);
+        let frame = gpu.dispatch_tiled(&self.pipeline, inputs, uniforms, size, rows)?;
         Ok(GpuFrame {
             image: Image {
                 width: size[0],
@@ -128,6 +260,7 @@ impl PreparedScene {
             sample_counts: frame.sample_counts,
             gpu_ms: frame.gpu_ms,
             device_bytes: frame.device_bytes,
+            tiles: frame.tiles,
         })
     }
 }

@@ -116,6 +116,7 @@ fn scene(
             correction: options.correction,
             termination: Sampling::NO_TERMINATION,
             jitter: None,
+            skip_empty: true,
         },
         lighting: None,
     })

@@ -53,6 +53,7 @@ pub fn scene(
             correction,
             termination: 0.99,
             jitter: None,
+            skip_empty: true,
         },
         lighting: None,
     }

@@ -1,0 +1,419 @@
+//! Empty-space skipping: a coarse grid of bricks over the volume's cells, each
+//! with the range of values its samples can take (computed once per volume)
+//! and, recomputed whenever the transfer function changes, whether it is
+//! empty (no sample in it can classify to a non-zero opacity) and its
+//! chessboard distance in bricks to the nearest occupied brick.
+//!
+//! The ray caster (shaders/raycast.comp, `empty_segments`, and its CPU port)
+//! leaps over whole voxel segments while the brick of a segment's unit
+//! sample's cell is empty: on to the faces of the cube of empty bricks the
+//! distance guarantees. A cell is the 2x2x2 voxels a trilinear sample reads, named by its
+//! lowest corner, `i = min(int(clamp(v, 0, dims - 1)), dims - 2)` per axis.
+//! Along a segment every axis's voxel coordinate moves by at most (N-1)/N < 1
+//! (samples d0/N apart, d0 the smallest spacing, a unit direction) and
+//! monotonically (every float operation on the way is monotone), so a
+//! segment's samples lie in its unit sample's cell or in the next one over on
+//! each axis. A brick's value range therefore covers the voxels of its cells
+//! and of one more cell on every side: brick b (cells bB .. bB + B - 1 per
+//! axis, B the brick size) takes the min and max over voxels
+//! bB - 1 ..= bB + B + 1. A trilinear sample is a convex combination of its
+//! cell's voxels, so it lies in that range up to rounding, which the table
+//! look-up below widens for.
+//!
+//! A brick is empty when every transfer-function table entry that a value in
+//! its range can touch (with a margin for rounding) has opacity exactly 0:
+//! then every sample of a skipped segment would have had opacity 0 exactly,
+//! compositing nothing and leaving the opacity (and so early termination)
+//! unchanged, and the image is bit for bit the one without skipping. Only
+//! the sample counts change: skipped segments take no samples.
+
+use rayon::prelude::*;
+
+use crate::params::RaycastParams;
+use crate::volume::Volume;
+use crate::{Error, Result};
+
+/// The default brick size in cells per axis, chosen by measurement (README,
+/// "Speed"): on lavapipe 4 renders the engine and Marschner-Lobb scenes 5-10%
+/// faster than 8 and as fast as 2, whose grid is eight times larger.
+pub const BRICK_SIZE: u32 = 4;
+
+/// Per-brick value ranges over a volume (normalised values, as the shader
+/// reads them), computed once per volume.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BrickRanges {
+    shift: u32,
+    dims: [u32; 3],
+    /// (min, max) per brick, x fastest.
+    ranges: Vec<[f32; 2]>,
+}
+
+/// The bricks of `brick_size` cells along an axis of `voxels` voxels.
+pub fn bricks_along(voxels: u32, brick_size: u32) -> u32 {
+    voxels.saturating_sub(1).max(1).div_ceil(brick_size)
+}
+
+/// The voxels brick `b` reads along an axis of `n` voxels: its cells' voxels
+/// and one more cell on each side, clamped to the volume.
+fn window(b: usize, shift: u32, n: usize) -> std::ops::RangeInclusive<usize> {
+    let size = 1usize << shift;
+    let lo = (b * size).saturating_sub(1);
+    let hi = (b * size + size + 1).min(n - 1);
+    lo..=hi
+}
+
+fn fold(range: [f32; 2], value: [f32; 2]) -> [f32; 2] {
+    [range[0].min(value[0]), range[1].max(value[1])]
+}
+
+const EMPTY_RANGE: [f32; 2] = [f32::INFINITY, f32::NEG_INFINITY];
+
+impl BrickRanges {
+    /// The ranges of `volume`'s bricks of `brick_size` cells per axis (a power
+    /// of two, 1..=1024). Three separable passes (x, y, z) of min/max windows.
+    pub fn new(volume: &Volume, brick_size: u32) -> Result<Self> {
+        if !brick_size.is_power_of_two() || brick_size > 1024 {
+            return Err(Error::input(format!(
+                "brick size {brick_size} is not a power of two in 1..=1024"
+            )));
+        }
+        let shift = brick_size.trailing_zeros();
+        let [nx, ny, nz] = volume.dims().map(|d| d as usize);
+        let dims = volume.dims().map(|d| bricks_along(d, brick_size));
+        let [bx, by, bz] = dims.map(|d| d as usize);
+        let voxels = volume.voxels();
+        // x: per (row, brick), from the voxels.
+        let mut along_x = vec![EMPTY_RANGE; bx * ny * nz];
+        along_x
+            .par_chunks_mut(bx)
+            .enumerate()
+            .for_each(|(row, out)| {
+                let start = row * nx;
+                let values: Vec<f32> = (start..start + nx).map(|i| voxels.normalised(i)).collect();
+                for (b, range) in out.iter_mut().enumerate() {
+                    *range = values[window(b, shift, nx)]
+                        .iter()
+                        .fold(EMPTY_RANGE, |r, &v| fold(r, [v, v]));
+                }
+            });
+        // y: per (z, brick y, brick x).
+        let mut along_y = vec![EMPTY_RANGE; bx * by * nz];
+        along_y
+            .par_chunks_mut(bx * by)
+            .enumerate()
+            .for_each(|(z, out)| {
+                for b in 0..by {
+                    for y in window(b, shift, ny) {
+                        let row = &along_x[(z * ny + y) * bx..][..bx];
+                        for (r, &v) in out[b * bx..][..bx].iter_mut().zip(row) {
+                            *r = fold(*r, v);
+                        }
+                    }
+                }
+            });
+        // z: per (brick z, brick y, brick x).
+        let mut ranges = vec![EMPTY_RANGE; bx * by * bz];
+        ranges
+            .par_chunks_mut(bx * by)
+            .enumerate()
+            .for_each(|(b, out)| {
+                for z in window(b, shift, nz) {
+                    let slice = &along_y[z * bx * by..][..bx * by];
+                    for (r, &v) in out.iter_mut().zip(slice) {
+                        *r = fold(*r, v);
+                    }
+                }
+            });
+        Ok(BrickRanges {
+            shift,
+            dims,
+            ranges,
+        })
+    }
+
+    /// Bricks along x, y, z.
+    pub fn dims(&self) -> [u32; 3] {
+        self.dims
+    }
+
+    /// log2 of the brick size.
+    pub fn shift(&self) -> u32 {
+        self.shift
+    }
+
+    /// (min, max) of brick `index` (x fastest).
+    pub fn range(&self, index: usize) -> [f32; 2] {
+        self.ranges[index]
+    }
+
+    /// The empty-space grid under the transfer-function `table` as the ray
+    /// caster classifies with it (`params`' scale, offset and last entry;
+    /// `table` is what the GPU binds).
+    pub fn empty_space(&self, table: &[[f32; 4]], params: &RaycastParams) -> EmptySpace {
+        // nonzero[e] = entries before e with opacity != 0, for range queries.
+        let mut nonzero = Vec::with_capacity(table.len() + 1);
+        nonzero.push(0u32);
+        for entry in table {
+            let last = *nonzero.last().unwrap_or(&0);
+            nonzero.push(last + (entry[3] != 0.0) as u32);
+        }
+        let scale = params.tf_scale as f64;
+        let offset = params.tf_offset as f64;
+        let last = params.tf_last as f64;
+        let max_entry = table.len().saturating_sub(1) as i64;
+        let occupied = |[lo, hi]: [f32; 2]| -> bool {
+            if lo > hi {
+                return false; // no voxels (cannot happen for a valid volume)
+            }
+            let x = |v: f64| (v * scale + offset).clamp(0.0, 1.0) * last;
+            let (a, b) = (x(lo as f64), x(hi as f64));
+            // The shader computes x in f32 (and the trilinear value may leave
+            // [lo, hi] by rounding): widen by a bound on that error, in entries.
+            let magnitude = (lo.abs().max(hi.abs()) as f64) * scale.abs() + offset.abs() + 1.0;
+            let slack = 1 + (last * 16.0 * f32::EPSILON as f64 * magnitude).ceil() as i64;
+            let first = (a.min(b).floor() as i64 - slack).clamp(0, max_entry);
+            let end = (a.max(b).floor() as i64 + 1 + slack).clamp(0, max_entry);
+            nonzero[end as usize + 1] > nonzero[first as usize]
+        };
+        let occupied: Vec<bool> = self.ranges.par_iter().map(|&r| occupied(r)).collect();
+        EmptySpace {
+            shift: self.shift,
+            dims: self.dims,
+            empty: occupied.iter().filter(|&&o| !o).count(),
+            distances: chessboard_distances(&occupied, self.dims),
+        }
+    }
+}
+
+/// The largest distance the grid stores (a byte).
+pub const MAX_DISTANCE: u8 = 255;
+
+/// Per brick, the chessboard (L-infinity) distance in bricks to the nearest
+/// occupied brick, 0 for occupied ones, capped at `MAX_DISTANCE` (also where
+/// none is occupied): two raster passes over the 26-neighbourhood, exact for
+/// this metric.
+fn chessboard_distances(occupied: &[bool], dims: [u32; 3]) -> Vec<u8> {
+    let [nx, ny, nz] = dims.map(|d| d as i64);
+    let mut d: Vec<u8> = occupied
+        .iter()
+        .map(|&o| if o { 0 } else { MAX_DISTANCE })
+        .collect();
+    let at = |x: i64, y: i64, z: i64| ((z * ny + y) * nx + x) as usize;
+    // The 13 neighbours before a brick in raster order (z, then y, then x).
+    let mut before = Vec::new();
+    for dz in -1..=1i64 {
+        for dy in -1..=1i64 {
+            for dx in -1..=1i64 {
+                if (dz, dy, dx) < (0, 0, 0) {
+                    before.push((dx, dy, dz));
+                }
+            }
+        }
+    }
+    let relax = |x: i64, y: i64, z: i64, sign: i64, d: &mut Vec<u8>| {
+        let mut best = d[at(x, y, z)];
+        for &(dx, dy, dz) in &before {
+            let (qx, qy, qz) = (x + sign * dx, y + sign * dy, z + sign * dz);
+            if (0..nx).contains(&qx) && (0..ny).contains(&qy) && (0..nz).contains(&qz) {
+                best = best.min(d[at(qx, qy, qz)].saturating_add(1));
+            }
+        }
+        d[at(x, y, z)] = best;
+    };
+    for z in 0..nz {
+        for y in 0..ny {
+            for x in 0..nx {
+                relax(x, y, z, 1, &mut d);
+            }
+        }
+    }
+    for z in (0..nz).rev() {
+        for y in (0..ny).rev() {
+            for x in (0..nx).rev() {
+                relax(x, y, z, -1, &mut d);
+            }
+        }
+    }
+    d
+}
+
+/// The empty-space grid: per brick (x fastest), the chessboard distance in
+/// bricks to the nearest brick where a sample may classify to a non-zero
+/// opacity (0: occupied, sample it), so that from an empty brick at distance
+/// d the ray caster may leap to the faces of the cube of 2d - 1 bricks around it.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct EmptySpace {
+    shift: u32,
+    dims: [u32; 3],
+    distances: Vec<u8>,
+    empty: usize,
+}
+
+impl EmptySpace {
+    /// The distances, x fastest, as the GPU binds them (an R8_UINT image).
+    pub fn distances(&self) -> &[u8] {
+        &self.distances
+    }
+
+    /// Bricks along x, y, z.
+    pub fn dims(&self) -> [u32; 3] {
+        self.dims
+    }
+
+    /// log2 of the brick size.
+    pub fn shift(&self) -> u32 {
+        self.shift
+    }
+
+    /// The distance of brick `index` (x fastest) to the nearest occupied
+    /// brick, 0 if it is occupied.
+    pub fn distance(&self, index: usize) -> u8 {
+        self.distances[index]
+    }
+
+    /// Bricks in all.
+    pub fn bricks(&self) -> usize {
+        self.distances.len()
+    }
+
+    /// The share of bricks the ray caster can leap over.
+    pub fn empty_fraction(&self) -> f64 {
+        self.empty as f64 / self.bricks() as f64
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::volume::Voxels;
+
+    fn volume(dims: [u32; 3], f: impl Fn(u32, u32, u32) -> f32) -> Volume {
+        let mut v = Vec::new();
+        for z in 0..dims[2] {
+            for y in 0..dims[1] {
+                for x in 0..dims[0] {
+                    v.push(f(x, y, z));
+                }
+            }
+        }
+        Volume::new(dims, [1.0; 3], Voxels::F32(v)).unwrap()
+    }
+
+    #[test]
+    fn ranges_cover_the_cells_and_one_more_cell_on_each_side() {
+        let dims = [19, 9, 5];
+        let vol = volume(dims, |x, y, z| (x + 100 * y + 10000 * z) as f32);
+        let ranges = BrickRanges::new(&vol, 4).unwrap();
+        // 18 cells along x: 5 bricks; 8 along y: 2; 4 along z: 1.
+        assert_eq!(ranges.dims(), [5, 2, 1]);
+        // Brick (1, 1, 0): x voxels 3..=9, y 3..=8 (clamped), z 0..=4 (clamped).
+        let r = ranges.range(1 + 5);
+        assert_eq!(r, [(3 + 300) as f32, (9 + 800 + 40000) as f32]);
+        // Brute force over every brick.
+        for bz in 0..1 {
+            for by in 0..2 {
+                for bx in 0..5 {
+                    let mut want = EMPTY_RANGE;
+                    for z in window(bz, 2, 5) {
+                        for y in window(by, 2, 9) {
+                            for x in window(bx, 2, 19) {
+                                let v = (x + 100 * y + 10000 * z) as f32;
+                                want = fold(want, [v, v]);
+                            }
+                        }
+                    }
+                    assert_eq!(ranges.range(bx + 5 * (by + 2 * bz)), want);
+                }
+            }
+        }
+        assert!(BrickRanges::new(&vol, 3).is_err());
+    }
+
+    #[test]
+    fn occupancy_follows_the_table_with_a_margin() {
+        // Values 0 everywhere except one voxel of 1.
+        let vol = volume([33, 33, 33], |x, y, z| {
+            ((x, y, z) == (20, 20, 20)) as u32 as f32
+        });
+        let ranges = BrickRanges::new(&vol, 8).unwrap();
+        let table: Vec<[f32; 4]> = (0..1024)
+            .map(|i| [1.0, 1.0, 1.0, if i > 1000 { 0.5 } else { 0.0 }])
+            .collect();
+        let mut params = bytemuck::Zeroable::zeroed();
+        let RaycastParams {
+            tf_scale,
+            tf_offset,
+            tf_last,
+            ..
+        } = &mut params;
+        (*tf_scale, *tf_offset, *tf_last) = (1.0, 0.0, 1023.0);
+        let grid = ranges.empty_space(&table, &params);
+        // Voxel 20 lies in brick 2 (cells 16..=23) and, by the margin, brick 2 only
+        // (brick 1 reads voxels 7..=17, brick 3 voxels 23..=32).
+        let occupied: Vec<usize> = (0..grid.bricks())
+            .filter(|&i| grid.distance(i) == 0)
+            .collect();
+        assert_eq!(occupied, vec![2 + 4 * (2 + 4 * 2)]);
+        assert!((grid.empty_fraction() - 63.0 / 64.0).abs() < 1e-12);
+        // Chessboard distances from brick (2, 2, 2): brick (0, 1, 3) is 2 away.
+        assert_eq!(grid.distance(4 * (1 + 4 * 3)), 2);
+        assert_eq!(grid.distances()[0], 2); // brick (0, 0, 0)
+                                            // Voxel 17 lies in bricks 1 and 2 (its cells 16 and 17 are brick 2's,
+                                            // and brick 1 reads one voxel past its cells).
+        let vol = volume([33, 33, 33], |x, y, z| {
+            ((x, y, z) == (17, 17, 17)) as u32 as f32
+        });
+        let grid = BrickRanges::new(&vol, 8)
+            .unwrap()
+            .empty_space(&table, &params);
+        let count = (0..grid.bricks())
+            .filter(|&i| grid.distance(i) == 0)
+            .count();
+        assert_eq!(count, 8);
+        // An opacity just below the values' entries still counts (margin).
+        let edge: Vec<[f32; 4]> = (0..1024)
+            .map(|i| [1.0, 1.0, 1.0, if i == 1021 { 0.5 } else { 0.0 }])
+            .collect();
+        assert_eq!(
+            ranges.empty_space(&edge, &params).empty_fraction(),
+            63.0 / 64.0
+        );
+        let zero = vec![[1.0, 1.0, 1.0, 0.0]; 1024];
+        let none = ranges.empty_space(&zero, &params);
+        assert_eq!(none.empty_fraction(), 1.0);
+        assert!((0..none.bricks()).all(|i| none.distance(i) == MAX_DISTANCE));
+    }
+
+    #[test]
+    fn distances_are_chessboard_distances() {
+        // A pseudo-random sparse grid against brute force.
+        let dims = [7u32, 5, 6];
+        let count = (dims[0] * dims[1] * dims[2]) as usize;
+        let mut state = 12345u32;
+        let occupied: Vec<bool> = (0..count)
+            .map(|_| {
+                state = state.wrapping_mul(1664525).wrapping_add(1013904223);
+                state >> 28 == 0
+            })
+            .collect();
+        assert!(occupied.iter().any(|&o| o));
+        let d = chessboard_distances(&occupied, dims);
+        let xyz = |i: usize| {
+            let i = i as i64;
+            let (nx, ny) = (dims[0] as i64, dims[1] as i64);
+            (i % nx, i / nx % ny, i / (nx * ny))
+        };
+        for (i, &got) in d.iter().enumerate() {
+            let (x, y, z) = xyz(i);
+            let want = (0..count)
+                .filter(|&j| occupied[j])
+                .map(|j| {
+                    let (a, b, c) = xyz(j);
+                    (x - a).abs().max((y - b).abs()).max((z - c).abs())
+                })
+                .min()
+                .unwrap();
+            assert_eq!(got as i64, want, "brick {i}");
+        }
+    }
+}

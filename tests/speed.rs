@@ -1,0 +1,466 @@
+//! Speed without a changed image: empty-space skipping leaves every pixel as
+//! it is (bit for bit, on the CPU and on the GPU) and takes fewer samples;
+//! GPU and CPU skip alike; frames split into several submissions and other
+//! workgroup shapes give the very same image; a new transfer function
+//! rebuilds the empty-space grid.
+//!
+//! `cargo test --release --test speed -- --ignored --nocapture` runs the
+//! measurements quoted in the README ("Speed"): skipping, brick sizes,
+//! submissions, workgroup shapes, polyfit against none.
+
+mod common;
+
+use std::path::Path;
+use std::time::Instant;
+
+use voxcast::gpu::raycast::{PreparedScene, Tuning};
+use voxcast::gpu::Gpu;
+use voxcast::metrics::difference;
+use voxcast::transfer::TransferFunction;
+use voxcast::volume::{marschner_lobb, read_nrrd};
+use voxcast::{cpu, gpu, Camera, Correction, Lighting, Projection, Sampling, Scene, VoxelType};
+
+/// GPU against the f32 CPU reference on lavapipe (gpu_matches_cpu's bars).
+const LAVAPIPE_MAX_ABS: f64 = 1e-5;
+const LAVAPIPE_MEAN_ABS: f64 = 1e-6;
+/// On other devices (fused multiply-adds, approximate division).
+const MAX_ABS: f64 = 1e-3;
+const MEAN_ABS: f64 = 1e-5;
+
+fn total(counts: &[u32]) -> u64 {
+    counts.iter().map(|&c| c as u64).sum()
+}
+
+/// The engine CT (256^3 uint8, empty below slice 73 and above 180) with the
+/// `ramp` transfer function over its range, from the default camera.
+fn engine(size: u32) -> Scene {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/engine.nrrd");
+    let volume = read_nrrd(&path).expect("../shared/data/engine.nrrd");
+    let (lo, hi) = volume.voxels().range();
+    let camera = Camera::orbit(
+        volume.extent(),
+        30.0,
+        45.0,
+        Projection::Perspective,
+        size,
+        size,
+    );
+    Scene {
+        transfer: TransferFunction::preset("ramp", [lo, hi]).unwrap(),
+        volume,
+        camera,
+        sampling: Sampling::default(),
+        lighting: None,
+    }
+}
+
+/// The built-in Marschner-Lobb scene on `side`^3 voxels at `size`^2 pixels.
+fn marschner_lobb_scene(side: u32, size: u32) -> Scene {
+    let volume = marschner_lobb(side).unwrap();
+    let camera = Camera::orbit(
+        volume.extent(),
+        30.0,
+        45.0,
+        Projection::Perspective,
+        size,
+        size,
+    );
+    Scene {
+        transfer: TransferFunction::preset("rings", [0.0, 1.0]).unwrap(),
+        volume,
+        camera,
+        sampling: Sampling::default(),
+        lighting: None,
+    }
+}
+
+fn without_skipping(scene: &Scene) -> Scene {
+    let mut s = scene.clone();
+    s.sampling.skip_empty = false;
+    s
+}
+
+/// The scenes the skipping tests run: the test scene with each projection and
+/// a few corrections, with lighting, with jitter, with early termination off.
+fn skipping_cases() -> Vec<(String, Scene)> {
+    let mut cases = Vec::new();
+    for projection in [Projection::Orthographic, Projection::Perspective] {
+        for (n, correction) in [
+            (1, Correction::None),
+            (5, Correction::Polyfit),
+            (3, Correction::Pow),
+            (5, Correction::Table),
+        ] {
+            let scene = common::scene(VoxelType::F32, projection, n, correction);
+            cases.push((format!("{projection:?} N={n} {correction}"), scene));
+        }
+    }
+    let base = || {
+        common::scene(
+            VoxelType::U8,
+            Projection::Perspective,
+            5,
+            Correction::Polyfit,
+        )
+    };
+    let mut lit = base();
+    lit.lighting = Some(Lighting::default());
+    cases.push(("uint8 lighting".into(), lit));
+    let mut jittered = base();
+    jittered.sampling.jitter = Some(7);
+    cases.push(("uint8 jitter".into(), jittered));
+    let mut whole = base();
+    whole.sampling.termination = Sampling::NO_TERMINATION;
+    cases.push(("uint8 no termination".into(), whole));
+    cases
+}
+
+#[test]
+fn skipping_changes_no_pixel_and_takes_fewer_samples_on_the_cpu() {
+    for (label, scene) in skipping_cases() {
+        let on = cpu::render::<f32>(&scene).unwrap();
+        let off = cpu::render::<f32>(&without_skipping(&scene)).unwrap();
+        assert_eq!(on.image.pixels, off.image.pixels, "{label}");
+        for (i, (a, b)) in on.sample_counts.iter().zip(&off.sample_counts).enumerate() {
+            assert!(a <= b, "{label} pixel {i}: {a} samples skipping, {b} not");
+        }
+        let (a, b) = (total(&on.sample_counts), total(&off.sample_counts));
+        assert!(a < b, "{label}: {a} samples skipping, {b} not");
+        println!(
+            "{label}: {a} samples skipping, {b} not ({:.2}x)",
+            b as f64 / a as f64
+        );
+    }
+}
+
+#[test]
+fn skipping_changes_no_pixel_on_the_gpu_and_skips_as_the_cpu_does() {
+    let gpu = common::gpu();
+    let lavapipe = common::is_lavapipe(&gpu);
+    for (label, scene) in skipping_cases() {
+        let on = gpu::raycast::render(&gpu, &scene).unwrap();
+        let off = gpu::raycast::render(&gpu, &without_skipping(&scene)).unwrap();
+        common::assert_no_validation_errors(&gpu);
+        assert_eq!(on.image.pixels, off.image.pixels, "{label}");
+        assert!(
+            total(&on.sample_counts) < total(&off.sample_counts),
+            "{label}"
+        );
+        let on_cpu = cpu::render::<f32>(&scene).unwrap();
+        let diff = difference(&on.image, &on_cpu.image).unwrap();
+        let (max, mean) = if lavapipe {
+            (LAVAPIPE_MAX_ABS, LAVAPIPE_MEAN_ABS)
+        } else {
+            (MAX_ABS, MEAN_ABS)
+        };
+        assert!(
+            diff.max() <= max && diff.mean() <= mean,
+            "{label}: {diff:?}"
+        );
+        if lavapipe {
+            // Bit-identical ray geometry: the same segments skipped, the same samples.
+            assert_eq!(on.sample_counts, on_cpu.sample_counts, "{label}");
+        }
+    }
+}
+
+#[test]
+fn engine_takes_several_times_fewer_samples_with_skipping() {
+    let gpu = common::gpu();
+    let scene = engine(96);
+    let on = gpu::raycast::render(&gpu, &scene).unwrap();
+    let off = gpu::raycast::render(&gpu, &without_skipping(&scene)).unwrap();
+    common::assert_no_validation_errors(&gpu);
+    assert_eq!(on.image.pixels, off.image.pixels);
+    let (a, b) = (total(&on.sample_counts), total(&off.sample_counts));
+    println!(
+        "engine, 96x96, x5 polyfit: {a} samples skipping, {b} not ({:.1}x fewer)",
+        b as f64 / a as f64
+    );
+    // Measured 12-16x (README, "Speed"); the bar leaves headroom.
+    assert!(a * 8 < b, "{a} samples skipping, {b} not");
+    if common::is_lavapipe(&gpu) {
+        let on_cpu = cpu::render::<f32>(&scene).unwrap();
+        assert_eq!(on.sample_counts, on_cpu.sample_counts);
+        let diff = difference(&on.image, &on_cpu.image).unwrap();
+        assert!(diff.max() <= LAVAPIPE_MAX_ABS, "{diff:?}");
+    }
+}
+
+#[test]
+fn split_frames_are_the_same_frame() {
+    let gpu = common::gpu();
+    for skip_empty in [true, false] {
+        let mut scene = common::scene(
+            VoxelType::U16,
+            Projection::Perspective,
+            5,
+            Correction::Polyfit,
+        );
+        scene.sampling.skip_empty = skip_empty;
+        let prepared = PreparedScene::new(&gpu, &scene).unwrap();
+        let height = scene.camera.height;
+        let whole = prepared.frame_tiled(&gpu, height).unwrap();
+        assert_eq!(whole.tiles, 1);
+        // Rows round up to whole workgroups (8): 1 -> 8 rows, 13 -> 16.
+        for (rows, tiles) in [(1, height.div_ceil(8)), (13, height.div_ceil(16)), (40, 2)] {
+            let split = prepared.frame_tiled(&gpu, rows).unwrap();
+            assert_eq!(split.tiles, tiles, "{rows} rows");
+            assert_eq!(split.image.pixels, whole.image.pixels, "{rows} rows");
+            assert_eq!(split.sample_counts, whole.sample_counts, "{rows} rows");
+        }
+        common::assert_no_validation_errors(&gpu);
+    }
+}
+
+#[test]
+fn large_frames_are_split_by_the_work_budget() {
+    let gpu = common::gpu();
+    let scene = marschner_lobb_scene(32, 64);
+    let tuning = Tuning {
+        max_samples_per_submission: 1 << 18,
+        ..Tuning::default()
+    };
+    let small = PreparedScene::with_tuning(&gpu, &scene, tuning).unwrap();
+    // A ray along the diagonal: (ceil(31 sqrt 3 voxels) + 1) x 5 = 275 samples;
+    // 64 pixels a row: 2^18 / (275 * 64) = 14 rows, 16 with whole workgroups.
+    assert_eq!(small.tile_rows(), 14);
+    let split = small.frame(&gpu).unwrap();
+    assert_eq!(split.tiles, 4);
+    let whole = PreparedScene::new(&gpu, &scene)
+        .unwrap()
+        .frame(&gpu)
+        .unwrap();
+    assert_eq!(whole.tiles, 1);
+    assert_eq!(split.image.pixels, whole.image.pixels);
+    common::assert_no_validation_errors(&gpu);
+}
+
+#[test]
+fn workgroup_shapes_give_the_same_image() {
+    let gpu = common::gpu();
+    for voxel_type in VoxelType::ALL {
+        let scene = common::scene(voxel_type, Projection::Perspective, 3, Correction::Polyfit);
+        let reference = PreparedScene::new(&gpu, &scene)
+            .unwrap()
+            .frame(&gpu)
+            .unwrap();
+        // 16x4 permutes its 8x2 strips (see `main` in the shader); 4x8 and
+        // 32x1 cannot and map invocations to pixels as they are.
+        for workgroup in [[16, 4], [4, 8], [32, 1], [8, 2]] {
+            let tuning = Tuning {
+                workgroup,
+                ..Tuning::default()
+            };
+            let other = PreparedScene::with_tuning(&gpu, &scene, tuning)
+                .unwrap()
+                .frame(&gpu)
+                .unwrap();
+            let label = format!("{} {workgroup:?}", voxel_type.name());
+            assert_eq!(other.image.pixels, reference.image.pixels, "{label}");
+            assert_eq!(other.sample_counts, reference.sample_counts, "{label}");
+        }
+        common::assert_no_validation_errors(&gpu);
+    }
+}
+
+#[test]
+fn a_new_transfer_function_rebuilds_the_empty_space() {
+    let gpu = common::gpu();
+    let scene = common::scene(
+        VoxelType::F32,
+        Projection::Perspective,
+        5,
+        Correction::Polyfit,
+    );
+    let mut other = scene.clone();
+    other.transfer = TransferFunction::preset("ramp", [0.0, 1.0]).unwrap();
+    let mut prepared = PreparedScene::new(&gpu, &scene).unwrap();
+    let before = prepared.frame(&gpu).unwrap();
+    prepared.set_transfer(&gpu, &other).unwrap();
+    let after = prepared.frame(&gpu).unwrap();
+    let fresh = PreparedScene::new(&gpu, &other)
+        .unwrap()
+        .frame(&gpu)
+        .unwrap();
+    assert_eq!(after.image.pixels, fresh.image.pixels);
+    assert_eq!(after.sample_counts, fresh.sample_counts);
+    assert_ne!(after.sample_counts, before.sample_counts);
+    // Not a scene of another pipeline.
+    let mut lit = other.clone();
+    lit.lighting = Some(Lighting::default());
+    assert!(prepared.set_transfer(&gpu, &lit).is_err());
+    common::assert_no_validation_errors(&gpu);
+}
+
+/// CPU time of this process (all threads, lavapipe's workers included) in
+/// ms: on a shared machine less noisy than wall time for the GPU driver
+/// that runs on the CPU.
+fn process_cpu_ms() -> f64 {
+    let mut ns = 0u64;
+    if let Ok(tasks) = std::fs::read_dir("/proc/self/task") {
+        for task in tasks.flatten() {
+            if let Ok(text) = std::fs::read_to_string(task.path().join("schedstat")) {
+                ns += text
+                    .split_whitespace()
+                    .next()
+                    .and_then(|t| t.parse().ok())
+                    .unwrap_or(0);
+            }
+        }
+    }
+    ns as f64 / 1e6
+}
+
+/// Interleaved timing of prepared variants of one scene: a warm-up frame
+/// each, then `rounds` rounds of one frame each. Returns per variant the
+/// median GPU ms, the median CPU ms and the median of the per-round ratios of
+/// CPU ms to the first variant's.
+fn interleaved(gpu: &Gpu, variants: &[PreparedScene], rounds: usize) -> Vec<(f64, f64, f64)> {
+    let mut gpu_ms = vec![Vec::new(); variants.len()];
+    let mut cpu_ms = vec![Vec::new(); variants.len()];
+    for round in 0..=rounds {
+        for (i, prepared) in variants.iter().enumerate() {
+            let start = process_cpu_ms();
+            let frame = prepared.frame(gpu).unwrap();
+            let cpu = process_cpu_ms() - start;
+            if round > 0 {
+                gpu_ms[i].push(frame.gpu_ms.unwrap_or(f64::NAN));
+                cpu_ms[i].push(cpu);
+            }
+        }
+    }
+    let median = |v: &[f64]| {
+        let mut v = v.to_vec();
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    (0..variants.len())
+        .map(|i| {
+            let ratios: Vec<f64> = cpu_ms[i]
+                .iter()
+                .zip(&cpu_ms[0])
+                .map(|(a, b)| a / b)
+                .collect();
+            (median(&gpu_ms[i]), median(&cpu_ms[i]), median(&ratios))
+        })
+        .collect()
+}
+
+/// The README's measurements (not a check: run with --ignored --nocapture,
+/// in release, on an otherwise idle machine if there is one).
+#[test]
+#[ignore]
+fn measure() {
+    let gpu = common::gpu();
+    let rounds = 5;
+    let scenes = [
+        ("engine", engine(512)),
+        ("Marschner-Lobb 128^3", marschner_lobb_scene(128, 512)),
+    ];
+    println!("device: {}", gpu.info().name);
+    for (name, scene) in &scenes {
+        println!("\n{name}, 512x512, x5 polyfit (CPU ms: process CPU time per frame; ratio: median per-round ratio to the first row)");
+        let start = Instant::now();
+        drop(PreparedScene::new(&gpu, scene).unwrap());
+        println!(
+            "prepare (upload, bricks, pipeline): {:.0} ms",
+            start.elapsed().as_secs_f64() * 1e3
+        );
+
+        let mut table = scene.clone();
+        table.sampling.correction = Correction::Table;
+        let one_submission = Tuning {
+            max_samples_per_submission: u64::MAX,
+            ..Tuning::default()
+        };
+        let configs: Vec<(String, Scene, Tuning)> = vec![
+            (
+                "polyfit, skipping (default)".into(),
+                scene.clone(),
+                Tuning::default(),
+            ),
+            (
+                "polyfit, no skipping".into(),
+                without_skipping(scene),
+                Tuning::default(),
+            ),
+            (
+                "polyfit, skipping, one submission".into(),
+                scene.clone(),
+                one_submission,
+            ),
+            ("table, skipping".into(), table.clone(), Tuning::default()),
+            (
+                "table, no skipping".into(),
+                without_skipping(&table),
+                Tuning::default(),
+            ),
+        ];
+        report(&gpu, configs, rounds);
+
+        let bricks = [4, 2, 8, 16].map(|b| {
+            (
+                format!("bricks of {b}"),
+                scene.clone(),
+                Tuning {
+                    brick_size: b,
+                    ..Tuning::default()
+                },
+            )
+        });
+        report(&gpu, bricks.to_vec(), rounds);
+
+        let shapes = [
+            [8, 8],
+            [16, 16],
+            [8, 4],
+            [4, 8],
+            [16, 4],
+            [32, 1],
+            [8, 16],
+            [16, 8],
+            [32, 4],
+            [8, 32],
+        ];
+        let configs = shapes
+            .map(|w| {
+                (
+                    format!("workgroup {}x{}", w[0], w[1]),
+                    scene.clone(),
+                    Tuning {
+                        workgroup: w,
+                        ..Tuning::default()
+                    },
+                )
+            })
+            .to_vec();
+        report(&gpu, configs, rounds);
+
+        let mut none = scene.clone();
+        none.sampling.correction = Correction::None;
+        let configs = vec![
+            ("none".into(), none, Tuning::default()),
+            ("polyfit".into(), scene.clone(), Tuning::default()),
+        ];
+        report(&gpu, configs, rounds);
+    }
+}
+
+fn report(gpu: &Gpu, configs: Vec<(String, Scene, Tuning)>, rounds: usize) {
+    let prepared: Vec<PreparedScene> = configs
+        .iter()
+        .map(|(_, scene, tuning)| PreparedScene::with_tuning(gpu, scene, *tuning).unwrap())
+        .collect();
+    let samples: Vec<u64> = prepared
+        .iter()
+        .map(|p| total(&p.frame(gpu).unwrap().sample_counts))
+        .collect();
+    let timings = interleaved(gpu, &prepared, rounds);
+    println!("| variant | samples | GPU ms | CPU ms | ratio |\n|---|---|---|---|---|");
+    for (((label, _, _), samples), (gpu_ms, cpu_ms, ratio)) in
+        configs.iter().zip(samples).zip(timings)
+    {
+        println!("| {label} | {samples} | {gpu_ms:.1} | {cpu_ms:.1} | {ratio:.2} |");
+    }
+}
