@@ -107,6 +107,9 @@ pub struct SceneArgs {
     /// Turn off a scene file's lighting.
     #[arg(long, conflicts_with = "lighting")]
     no_lighting: bool,
+    /// Turn off empty-space skipping (for comparisons: the same image, more samples).
+    #[arg(long)]
+    no_skip_empty: bool,
 }
 
 impl SceneArgs {
@@ -147,7 +150,9 @@ impl SceneArgs {
 
     /// Builds and validates the scene.
     pub fn build_with(&self, defaults: Defaults) -> Result<Scene> {
-        Ok(self.merged()?.build(defaults)?)
+        let mut scene = self.merged()?.build(defaults)?;
+        scene.sampling.skip_empty = !self.no_skip_empty;
+        Ok(scene)
     }
 
     /// The flags as a scene file of their own (unset flags: no key).
