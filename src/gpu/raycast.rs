@@ -44,9 +44,16 @@ pub const MAX_SAMPLES_PER_SUBMISSION: u64 = 1 << 27;
 
 /// The module a scene needs: only the features it uses are compiled in.
 pub fn variant(scene: &Scene) -> RaycastVariant {
+    // At N = 1 every correction is the identity (bit for bit, tested): the
+    // `none` module does the same work without a per-segment method's
+    // bookkeeping (measured 1.7x the frame time of `none` at x1).
+    let correction = match scene.sampling.oversample {
+        1 => crate::correction::Correction::None,
+        _ => scene.sampling.correction,
+    };
     RaycastVariant {
         voxel_type: scene.volume.voxel_type(),
-        correction: scene.sampling.correction,
+        correction,
         lighting: scene.lighting.is_some(),
         jitter: scene.sampling.jitter.is_some(),
         skip_empty: scene.sampling.skip_empty,
