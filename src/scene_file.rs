@@ -153,6 +153,9 @@ pub struct SamplingSection {
     pub jitter: Option<bool>,
     /// The jitter's seed (default 0).
     pub jitter_seed: Option<u32>,
+    /// Empty-space skipping (default on; false for comparisons: the same
+    /// image, more samples).
+    pub skip_empty: Option<bool>,
 }
 
 /// `[lighting]`: present means on; unset coefficients keep their defaults.
@@ -259,7 +262,7 @@ impl SceneFile {
             (self.camera.eye, self.camera.target, self.camera.up) = (None, None, None);
         }
         take!(camera: projection, azimuth, elevation, distance, eye, target, up, fov, view_height, size, background);
-        take!(sampling: oversample, correction, termination, jitter, jitter_seed);
+        take!(sampling: oversample, correction, termination, jitter, jitter_seed, skip_empty);
         match (self.lighting.as_mut(), over.lighting) {
             (_, None) => {}
             (None, Some(l)) => self.lighting = Some(l),
@@ -490,7 +493,7 @@ impl SceneFile {
             correction,
             termination: s.termination.unwrap_or(defaults.termination),
             jitter,
-            skip_empty: true,
+            skip_empty: s.skip_empty.unwrap_or(true),
         })
     }
 }
@@ -514,7 +517,7 @@ mod tests {
             "[volume]\nmarschner_lobb_size = 16\ntype = \"uint8\"\n\
              [transfer]\ncolors = [[0, 1, 0, 0], [1, 0, 0, 1]]\nopacities = [[0, 0], [1, 0.5]]\n\
              [camera]\nprojection = \"orthographic\"\nazimuth = 10\nsize = [40, 30]\nbackground = [0.1, 0.2, 0.3]\n\
-             [sampling]\noversample = 3\ncorrection = \"pow-target\"\ntermination = 2\njitter_seed = 9\n\
+             [sampling]\noversample = 3\ncorrection = \"pow-target\"\ntermination = 2\njitter_seed = 9\nskip_empty = false\n\
              [lighting]\nspecular = 0.5\n",
         )
         .unwrap();
@@ -529,6 +532,7 @@ mod tests {
         assert_eq!(scene.sampling.oversample, 3);
         assert_eq!(scene.sampling.correction, Correction::PowTarget);
         assert_eq!(scene.sampling.jitter, Some(9));
+        assert!(!scene.sampling.skip_empty);
         assert_eq!(scene.lighting.unwrap().specular, 0.5);
         assert_eq!(scene.lighting.unwrap().ambient, Lighting::default().ambient);
     }

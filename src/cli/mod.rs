@@ -303,6 +303,34 @@ fn shader_json(scene: &Scene) -> Result<serde_json::Value> {
     }))
 }
 
+/// A frame-counting progress bar for the long subcommands (study, scaling).
+pub(crate) struct FrameBar(indicatif::ProgressBar);
+
+impl FrameBar {
+    /// A bar of `frames` frames with a phase label `label_width` wide.
+    pub(crate) fn new(frames: usize, label_width: usize) -> FrameBar {
+        let bar = indicatif::ProgressBar::new(frames as u64);
+        let template =
+            format!("{{msg:{label_width}}} [{{bar:40}}] {{pos}}/{{len}} frames, {{elapsed}}");
+        bar.set_style(indicatif::ProgressStyle::with_template(&template).expect("valid template"));
+        FrameBar(bar)
+    }
+
+    /// Removes the bar from the terminal.
+    pub(crate) fn finish(&self) {
+        self.0.finish_and_clear();
+    }
+}
+
+impl voxcast::study::Progress for FrameBar {
+    fn tick(&self) {
+        self.0.inc(1);
+    }
+    fn phase(&self, what: &str) {
+        self.0.set_message(what.to_string());
+    }
+}
+
 /// The median of a non-empty list (the mean of the middle two for even lengths).
 fn median(values: &[f64]) -> f64 {
     let mut sorted = values.to_vec();

@@ -6,10 +6,9 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use anyhow::{bail, Context, Result};
-use indicatif::{ProgressBar, ProgressStyle};
 
-use super::{check_validation, DeviceArgs};
-use voxcast::study::{scaling, scaling_plot, Progress, ScalingOptions};
+use super::{check_validation, DeviceArgs, FrameBar};
+use voxcast::study::{scaling, scaling_plot, ScalingOptions};
 use voxcast::Correction;
 
 /// Arguments of `voxcast scaling`.
@@ -32,17 +31,6 @@ pub struct ScalingArgs {
     /// Output folder: scaling.json, scaling.md, scaling.png.
     #[arg(long, default_value = "scaling")]
     out: PathBuf,
-}
-
-struct Bar(ProgressBar);
-
-impl Progress for Bar {
-    fn tick(&self) {
-        self.0.inc(1);
-    }
-    fn phase(&self, what: &str) {
-        self.0.set_message(what.to_string());
-    }
 }
 
 pub fn run(args: ScalingArgs) -> Result<ExitCode> {
@@ -70,13 +58,9 @@ pub fn run(args: ScalingArgs) -> Result<ExitCode> {
     let gpu = args.device.open()?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
-    let bar = Bar(ProgressBar::new(options.frame_count() as u64));
-    bar.0.set_style(
-        ProgressStyle::with_template("{msg:14} [{bar:40}] {pos}/{len} frames, {elapsed}")
-            .expect("valid template"),
-    );
+    let bar = FrameBar::new(options.frame_count(), 14);
     let points = scaling::run(&gpu, &options, &bar)?;
-    bar.0.finish_and_clear();
+    bar.finish();
     check_validation(&gpu)?;
     let info = gpu.info();
     let device = format!(

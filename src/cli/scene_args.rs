@@ -118,26 +118,13 @@ impl SceneArgs {
         self.build_with(Defaults::RENDER)
     }
 
-    /// The scene file with the flags laid over it.
-    fn merged(&self) -> Result<SceneFile> {
+    /// The scene file with the flags laid over it (reads the file).
+    pub fn file(&self) -> Result<SceneFile> {
         let file = match &self.scene {
             Some(path) => SceneFile::read(path)?,
             None => SceneFile::default(),
         };
         Ok(file.overlay(self.flags()?))
-    }
-
-    /// True when no volume file is given: the built-in Marschner-Lobb volume.
-    pub fn is_built_in(&self) -> Result<bool> {
-        Ok(self.merged()?.volume.path.is_none())
-    }
-
-    /// A label for the scene's volume: its file, or the built-in signal.
-    pub fn volume_label(&self) -> Result<String> {
-        Ok(match self.merged()?.volume.path {
-            Some(path) => path.display().to_string(),
-            None => "built-in Marschner-Lobb".into(),
-        })
     }
 
     /// This scene with another volume file (for studies over several scans).
@@ -150,9 +137,7 @@ impl SceneArgs {
 
     /// Builds and validates the scene.
     pub fn build_with(&self, defaults: Defaults) -> Result<Scene> {
-        let mut scene = self.merged()?.build(defaults)?;
-        scene.sampling.skip_empty = !self.no_skip_empty;
-        Ok(scene)
+        Ok(self.file()?.build(defaults)?)
     }
 
     /// The flags as a scene file of their own (unset flags: no key).
@@ -226,6 +211,7 @@ impl SceneArgs {
                     (None, false) => None,
                 },
                 jitter_seed: self.jitter,
+                skip_empty: self.no_skip_empty.then_some(false),
             },
             lighting: match (self.lighting, self.no_lighting) {
                 (true, _) => Some(LightingSection {

@@ -7,13 +7,12 @@ use std::process::ExitCode;
 use std::time::Instant;
 
 use anyhow::{Context, Result};
-use indicatif::{ProgressBar, ProgressStyle};
 
 use super::scene_args::SceneArgs;
-use super::{check_validation, settings_json, DeviceArgs};
+use super::{check_validation, settings_json, DeviceArgs, FrameBar};
 use voxcast::scene_file::Defaults;
 use voxcast::study::{
-    self, heat_map, markdown, trade_plot, trade_series, Progress, StudyOptions, StudyScene,
+    self, heat_map, markdown, trade_plot, trade_series, StudyOptions, StudyScene,
 };
 use voxcast::{Correction, Sampling};
 
@@ -61,18 +60,6 @@ const STUDY_DEFAULTS: Defaults = Defaults {
 /// Black to white in the difference maps: |difference| of 0.05 and above.
 const DIFFERENCE_FULL_SCALE: f32 = 0.05;
 
-/// The progress bar the study reports to.
-struct Bar(ProgressBar);
-
-impl Progress for Bar {
-    fn tick(&self) {
-        self.0.inc(1);
-    }
-    fn phase(&self, what: &str) {
-        self.0.set_message(what.to_string());
-    }
-}
-
 pub fn run(args: StudyArgs) -> Result<ExitCode> {
     let started = Instant::now();
     let options = StudyOptions {
@@ -86,10 +73,18 @@ pub fn run(args: StudyArgs) -> Result<ExitCode> {
         warmup: args.warmup,
         reference_n: args.reference_n,
     };
+    // The scene file is read once; the label and the built-in test come from it.
+    let file = args.scene.file()?;
     let main = StudyScene {
-        label: args.scene.volume_label()?,
-        scene: args.scene.build_with(STUDY_DEFAULTS)?,
-        marschner_lobb: args.scene.is_built_in()?,
+        label: file
+            .volume
+            .path
+            .as_ref()
+            .map_or("built-in Marschner-Lobb".into(), |p| {
+                p.display().to_string()
+            }),
+        scene: file.build(STUDY_DEFAULTS)?,
+        marschner_lobb: file.volume.path.is_none(),
     };
     let extra = args
         .scenes
@@ -111,13 +106,9 @@ pub fn run(args: StudyArgs) -> Result<ExitCode> {
     std::fs::create_dir_all(&images).with_context(|| format!("creating {}", images.display()))?;
 
     let frames = (options.warmup + options.frames) * options.methods.len() * options.factors.len();
-    let bar = Bar(ProgressBar::new((frames * (1 + extra.len())) as u64));
-    bar.0.set_style(
-        ProgressStyle::with_template("{msg:28} [{bar:40}] {pos}/{len} frames, {elapsed}")
-            .expect("valid template"),
-    );
+    let bar = FrameBar::new(frames * (1 + extra.len()), 28);
     let result = study::run(&gpu, &main, &extra, &options, &bar)?;
-    bar.0.finish_and_clear();
+    bar.finish();
     check_validation(&gpu)?;
 
     let imgs = &result.images;
