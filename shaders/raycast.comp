@@ -55,6 +55,8 @@ layout(std140, set = 0, binding = 3) uniform Params {
 // several submissions): its first pixel. Keep in sync with src/gpu/dispatch.rs.
 layout(push_constant) uniform Tile {
     uvec2 pixel_offset;
+    uint row_stride; // the workgroup row permutation's stride (see main)
+    uint pad;
 } tile;
 
 layout(set = 0, binding = 0, VOXEL_FORMAT) uniform readonly image3D volume;
@@ -403,7 +405,12 @@ void main() {
     if (gl_WorkGroupSize.x % 8u == 0u && gl_WorkGroupSize.y % 2u == 0u) {
         l = uvec2((l.x & ~7u) | (l.x & 3u) | ((l.y & 1u) << 2), (l.y & ~1u) | ((l.x >> 2) & 1u));
     }
-    uvec2 pixel = gl_WorkGroupID.xy * gl_WorkGroupSize.xy + l + tile.pixel_offset;
+    // Workgroup rows are permuted (row_stride is coprime to their number):
+    // lavapipe gives each thread one contiguous run of workgroup ids, and the
+    // permutation spreads every run over the whole tile, so that the threads
+    // get alike shares of the busy part of the image.
+    uvec2 group = uvec2(gl_WorkGroupID.x, (gl_WorkGroupID.y * tile.row_stride) % gl_NumWorkGroups.y);
+    uvec2 pixel = group * gl_WorkGroupSize.xy + l + tile.pixel_offset;
     if (pixel.x >= params.image_size.x || pixel.y >= params.image_size.y) {
         return;
     }

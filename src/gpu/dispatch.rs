@@ -242,6 +242,28 @@ fn groups([w, h]: [u32; 2], [x, y]: [u32; 2]) -> [u32; 2] {
     [w.div_ceil(x), h.div_ceil(y)]
 }
 
+/// The stride of the shader's permutation of workgroup rows (`main` in
+/// shaders/raycast.comp): row r of the dispatch renders row r * stride mod
+/// `rows` of its tile. Lavapipe hands each of its threads one contiguous run
+/// of workgroup ids (a half of the dispatch on two cores, in row order), so
+/// without it the thread with the busy half of the image sets the frame
+/// time. The stride is coprime to `rows` (a permutation) and the nearest such to rows / phi,
+/// so any contiguous run of ids covers rows spread evenly over the tile.
+pub(crate) fn row_stride(rows: u32) -> u32 {
+    let golden = (f64::from(rows) * 0.618_033_988_75).round() as i64;
+    (0..i64::from(rows))
+        .flat_map(|d| [golden - d, golden + d])
+        .find(|&s| s >= 1 && s < i64::from(rows) && gcd(s as u32, rows) == 1)
+        .map_or(1, |s| s as u32)
+}
+
+fn gcd(mut a: u32, mut b: u32) -> u32 {
+    while b != 0 {
+        (a, b) = (b, a % b);
+    }
+    a
+}
+
 /// The rows per tile: `rows` rounded up to a multiple of the workgroup height
 /// (so tiles meet at workgroup boundaries), at least one workgroup, at most the image.
 pub(crate) fn tile_rows(rows: u32, workgroup: [u32; 2], height: u32) -> u32 {
@@ -297,6 +319,8 @@ pub(crate) fn frame(
         let (first, last) = (tile == 0, tile + 1 == tiles);
         let offset = [0u32, tile * rows];
         let height = rows.min(size[1] - offset[1]);
+        let [gx, gy] = groups([size[0], height], pipeline.workgroup);
+        let push_words = [offset[0], offset[1], row_stride(gy), 0];
         commands.submit(|d, cb| unsafe {
             let out = &t.output;
             if timestamps != vk::QueryPool::null() {
@@ -323,10 +347,9 @@ pub(crate) fn frame(
             let layout = pipeline.handles.layout;
             d.cmd_bind_pipeline(cb, bind, pipeline.handles.pipeline);
             d.cmd_bind_descriptor_sets(cb, bind, layout, 0, &[set], &[]);
-            let push: &[u8] = bytemuck::cast_slice(&offset);
+            let push: &[u8] = bytemuck::cast_slice(&push_words);
             debug_assert_eq!(push.len() as u32, TILE_PUSH_BYTES);
             d.cmd_push_constants(cb, layout, vk::ShaderStageFlags::COMPUTE, 0, push);
-            let [gx, gy] = groups([size[0], height], pipeline.workgroup);
             // COMPUTE_SHADER: the first stamp waits for the barrier's first scope too.
             if timestamps != vk::QueryPool::null() {
                 d.cmd_write_timestamp(cb, S::COMPUTE_SHADER, timestamps, 0);
@@ -424,4 +447,40 @@ pub(crate) fn read_timestamps(ctx: &Context, pool: vk::QueryPool) -> Result<Opti
     Ok(Some(
         delta as f64 * ctx.limits.timestamp_period as f64 / 1e6,
     ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::row_stride;
+
+    /// The shader's row permutation is a bijection for every row count a
+    /// dispatch can have, and it spreads the first half of the ids (one of
+    /// lavapipe's two threads) over both halves of the tile.
+    #[test]
+    fn row_stride_permutes_and_spreads() {
+        for rows in 1..=1100u32 {
+            let stride = row_stride(rows);
+            let mut seen = vec![false; rows as usize];
+            for r in 0..rows {
+                let p = (r * stride % rows) as usize;
+                assert!(!seen[p], "rows {rows}: stride {stride} repeats row {p}");
+                seen[p] = true;
+            }
+            // Half of the first half's rows, within 1 row + 10%: a golden-ratio
+            // stride spreads any run of ids evenly, up to a discrepancy that
+            // grows like log(rows), and the nearest coprime stride can sit a
+            // few rows off the golden one (at 198 rows: 59 of 99, 9.5 off).
+            let first_half = rows / 2;
+            let upper = (0..first_half)
+                .filter(|r| r * stride % rows < rows / 2)
+                .count() as f64;
+            let off = (upper - first_half as f64 / 2.0).abs();
+            assert!(
+                off <= 1.0 + 0.1 * first_half as f64,
+                "rows {rows}: stride {stride} puts {upper} of the first {first_half} ids in the upper half"
+            );
+        }
+        // The largest group count Vulkan allows keeps the product in 32 bits.
+        assert!(u64::from(row_stride(65535)) * 65535 < 1 << 32);
+    }
 }

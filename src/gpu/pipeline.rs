@@ -22,7 +22,7 @@ pub(crate) const BINDINGS: [vk::DescriptorType; 6] = [
 
 /// The ray caster's push constants: the first pixel of the tile a dispatch
 /// renders (`Tile` in shaders/raycast.comp).
-pub(crate) const TILE_PUSH_BYTES: u32 = 8;
+pub(crate) const TILE_PUSH_BYTES: u32 = 16;
 
 /// A descriptor write to `binding` of `set`, whose layout has one descriptor
 /// of each of `types` (the caller adds the image or buffer info).
