@@ -201,10 +201,11 @@ vec4 sample_ray(Ray ray, float t_start, int j) {
 // unit sample's position is computed as sample_ray computes it. A brick at
 // distance d has only empty bricks within d - 1 of it, so the leap runs on to
 // the last segment whose unit sample is sure (by LEAP_MARGIN) to stay in that
-// cube, stepping `segment_voxels` (voxels per segment along the ray) at a time.
-// The leap only saves tests: it passes no segment the test would sample, so
-// devices that round its division differently still sample the same segments.
-int empty_segments(Ray ray, float t_start, int k, vec3 segment_voxels) {
+// cube, stepping `segment_voxels` (voxels per segment along the ray) at a time;
+// `segment_rate` is its reciprocal (per ray: a multiplication here, not a
+// division). The leap only saves tests: it passes no segment the test would
+// sample, so devices that round differently still sample the same segments.
+int empty_segments(Ray ray, float t_start, int k, vec3 segment_voxels, vec3 segment_rate) {
     vec3 p = ray.origin + (t_start + float(k * OVERSAMPLE) * params.sample_step) * ray.dir;
     vec3 v = (p - params.box_min) * params.inv_spacing;
     vec3 c = clamp(v, vec3(0.0), vec3(params.dims - 1));
@@ -224,9 +225,9 @@ int empty_segments(Ray ray, float t_start, int k, vec3 segment_voxels) {
         float hi = last >= params.brick_dims[axis] - 1 ? 1.0e30 : float(last + 1) * size;
         float step = segment_voxels[axis];
         if (step > 0.0) {
-            steps = min(steps, (hi - v[axis] - LEAP_MARGIN) / step);
+            steps = min(steps, (hi - v[axis] - LEAP_MARGIN) * segment_rate[axis]);
         } else if (step < 0.0) {
-            steps = min(steps, (v[axis] - lo - LEAP_MARGIN) / -step);
+            steps = min(steps, (v[axis] - lo - LEAP_MARGIN) * -segment_rate[axis]);
         }
     }
     return 1 + int(max(steps, 0.0));
@@ -303,6 +304,7 @@ vec4 march(Ray ray, uvec2 pixel, out uint samples) {
         float inv_n = 1.0 / float(n);
 #if SKIP_EMPTY
         vec3 segment_voxels = ray.dir * (float(n) * params.sample_step) * params.inv_spacing;
+        vec3 segment_rate = 1.0 / segment_voxels; // used only where segment_voxels != 0
 #endif
         int k = 0;
         while (k < segments) {
@@ -311,7 +313,7 @@ vec4 march(Ray ray, uvec2 pixel, out uint samples) {
             vec4 unit_sample = vec4(0.0);
 #endif
             while (k < segments) {
-                int leap = empty_segments(ray, span.x, k, segment_voxels);
+                int leap = empty_segments(ray, span.x, k, segment_voxels, segment_rate);
 #if UNIT_TARGET
                 if (leap == 0) {
                     // The paper's target gives a segment whose unit sample is

@@ -246,17 +246,27 @@ fn workgroup_shapes_give_the_same_image() {
             .frame(&gpu)
             .unwrap();
         // 16x4 permutes its 8x2 strips (see `main` in the shader); 4x8 and
-        // 32x1 cannot and map invocations to pixels as they are.
-        for workgroup in [[16, 4], [4, 8], [32, 1], [8, 2]] {
-            let tuning = Tuning {
-                workgroup,
-                ..Tuning::default()
-            };
+        // 32x1 cannot and map invocations to pixels as they are. The last
+        // renders the workgroup rows in their own order.
+        let shapes = [[16, 4], [4, 8], [32, 1], [8, 2]].map(|workgroup| Tuning {
+            workgroup,
+            ..Tuning::default()
+        });
+        let unpermuted = Tuning {
+            permute_rows: false,
+            ..Tuning::default()
+        };
+        for tuning in shapes.into_iter().chain([unpermuted]) {
+            let workgroup = tuning.workgroup;
             let other = PreparedScene::with_tuning(&gpu, &scene, tuning)
                 .unwrap()
                 .frame(&gpu)
                 .unwrap();
-            let label = format!("{} {workgroup:?}", voxel_type.name());
+            let label = format!(
+                "{} {workgroup:?} {}",
+                voxel_type.name(),
+                tuning.permute_rows
+            );
             assert_eq!(other.image.pixels, reference.image.pixels, "{label}");
             assert_eq!(other.sample_counts, reference.sample_counts, "{label}");
         }
@@ -314,9 +324,10 @@ fn process_cpu_ms() -> f64 {
 
 /// Interleaved timing of prepared variants of one scene: a warm-up frame
 /// each, then `rounds` rounds of one frame each. Returns per variant the
-/// median GPU ms, the median CPU ms and the median of the per-round ratios of
-/// CPU ms to the first variant's.
-fn interleaved(gpu: &Gpu, variants: &[PreparedScene], rounds: usize) -> Vec<(f64, f64, f64)> {
+/// median GPU ms, the median CPU ms and the medians of the per-round ratios
+/// of GPU ms and of CPU ms to the first variant's. CPU time measures the
+/// work; GPU (wall) time also counts lavapipe's threads waiting for each other.
+fn interleaved(gpu: &Gpu, variants: &[PreparedScene], rounds: usize) -> Vec<[f64; 4]> {
     let mut gpu_ms = vec![Vec::new(); variants.len()];
     let mut cpu_ms = vec![Vec::new(); variants.len()];
     for round in 0..=rounds {
@@ -335,14 +346,18 @@ fn interleaved(gpu: &Gpu, variants: &[PreparedScene], rounds: usize) -> Vec<(f64
         v.sort_by(f64::total_cmp);
         v[v.len() / 2]
     };
+    let ratio = |times: &[Vec<f64>], i: usize| {
+        let ratios: Vec<f64> = times[i].iter().zip(&times[0]).map(|(a, b)| a / b).collect();
+        median(&ratios)
+    };
     (0..variants.len())
         .map(|i| {
-            let ratios: Vec<f64> = cpu_ms[i]
-                .iter()
-                .zip(&cpu_ms[0])
-                .map(|(a, b)| a / b)
-                .collect();
-            (median(&gpu_ms[i]), median(&cpu_ms[i]), median(&ratios))
+            [
+                median(&gpu_ms[i]),
+                median(&cpu_ms[i]),
+                ratio(&gpu_ms, i),
+                ratio(&cpu_ms, i),
+            ]
         })
         .collect()
 }
@@ -360,7 +375,7 @@ fn measure() {
     ];
     println!("device: {}", gpu.info().name);
     for (name, scene) in &scenes {
-        println!("\n{name}, 512x512, x5 polyfit (CPU ms: process CPU time per frame; ratio: median per-round ratio to the first row)");
+        println!("\n{name}, 512x512, x5 polyfit (GPU ms: timestamps, wall; CPU ms: process CPU time per frame; ratios: medians of per-round ratios to the first row)");
         let start = Instant::now();
         drop(PreparedScene::new(&gpu, scene).unwrap());
         println!(
@@ -437,11 +452,46 @@ fn measure() {
             .to_vec();
         report(&gpu, configs, rounds);
 
+        let unpermuted = Tuning {
+            permute_rows: false,
+            ..Tuning::default()
+        };
+        let configs = vec![
+            (
+                "rows permuted (default)".into(),
+                scene.clone(),
+                Tuning::default(),
+            ),
+            ("rows in order".into(), scene.clone(), unpermuted),
+        ];
+        report(&gpu, configs, rounds);
+
+        // polyfit against none with early termination (the default) and
+        // without it (then both stop at the box's far side, so the ratio is
+        // the correction's cost, not how soon each method's opacity saturates).
         let mut none = scene.clone();
         none.sampling.correction = Correction::None;
+        let endless = |s: &Scene| {
+            let mut s = s.clone();
+            s.sampling.termination = Sampling::NO_TERMINATION;
+            s
+        };
         let configs = vec![
-            ("none".into(), none, Tuning::default()),
+            ("none".into(), none.clone(), Tuning::default()),
             ("polyfit".into(), scene.clone(), Tuning::default()),
+        ];
+        report(&gpu, configs, rounds);
+        let configs = vec![
+            (
+                "none, no termination".into(),
+                endless(&none),
+                Tuning::default(),
+            ),
+            (
+                "polyfit, no termination".into(),
+                endless(scene),
+                Tuning::default(),
+            ),
         ];
         report(&gpu, configs, rounds);
     }
@@ -457,10 +507,12 @@ fn report(gpu: &Gpu, configs: Vec<(String, Scene, Tuning)>, rounds: usize) {
         .map(|p| total(&p.frame(gpu).unwrap().sample_counts))
         .collect();
     let timings = interleaved(gpu, &prepared, rounds);
-    println!("| variant | samples | GPU ms | CPU ms | ratio |\n|---|---|---|---|---|");
-    for (((label, _, _), samples), (gpu_ms, cpu_ms, ratio)) in
+    println!("| variant | samples | GPU ms | CPU ms | GPU ratio | CPU ratio |\n|---|---|---|---|---|---|");
+    for (((label, _, _), samples), [gpu_ms, cpu_ms, gpu_ratio, cpu_ratio]) in
         configs.iter().zip(samples).zip(timings)
     {
-        println!("| {label} | {samples} | {gpu_ms:.1} | {cpu_ms:.1} | {ratio:.2} |");
+        println!(
+            "| {label} | {samples} | {gpu_ms:.1} | {cpu_ms:.1} | {gpu_ratio:.2} | {cpu_ratio:.2} |"
+        );
     }
 }

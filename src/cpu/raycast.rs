@@ -262,6 +262,7 @@ impl<R: Real> Raycaster<'_, R> {
         t_start: R,
         k: usize,
         segment_voxels: V3<R>,
+        segment_rate: V3<R>,
     ) -> usize {
         let p = &self.params;
         let n = self.spec.oversample;
@@ -270,6 +271,7 @@ impl<R: Real> Raycaster<'_, R> {
         let dims = p.dims;
         let v = [v.x, v.y, v.z];
         let step = [segment_voxels.x, segment_voxels.y, segment_voxels.z];
+        let rate = [segment_rate.x, segment_rate.y, segment_rate.z];
         let b: [i32; 3] = std::array::from_fn(|a| {
             let c = clamp(v[a], R::zero(), R::of_int(dims[a] as i64 - 1));
             c.trunc_i32().min(dims[a] - 2) >> p.brick_shift
@@ -296,9 +298,9 @@ impl<R: Real> Raycaster<'_, R> {
                 R::of_int(last as i64 + 1) * size
             };
             if step[a] > R::zero() {
-                steps = steps.min((hi - v[a] - margin) / step[a]);
+                steps = steps.min((hi - v[a] - margin) * rate[a]);
             } else if step[a] < R::zero() {
-                steps = steps.min((v[a] - lo - margin) / -step[a]);
+                steps = steps.min((v[a] - lo - margin) * -rate[a]);
             }
         }
         1 + steps.max(R::zero()).trunc_i32() as usize
@@ -394,6 +396,12 @@ impl<R: Real> Raycaster<'_, R> {
             let inv_n = R::one() / R::of_int(n as i64);
             let segment_voxels =
                 ray.dir * (R::of_int(n as i64) * self.params.sample_step) * self.params.inv_spacing;
+            // Used only where segment_voxels is not 0.
+            let segment_rate = V3::new(
+                R::one() / segment_voxels.x,
+                R::one() / segment_voxels.y,
+                R::one() / segment_voxels.z,
+            );
             // One segment's samples (per-segment corrections only).
             let mut segment = [[R::zero(); 4]; MAX_OVERSAMPLE as usize];
             let mut segment_alpha = [R::zero(); MAX_OVERSAMPLE as usize];
@@ -406,7 +414,8 @@ impl<R: Real> Raycaster<'_, R> {
                 if self.spec.skip_empty {
                     // Leap over empty segments (their samples would all be transparent).
                     while k < segments {
-                        let mut leap = self.empty_segments(ray, t_enter, k, segment_voxels);
+                        let mut leap =
+                            self.empty_segments(ray, t_enter, k, segment_voxels, segment_rate);
                         if leap == 0 {
                             if !unit_first {
                                 break;

@@ -274,6 +274,14 @@ pub(crate) fn tile_rows(rows: u32, workgroup: [u32; 2], height: u32) -> u32 {
         .min(height.div_ceil(wy) * wy)
 }
 
+/// How a frame is cut into submissions.
+pub(crate) struct Bands {
+    /// Rows per band (rounded up to whole workgroups).
+    pub rows: u32,
+    /// Whether the shader permutes each band's workgroup rows (`row_stride`).
+    pub permute_rows: bool,
+}
+
 /// Binds everything, dispatches the image in tiles of `tile_rows` rows (one
 /// submission each), copies the results back after the last and reads them.
 pub(crate) fn frame(
@@ -283,8 +291,12 @@ pub(crate) fn frame(
     inputs: FrameInputs,
     uniforms: &[u8],
     size: [u32; 2],
-    tile_rows: u32,
+    bands: Bands,
 ) -> Result<Frame> {
+    let Bands {
+        rows: tile_rows,
+        permute_rows,
+    } = bands;
     let ctx = commands.ctx.clone();
     let rows = self::tile_rows(tile_rows, pipeline.workgroup, size[1]);
     let padded = check(&ctx, pipeline, uniforms.len(), size, rows)?;
@@ -320,7 +332,8 @@ pub(crate) fn frame(
         let offset = [0u32, tile * rows];
         let height = rows.min(size[1] - offset[1]);
         let [gx, gy] = groups([size[0], height], pipeline.workgroup);
-        let push_words = [offset[0], offset[1], row_stride(gy), 0];
+        let stride = if permute_rows { row_stride(gy) } else { 1 };
+        let push_words = [offset[0], offset[1], stride, 0];
         commands.submit(|d, cb| unsafe {
             let out = &t.output;
             if timestamps != vk::QueryPool::null() {

@@ -418,14 +418,16 @@ impl Gpu {
             table,
             empty_space: None,
         };
-        self.dispatch_tiled(pipeline, inputs, uniforms, size, size[1])
+        self.dispatch_tiled(pipeline, inputs, uniforms, size, size[1], true)
     }
 
     /// One frame split into bands of `tile_rows` rows (rounded up to a
     /// multiple of the workgroup height), each dispatched in a submission of
     /// its own (with a fence the host waits for), so that no submission runs
     /// long; the image is read back once, after the last. The image is the
-    /// same for any tiling.
+    /// same for any tiling. `permute_rows` spreads each run of workgroup ids
+    /// over the band (see `shaders/raycast.comp`, `main`); it changes only the
+    /// order in which the device renders the workgroups.
     pub fn dispatch_tiled(
         &self,
         pipeline: &Pipeline,
@@ -433,6 +435,7 @@ impl Gpu {
         uniforms: &[u8],
         size: [u32; 2],
         tile_rows: u32,
+        permute_rows: bool,
     ) -> Result<Frame> {
         let mut ours = vec![
             pipeline.ctx(),
@@ -449,7 +452,16 @@ impl Gpu {
         }
         let (commands, targets) = &mut *self.state();
         dispatch::frame(
-            commands, targets, pipeline, inputs, uniforms, size, tile_rows,
+            commands,
+            targets,
+            pipeline,
+            inputs,
+            uniforms,
+            size,
+            dispatch::Bands {
+                rows: tile_rows,
+                permute_rows,
+            },
         )
     }
 }

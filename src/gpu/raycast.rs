@@ -100,6 +100,9 @@ pub struct Tuning {
     pub brick_size: u32,
     /// The work budget of one submission (see `MAX_SAMPLES_PER_SUBMISSION`).
     pub max_samples_per_submission: u64,
+    /// Permute workgroup rows so that each of lavapipe's threads (one
+    /// contiguous run of workgroup ids each) gets rows from all over the image.
+    pub permute_rows: bool,
 }
 
 impl Default for Tuning {
@@ -108,6 +111,7 @@ impl Default for Tuning {
             workgroup: WORKGROUP,
             brick_size: BRICK_SIZE,
             max_samples_per_submission: MAX_SAMPLES_PER_SUBMISSION,
+            permute_rows: true,
         }
     }
 }
@@ -257,7 +261,8 @@ impl PreparedScene {
             empty_space: self.bricks.as_ref().map(|(_, grid)| grid),
         };
         let uniforms = bytemuck::bytes_of(&self.params);
-        let frame = gpu.dispatch_tiled(&self.pipeline, inputs, uniforms, size, rows)?;
+        let permute = self.tuning.permute_rows;
+        let frame = gpu.dispatch_tiled(&self.pipeline, inputs, uniforms, size, rows, permute)?;
         Ok(GpuFrame {
             image: Image {
                 width: size[0],
