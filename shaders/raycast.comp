@@ -36,7 +36,7 @@ layout(constant_id = 2) const int OVERSAMPLE = 1;   // N, samples per voxel leng
 layout(constant_id = 4) const int PERSPECTIVE = 0;  // 0: orthographic, 1: perspective
 
 // Keep in sync with src/gpu/params.rs (RaycastParams); std140.
-layout(std140, set = 0, binding = 3) uniform Params {
+struct ParamsData {
     vec3 eye;          float unit_step;     // ray origin (perspective) or view centre (orthographic); d0
     vec3 right;        float sample_step;   // screen x axis scaled to the view's half width; d0 / N
     vec3 up;           float inv_unit_step; // screen y axis scaled likewise; 1 / d0
@@ -49,7 +49,16 @@ layout(std140, set = 0, binding = 3) uniform Params {
     uvec2 image_size;  vec2 pixel_scale;    // pixels; 2 / image_size
     ivec3 brick_dims;  uint jitter_seed;    // SKIP_EMPTY: bricks along x, y, z; JITTER's seed
     vec4 shading;      // LIGHTING: ambient, diffuse, specular, shininess
-} params;
+};
+layout(std140, set = 0, binding = 3) uniform Params {
+    ParamsData data;
+} params_block;
+// A private copy of the uniform block, made once at the start of main, which
+// every function reads. Lavapipe loads uniform-block members through offsets
+// it cannot prove uniform lane by lane (an extract, a load and an insert per
+// lane, 243 inserts in the polyfit module); from the copy they are registers
+// (15 inserts left), and Marschner-Lobb 128^3 renders about a quarter faster.
+ParamsData params;
 
 // The tile of the image this dispatch renders (large images are split into
 // several submissions): its first pixel. Keep in sync with src/gpu/dispatch.rs.
@@ -398,6 +407,7 @@ vec4 march(Ray ray, uvec2 pixel, out uint samples) {
 }
 
 void main() {
+    params = params_block.data; // see `params`
     // Within a workgroup, every 8 consecutive invocations along x (one SIMD
     // vector on lavapipe) take a 4x2 block of pixels rather than a row of 8:
     // closer rays, which take more alike numbers of samples. A permutation of

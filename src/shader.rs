@@ -295,7 +295,14 @@ pub(crate) mod tests {
                         .is_some_and(|b| b.group == 0 && b.binding == 3)
             })
             .expect("a uniform block at set 0, binding 3");
-        match &module.types[global.ty].inner {
+        // The block holds one struct, `ParamsData data` at offset 0 (the
+        // shader copies it into a private variable): its members are the layout.
+        let block = match &module.types[global.ty].inner {
+            naga::TypeInner::Struct { members, .. } if members.len() == 1 => &members[0],
+            other => panic!("binding 3 is not a block of one struct: {other:?}"),
+        };
+        assert_eq!(block.offset, 0, "the block's struct starts at offset 0");
+        match &module.types[block.ty].inner {
             naga::TypeInner::Struct { members, span } => (
                 members
                     .iter()
@@ -303,7 +310,7 @@ pub(crate) mod tests {
                     .collect(),
                 *span,
             ),
-            other => panic!("binding 3 is not a struct: {other:?}"),
+            other => panic!("binding 3's member is not a struct: {other:?}"),
         }
     }
 
