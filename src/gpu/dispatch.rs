@@ -247,9 +247,14 @@ fn groups([w, h]: [u32; 2], [x, y]: [u32; 2]) -> [u32; 2] {
 /// `rows` of its tile. Lavapipe hands each of its threads one contiguous run
 /// of workgroup ids (a half of the dispatch on two cores, in row order), so
 /// without it the thread with the busy half of the image sets the frame
-/// time. The stride is coprime to `rows` (a permutation) and the nearest such to rows / phi,
-/// so any contiguous run of ids covers rows spread evenly over the tile.
+/// time. The stride is coprime to `rows` (a permutation) and the nearest such
+/// to rows / phi, so any contiguous run of ids covers rows spread evenly over
+/// the tile. Beyond 65535 rows (more than Vulkan guarantees a dispatch) the
+/// shader's product r * stride could overflow 32 bits: the rows stay in order.
 pub(crate) fn row_stride(rows: u32) -> u32 {
+    if rows > 65535 {
+        return 1;
+    }
     let golden = (f64::from(rows) * 0.618_033_988_75).round() as i64;
     (0..i64::from(rows))
         .flat_map(|d| [golden - d, golden + d])
@@ -466,9 +471,9 @@ pub(crate) fn read_timestamps(ctx: &Context, pool: vk::QueryPool) -> Result<Opti
 mod tests {
     use super::row_stride;
 
-    /// The shader's row permutation is a bijection for every row count a
-    /// dispatch can have, and it spreads the first half of the ids (one of
-    /// lavapipe's two threads) over both halves of the tile.
+    /// The shader's row permutation is a bijection (checked up to 1100 rows of
+    /// workgroups, 8800 pixels at 8x8), and it spreads the first half of the
+    /// ids (one of lavapipe's two threads) over both halves of the tile.
     #[test]
     fn row_stride_permutes_and_spreads() {
         for rows in 1..=1100u32 {
@@ -493,7 +498,9 @@ mod tests {
                 "rows {rows}: stride {stride} puts {upper} of the first {first_half} ids in the upper half"
             );
         }
-        // The largest group count Vulkan allows keeps the product in 32 bits.
+        // The shader's product stays in 32 bits up to 65535 rows; beyond, no
+        // permutation.
         assert!(u64::from(row_stride(65535)) * 65535 < 1 << 32);
+        assert_eq!(row_stride(65536), 1);
     }
 }
