@@ -819,9 +819,10 @@ fn committed_files_are_refused() {
 }
 
 /// A volume within voxcast's limits but beyond the device's: the message
-/// names the Vulkan limit (lavapipe: maxImageDimension3D 4096).
+/// names the file, the device and the Vulkan limit (lavapipe:
+/// maxImageDimension3D 4096).
 #[test]
-fn a_volume_beyond_the_device_limit_names_the_limit() {
+fn a_volume_beyond_the_device_limit_names_the_file_and_the_limit() {
     let path = scratch("wide.raw", &noise(16385 * 2 * 2));
     let shown = path.to_str().unwrap();
     let out = scratch_dir().join("wide.png");
@@ -867,6 +868,7 @@ fn a_volume_beyond_the_device_limit_names_the_limit() {
     assert_eq!(run.code, Some(1), "{}", run.stderr);
     assert!(!run.stderr.contains("panicked"), "{}", run.stderr);
     assert!(run.stderr.contains("maxImageDimension3D"), "{}", run.stderr);
+    assert!(run.stderr.contains(shown), "{}", run.stderr);
     assert!(!out.exists());
 }
 

@@ -178,7 +178,13 @@ pub(crate) fn check_validation(gpu: &Gpu) -> Result<()> {
 }
 
 fn render(args: RenderArgs) -> Result<ExitCode> {
-    let scene = args.scene.build()?;
+    let file = args.scene.file()?;
+    // Named in errors that come after the volume is read (a device limit).
+    let volume_name = file.volume.path.as_ref().map_or_else(
+        || "the built-in volume".to_string(),
+        |p| p.display().to_string(),
+    );
+    let scene = file.build(voxcast::scene_file::Defaults::RENDER)?;
     let frames = args.frames as usize;
     let started = Instant::now();
     // Per frame: wall-clock ms (dispatch, wait and readback; the CPU
@@ -191,7 +197,8 @@ fn render(args: RenderArgs) -> Result<ExitCode> {
         Backend::Gpu => {
             let gpu = args.device.open()?;
             let prepare_started = Instant::now();
-            let prepared = gpu::raycast::PreparedScene::new(&gpu, &scene)?;
+            let prepared = gpu::raycast::PreparedScene::new(&gpu, &scene)
+                .with_context(|| format!("{volume_name} on {}", gpu.info().name))?;
             prepare_ms = Some(prepare_started.elapsed().as_secs_f64() * 1e3);
             volume_bytes = Some(prepared.volume_bytes());
             let mut last = None;
