@@ -10,13 +10,14 @@
 //! `committed_files_are_refused`). tests/cli.rs covers bad flags; tests/nrrd.rs
 //! the reader's messages through the library.
 
-use std::io::Write;
+#[path = "common/files.rs"]
+mod files;
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use flate2::write::GzEncoder;
-use flate2::Compression;
+use files::{gzip, nrrd};
 use voxcast::volume::read_nrrd;
 use voxcast::Voxels;
 
@@ -26,9 +27,7 @@ const TIMEOUT: Duration = Duration::from_secs(30);
 const MEMORY_CAP_KIB: u64 = 1 << 20;
 
 fn scratch_dir() -> PathBuf {
-    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("bad_input");
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
+    files::scratch_dir("bad_input")
 }
 
 /// A file of this test's own in the scratch folder.
@@ -38,28 +37,9 @@ fn scratch(name: &str, bytes: &[u8]) -> PathBuf {
     path
 }
 
-/// An attached NRRD file: the magic, `fields` (one per line), a blank line, `data`.
-fn nrrd(fields: &str, data: &[u8]) -> Vec<u8> {
-    [format!("NRRD0004\n{fields}\n\n").as_bytes(), data].concat()
-}
-
-fn gzip(data: &[u8]) -> Vec<u8> {
-    let mut e = GzEncoder::new(Vec::new(), Compression::default());
-    e.write_all(data).unwrap();
-    e.finish().unwrap()
-}
-
-/// Deterministic noise (xorshift), so compressed data does not shrink to nothing.
+/// This file's noise (its own seed, so its cases stay as they were written).
 fn noise(n: usize) -> Vec<u8> {
-    let mut x = 0x9e37_79b9_7f4a_7c15u64;
-    (0..n)
-        .map(|_| {
-            x ^= x << 13;
-            x ^= x >> 7;
-            x ^= x << 17;
-            (x >> 32) as u8
-        })
-        .collect()
+    files::noise(0x9e37_79b9_7f4a_7c15, n)
 }
 
 fn floats(values: &[f32]) -> Vec<u8> {

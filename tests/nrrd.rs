@@ -2,46 +2,26 @@
 //! (attached and detached, raw and gzip, both byte orders), and bad input,
 //! which must give an error naming the file, never a panic.
 
-use std::io::Write;
+#[path = "common/files.rs"]
+mod files;
+
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use flate2::write::GzEncoder;
-use flate2::Compression;
+use files::{gzip, nrrd};
 use voxcast::volume::read_nrrd;
 use voxcast::{VoxelType, Voxels};
 
 /// A file of this test's own in the target's scratch folder.
 fn scratch(name: &str, bytes: &[u8]) -> PathBuf {
-    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("nrrd");
-    std::fs::create_dir_all(&dir).unwrap();
-    let path = dir.join(name);
+    let path = files::scratch_dir("nrrd").join(name);
     std::fs::write(&path, bytes).unwrap();
     path
 }
 
-/// An attached NRRD file: the magic, `fields` (one per line), a blank line, `data`.
-fn nrrd(fields: &str, data: &[u8]) -> Vec<u8> {
-    [format!("NRRD0004\n{fields}\n\n").as_bytes(), data].concat()
-}
-
-fn gzip(data: &[u8]) -> Vec<u8> {
-    let mut e = GzEncoder::new(Vec::new(), Compression::default());
-    e.write_all(data).unwrap();
-    e.finish().unwrap()
-}
-
-/// Deterministic noise (xorshift), so compressed test data does not shrink to nothing.
+/// This file's noise (its own seed, so its cases stay as they were written).
 fn noise(n: usize) -> Vec<u8> {
-    let mut x = 0x2545_f491_4f6c_dd1du64;
-    (0..n)
-        .map(|_| {
-            x ^= x << 13;
-            x ^= x >> 7;
-            x ^= x << 17;
-            (x >> 32) as u8
-        })
-        .collect()
+    files::noise(0x2545_f491_4f6c_dd1d, n)
 }
 
 fn shared(name: &str, dims: [u32; 3], voxel_type: VoxelType, max: f64) {
