@@ -183,18 +183,26 @@ vec3 shade(vec3 rgb, vec3 v, vec3 dir) {
 }
 #endif
 
-// The classified (and, with LIGHTING, shaded) sample number j (counted from
-// the ray's start) along the ray.
-vec4 sample_ray(Ray ray, float t_start, int j) {
+// The voxel coordinates of sample number j (counted from the ray's start).
+vec3 sample_position(Ray ray, float t_start, int j) {
     vec3 p = ray.origin + (t_start + float(j) * params.sample_step) * ray.dir;
-    vec3 v = (p - params.box_min) * params.inv_spacing;
-    vec4 rgba = classify(sample_volume(v));
+    return (p - params.box_min) * params.inv_spacing;
+}
+
+// A sample classified at v, shaded with LIGHTING.
+vec4 lit(vec4 rgba, vec3 v, vec3 dir) {
 #if LIGHTING
     if (rgba.a > 0.0) { // transparent samples composite nothing: skip their gradient
-        rgba.rgb = shade(rgba.rgb, v, ray.dir);
+        rgba.rgb = shade(rgba.rgb, v, dir);
     }
 #endif
     return rgba;
+}
+
+// The classified (and, with LIGHTING, shaded) sample number j along the ray.
+vec4 sample_ray(Ray ray, float t_start, int j) {
+    vec3 v = sample_position(ray, t_start, j);
+    return lit(classify(sample_volume(v)), v, ray.dir);
 }
 
 #if SKIP_EMPTY
@@ -207,7 +215,7 @@ vec4 sample_ray(Ray ray, float t_start, int j) {
 // within one cell of its unit sample's on every axis, and the bricks' value
 // ranges cover one cell around their own (src/bricks.rs), so every sample of a
 // segment whose unit sample lies in an empty brick has opacity 0 exactly. The
-// unit sample's position is computed as sample_ray computes it. A brick at
+// unit sample's position comes from sample_position, as the sample's own. A brick at
 // distance d has only empty bricks within d - 1 of it, so the leap runs on to
 // the last segment whose unit sample is sure (by LEAP_MARGIN) to stay in that
 // cube, stepping `segment_voxels` (voxels per segment along the ray) at a time;
@@ -215,8 +223,7 @@ vec4 sample_ray(Ray ray, float t_start, int j) {
 // division). The leap only saves tests: it passes no segment the test would
 // sample, so devices that round differently still sample the same segments.
 int empty_segments(Ray ray, float t_start, int k, vec3 segment_voxels, vec3 segment_rate) {
-    vec3 p = ray.origin + (t_start + float(k * OVERSAMPLE) * params.sample_step) * ray.dir;
-    vec3 v = (p - params.box_min) * params.inv_spacing;
+    vec3 v = sample_position(ray, t_start, k * OVERSAMPLE);
     vec3 c = clamp(v, vec3(0.0), vec3(params.dims - 1));
     ivec3 b = min(ivec3(c), params.dims - 2) >> params.brick_shift;
     int d = int(imageLoad(empty_space, b).r);
@@ -319,7 +326,8 @@ vec4 march(Ray ray, uvec2 pixel, out uint samples) {
         while (k < segments) {
 #if SKIP_EMPTY
 #if UNIT_TARGET
-            vec4 unit_sample = vec4(0.0);
+            vec4 unit_sample = vec4(0.0); // classified, not shaded
+            vec3 unit_position = vec3(0.0);
 #endif
             while (k < segments) {
                 int leap = empty_segments(ray, span.x, k, segment_voxels, segment_rate);
@@ -327,8 +335,11 @@ vec4 march(Ray ray, uvec2 pixel, out uint samples) {
                 if (leap == 0) {
                     // The paper's target gives a segment whose unit sample is
                     // transparent p = 0: it composites nothing, whatever its other
-                    // samples hold, so they need not be taken.
-                    unit_sample = sample_ray(ray, span.x, k * n);
+                    // samples hold, so they need not be taken. It is shaded only
+                    // once it is composited (lavapipe would otherwise take the
+                    // gradient of every unit sample, `if` or not).
+                    unit_position = sample_position(ray, span.x, k * n);
+                    unit_sample = classify(sample_volume(unit_position));
                     samples += 1u;
                     if (unit_sample.a > 0.0) {
                         break;
@@ -357,7 +368,7 @@ vec4 march(Ray ray, uvec2 pixel, out uint samples) {
                 [[unroll]] for (int s = 0; s < n; ++s) {
 #if SKIP_EMPTY && UNIT_TARGET
                     // The unit sample is the leap's (taken and counted there).
-                    segment[s] = s == 0 ? unit_sample
+                    segment[s] = s == 0 ? lit(unit_sample, unit_position, ray.dir)
                                         : s < count ? sample_ray(ray, span.x, k * n + s) : vec4(0.0);
 #else
                     segment[s] = s < count ? sample_ray(ray, span.x, k * n + s) : vec4(0.0);

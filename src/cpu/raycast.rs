@@ -237,18 +237,27 @@ impl<R: Real> Raycaster<'_, R> {
         )
     }
 
-    /// The classified (and, with LIGHTING, shaded) sample number j (counted
-    /// from the ray's start) along the ray.
-    fn sample_ray(&self, ray: &Ray<R>, t_start: R, j: usize) -> [R; 4] {
+    /// The voxel coordinates of sample number j (counted from the ray's start).
+    fn sample_position(&self, ray: &Ray<R>, t_start: R, j: usize) -> V3<R> {
         let p = &self.params;
         let pos = ray.origin + ray.dir * (t_start + R::of_int(j as i64) * p.sample_step);
-        let v = (pos - p.box_min) * p.inv_spacing;
-        let mut rgba = self.classify(self.sample_volume(v));
+        (pos - p.box_min) * p.inv_spacing
+    }
+
+    /// A sample classified at v, shaded with LIGHTING (transparent samples
+    /// composite nothing: they skip their gradient).
+    fn lit(&self, rgba: [R; 4], v: V3<R>, dir: V3<R>) -> [R; 4] {
         if self.spec.lighting && rgba[3] > R::zero() {
-            let lit = self.shade(rgb(&rgba), v, ray.dir);
-            rgba = [lit.x, lit.y, lit.z, rgba[3]];
+            let lit = self.shade(rgb(&rgba), v, dir);
+            return [lit.x, lit.y, lit.z, rgba[3]];
         }
         rgba
+    }
+
+    /// The classified (and, with LIGHTING, shaded) sample number j along the ray.
+    fn sample_ray(&self, ray: &Ray<R>, t_start: R, j: usize) -> [R; 4] {
+        let v = self.sample_position(ray, t_start, j);
+        self.lit(self.classify(self.sample_volume(v)), v, ray.dir)
     }
 
     /// How many voxel segments from segment k on composite nothing: 0 when
@@ -266,8 +275,7 @@ impl<R: Real> Raycaster<'_, R> {
     ) -> usize {
         let p = &self.params;
         let n = self.spec.oversample;
-        let pos = ray.origin + ray.dir * (t_start + R::of_int((k * n) as i64) * p.sample_step);
-        let v = (pos - p.box_min) * p.inv_spacing;
+        let v = self.sample_position(ray, t_start, k * n);
         let dims = p.dims;
         let v = [v.x, v.y, v.z];
         let step = [segment_voxels.x, segment_voxels.y, segment_voxels.z];
@@ -408,7 +416,8 @@ impl<R: Real> Raycaster<'_, R> {
             // With skipping and the paper's target, the leap takes each segment's
             // unit sample and passes on where it is transparent (p = 0).
             let unit_first = self.spec.skip_empty && unit_target(correction);
-            let mut unit_sample = [R::zero(); 4];
+            let mut unit_sample = [R::zero(); 4]; // classified, not shaded
+            let mut unit_position = V3::new(R::zero(), R::zero(), R::zero());
             let mut k = 0;
             while k < segments {
                 if self.spec.skip_empty {
@@ -420,7 +429,8 @@ impl<R: Real> Raycaster<'_, R> {
                             if !unit_first {
                                 break;
                             }
-                            unit_sample = self.sample_ray(ray, t_enter, k * n);
+                            unit_position = self.sample_position(ray, t_enter, k * n);
+                            unit_sample = self.classify(self.sample_volume(unit_position));
                             samples += 1;
                             if unit_sample[3] > R::zero() {
                                 break;
@@ -438,7 +448,8 @@ impl<R: Real> Raycaster<'_, R> {
                     // All N slots, the ones past a partial segment's end transparent.
                     for s in 0..n {
                         segment[s] = if unit_first && s == 0 {
-                            unit_sample // taken and counted by the leap
+                            // taken and counted by the leap, shaded now
+                            self.lit(unit_sample, unit_position, ray.dir)
                         } else if s < count {
                             self.sample_ray(ray, t_enter, k * n + s)
                         } else {
