@@ -211,19 +211,18 @@ vec4 sample_ray(Ray ray, float t_start, int j) {
 #define LEAP_MARGIN 0.0625
 
 // How many voxel segments from segment k on composite nothing: 0 when the
-// brick of segment k's unit sample's cell is occupied. A segment's samples stay
+// brick of the cell of segment k's unit sample (at voxel coordinates v) is
+// occupied. A segment's samples stay
 // within one cell of its unit sample's on every axis, and the bricks' value
 // ranges cover one cell around their own (src/bricks.rs), so every sample of a
-// segment whose unit sample lies in an empty brick has opacity 0 exactly. The
-// unit sample's position comes from sample_position, as the sample's own. A brick at
-// distance d has only empty bricks within d - 1 of it, so the leap runs on to
+// segment whose unit sample lies in an empty brick has opacity 0 exactly. A
+// brick at distance d has only empty bricks within d - 1 of it, so the leap runs on to
 // the last segment whose unit sample is sure (by LEAP_MARGIN) to stay in that
 // cube, stepping `segment_voxels` (voxels per segment along the ray) at a time;
 // `segment_rate` is its reciprocal (per ray: a multiplication here, not a
 // division). The leap only saves tests: it passes no segment the test would
 // sample, so devices that round differently still sample the same segments.
-int empty_segments(Ray ray, float t_start, int k, vec3 segment_voxels, vec3 segment_rate) {
-    vec3 v = sample_position(ray, t_start, k * OVERSAMPLE);
+int empty_segments(vec3 v, vec3 segment_voxels, vec3 segment_rate) {
     vec3 c = clamp(v, vec3(0.0), vec3(params.dims - 1));
     ivec3 b = min(ivec3(c), params.dims - 2) >> params.brick_shift;
     int d = int(imageLoad(empty_space, b).r);
@@ -330,7 +329,10 @@ vec4 march(Ray ray, uvec2 pixel, out uint samples) {
             vec3 unit_position = vec3(0.0);
 #endif
             while (k < segments) {
-                int leap = empty_segments(ray, span.x, k, segment_voxels, segment_rate);
+                // Segment k's unit sample's position: the leap test's and, under
+                // the paper's target, the sample's.
+                vec3 v = sample_position(ray, span.x, k * n);
+                int leap = empty_segments(v, segment_voxels, segment_rate);
 #if UNIT_TARGET
                 if (leap == 0) {
                     // The paper's target gives a segment whose unit sample is
@@ -338,8 +340,8 @@ vec4 march(Ray ray, uvec2 pixel, out uint samples) {
                     // samples hold, so they need not be taken. It is shaded only
                     // once it is composited (lavapipe would otherwise take the
                     // gradient of every unit sample, `if` or not).
-                    unit_position = sample_position(ray, span.x, k * n);
-                    unit_sample = classify(sample_volume(unit_position));
+                    unit_position = v;
+                    unit_sample = classify(sample_volume(v));
                     samples += 1u;
                     if (unit_sample.a > 0.0) {
                         break;

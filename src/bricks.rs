@@ -49,7 +49,7 @@ pub struct BrickRanges {
 }
 
 /// The bricks of `brick_size` cells along an axis of `voxels` voxels.
-pub fn bricks_along(voxels: u32, brick_size: u32) -> u32 {
+fn bricks_along(voxels: u32, brick_size: u32) -> u32 {
     voxels.saturating_sub(1).max(1).div_ceil(brick_size)
 }
 
@@ -136,9 +136,11 @@ impl BrickRanges {
         self.dims
     }
 
-    /// log2 of the brick size.
-    pub fn shift(&self) -> u32 {
-        self.shift
+    /// Writes the grid's shape into `params` (the shader's `brick_shift` and
+    /// `brick_dims`), which the ray caster reads along with the grid.
+    pub fn describe(&self, params: &mut RaycastParams) {
+        params.brick_shift = self.shift as i32;
+        params.brick_dims = self.dims.map(|d| d as i32);
     }
 
     /// (min, max) of brick `index` (x fastest).
@@ -177,7 +179,6 @@ impl BrickRanges {
         };
         let occupied: Vec<bool> = self.ranges.par_iter().map(|&r| occupied(r)).collect();
         EmptySpace {
-            shift: self.shift,
             dims: self.dims,
             empty: occupied.iter().filter(|&&o| !o).count(),
             distances: chessboard_distances(&occupied, self.dims),
@@ -243,7 +244,6 @@ fn chessboard_distances(occupied: &[bool], dims: [u32; 3]) -> Vec<u8> {
 /// d the ray caster may leap to the faces of the cube of 2d - 1 bricks around it.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct EmptySpace {
-    shift: u32,
     dims: [u32; 3],
     distances: Vec<u8>,
     empty: usize,
@@ -258,11 +258,6 @@ impl EmptySpace {
     /// Bricks along x, y, z.
     pub fn dims(&self) -> [u32; 3] {
         self.dims
-    }
-
-    /// log2 of the brick size.
-    pub fn shift(&self) -> u32 {
-        self.shift
     }
 
     /// The distance of brick `index` (x fastest) to the nearest occupied

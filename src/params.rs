@@ -4,7 +4,6 @@
 
 use bytemuck::{Pod, Zeroable};
 
-use crate::bricks::{bricks_along, BRICK_SIZE};
 use crate::scene::Scene;
 use crate::transfer::TABLE_SIZE;
 use crate::Result;
@@ -48,13 +47,15 @@ pub struct RaycastParams {
     pub pad0: f32,
     /// Volume size in voxels.
     pub dims: [i32; 3],
-    /// log2 of the empty-space bricks' size in cells (see `bricks`).
+    /// log2 of the empty-space bricks' size in cells (with skipping; set by
+    /// `BrickRanges::describe`, 0 otherwise).
     pub brick_shift: i32,
     /// Image size in pixels.
     pub image_size: [u32; 2],
     /// 2 / image size.
     pub pixel_scale: [f32; 2],
-    /// Empty-space bricks along x, y, z (see `bricks`).
+    /// Empty-space bricks along x, y, z (with skipping; set by
+    /// `BrickRanges::describe`, 0 otherwise).
     pub brick_dims: [i32; 3],
     /// The jitter seed (scenes with jitter).
     pub jitter_seed: u32,
@@ -93,10 +94,10 @@ impl RaycastParams {
             background: camera.background,
             pad0: 0.0,
             dims: volume.dims().map(|d| d as i32),
-            brick_shift: BRICK_SIZE.trailing_zeros() as i32,
+            brick_shift: 0,
             image_size: [camera.width, camera.height],
             pixel_scale: [2.0 / camera.width as f32, 2.0 / camera.height as f32],
-            brick_dims: volume.dims().map(|d| bricks_along(d, BRICK_SIZE) as i32),
+            brick_dims: [0; 3],
             jitter_seed: scene.sampling.jitter.unwrap_or(0),
             shading: scene.lighting.map_or([0.0; 4], |l| {
                 [l.ambient, l.diffuse, l.specular, l.shininess]

@@ -13,7 +13,7 @@ mod common;
 use std::path::Path;
 use std::time::Instant;
 
-use voxcast::gpu::raycast::{PreparedScene, Tuning};
+use voxcast::gpu::raycast::{GpuFrame, PreparedScene, Tuning};
 use voxcast::gpu::Gpu;
 use voxcast::metrics::difference;
 use voxcast::transfer::TransferFunction;
@@ -187,6 +187,13 @@ fn engine_takes_several_times_fewer_samples_with_skipping() {
     }
 }
 
+/// Two frames that must be the same frame: every pixel bit for bit, and
+/// every pixel's sample count.
+fn assert_same_frame(a: &GpuFrame, b: &GpuFrame, label: &str) {
+    assert_eq!(a.image.pixels, b.image.pixels, "{label}");
+    assert_eq!(a.sample_counts, b.sample_counts, "{label}");
+}
+
 #[test]
 fn split_frames_are_the_same_frame() {
     let gpu = common::gpu();
@@ -206,8 +213,7 @@ fn split_frames_are_the_same_frame() {
         for (rows, tiles) in [(1, height.div_ceil(8)), (13, height.div_ceil(16)), (40, 2)] {
             let split = prepared.frame_tiled(&gpu, rows).unwrap();
             assert_eq!(split.tiles, tiles, "{rows} rows");
-            assert_eq!(split.image.pixels, whole.image.pixels, "{rows} rows");
-            assert_eq!(split.sample_counts, whole.sample_counts, "{rows} rows");
+            assert_same_frame(&split, &whole, &format!("{rows} rows"));
         }
         common::assert_no_validation_errors(&gpu);
     }
@@ -232,7 +238,7 @@ fn large_frames_are_split_by_the_work_budget() {
         .frame(&gpu)
         .unwrap();
     assert_eq!(whole.tiles, 1);
-    assert_eq!(split.image.pixels, whole.image.pixels);
+    assert_same_frame(&split, &whole, "split by the budget");
     common::assert_no_validation_errors(&gpu);
 }
 
@@ -267,8 +273,7 @@ fn workgroup_shapes_give_the_same_image() {
                 voxel_type.name(),
                 tuning.permute_rows
             );
-            assert_eq!(other.image.pixels, reference.image.pixels, "{label}");
-            assert_eq!(other.sample_counts, reference.sample_counts, "{label}");
+            assert_same_frame(&other, &reference, &label);
         }
         common::assert_no_validation_errors(&gpu);
     }
@@ -293,8 +298,7 @@ fn a_new_transfer_function_rebuilds_the_empty_space() {
         .unwrap()
         .frame(&gpu)
         .unwrap();
-    assert_eq!(after.image.pixels, fresh.image.pixels);
-    assert_eq!(after.sample_counts, fresh.sample_counts);
+    assert_same_frame(&after, &fresh, "new transfer function");
     assert_ne!(after.sample_counts, before.sample_counts);
     // Not a scene of another pipeline.
     let mut lit = other.clone();

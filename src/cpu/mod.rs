@@ -52,8 +52,7 @@ impl<R: Real> Bound<R> {
         if scene.sampling.skip_empty {
             let ranges = BrickRanges::new(&scene.volume, brick_size)?;
             empty_space = ranges.empty_space(&table, &constants).distances().to_vec();
-            constants.brick_shift = ranges.shift() as i32;
-            constants.brick_dims = ranges.dims().map(|d| d as i32);
+            ranges.describe(&mut constants);
         }
         Ok(Bound {
             params: Params::of(&constants),

@@ -261,21 +261,13 @@ impl<R: Real> Raycaster<'_, R> {
     }
 
     /// How many voxel segments from segment k on composite nothing: 0 when
-    /// the brick of segment k's unit sample's cell is occupied, else 1 plus
+    /// the brick of the cell of segment k's unit sample (at voxel
+    /// coordinates `v`) is occupied, else 1 plus
     /// the segments after it whose unit samples surely stay in the cube of
     /// empty bricks around it (SKIP_EMPTY; the shader's `empty_segments`, see
     /// src/bricks.rs).
-    pub fn empty_segments(
-        &self,
-        ray: &Ray<R>,
-        t_start: R,
-        k: usize,
-        segment_voxels: V3<R>,
-        segment_rate: V3<R>,
-    ) -> usize {
+    pub fn empty_segments(&self, v: V3<R>, segment_voxels: V3<R>, segment_rate: V3<R>) -> usize {
         let p = &self.params;
-        let n = self.spec.oversample;
-        let v = self.sample_position(ray, t_start, k * n);
         let dims = p.dims;
         let v = [v.x, v.y, v.z];
         let step = [segment_voxels.x, segment_voxels.y, segment_voxels.z];
@@ -423,14 +415,16 @@ impl<R: Real> Raycaster<'_, R> {
                 if self.spec.skip_empty {
                     // Leap over empty segments (their samples would all be transparent).
                     while k < segments {
-                        let mut leap =
-                            self.empty_segments(ray, t_enter, k, segment_voxels, segment_rate);
+                        // Segment k's unit sample's position: the leap test's
+                        // and, under the paper's target, the sample's.
+                        let v = self.sample_position(ray, t_enter, k * n);
+                        let mut leap = self.empty_segments(v, segment_voxels, segment_rate);
                         if leap == 0 {
                             if !unit_first {
                                 break;
                             }
-                            unit_position = self.sample_position(ray, t_enter, k * n);
-                            unit_sample = self.classify(self.sample_volume(unit_position));
+                            unit_position = v;
+                            unit_sample = self.classify(self.sample_volume(v));
                             samples += 1;
                             if unit_sample[3] > R::zero() {
                                 break;

@@ -60,13 +60,9 @@ pub fn variant(scene: &Scene) -> RaycastVariant {
     }
 }
 
-/// The specialization constants of a scene's pipeline.
-pub fn spec_constants(scene: &Scene) -> Vec<(u32, u32)> {
-    spec_constants_for(scene, WORKGROUP)
-}
-
-/// The specialization constants of a scene's pipeline with another workgroup.
-pub fn spec_constants_for(scene: &Scene, workgroup: [u32; 2]) -> Vec<(u32, u32)> {
+/// The specialization constants of a scene's pipeline with a workgroup shape
+/// (`WORKGROUP` unless a `Tuning` says otherwise).
+pub fn spec_constants(scene: &Scene, workgroup: [u32; 2]) -> Vec<(u32, u32)> {
     let perspective = scene.camera.projection == Projection::Perspective;
     vec![
         (SpecId::WorkgroupX as u32, workgroup[0]),
@@ -175,15 +171,14 @@ impl PreparedScene {
         let bricks = if scene.sampling.skip_empty {
             let ranges = BrickRanges::new(volume, tuning.brick_size)?;
             let empty_space = ranges.empty_space(&table_entries, &params);
-            params.brick_shift = ranges.shift() as i32;
-            params.brick_dims = ranges.dims().map(|d| d as i32);
+            ranges.describe(&mut params);
             let grid = gpu.upload_empty_space(empty_space.dims(), empty_space.distances())?;
             Some((ranges, grid))
         } else {
             None
         };
         let variant = variant(scene);
-        let spec = spec_constants_for(scene, tuning.workgroup);
+        let spec = spec_constants(scene, tuning.workgroup);
         let pipeline = gpu.pipeline(&shader::raycast(variant)?, &spec, tuning.workgroup)?;
         let oversample = scene.sampling.oversample;
         Ok(PreparedScene {
@@ -206,7 +201,7 @@ impl PreparedScene {
     /// ranges, without touching the volume or the pipeline.
     pub fn set_transfer(&mut self, gpu: &Gpu, scene: &Scene) -> Result<()> {
         let same_pipeline = variant(scene) == self.variant
-            && spec_constants_for(scene, self.tuning.workgroup) == self.spec;
+            && spec_constants(scene, self.tuning.workgroup) == self.spec;
         if !same_pipeline || scene.volume.dims() != self.volume.dims() {
             return Err(Error::input(
                 "set_transfer needs a scene with the same volume and pipeline",
@@ -217,8 +212,7 @@ impl PreparedScene {
         let table = gpu.upload_table(&table_entries)?;
         if let Some((ranges, grid)) = &self.bricks {
             let empty_space = ranges.empty_space(&table_entries, &params);
-            params.brick_shift = ranges.shift() as i32;
-            params.brick_dims = ranges.dims().map(|d| d as i32);
+            ranges.describe(&mut params);
             gpu.update_empty_space(grid, empty_space.distances())?;
         }
         self.table = table;
