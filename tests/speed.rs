@@ -16,8 +16,9 @@ use std::time::Instant;
 use voxcast::gpu::raycast::{GpuFrame, PreparedScene, Tuning};
 use voxcast::gpu::Gpu;
 use voxcast::metrics::difference;
+use voxcast::scene::{DEFAULT_AZIMUTH, DEFAULT_ELEVATION};
 use voxcast::transfer::TransferFunction;
-use voxcast::volume::{marschner_lobb, read_nrrd};
+use voxcast::volume::{marschner_lobb, read_nrrd, Volume};
 use voxcast::{cpu, gpu, Camera, Correction, Lighting, Projection, Sampling, Scene, VoxelType};
 
 /// GPU against the f32 CPU reference on lavapipe (gpu_matches_cpu's bars).
@@ -37,36 +38,36 @@ fn engine(size: u32) -> Scene {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/engine.nrrd");
     let volume = read_nrrd(&path).expect("../shared/data/engine.nrrd");
     let (lo, hi) = volume.voxels().range();
-    let camera = Camera::orbit(
-        volume.extent(),
-        30.0,
-        45.0,
-        Projection::Perspective,
-        size,
-        size,
-    );
-    Scene {
-        transfer: TransferFunction::preset("ramp", [lo, hi]).unwrap(),
+    orbit_scene(
         volume,
-        camera,
-        sampling: Sampling::default(),
-        lighting: None,
-    }
+        TransferFunction::preset("ramp", [lo, hi]).unwrap(),
+        size,
+    )
 }
 
 /// The built-in Marschner-Lobb scene on `side`^3 voxels at `size`^2 pixels.
 fn marschner_lobb_scene(side: u32, size: u32) -> Scene {
     let volume = marschner_lobb(side).unwrap();
+    orbit_scene(
+        volume,
+        TransferFunction::preset("rings", [0.0, 1.0]).unwrap(),
+        size,
+    )
+}
+
+/// `volume` and `transfer` seen from the default orbit, perspective, `size`^2
+/// pixels, default sampling, unlit.
+fn orbit_scene(volume: Volume, transfer: TransferFunction, size: u32) -> Scene {
     let camera = Camera::orbit(
         volume.extent(),
-        30.0,
-        45.0,
+        DEFAULT_AZIMUTH,
+        DEFAULT_ELEVATION,
         Projection::Perspective,
         size,
         size,
     );
     Scene {
-        transfer: TransferFunction::preset("rings", [0.0, 1.0]).unwrap(),
+        transfer,
         volume,
         camera,
         sampling: Sampling::default(),
