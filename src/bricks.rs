@@ -181,9 +181,26 @@ impl BrickRanges {
         EmptySpace {
             dims: self.dims,
             empty: occupied.iter().filter(|&&o| !o).count(),
+            occupied_bounds: bounds(&occupied, self.dims),
             distances: chessboard_distances(&occupied, self.dims),
         }
     }
+}
+
+/// The box of bricks that holds every occupied one: first and one past the
+/// last brick per axis; None where none is occupied.
+fn bounds(occupied: &[bool], dims: [u32; 3]) -> Option<[[u32; 3]; 2]> {
+    let mut bounds: Option<[[u32; 3]; 2]> = None;
+    let (nx, ny) = (dims[0] as usize, dims[1] as usize);
+    for (index, _) in occupied.iter().enumerate().filter(|(_, &o)| o) {
+        let brick = [index % nx, index / nx % ny, index / (nx * ny)].map(|b| b as u32);
+        let [lo, hi] = bounds.get_or_insert([brick, brick.map(|b| b + 1)]);
+        for axis in 0..3 {
+            lo[axis] = lo[axis].min(brick[axis]);
+            hi[axis] = hi[axis].max(brick[axis] + 1);
+        }
+    }
+    bounds
 }
 
 /// The largest distance the grid stores (a byte).
@@ -247,6 +264,7 @@ pub struct EmptySpace {
     dims: [u32; 3],
     distances: Vec<u8>,
     empty: usize,
+    occupied_bounds: Option<[[u32; 3]; 2]>,
 }
 
 impl EmptySpace {
@@ -269,6 +287,12 @@ impl EmptySpace {
     /// Bricks in all.
     pub fn bricks(&self) -> usize {
         self.distances.len()
+    }
+
+    /// The box of bricks that holds every occupied brick: the first and one
+    /// past the last brick along x, y and z; None where none is occupied.
+    pub fn occupied_bounds(&self) -> Option<[[u32; 3]; 2]> {
+        self.occupied_bounds
     }
 
     /// The share of bricks the ray caster can leap over.

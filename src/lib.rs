@@ -20,6 +20,7 @@ pub mod params;
 pub mod paraview;
 pub mod scene;
 pub mod scene_file;
+pub mod screen_rect;
 pub mod shader;
 pub mod study;
 pub mod transfer;

@@ -210,8 +210,16 @@ fn split_frames_are_the_same_frame() {
         let height = scene.camera.height;
         let whole = prepared.frame_tiled(&gpu, height).unwrap();
         assert_eq!(whole.tiles, 1);
-        // Rows round up to whole workgroups (8): 1 -> 8 rows, 13 -> 16.
-        for (rows, tiles) in [(1, height.div_ceil(8)), (13, height.div_ceil(16)), (40, 2)] {
+        // Rows round up to whole workgroups (8): 1 -> 8 rows, 13 -> 16. The
+        // bands cover the rows that can see occupied bricks (all 47 without
+        // skipping).
+        let visible = prepared.rect().height();
+        assert!(skip_empty || visible == height);
+        for (rows, tiles) in [
+            (1, visible.div_ceil(8)),
+            (13, visible.div_ceil(16)),
+            (40, visible.div_ceil(40)),
+        ] {
             let split = prepared.frame_tiled(&gpu, rows).unwrap();
             assert_eq!(split.tiles, tiles, "{rows} rows");
             assert_same_frame(&split, &whole, &format!("{rows} rows"));
@@ -233,13 +241,65 @@ fn large_frames_are_split_by_the_work_budget() {
     // 64 pixels a row: 2^18 / (275 * 64) = 14 rows, 16 with whole workgroups.
     assert_eq!(small.tile_rows(), 14);
     let split = small.frame(&gpu).unwrap();
-    assert_eq!(split.tiles, 4);
+    assert_eq!(split.tiles, small.rect().height().div_ceil(16));
+    assert!(split.tiles >= 3, "{} bands", split.tiles);
     let whole = PreparedScene::new(&gpu, &scene)
         .unwrap()
         .frame(&gpu)
         .unwrap();
     assert_eq!(whole.tiles, 1);
     assert_same_frame(&split, &whole, "split by the budget");
+    common::assert_no_validation_errors(&gpu);
+}
+
+/// Screen-space culling (src/screen_rect.rs) leaves every pixel and sample
+/// count as it is: the engine (mostly empty, so the rectangle is a part of
+/// the image), Marschner-Lobb from inside the volume and orthographic, with
+/// jitter, and a transfer function that leaves nothing to render (no
+/// dispatch at all: the cleared background).
+#[test]
+fn culling_changes_no_pixel() {
+    let gpu = common::gpu();
+    let no_cull = Tuning {
+        cull: false,
+        ..Tuning::default()
+    };
+    let mut inside = marschner_lobb_scene(32, 48);
+    inside.camera.eye = glam::Vec3::new(0.1, -0.2, 0.15);
+    let mut orthographic = marschner_lobb_scene(32, 48);
+    orthographic.camera.projection = Projection::Orthographic;
+    orthographic.sampling.jitter = Some(7);
+    let mut nothing = marschner_lobb_scene(32, 48);
+    nothing.transfer = TransferFunction::preset("rings", [5.0, 6.0]).unwrap();
+    nothing.camera.background = [0.25, 0.5, 0.75];
+    let scenes = [
+        ("engine", engine(64)),
+        ("inside", inside),
+        ("orthographic, jitter", orthographic),
+        ("nothing to see", nothing),
+    ];
+    for (label, scene) in scenes {
+        let culled = PreparedScene::new(&gpu, &scene).unwrap();
+        let whole = PreparedScene::with_tuning(&gpu, &scene, no_cull).unwrap();
+        let (a, b) = (culled.frame(&gpu).unwrap(), whole.frame(&gpu).unwrap());
+        assert_same_frame(&a, &b, label);
+        assert_eq!(
+            b.rect,
+            voxcast::screen_rect::PixelRect::full([b.image.width, b.image.height])
+        );
+        println!(
+            "{label}: renders {:?} of {}x{}",
+            a.rect, a.image.width, a.image.height
+        );
+        match label {
+            "engine" => assert!(a.rect.pixels() * 2 < b.rect.pixels(), "{:?}", a.rect),
+            "nothing to see" => {
+                assert_eq!((a.tiles, a.rect.is_empty()), (0, true));
+                assert_eq!(a.image.pixel(3, 5), [0.25, 0.5, 0.75, 0.0]);
+            }
+            _ => {}
+        }
+    }
     common::assert_no_validation_errors(&gpu);
 }
 
@@ -468,6 +528,23 @@ fn measure() {
                 Tuning::default(),
             ),
             ("rows in order".into(), scene.clone(), unpermuted),
+        ];
+        report(&gpu, configs, rounds);
+
+        let unculled = Tuning {
+            cull: false,
+            ..Tuning::default()
+        };
+        let culled = PreparedScene::new(&gpu, scene).unwrap().rect();
+        println!(
+            "rendered pixels: {:?}, {} of {}",
+            culled,
+            culled.pixels(),
+            512 * 512
+        );
+        let configs = vec![
+            ("culled (default)".into(), scene.clone(), Tuning::default()),
+            ("every pixel".into(), scene.clone(), unculled),
         ];
         report(&gpu, configs, rounds);
 

@@ -116,6 +116,10 @@ struct RenderArgs {
     #[arg(long, value_name = "K", default_value_t = 1,
           value_parser = clap::value_parser!(u32).range(1..=100_000))]
     frames: u32,
+    /// GPU: run the shader on every pixel, also where no ray can reach an
+    /// occupied brick (for comparisons: the same image, more work).
+    #[arg(long)]
+    no_cull: bool,
 }
 
 #[derive(clap::Args)]
@@ -193,12 +197,18 @@ fn render(args: RenderArgs) -> Result<ExitCode> {
     let mut frame_gpu_ms = Vec::with_capacity(frames);
     let mut prepare_ms = None;
     let mut volume_bytes = None;
+    let mut rendered_pixels = None;
     let (image, samples, device_bytes, device) = match args.backend {
         Backend::Gpu => {
             let gpu = args.device.open()?;
             let prepare_started = Instant::now();
-            let prepared = gpu::raycast::PreparedScene::new(&gpu, &scene)
+            let tuning = gpu::raycast::Tuning {
+                cull: !args.no_cull,
+                ..Default::default()
+            };
+            let prepared = gpu::raycast::PreparedScene::with_tuning(&gpu, &scene, tuning)
                 .with_context(|| format!("{volume_name} on {}", gpu.info().name))?;
+            rendered_pixels = Some(prepared.rect().pixels());
             prepare_ms = Some(prepare_started.elapsed().as_secs_f64() * 1e3);
             volume_bytes = Some(prepared.volume_bytes());
             let mut last = None;
@@ -286,6 +296,7 @@ fn render(args: RenderArgs) -> Result<ExitCode> {
             "median_frame_ms": median_frame_ms,
             "median_gpu_ms": median_gpu_ms,
             "samples": samples,
+            "rendered_pixels": rendered_pixels,
             "device_bytes": device_bytes,
             "volume_device_bytes": volume_bytes,
             "shader": shader_json(&scene)?,

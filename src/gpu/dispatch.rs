@@ -10,8 +10,9 @@ use vk::{AccessFlags as A, ImageLayout as L, PipelineStageFlags as S};
 use super::context::Context;
 use super::pipeline::{descriptor_write, Pipeline, BINDINGS, TILE_PUSH_BYTES};
 use super::resources::{barrier, Buffer, Image, DEVICE, READBACK, UNIFORM};
-use super::{Frame, FrameInputs};
+use super::{Frame, FrameInputs, FramePlan};
 use crate::error::VkContext;
+use crate::screen_rect::PixelRect;
 use crate::{Error, Result};
 
 /// What a submission needs, reused (one submission at a time, host waits for each).
@@ -139,10 +140,13 @@ pub(crate) struct Targets {
 impl Targets {
     fn new(ctx: &Arc<Context>, size: [u32; 2], uniform_len: u64) -> Result<Targets> {
         let format = vk::Format::R32G32B32A32_SFLOAT;
-        let features = vk::FormatFeatureFlags::STORAGE_IMAGE | vk::FormatFeatureFlags::TRANSFER_SRC;
+        use vk::FormatFeatureFlags as F;
+        let features = F::STORAGE_IMAGE | F::TRANSFER_SRC | F::TRANSFER_DST;
         ctx.check_format(format, features, "output image")?;
         let pixels = size[0] as u64 * size[1] as u64;
-        let usage = vk::ImageUsageFlags::STORAGE | vk::ImageUsageFlags::TRANSFER_SRC;
+        // TRANSFER_DST: the pixels a culled frame does not render are cleared.
+        use vk::ImageUsageFlags as I;
+        let usage = I::STORAGE | I::TRANSFER_SRC | I::TRANSFER_DST;
         let extent = vk::Extent3D {
             width: size[0],
             height: size[1],
@@ -163,7 +167,7 @@ impl Targets {
             samples: Buffer::new(
                 ctx,
                 pixels * 4,
-                U::STORAGE_BUFFER | U::TRANSFER_SRC,
+                U::STORAGE_BUFFER | U::TRANSFER_SRC | U::TRANSFER_DST,
                 DEVICE,
                 "sample-count buffer",
             )?,
@@ -279,16 +283,9 @@ pub(crate) fn tile_rows(rows: u32, workgroup: [u32; 2], height: u32) -> u32 {
         .min(height.div_ceil(wy) * wy)
 }
 
-/// How a frame is cut into submissions.
-pub(crate) struct Bands {
-    /// Rows per band (rounded up to whole workgroups).
-    pub rows: u32,
-    /// Whether the shader permutes each band's workgroup rows (`row_stride`).
-    pub permute_rows: bool,
-}
-
-/// Binds everything, dispatches the image in tiles of `tile_rows` rows (one
-/// submission each), copies the results back after the last and reads them.
+/// Binds everything, dispatches `plan.rect` of the image in tiles of
+/// `plan.tile_rows` rows (one submission each; the rest of the image is
+/// cleared), copies the results back after the last and reads them.
 pub(crate) fn frame(
     commands: &mut Commands,
     targets: &mut Option<Targets>,
@@ -296,12 +293,27 @@ pub(crate) fn frame(
     inputs: FrameInputs,
     uniforms: &[u8],
     size: [u32; 2],
-    bands: Bands,
+    plan: FramePlan,
 ) -> Result<Frame> {
-    let Bands {
-        rows: tile_rows,
+    let FramePlan {
+        tile_rows,
         permute_rows,
-    } = bands;
+        rect,
+        fill,
+    } = plan;
+    let full = PixelRect::full(size);
+    if rect.x[1] > size[0] || rect.y[1] > size[1] {
+        return Err(Error::input(format!(
+            "the pixels to render, {rect:?}, leave the {}x{} image",
+            size[0], size[1]
+        )));
+    }
+    let clear = rect != full;
+    let rect = if rect.is_empty() {
+        PixelRect::EMPTY
+    } else {
+        rect
+    };
     let ctx = commands.ctx.clone();
     let rows = self::tile_rows(tile_rows, pipeline.workgroup, size[1]);
     let padded = check(&ctx, pipeline, uniforms.len(), size, rows)?;
@@ -330,26 +342,42 @@ pub(crate) fn frame(
     let pixels = size[0] as usize * size[1] as usize;
     let pixel_bytes = pixels as u64 * 16;
     let timestamps = commands.timestamps;
-    let tiles = size[1].div_ceil(rows);
+    let tiles = rect.height().div_ceil(rows);
     let mut gpu_ms = Some(0.0);
-    for tile in 0..tiles {
-        let (first, last) = (tile == 0, tile + 1 == tiles);
-        let offset = [0u32, tile * rows];
-        let height = rows.min(size[1] - offset[1]);
-        let [gx, gy] = groups([size[0], height], pipeline.workgroup);
+    // A frame with nothing to render still clears and reads back, in one submission.
+    for tile in 0..tiles.max(1) {
+        let (first, last) = (tile == 0, tile + 1 >= tiles);
+        let offset = [rect.x[0], rect.y[0] + tile * rows];
+        let height = rows.min(rect.y[1].saturating_sub(offset[1]));
+        let [gx, gy] = groups([rect.width(), height], pipeline.workgroup);
         let stride = if permute_rows { row_stride(gy) } else { 1 };
         let push_words = [offset[0], offset[1], stride, 0];
+        let dispatches = tiles > 0;
+        // The clear, where there is one, counts in the GPU time too.
+        let clears = first && clear;
         commands.submit(|d, cb| unsafe {
             let out = &t.output;
+            let stamp = |stage, query| {
+                if timestamps != vk::QueryPool::null() {
+                    d.cmd_write_timestamp(cb, stage, timestamps, query);
+                }
+            };
             if timestamps != vk::QueryPool::null() {
                 d.cmd_reset_query_pool(cb, timestamps, 0, 2);
             }
             if first {
                 // Previous contents are discarded; TRANSFER in the first scope orders
-                // the shader's writes after the previous frame's copies (write-after-read).
-                let to_general =
-                    out.barrier((A::empty(), A::SHADER_WRITE), (L::UNDEFINED, L::GENERAL));
-                let stages = (S::HOST | S::TRANSFER, S::COMPUTE_SHADER);
+                // the shader's (and the clear's) writes after the previous frame's
+                // copies (write-after-read).
+                let (dst_stages, dst_access) = match clears {
+                    true => (
+                        S::COMPUTE_SHADER | S::TRANSFER,
+                        A::SHADER_WRITE | A::TRANSFER_WRITE,
+                    ),
+                    false => (S::COMPUTE_SHADER, A::SHADER_WRITE),
+                };
+                let to_general = out.barrier((A::empty(), dst_access), (L::UNDEFINED, L::GENERAL));
+                let stages = (S::HOST | S::TRANSFER, dst_stages);
                 barrier(
                     d,
                     cb,
@@ -358,31 +386,52 @@ pub(crate) fn frame(
                     &[to_general],
                 );
             }
+            if clears {
+                // What a ray without samples leaves: the background, opacity 0.
+                stamp(S::TRANSFER, 0);
+                let color = vk::ClearColorValue { float32: fill };
+                d.cmd_clear_color_image(cb, out.image, L::GENERAL, &color, &[out.range()]);
+                d.cmd_fill_buffer(cb, t.samples.buffer, 0, vk::WHOLE_SIZE, 0);
+                let written = (A::TRANSFER_WRITE, A::SHADER_WRITE | A::TRANSFER_READ);
+                barrier(
+                    d,
+                    cb,
+                    (S::TRANSFER, S::COMPUTE_SHADER | S::TRANSFER),
+                    written,
+                    &[],
+                );
+                if !dispatches {
+                    stamp(S::TRANSFER, 1);
+                }
+            }
             // Later tiles write other pixels than the earlier ones, and each
             // submission finishes before the next starts (the host waits).
 
-            let bind = vk::PipelineBindPoint::COMPUTE;
-            let layout = pipeline.handles.layout;
-            d.cmd_bind_pipeline(cb, bind, pipeline.handles.pipeline);
-            d.cmd_bind_descriptor_sets(cb, bind, layout, 0, &[set], &[]);
-            let push: &[u8] = bytemuck::cast_slice(&push_words);
-            debug_assert_eq!(push.len() as u32, TILE_PUSH_BYTES);
-            d.cmd_push_constants(cb, layout, vk::ShaderStageFlags::COMPUTE, 0, push);
-            // COMPUTE_SHADER: the first stamp waits for the barrier's first scope too.
-            if timestamps != vk::QueryPool::null() {
-                d.cmd_write_timestamp(cb, S::COMPUTE_SHADER, timestamps, 0);
-            }
-            d.cmd_dispatch(cb, gx, gy, 1);
-            if timestamps != vk::QueryPool::null() {
-                d.cmd_write_timestamp(cb, S::COMPUTE_SHADER, timestamps, 1);
+            if dispatches {
+                let bind = vk::PipelineBindPoint::COMPUTE;
+                let layout = pipeline.handles.layout;
+                d.cmd_bind_pipeline(cb, bind, pipeline.handles.pipeline);
+                d.cmd_bind_descriptor_sets(cb, bind, layout, 0, &[set], &[]);
+                let push: &[u8] = bytemuck::cast_slice(&push_words);
+                debug_assert_eq!(push.len() as u32, TILE_PUSH_BYTES);
+                d.cmd_push_constants(cb, layout, vk::ShaderStageFlags::COMPUTE, 0, push);
+                // COMPUTE_SHADER: the first stamp waits for the barrier's first scope too.
+                if !clears {
+                    stamp(S::COMPUTE_SHADER, 0);
+                }
+                d.cmd_dispatch(cb, gx, gy, 1);
+                stamp(S::COMPUTE_SHADER, 1);
             }
             if !last {
                 return;
             }
 
-            let (read, src) = ((A::SHADER_WRITE, A::TRANSFER_READ), L::TRANSFER_SRC_OPTIMAL);
+            // The shader's writes, and the clear's where nothing was dispatched.
+            let written = A::SHADER_WRITE | A::TRANSFER_WRITE;
+            let (read, src) = ((written, A::TRANSFER_READ), L::TRANSFER_SRC_OPTIMAL);
             let to_src = out.barrier(read, (L::GENERAL, src));
-            barrier(d, cb, (S::COMPUTE_SHADER, S::TRANSFER), read, &[to_src]);
+            let stages = (S::COMPUTE_SHADER | S::TRANSFER, S::TRANSFER);
+            barrier(d, cb, stages, read, &[to_src]);
             let readback = t.readback.buffer;
             d.cmd_copy_image_to_buffer(cb, out.image, src, readback, &[out.region(0)]);
             let copy = vk::BufferCopy {

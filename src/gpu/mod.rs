@@ -21,6 +21,7 @@ use std::sync::{Arc, Mutex};
 
 use ash::vk;
 
+use crate::screen_rect::PixelRect;
 use crate::volume::VoxelType;
 use crate::{Error, Result};
 use context::Context;
@@ -191,6 +192,36 @@ pub struct FrameInputs<'a> {
     /// Binding 5, which pipelines with SKIP_EMPTY read; `None` leaves it
     /// unwritten (for pipelines without, which do not declare it).
     pub empty_space: Option<&'a EmptySpaceImage>,
+}
+
+/// How `Gpu::dispatch_tiled` renders a frame. The image is the same for any
+/// `tile_rows` and `permute_rows`, and for any `rect` that holds every pixel
+/// whose value differs from `fill` or whose sample count is not 0.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FramePlan {
+    /// Rows per submission, rounded up to a multiple of the workgroup height.
+    pub tile_rows: u32,
+    /// Spread each run of workgroup ids over its band (see
+    /// `shaders/raycast.comp`, `main`): only the order in which the device
+    /// renders the workgroups changes.
+    pub permute_rows: bool,
+    /// The pixels the shader renders (`screen_rect::occupied_rect`).
+    pub rect: PixelRect,
+    /// The value of every other pixel (their sample counts are 0); used only
+    /// where `rect` is not the whole image.
+    pub fill: [f32; 4],
+}
+
+impl FramePlan {
+    /// The whole image of `size` pixels in one submission, rows permuted.
+    pub fn whole(size: [u32; 2]) -> Self {
+        FramePlan {
+            tile_rows: size[1],
+            permute_rows: true,
+            rect: PixelRect::full(size),
+            fill: [0.0; 4],
+        }
+    }
 }
 
 /// One rendered frame, read back to the host.
@@ -418,24 +449,20 @@ impl Gpu {
             table,
             empty_space: None,
         };
-        self.dispatch_tiled(pipeline, inputs, uniforms, size, size[1], true)
+        self.dispatch_tiled(pipeline, inputs, uniforms, size, FramePlan::whole(size))
     }
 
-    /// One frame split into bands of `tile_rows` rows (rounded up to a
-    /// multiple of the workgroup height), each dispatched in a submission of
-    /// its own (with a fence the host waits for), so that no submission runs
-    /// long; the image is read back once, after the last. The image is the
-    /// same for any tiling. `permute_rows` spreads each run of workgroup ids
-    /// over the band (see `shaders/raycast.comp`, `main`); it changes only the
-    /// order in which the device renders the workgroups.
+    /// One frame as `plan` says: its rectangle of pixels split into bands of
+    /// rows, each dispatched in a submission of its own (with a fence the
+    /// host waits for), so that no submission runs long; the pixels outside
+    /// the rectangle cleared; the image read back once, after the last.
     pub fn dispatch_tiled(
         &self,
         pipeline: &Pipeline,
         inputs: FrameInputs,
         uniforms: &[u8],
         size: [u32; 2],
-        tile_rows: u32,
-        permute_rows: bool,
+        plan: FramePlan,
     ) -> Result<Frame> {
         let mut ours = vec![
             pipeline.ctx(),
@@ -451,17 +478,6 @@ impl Gpu {
             ));
         }
         let (commands, targets) = &mut *self.state();
-        dispatch::frame(
-            commands,
-            targets,
-            pipeline,
-            inputs,
-            uniforms,
-            size,
-            dispatch::Bands {
-                rows: tile_rows,
-                permute_rows,
-            },
-        )
+        dispatch::frame(commands, targets, pipeline, inputs, uniforms, size, plan)
     }
 }

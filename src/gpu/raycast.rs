@@ -4,13 +4,14 @@
 //! its resources (volume, table, empty-space grid), and frames, split into
 //! submissions of bounded work.
 
-use super::{EmptySpaceImage, FrameInputs, Gpu, Pipeline, TableImage, VolumeImage};
+use super::{EmptySpaceImage, FrameInputs, FramePlan, Gpu, Pipeline, TableImage, VolumeImage};
 use crate::bricks::{BrickRanges, BRICK_SIZE};
 use crate::camera::Projection;
 use crate::correction::MAX_OVERSAMPLE;
 use crate::image::Image;
 use crate::params::RaycastParams;
 use crate::scene::Scene;
+use crate::screen_rect::{occupied_rect, PixelRect};
 use crate::shader::{self, RaycastVariant};
 use crate::{Error, Result};
 
@@ -60,10 +61,14 @@ pub fn variant(scene: &Scene) -> RaycastVariant {
     }
 }
 
+fn perspective(scene: &Scene) -> bool {
+    scene.camera.projection == Projection::Perspective
+}
+
 /// The specialization constants of a scene's pipeline with a workgroup shape
 /// (`WORKGROUP` unless a `Tuning` says otherwise).
 pub fn spec_constants(scene: &Scene, workgroup: [u32; 2]) -> Vec<(u32, u32)> {
-    let perspective = scene.camera.projection == Projection::Perspective;
+    let perspective = perspective(scene);
     vec![
         (SpecId::WorkgroupX as u32, workgroup[0]),
         (SpecId::WorkgroupY as u32, workgroup[1]),
@@ -83,8 +88,12 @@ pub struct GpuFrame {
     pub gpu_ms: Option<f64>,
     /// Device memory used by the frame's resources.
     pub device_bytes: u64,
-    /// Submissions (bands of rows) the frame was split into.
+    /// Bands of rows the frame was dispatched in (a submission each; 0
+    /// where no pixel can see an occupied brick).
     pub tiles: u32,
+    /// The pixels the shader rendered; the others were cleared to the
+    /// background (see `Tuning::cull`).
+    pub rect: PixelRect,
 }
 
 /// The knobs of a prepared scene that shape its speed, not its image.
@@ -99,6 +108,10 @@ pub struct Tuning {
     /// Permute workgroup rows so that each of lavapipe's threads (one
     /// contiguous run of workgroup ids each) gets rows from all over the image.
     pub permute_rows: bool,
+    /// With empty-space skipping, render only the rectangle of pixels whose
+    /// rays can reach an occupied brick and clear the others to the
+    /// background (src/screen_rect.rs): the same image and sample counts.
+    pub cull: bool,
 }
 
 impl Default for Tuning {
@@ -108,6 +121,7 @@ impl Default for Tuning {
             brick_size: BRICK_SIZE,
             max_samples_per_submission: MAX_SAMPLES_PER_SUBMISSION,
             permute_rows: true,
+            cull: true,
         }
     }
 }
@@ -138,6 +152,8 @@ pub struct PreparedScene {
     spec: Vec<(u32, u32)>,
     tuning: Tuning,
     tile_rows: u32,
+    /// The pixels a frame renders (`Tuning::cull`).
+    rect: PixelRect,
 }
 
 impl PreparedScene {
@@ -168,10 +184,14 @@ impl PreparedScene {
         )?;
         let table_entries = scene.table();
         let table = gpu.upload_table(&table_entries)?;
+        let mut rect = PixelRect::full(params.image_size);
         let bricks = if scene.sampling.skip_empty {
             let ranges = BrickRanges::new(volume, tuning.brick_size)?;
             let empty_space = ranges.empty_space(&table_entries, &params);
             ranges.describe(&mut params);
+            if tuning.cull {
+                rect = occupied_rect(&params, &empty_space, perspective(scene));
+            }
             let grid = gpu.upload_empty_space(empty_space.dims(), empty_space.distances())?;
             Some((ranges, grid))
         } else {
@@ -191,6 +211,7 @@ impl PreparedScene {
             variant,
             spec,
             tuning,
+            rect,
         })
     }
 
@@ -210,11 +231,16 @@ impl PreparedScene {
         let mut params = RaycastParams::new(scene)?;
         let table_entries = scene.table();
         let table = gpu.upload_table(&table_entries)?;
+        let mut rect = PixelRect::full(params.image_size);
         if let Some((ranges, grid)) = &self.bricks {
             let empty_space = ranges.empty_space(&table_entries, &params);
             ranges.describe(&mut params);
+            if self.tuning.cull {
+                rect = occupied_rect(&params, &empty_space, perspective(scene));
+            }
             gpu.update_empty_space(grid, empty_space.distances())?;
         }
+        self.rect = rect;
         self.table = table;
         self.tile_rows = tile_rows(
             &params,
@@ -228,6 +254,11 @@ impl PreparedScene {
     /// The constants the frames are rendered with.
     pub fn params(&self) -> &RaycastParams {
         &self.params
+    }
+
+    /// The pixels a frame renders; the others are the background.
+    pub fn rect(&self) -> PixelRect {
+        self.rect
     }
 
     /// Rows per submission under the tuning's budget.
@@ -255,8 +286,14 @@ impl PreparedScene {
             empty_space: self.bricks.as_ref().map(|(_, grid)| grid),
         };
         let uniforms = bytemuck::bytes_of(&self.params);
-        let permute = self.tuning.permute_rows;
-        let frame = gpu.dispatch_tiled(&self.pipeline, inputs, uniforms, size, rows, permute)?;
+        let [r, g, b] = self.params.background;
+        let plan = FramePlan {
+            tile_rows: rows,
+            permute_rows: self.tuning.permute_rows,
+            rect: self.rect,
+            fill: [r, g, b, 0.0], // `march` without samples: the background, opacity 0
+        };
+        let frame = gpu.dispatch_tiled(&self.pipeline, inputs, uniforms, size, plan)?;
         Ok(GpuFrame {
             image: Image {
                 width: size[0],
@@ -267,6 +304,7 @@ impl PreparedScene {
             gpu_ms: frame.gpu_ms,
             device_bytes: frame.device_bytes,
             tiles: frame.tiles,
+            rect: self.rect,
         })
     }
 }

@@ -268,6 +268,11 @@ impl Image {
             .subresource_range(COLOR)
     }
 
+    /// The whole image's subresource range (its one level and layer).
+    pub fn range(&self) -> vk::ImageSubresourceRange {
+        COLOR
+    }
+
     /// A copy region covering the whole image, tightly packed at `offset` in the buffer.
     pub fn region(&self, offset: u64) -> vk::BufferImageCopy {
         vk::BufferImageCopy::default()

@@ -1,0 +1,331 @@
+//! Screen-space culling: the rectangle of pixels whose rays can reach an
+//! occupied brick of the empty-space grid.
+//!
+//! With empty-space skipping a ray samples only segments whose unit sample
+//! lies in an occupied brick (src/bricks.rs). A ray that never comes near one
+//! takes no sample and composites nothing: its pixel is the background with
+//! opacity 0 and 0 samples, which the GPU can write with a clear instead of
+//! running the ray caster. That pays on lavapipe above all, where every loop
+//! body of the shader runs at least once per SIMD vector, whatever its lanes
+//! decide: a vector of rays that all miss the volume costs a whole pass of the
+//! ray loop (a unit sample and a segment's samples), about a fifth of the
+//! Marschner-Lobb frame (README, "Speed").
+//!
+//! The rectangle is conservative: it is the projection of the box of all
+//! occupied bricks (widened for rounding, clipped to the volume box), and a
+//! ray through a point of a convex box passes through the box's projection.
+//! Where the projection is not a bounded rectangle (a corner at or behind a
+//! perspective eye), it is the whole image.
+
+use glam::{DMat3, DVec3};
+
+use crate::bricks::EmptySpace;
+use crate::params::RaycastParams;
+
+/// How far the box of occupied bricks is widened, in voxels: far more than
+/// the rounding of sample positions (about 1e-3 voxels at 8192 voxels; see
+/// LEAP_MARGIN in the shader).
+const VOXEL_MARGIN: f64 = 0.5;
+
+/// How far the rectangle is widened, in pixels, past the pixel centres
+/// whose rays the f64 projection puts inside: the shader's rays (f32) differ
+/// from it by far less than a pixel.
+const PIXEL_MARGIN: f64 = 1.0;
+
+/// A rectangle of pixels: columns `x[0]..x[1]` and rows `y[0]..y[1]`
+/// (half-open; empty where either range is).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct PixelRect {
+    /// First column and one past the last.
+    pub x: [u32; 2],
+    /// First row and one past the last.
+    pub y: [u32; 2],
+}
+
+impl PixelRect {
+    /// The whole image of `size` (width, height) pixels.
+    pub fn full(size: [u32; 2]) -> Self {
+        PixelRect {
+            x: [0, size[0]],
+            y: [0, size[1]],
+        }
+    }
+
+    /// No pixel.
+    pub const EMPTY: PixelRect = PixelRect {
+        x: [0, 0],
+        y: [0, 0],
+    };
+
+    /// Columns in the rectangle.
+    pub fn width(&self) -> u32 {
+        self.x[1].saturating_sub(self.x[0])
+    }
+
+    /// Rows in the rectangle.
+    pub fn height(&self) -> u32 {
+        self.y[1].saturating_sub(self.y[0])
+    }
+
+    /// True where it holds no pixel.
+    pub fn is_empty(&self) -> bool {
+        self.width() == 0 || self.height() == 0
+    }
+
+    /// Pixels in the rectangle.
+    pub fn pixels(&self) -> u64 {
+        u64::from(self.width()) * u64::from(self.height())
+    }
+}
+
+/// The pixels of a frame of `params` (camera, image size, volume box and
+/// brick shape, as `BrickRanges::describe` wrote it) whose rays can reach an
+/// occupied brick of `grid`; `perspective` as the scene's projection. Every
+/// other pixel's ray takes no sample. Empty where no brick is occupied.
+pub fn occupied_rect(params: &RaycastParams, grid: &EmptySpace, perspective: bool) -> PixelRect {
+    let full = PixelRect::full(params.image_size);
+    let Some(bricks) = grid.occupied_bounds() else {
+        return PixelRect::EMPTY;
+    };
+    // A volume one voxel thin has no cells (the shader's cell index is -1).
+    if params.dims.iter().any(|&d| d < 2) {
+        return full;
+    }
+    let Some([lo, hi]) = occupied_box(params, bricks) else {
+        return full;
+    };
+    let (eye, forward) = (dvec(params.eye), dvec(params.forward));
+    let (right, up) = (dvec(params.right), dvec(params.up));
+    // Screen coordinates (x, y) and depth a of a point q = eye + a forward +
+    // x right + y up (perspective: along the ray forward + x/a right + y/a up).
+    let basis = DMat3::from_cols(forward, right, up);
+    if basis.determinant().abs() < 1e-12 {
+        return full;
+    }
+    let to_screen = basis.inverse();
+    let [mut x_range, mut y_range] = [[f64::INFINITY, f64::NEG_INFINITY]; 2];
+    for corner in 0..8 {
+        let pick = |axis: usize| {
+            if corner >> axis & 1 == 0 {
+                lo[axis]
+            } else {
+                hi[axis]
+            }
+        };
+        let point = DVec3::new(pick(0), pick(1), pick(2));
+        let q = to_screen * (point - eye);
+        let (x, y) = if perspective {
+            // At or behind the eye's plane the projection is unbounded.
+            if q.x <= 1e-9 * (point - eye).length() {
+                return full;
+            }
+            (q.y / q.x, q.z / q.x)
+        } else {
+            (q.y, q.z)
+        };
+        // Pixel centres: x = (px + 0.5) scale_x - 1 and y = 1 - (py + 0.5) scale_y.
+        let px = (x + 1.0) / params.pixel_scale[0] as f64 - 0.5;
+        let py = (1.0 - y) / params.pixel_scale[1] as f64 - 0.5;
+        x_range = [x_range[0].min(px), x_range[1].max(px)];
+        y_range = [y_range[0].min(py), y_range[1].max(py)];
+    }
+    let span = |[first, last]: [f64; 2], pixels: u32| -> Option<[u32; 2]> {
+        if !(first.is_finite() && last.is_finite()) {
+            return None;
+        }
+        let clamp = |p: f64| p.clamp(0.0, f64::from(pixels)) as u32;
+        Some([
+            clamp((first - PIXEL_MARGIN).floor()),
+            clamp((last + PIXEL_MARGIN).floor() + 1.0),
+        ])
+    };
+    match (
+        span(x_range, params.image_size[0]),
+        span(y_range, params.image_size[1]),
+    ) {
+        (Some(x), Some(y)) => PixelRect { x, y },
+        _ => full,
+    }
+}
+
+/// The world box that holds every unit-sample position whose cell lies in
+/// one of the `bricks` (first and one past the last brick per axis), widened
+/// by VOXEL_MARGIN and clipped to the volume box. Positions past the volume's
+/// faces clamp into the border cells, so a box that reaches a face reaches
+/// past it (up to the volume box, where rays end).
+fn occupied_box(params: &RaycastParams, [first, end]: [[u32; 3]; 2]) -> Option<[DVec3; 2]> {
+    let size = f64::from(1u32 << params.brick_shift.clamp(0, 30));
+    let (box_min, box_max) = (dvec(params.box_min), dvec(params.box_max));
+    let (mut lo, mut hi) = (box_min, box_max);
+    for axis in 0..3 {
+        let inv_spacing = params.inv_spacing[axis] as f64;
+        if !(inv_spacing > 0.0 && inv_spacing.is_finite()) {
+            return None;
+        }
+        let last_cell = f64::from(params.dims[axis] - 2);
+        // Brick b holds the cells b size .. (b + 1) size - 1, that is clamped
+        // coordinates [b size, (b + 1) size), the last cell up to dims - 1.
+        let from = f64::from(first[axis]) * size;
+        let to = f64::from(end[axis]) * size;
+        let world = |v: f64| box_min[axis] + v / inv_spacing;
+        if first[axis] > 0 {
+            lo[axis] = lo[axis].max(world(from - VOXEL_MARGIN));
+        }
+        if to - 1.0 < last_cell {
+            hi[axis] = hi[axis].min(world(to + VOXEL_MARGIN));
+        }
+    }
+    (lo.cmple(hi).all()).then_some([lo, hi])
+}
+
+fn dvec(v: [f32; 3]) -> DVec3 {
+    DVec3::new(v[0] as f64, v[1] as f64, v[2] as f64)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::bricks::{BrickRanges, BRICK_SIZE};
+    use crate::camera::{Camera, Projection};
+    use crate::transfer::TransferFunction;
+    use crate::volume::{Volume, Voxels};
+    use crate::{cpu, Correction, Sampling, Scene};
+    use glam::Vec3;
+
+    /// 24 x 20 x 16 voxels, zero but for a blob of ones around `centre`.
+    fn blob(centre: [f32; 3]) -> Volume {
+        let dims = [24u32, 20, 16];
+        let mut voxels = Vec::new();
+        for z in 0..dims[2] {
+            for y in 0..dims[1] {
+                for x in 0..dims[0] {
+                    let d = Vec3::new(x as f32, y as f32, z as f32) - Vec3::from(centre);
+                    voxels.push(if d.length() < 2.5 { 1.0 } else { 0.0 });
+                }
+            }
+        }
+        Volume::new(dims, [1.0, 1.5, 1.0], Voxels::F32(voxels)).unwrap()
+    }
+
+    fn scene(volume: Volume, camera: Camera) -> Scene {
+        Scene {
+            transfer: TransferFunction::preset("ramp", [0.0, 1.0]).unwrap(),
+            volume,
+            camera,
+            sampling: Sampling {
+                oversample: 3,
+                correction: Correction::Polyfit,
+                ..Sampling::default()
+            },
+            lighting: None,
+        }
+    }
+
+    fn rect_of(scene: &Scene) -> PixelRect {
+        let mut params = RaycastParams::new(scene).unwrap();
+        let ranges = BrickRanges::new(&scene.volume, BRICK_SIZE).unwrap();
+        let grid = ranges.empty_space(&scene.table(), &params);
+        ranges.describe(&mut params);
+        let perspective = scene.camera.projection == Projection::Perspective;
+        occupied_rect(&params, &grid, perspective)
+    }
+
+    /// The CPU reference as the oracle: every pixel that takes a sample lies
+    /// in the rectangle, from orbits all around (both projections), from eyes
+    /// close to and inside the volume, for blobs in corners, at faces and in
+    /// the middle; and the rectangle culls where the blob is small on screen.
+    #[test]
+    fn every_pixel_with_samples_lies_in_the_rectangle() {
+        let centres = [
+            [2.0, 2.0, 2.0],
+            [21.5, 10.0, 8.0],
+            [12.0, 19.0, 15.0],
+            [11.0, 9.0, 7.0],
+        ];
+        let (mut culled, mut seen, mut cases) = (0, 0, 0);
+        for centre in centres {
+            let volume = blob(centre);
+            let extent = volume.extent();
+            let mut cameras = Vec::new();
+            for projection in [Projection::Perspective, Projection::Orthographic] {
+                for (azimuth, elevation) in
+                    [(0.0, 0.0), (37.0, 21.0), (150.0, -60.0), (260.0, 89.0)]
+                {
+                    cameras.push(Camera::orbit(
+                        extent, azimuth, elevation, projection, 40, 32,
+                    ));
+                }
+            }
+            for eye in [
+                [0.0, -20.0, 2.0],
+                [0.0, -14.0, 2.0],
+                [3.0, 4.0, 1.0],
+                [11.0, 1.0, -3.0],
+            ] {
+                let mut camera = Camera::orbit(extent, 0.0, 0.0, Projection::Perspective, 40, 32);
+                camera.eye = Vec3::from(eye); // near the volume, inside it, inside at faces
+                cameras.push(camera);
+            }
+            for camera in cameras {
+                let scene = scene(volume.clone(), camera);
+                let rect = rect_of(&scene);
+                let frame = cpu::render::<f32>(&scene).unwrap();
+                let [w, h] = [scene.camera.width, scene.camera.height];
+                let mut sampled = 0;
+                for y in 0..h {
+                    for x in 0..w {
+                        if frame.sample_counts[(y * w + x) as usize] == 0 {
+                            continue;
+                        }
+                        sampled += 1;
+                        let inside = (rect.x[0]..rect.x[1]).contains(&x)
+                            && (rect.y[0]..rect.y[1]).contains(&y);
+                        assert!(inside, "pixel ({x}, {y}) takes samples outside {rect:?}: blob at {centre:?}, {:?}", scene.camera);
+                    }
+                }
+                seen += (sampled > 0) as u32;
+                culled += (rect.pixels() < u64::from(w * h)) as u32;
+                cases += 1;
+            }
+        }
+        // The test tests something: most cameras see the blob, and from
+        // outside a blob 5 voxels across covers well under the image.
+        assert!(
+            seen >= cases * 3 / 4,
+            "only {seen} of {cases} cameras see the blob"
+        );
+        assert!(
+            culled >= cases / 2,
+            "only {culled} of {cases} rectangles cull"
+        );
+    }
+
+    /// No occupied brick: no pixel to render. An opaque transfer function
+    /// everywhere: the volume's projection, all of it inside the image here.
+    #[test]
+    fn empty_and_full_occupancy() {
+        let volume = blob([11.0, 9.0, 7.0]);
+        let camera = Camera::orbit(volume.extent(), 30.0, 20.0, Projection::Perspective, 40, 32);
+        let mut scene = scene(volume, camera);
+        scene.transfer = TransferFunction::preset("ramp", [5.0, 6.0]).unwrap(); // every voxel below: opacity 0
+        assert_eq!(rect_of(&scene), PixelRect::EMPTY);
+        let frame = cpu::render::<f32>(&scene).unwrap();
+        assert!(frame.sample_counts.iter().all(|&c| c == 0));
+    }
+
+    #[test]
+    fn full_and_empty_rectangles() {
+        let full = PixelRect::full([61, 47]);
+        assert_eq!(
+            (full.width(), full.height(), full.pixels()),
+            (61, 47, 61 * 47)
+        );
+        assert!(!full.is_empty());
+        assert!(PixelRect::EMPTY.is_empty());
+        assert!(PixelRect {
+            x: [3, 9],
+            y: [5, 5]
+        }
+        .is_empty());
+    }
+}
