@@ -81,6 +81,25 @@ fn json_reports_device_timing_samples_and_bytes() {
     assert_eq!(json["shader"]["voxel_format"], "float32", "{json}");
     assert_eq!(json["shader"]["inventory"]["volume_samples"], 2, "{json}");
     assert_eq!(json["shader"]["inventory"]["transcendentals"], 0, "{json}");
+    // Culled: the pixels whose rays can reach the rings, fewer than all.
+    let rendered = json["rendered_pixels"].as_u64().unwrap();
+    assert!((1..64 * 48).contains(&rendered), "{json}");
+
+    // --no-cull: every pixel, the same PNG.
+    let all = scratch("json-no-cull.png");
+    let out = voxcast(&[
+        "render",
+        "--size",
+        "64x48",
+        "--json",
+        "--no-cull",
+        "--out",
+        all.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let json: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(json["rendered_pixels"], 64 * 48, "{json}");
+    assert_eq!(std::fs::read(&png).unwrap(), std::fs::read(&all).unwrap());
 }
 
 #[test]
