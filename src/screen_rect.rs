@@ -15,7 +15,8 @@
 //! occupied bricks (widened for rounding, clipped to the volume box), and a
 //! ray through a point of a convex box passes through the box's projection.
 //! Where the projection is not a bounded rectangle (a corner at or behind a
-//! perspective eye), it is the whole image.
+//! perspective eye), it is the whole image. Without skipping, the volume
+//! box's own projection bounds the rays that take samples (`box_rect`).
 
 use glam::{DMat3, DVec3};
 
@@ -91,9 +92,30 @@ pub fn occupied_rect(params: &RaycastParams, grid: &EmptySpace, perspective: boo
     if params.dims.iter().any(|&d| d < 2) {
         return full;
     }
-    let Some([lo, hi]) = occupied_box(params, bricks) else {
-        return full;
-    };
+    match occupied_box(params, bricks) {
+        Some(world_box) => project(params, world_box, perspective),
+        None => full,
+    }
+}
+
+/// The pixels of a frame of `params` whose rays can meet the volume box at
+/// all (the rest take no sample, with or without skipping): the box's
+/// projection, the box widened by VOXEL_MARGIN.
+pub fn box_rect(params: &RaycastParams, perspective: bool) -> PixelRect {
+    let inv_spacing = dvec(params.inv_spacing);
+    if !(inv_spacing.cmpgt(DVec3::ZERO).all() && inv_spacing.is_finite()) {
+        return PixelRect::full(params.image_size);
+    }
+    let margin = DVec3::splat(VOXEL_MARGIN) / inv_spacing;
+    let world_box = [dvec(params.box_min) - margin, dvec(params.box_max) + margin];
+    project(params, world_box, perspective)
+}
+
+/// The rectangle of pixels whose rays meet the world box `[lo, hi]`,
+/// widened by PIXEL_MARGIN and clipped to the image; the whole image where
+/// the projection is unbounded.
+fn project(params: &RaycastParams, [lo, hi]: [DVec3; 2], perspective: bool) -> PixelRect {
+    let full = PixelRect::full(params.image_size);
     let (eye, forward) = (dvec(params.eye), dvec(params.forward));
     let (right, up) = (dvec(params.right), dvec(params.up));
     // Screen coordinates (x, y) and depth a of a point q = eye + a forward +
@@ -221,19 +243,24 @@ mod tests {
         }
     }
 
+    /// The rectangle the GPU renders (as `PreparedScene` picks it).
     fn rect_of(scene: &Scene) -> PixelRect {
         let mut params = RaycastParams::new(scene).unwrap();
+        let perspective = scene.camera.projection == Projection::Perspective;
+        if !scene.sampling.skip_empty {
+            return box_rect(&params, perspective);
+        }
         let ranges = BrickRanges::new(&scene.volume, BRICK_SIZE).unwrap();
         let grid = ranges.empty_space(&scene.table(), &params);
         ranges.describe(&mut params);
-        let perspective = scene.camera.projection == Projection::Perspective;
         occupied_rect(&params, &grid, perspective)
     }
 
     /// The CPU reference as the oracle: every pixel that takes a sample lies
-    /// in the rectangle, from orbits all around (both projections), from eyes
-    /// close to and inside the volume, for blobs in corners, at faces and in
-    /// the middle; and the rectangle culls where the blob is small on screen.
+    /// in the rectangle, with skipping (the occupied bricks' rectangle) and
+    /// without (the volume box's), from orbits all around (both
+    /// projections), from eyes close to and inside the volume, for blobs in
+    /// corners, at faces and in the middle; and the rectangles cull.
     #[test]
     fn every_pixel_with_samples_lies_in_the_rectangle() {
         let centres = [
@@ -266,8 +293,13 @@ mod tests {
                 camera.eye = Vec3::from(eye); // near the volume, inside it, inside at faces
                 cameras.push(camera);
             }
-            for camera in cameras {
-                let scene = scene(volume.clone(), camera);
+            let scenes = cameras.into_iter().flat_map(|camera| {
+                let skipping = scene(volume.clone(), camera);
+                let mut every_segment = skipping.clone();
+                every_segment.sampling.skip_empty = false; // then: the volume box's rectangle
+                [skipping, every_segment]
+            });
+            for scene in scenes {
                 let rect = rect_of(&scene);
                 let frame = cpu::render::<f32>(&scene).unwrap();
                 let [w, h] = [scene.camera.width, scene.camera.height];

@@ -211,10 +211,9 @@ fn split_frames_are_the_same_frame() {
         let whole = prepared.frame_tiled(&gpu, height).unwrap();
         assert_eq!(whole.tiles, 1);
         // Rows round up to whole workgroups (8): 1 -> 8 rows, 13 -> 16. The
-        // bands cover the rows that can see occupied bricks (all 47 without
-        // skipping).
+        // bands cover the rows that can see occupied bricks (without
+        // skipping: the volume box).
         let visible = prepared.rect().height();
-        assert!(skip_empty || visible == height);
         for (rows, tiles) in [
             (1, visible.div_ceil(8)),
             (13, visible.div_ceil(16)),
@@ -254,9 +253,10 @@ fn large_frames_are_split_by_the_work_budget() {
 
 /// Screen-space culling (src/screen_rect.rs) leaves every pixel and sample
 /// count as it is: the engine (mostly empty, so the rectangle is a part of
-/// the image), Marschner-Lobb from inside the volume and orthographic, with
-/// jitter, and a transfer function that leaves nothing to render (no
-/// dispatch at all: the cleared background).
+/// the image) with skipping and without (the volume box's rectangle),
+/// Marschner-Lobb from inside the volume and orthographic, with jitter, and
+/// a transfer function that leaves nothing to render (no dispatch at all:
+/// the cleared background).
 #[test]
 fn culling_changes_no_pixel() {
     let gpu = common::gpu();
@@ -274,6 +274,7 @@ fn culling_changes_no_pixel() {
     nothing.camera.background = [0.25, 0.5, 0.75];
     let scenes = [
         ("engine", engine(64)),
+        ("engine, no skipping", without_skipping(&engine(64))),
         ("inside", inside),
         ("orthographic, jitter", orthographic),
         ("nothing to see", nothing),

@@ -11,7 +11,7 @@ use crate::correction::MAX_OVERSAMPLE;
 use crate::image::Image;
 use crate::params::RaycastParams;
 use crate::scene::Scene;
-use crate::screen_rect::{occupied_rect, PixelRect};
+use crate::screen_rect::{box_rect, occupied_rect, PixelRect};
 use crate::shader::{self, RaycastVariant};
 use crate::{Error, Result};
 
@@ -65,6 +65,15 @@ fn perspective(scene: &Scene) -> bool {
     scene.camera.projection == Projection::Perspective
 }
 
+/// The pixels a frame renders before the empty-space grid narrows them: the
+/// volume box's projection with culling, else the whole image.
+fn visible(params: &RaycastParams, scene: &Scene, tuning: Tuning) -> PixelRect {
+    match tuning.cull {
+        true => box_rect(params, perspective(scene)),
+        false => PixelRect::full(params.image_size),
+    }
+}
+
 /// The specialization constants of a scene's pipeline with a workgroup shape
 /// (`WORKGROUP` unless a `Tuning` says otherwise).
 pub fn spec_constants(scene: &Scene, workgroup: [u32; 2]) -> Vec<(u32, u32)> {
@@ -108,8 +117,8 @@ pub struct Tuning {
     /// Permute workgroup rows so that each of lavapipe's threads (one
     /// contiguous run of workgroup ids each) gets rows from all over the image.
     pub permute_rows: bool,
-    /// With empty-space skipping, render only the rectangle of pixels whose
-    /// rays can reach an occupied brick and clear the others to the
+    /// Render only the rectangle of pixels whose rays can reach an occupied
+    /// brick (without skipping: the volume box) and clear the others to the
     /// background (src/screen_rect.rs): the same image and sample counts.
     pub cull: bool,
 }
@@ -184,7 +193,7 @@ impl PreparedScene {
         )?;
         let table_entries = scene.table();
         let table = gpu.upload_table(&table_entries)?;
-        let mut rect = PixelRect::full(params.image_size);
+        let mut rect = visible(&params, scene, tuning);
         let bricks = if scene.sampling.skip_empty {
             let ranges = BrickRanges::new(volume, tuning.brick_size)?;
             let empty_space = ranges.empty_space(&table_entries, &params);
@@ -231,7 +240,7 @@ impl PreparedScene {
         let mut params = RaycastParams::new(scene)?;
         let table_entries = scene.table();
         let table = gpu.upload_table(&table_entries)?;
-        let mut rect = PixelRect::full(params.image_size);
+        let mut rect = visible(&params, scene, self.tuning);
         if let Some((ranges, grid)) = &self.bricks {
             let empty_space = ranges.empty_space(&table_entries, &params);
             ranges.describe(&mut params);
