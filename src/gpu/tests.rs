@@ -96,6 +96,67 @@ fn probe_u8_odd_sizes_and_reuse() {
     assert_clean(&gpu);
 }
 
+/// A frame plan's rectangle is dispatched and the rest of the image is the
+/// fill with 0 samples; with nothing to render no dispatch runs at all. (The
+/// probe ignores the tile's pixel offset, so its one 8x8 workgroup writes
+/// columns 0..8, whatever the rectangle's width.)
+#[test]
+fn a_plan_renders_its_rectangle_and_clears_the_rest() {
+    let gpu = gpu();
+    let pipeline = gpu
+        .pipeline(&spirv(PROBE_R8), &[(0, 8), (1, 8)], [8, 8])
+        .unwrap();
+    let volume = gpu.upload_volume([1, 1, 1], VoxelType::U8, &[255]).unwrap();
+    let table = gpu.upload_table(&ramp_table(5)).unwrap();
+    let size = [13, 7];
+    let fill = [0.25, 0.5, 0.75, 0.0];
+    let render = |rect| {
+        let inputs = FrameInputs {
+            volume: &volume,
+            table: &table,
+            empty_space: None,
+        };
+        let plan = FramePlan {
+            rect,
+            fill,
+            ..FramePlan::whole(size)
+        };
+        gpu.dispatch_tiled(&pipeline, inputs, &uniforms(size[0], 0), size, plan)
+    };
+
+    let nothing = render(PixelRect::EMPTY).unwrap();
+    assert_eq!(nothing.tiles, 0);
+    assert!(nothing.pixels.iter().all(|&p| p == fill));
+    assert!(nothing.sample_counts.iter().all(|&n| n == 0));
+    assert!(nothing.gpu_ms.is_some(), "the clear is timed");
+
+    let part = render(PixelRect {
+        x: [0, 5],
+        y: [0, 7],
+    })
+    .unwrap();
+    assert_eq!(part.tiles, 1);
+    for (i, (&p, &n)) in part.pixels.iter().zip(&part.sample_counts).enumerate() {
+        let (x, y) = (i as u32 % size[0], i as u32 / size[0]);
+        if x < 8 {
+            assert_eq!(
+                (p[2], p[3], n),
+                (x as f32, y as f32, x + 1000 * y),
+                "({x}, {y})"
+            );
+        } else {
+            assert_eq!((p, n), (fill, 0), "({x}, {y})");
+        }
+    }
+
+    let outside = render(PixelRect {
+        x: [0, 14],
+        y: [0, 7],
+    });
+    assert!(matches!(outside, Err(Error::Input(_))));
+    assert_clean(&gpu);
+}
+
 #[test]
 fn probe_u16_and_f32() {
     let gpu = gpu();
