@@ -5,7 +5,7 @@
 //! submissions of bounded work.
 
 use super::{EmptySpaceImage, FrameInputs, FramePlan, Gpu, Pipeline, TableImage, VolumeImage};
-use crate::bricks::{BrickRanges, BRICK_SIZE};
+use crate::bricks::{BrickRanges, EmptySpace, BRICK_SIZE};
 use crate::camera::Projection;
 use crate::correction::MAX_OVERSAMPLE;
 use crate::image::Image;
@@ -65,12 +65,19 @@ fn perspective(scene: &Scene) -> bool {
     scene.camera.projection == Projection::Perspective
 }
 
-/// The pixels a frame renders before the empty-space grid narrows them: the
-/// volume box's projection with culling, else the whole image.
-fn visible(params: &RaycastParams, scene: &Scene, tuning: Tuning) -> PixelRect {
-    match tuning.cull {
-        true => box_rect(params, perspective(scene)),
-        false => PixelRect::full(params.image_size),
+/// The pixels a frame renders: with culling, those whose rays can reach an
+/// occupied brick of `grid` (without skipping: the volume box), else the
+/// whole image. `params` as `BrickRanges::describe` left them.
+fn rendered_rect(
+    params: &RaycastParams,
+    scene: &Scene,
+    cull: bool,
+    grid: Option<&EmptySpace>,
+) -> PixelRect {
+    match (cull, grid) {
+        (false, _) => PixelRect::full(params.image_size),
+        (true, Some(grid)) => occupied_rect(params, grid, perspective(scene)),
+        (true, None) => box_rect(params, perspective(scene)),
     }
 }
 
@@ -193,18 +200,15 @@ impl PreparedScene {
         )?;
         let table_entries = scene.table();
         let table = gpu.upload_table(&table_entries)?;
-        let mut rect = visible(&params, scene, tuning);
-        let bricks = if scene.sampling.skip_empty {
+        let (bricks, rect) = if scene.sampling.skip_empty {
             let ranges = BrickRanges::new(volume, tuning.brick_size)?;
             let empty_space = ranges.empty_space(&table_entries, &params);
             ranges.describe(&mut params);
-            if tuning.cull {
-                rect = occupied_rect(&params, &empty_space, perspective(scene));
-            }
+            let rect = rendered_rect(&params, scene, tuning.cull, Some(&empty_space));
             let grid = gpu.upload_empty_space(empty_space.dims(), empty_space.distances())?;
-            Some((ranges, grid))
+            (Some((ranges, grid)), rect)
         } else {
-            None
+            (None, rendered_rect(&params, scene, tuning.cull, None))
         };
         let variant = variant(scene);
         let spec = spec_constants(scene, tuning.workgroup);
@@ -240,16 +244,16 @@ impl PreparedScene {
         let mut params = RaycastParams::new(scene)?;
         let table_entries = scene.table();
         let table = gpu.upload_table(&table_entries)?;
-        let mut rect = visible(&params, scene, self.tuning);
-        if let Some((ranges, grid)) = &self.bricks {
-            let empty_space = ranges.empty_space(&table_entries, &params);
-            ranges.describe(&mut params);
-            if self.tuning.cull {
-                rect = occupied_rect(&params, &empty_space, perspective(scene));
+        let cull = self.tuning.cull;
+        self.rect = match &self.bricks {
+            Some((ranges, grid)) => {
+                let empty_space = ranges.empty_space(&table_entries, &params);
+                ranges.describe(&mut params);
+                gpu.update_empty_space(grid, empty_space.distances())?;
+                rendered_rect(&params, scene, cull, Some(&empty_space))
             }
-            gpu.update_empty_space(grid, empty_space.distances())?;
-        }
-        self.rect = rect;
+            None => rendered_rect(&params, scene, cull, None),
+        };
         self.table = table;
         self.tile_rows = tile_rows(
             &params,
