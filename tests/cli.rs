@@ -84,6 +84,7 @@ fn json_reports_device_timing_samples_and_bytes() {
     // Culled: the pixels whose rays can reach the rings, fewer than all.
     let rendered = json["rendered_pixels"].as_u64().unwrap();
     assert!((1..64 * 48).contains(&rendered), "{json}");
+    assert_eq!(json["bands"], 1, "{json}");
 
     // --no-cull: every pixel, the same PNG.
     let all = scratch("json-no-cull.png");

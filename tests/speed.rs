@@ -362,7 +362,10 @@ fn a_new_transfer_function_rebuilds_the_empty_space() {
         .unwrap();
     assert_same_frame(&after, &fresh, "new transfer function");
     assert_ne!(after.sample_counts, before.sample_counts);
-    assert_eq!(after.rect, fresh.rect, "the culling rectangle follows the grid");
+    assert_eq!(
+        after.rect, fresh.rect,
+        "the culling rectangle follows the grid"
+    );
     // Not a scene of another pipeline.
     let mut lit = other.clone();
     lit.lighting = Some(Lighting::default());

@@ -198,6 +198,7 @@ fn render(args: RenderArgs) -> Result<ExitCode> {
     let mut prepare_ms = None;
     let mut volume_bytes = None;
     let mut rendered_pixels = None;
+    let mut bands = None;
     let (image, samples, device_bytes, device) = match args.backend {
         Backend::Gpu => {
             let gpu = args.device.open()?;
@@ -222,6 +223,7 @@ fn render(args: RenderArgs) -> Result<ExitCode> {
             check_validation(&gpu)?;
             let frame = last.expect("at least one frame");
             let samples = frame.sample_counts.iter().map(|&s| s as u64).sum::<u64>();
+            bands = Some(frame.tiles);
             (
                 frame.image,
                 samples,
@@ -297,6 +299,7 @@ fn render(args: RenderArgs) -> Result<ExitCode> {
             "median_gpu_ms": median_gpu_ms,
             "samples": samples,
             "rendered_pixels": rendered_pixels,
+            "bands": bands,
             "device_bytes": device_bytes,
             "volume_device_bytes": volume_bytes,
             "shader": shader_json(&scene)?,
