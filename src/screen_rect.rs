@@ -14,9 +14,9 @@
 //! The rectangle is conservative: it is the projection of the box of all
 //! occupied bricks (widened for rounding, clipped to the volume box), and a
 //! ray through a point of a convex box passes through the box's projection.
-//! Where the projection is not a bounded rectangle (a corner at or behind a
-//! perspective eye), it is the whole image. Without skipping, the volume
-//! box's own projection bounds the rays that take samples (`box_rect`).
+//! In perspective only the part of the box in front of the eye counts (rays
+//! leave the eye forwards). Without skipping, the volume box's own
+//! projection bounds the rays that take samples (`box_rect`).
 
 use glam::{DMat3, DVec3};
 
@@ -112,39 +112,56 @@ pub fn box_rect(params: &RaycastParams, perspective: bool) -> PixelRect {
 }
 
 /// The rectangle of pixels whose rays meet the world box `[lo, hi]`,
-/// widened by PIXEL_MARGIN and clipped to the image; the whole image where
-/// the projection is unbounded.
+/// widened by PIXEL_MARGIN and clipped to the image. In perspective, rays
+/// leave the eye forwards, so only the part of the box in front of the eye
+/// counts: the box is clipped to the plane just in front of it (a box wholly
+/// behind the eye gives no pixel; one around the eye, the whole image).
 fn project(params: &RaycastParams, [lo, hi]: [DVec3; 2], perspective: bool) -> PixelRect {
     let full = PixelRect::full(params.image_size);
     let (eye, forward) = (dvec(params.eye), dvec(params.forward));
     let (right, up) = (dvec(params.right), dvec(params.up));
-    // Screen coordinates (x, y) and depth a of a point q = eye + a forward +
-    // x right + y up (perspective: along the ray forward + x/a right + y/a up).
+    // The view coordinates (a, x, y) of a point eye + a forward + x right + y
+    // up (perspective: on the ray forward + x/a right + y/a up).
     let basis = DMat3::from_cols(forward, right, up);
     if basis.determinant().abs() < 1e-12 {
         return full;
     }
-    let to_screen = basis.inverse();
+    let to_view = basis.inverse();
+    let corners: Vec<DVec3> = (0..8)
+        .map(|corner: usize| {
+            let pick = |axis: usize| {
+                if corner >> axis & 1 == 0 {
+                    lo[axis]
+                } else {
+                    hi[axis]
+                }
+            };
+            to_view * (DVec3::new(pick(0), pick(1), pick(2)) - eye)
+        })
+        .collect();
+    let points = if perspective {
+        // The clipping plane: in front of the eye by far less than the box is
+        // large, so that what it cuts off projects outside any image.
+        let near = 1e-9 * corners.iter().map(|q| q.length()).fold(0.0, f64::max);
+        let mut points: Vec<DVec3> = corners.iter().copied().filter(|q| q.x >= near).collect();
+        for (i, j) in box_edges() {
+            let (p, q) = (corners[i], corners[j]);
+            if (p.x < near) != (q.x < near) {
+                points.push(p + (q - p) * ((near - p.x) / (q.x - p.x)));
+            }
+        }
+        if points.is_empty() {
+            return PixelRect::EMPTY; // behind the eye
+        }
+        points
+            .iter()
+            .map(|q| (q.y / q.x, q.z / q.x))
+            .collect::<Vec<_>>()
+    } else {
+        corners.iter().map(|q| (q.y, q.z)).collect()
+    };
     let [mut x_range, mut y_range] = [[f64::INFINITY, f64::NEG_INFINITY]; 2];
-    for corner in 0..8 {
-        let pick = |axis: usize| {
-            if corner >> axis & 1 == 0 {
-                lo[axis]
-            } else {
-                hi[axis]
-            }
-        };
-        let point = DVec3::new(pick(0), pick(1), pick(2));
-        let q = to_screen * (point - eye);
-        let (x, y) = if perspective {
-            // At or behind the eye's plane the projection is unbounded.
-            if q.x <= 1e-9 * (point - eye).length() {
-                return full;
-            }
-            (q.y / q.x, q.z / q.x)
-        } else {
-            (q.y, q.z)
-        };
+    for (x, y) in points {
         // Pixel centres: x = (px + 0.5) scale_x - 1 and y = 1 - (py + 0.5) scale_y.
         let px = (x + 1.0) / params.pixel_scale[0] as f64 - 0.5;
         let py = (1.0 - y) / params.pixel_scale[1] as f64 - 0.5;
@@ -165,9 +182,22 @@ fn project(params: &RaycastParams, [lo, hi]: [DVec3; 2], perspective: bool) -> P
         span(x_range, params.image_size[0]),
         span(y_range, params.image_size[1]),
     ) {
-        (Some(x), Some(y)) => PixelRect { x, y },
+        (Some(x), Some(y)) => match (PixelRect { x, y }) {
+            rect if rect.is_empty() => PixelRect::EMPTY,
+            rect => rect,
+        },
         _ => full,
     }
+}
+
+/// The 12 edges of a box, as pairs of corner numbers (bit `axis` of a corner
+/// number: the low or the high side along that axis).
+fn box_edges() -> impl Iterator<Item = (usize, usize)> {
+    (0..8usize).flat_map(|corner| {
+        (0..3)
+            .filter(move |axis| corner >> axis & 1 == 0)
+            .map(move |axis| (corner, corner | 1 << axis))
+    })
 }
 
 /// The world box that holds every unit-sample position whose cell lies in
@@ -283,14 +313,19 @@ mod tests {
                     ));
                 }
             }
-            for eye in [
-                [0.0, -20.0, 2.0],
-                [0.0, -14.0, 2.0],
-                [3.0, 4.0, 1.0],
-                [11.0, 1.0, -3.0],
+            // Near the volume, inside it, inside at faces (towards the centre);
+            // from inside and from beside it looking away or along it.
+            for (eye, target) in [
+                ([0.0, -20.0, 2.0], [0.0; 3]),
+                ([0.0, -14.0, 2.0], [0.0; 3]),
+                ([3.0, 4.0, 1.0], [0.0; 3]),
+                ([11.0, 1.0, -3.0], [0.0; 3]),
+                ([3.0, 4.0, 1.0], [100.0, 4.0, 1.0]),
+                ([30.0, 0.0, 0.0], [30.0, 100.0, 0.0]),
+                ([14.0, 2.0, 0.0], [14.0, 100.0, 0.0]),
             ] {
                 let mut camera = Camera::orbit(extent, 0.0, 0.0, Projection::Perspective, 40, 32);
-                camera.eye = Vec3::from(eye); // near the volume, inside it, inside at faces
+                (camera.eye, camera.target) = (Vec3::from(eye), Vec3::from(target));
                 cameras.push(camera);
             }
             let scenes = cameras.into_iter().flat_map(|camera| {
@@ -330,6 +365,32 @@ mod tests {
             culled >= cases / 2,
             "only {culled} of {cases} rectangles cull"
         );
+    }
+
+    /// A volume behind the eye, or beside it and out of view, gives no pixel
+    /// (rays leave the eye forwards); one around the eye, every pixel.
+    #[test]
+    fn only_what_lies_in_front_of_the_eye_counts() {
+        let volume = blob([11.0, 9.0, 7.0]);
+        let extent = volume.extent();
+        let look = |eye: [f32; 3], target: [f32; 3]| {
+            let mut camera = Camera::orbit(extent, 0.0, 0.0, Projection::Perspective, 40, 32);
+            (camera.eye, camera.target) = (Vec3::from(eye), Vec3::from(target));
+            let mut s = scene(volume.clone(), camera);
+            s.sampling.skip_empty = false;
+            s
+        };
+        let behind = look([0.0, -40.0, 0.0], [0.0, -100.0, 0.0]);
+        let beside = look([60.0, 0.0, 0.0], [60.0, 100.0, 0.0]);
+        let around = look([1.0, 2.0, 0.5], [1.0, 100.0, 0.5]);
+        assert_eq!(rect_of(&behind), PixelRect::EMPTY);
+        assert_eq!(rect_of(&beside), PixelRect::EMPTY);
+        assert_eq!(rect_of(&around), PixelRect::full([40, 32]));
+        for s in [behind, beside] {
+            let frame = cpu::render::<f32>(&s).unwrap();
+            assert!(frame.sample_counts.iter().all(|&c| c == 0));
+        }
+        assert_eq!(box_edges().count(), 12);
     }
 
     /// No occupied brick: no pixel to render. An opaque transfer function
