@@ -14,13 +14,19 @@
 //   LIGHTING      1: gradient-based Blinn-Phong shading with a headlight;
 //   JITTER        1: a seeded per-pixel offset of the ray start;
 //   SKIP_EMPTY    1: empty-space skipping, leaping over voxel segments whose
-//                 brick holds no opacity (the empty-space grid at binding 5).
+//                 brick holds no opacity (the empty-space grid at binding 5)
+//                 and, under the paper's target, over single segments whose
+//                 unit sample's cell is clear (the clear-cell bits at binding 6).
 // Numbers that shape no code (N, projection, workgroup) are specialization
 // constants.
 #extension GL_GOOGLE_include_directive : require
 #extension GL_EXT_control_flow_attributes : require
 
 #include "correction.glsl"
+
+// The corrections with the paper's target 1 - a_u, under which a segment whose
+// unit sample is transparent composites nothing (p = 0).
+#define UNIT_TARGET (CORRECTION == CORRECTION_POLYFIT || CORRECTION == CORRECTION_EXACT || CORRECTION == CORRECTION_POLYFIT_REFINED)
 
 #ifdef NAGA_VALIDATION
 // naga cannot read the spec-constant gl_WorkGroupSize that local_size_x_id
@@ -79,6 +85,11 @@ layout(std430, set = 0, binding = 4) buffer SampleCounts {
 // The empty-space grid (src/bricks.rs): per brick the chessboard distance in
 // bricks to the nearest occupied brick (0: occupied, sample it).
 layout(set = 0, binding = 5, r8ui) uniform readonly uimage3D empty_space;
+#if UNIT_TARGET
+// The clear-cell bits (src/clear_cells.rs): 4x4x2 cells to a word, a bit set
+// where every sample in the cell has opacity 0.
+layout(set = 0, binding = 6, r32ui) uniform readonly uimage3D clear_cells;
+#endif
 #endif
 
 struct Ray {
@@ -249,6 +260,16 @@ int empty_segments(vec3 v, vec3 segment_voxels, vec3 segment_rate) {
 }
 #endif
 
+#if SKIP_EMPTY && UNIT_TARGET
+// Whether the cell of the sample at voxel coordinates v is clear: every
+// sample in it, this one too, has opacity 0 (src/clear_cells.rs).
+bool clear_cell(vec3 v) {
+    ivec3 i = min(ivec3(clamp(v, vec3(0.0), vec3(params.dims - 1))), params.dims - 2);
+    uint word = imageLoad(clear_cells, i >> ivec3(2, 2, 1)).r;
+    return ((word >> uint((i.x & 3) | (i.y & 3) << 2 | (i.z & 1) << 4)) & 1u) != 0u;
+}
+#endif
+
 #if JITTER
 // PCG hash (Jarzynski & Olano 2020): integer-exact on every device and on the CPU.
 uint pcg_hash(uint v) {
@@ -264,10 +285,6 @@ float jitter_offset(uvec2 pixel) {
     return float(h >> 8u) * (1.0 / 16777216.0);
 }
 #endif
-
-// The corrections with the paper's target 1 - a_u, under which a segment whose
-// unit sample is transparent composites nothing (p = 0).
-#define UNIT_TARGET (CORRECTION == CORRECTION_POLYFIT || CORRECTION == CORRECTION_EXACT || CORRECTION == CORRECTION_POLYFIT_REFINED)
 
 #if CORRECTION >= CORRECTION_POLYFIT
 // The per-segment correction's factor, chosen at compile time so the module
@@ -300,9 +317,14 @@ float correction_factor(float a[MAX_OVERSAMPLE], int count, float inv_n) {
 // and count no samples), in a loop of their own: on SIMD devices (lavapipe
 // runs both sides of a divergent branch) lanes in empty space leap ahead
 // cheaply while the others wait, and every pass of the outer loop samples.
-// With the paper's target (UNIT_TARGET) the leap also takes each remaining
-// segment's unit sample and passes on where it is transparent (p = 0: the
-// segment composites nothing): one sample taken and counted instead of N.
+// With the paper's target (UNIT_TARGET) the leap also passes over each
+// segment whose unit sample's cell is clear (src/clear_cells.rs): its unit
+// sample would be transparent, so p = 0 and the segment composites nothing,
+// whatever its other samples hold. One bit read instead of N samples; a
+// segment in a cell that is not clear is sampled whole, its unit sample
+// too (taking the unit sample in the leap instead, to pass on where it is
+// transparent, made the engine 1.2x slower on lavapipe: an `if` there runs
+// for all 8 lanes of a SIMD vector whenever one of them takes it).
 vec4 march(Ray ray, uvec2 pixel, out uint samples) {
     int n = OVERSAMPLE;
     vec2 span = intersect_box(ray);
@@ -324,35 +346,18 @@ vec4 march(Ray ray, uvec2 pixel, out uint samples) {
         int k = 0;
         while (k < segments) {
 #if SKIP_EMPTY
-#if UNIT_TARGET
-            vec4 unit_sample = vec4(0.0); // classified, not shaded
-            vec3 unit_position = vec3(0.0);
-#endif
             while (k < segments) {
-                // Segment k's unit sample's position: the leap test's and, under
-                // the paper's target, the sample's.
+                // Segment k's unit sample's position, where the leap tests.
                 vec3 v = sample_position(ray, span.x, k * n);
                 int leap = empty_segments(v, segment_voxels, segment_rate);
 #if UNIT_TARGET
-                if (leap == 0) {
-                    // The paper's target gives a segment whose unit sample is
-                    // transparent p = 0: it composites nothing, whatever its other
-                    // samples hold, so they need not be taken. It is shaded only
-                    // once it is composited (lavapipe would otherwise take the
-                    // gradient of every unit sample, `if` or not).
-                    unit_position = v;
-                    unit_sample = classify(sample_volume(v));
-                    samples += 1u;
-                    if (unit_sample.a > 0.0) {
-                        break;
-                    }
-                    leap = 1;
+                if (leap == 0 && clear_cell(v)) {
+                    leap = 1; // p = 0: the segment composites nothing
                 }
-#else
+#endif
                 if (leap == 0) {
                     break;
                 }
-#endif
                 k += leap;
             }
             if (k >= segments) {
@@ -368,13 +373,7 @@ vec4 march(Ray ray, uvec2 pixel, out uint samples) {
                 vec4 segment[MAX_OVERSAMPLE];
                 float segment_alpha[MAX_OVERSAMPLE];
                 [[unroll]] for (int s = 0; s < n; ++s) {
-#if SKIP_EMPTY && UNIT_TARGET
-                    // The unit sample is the leap's (taken and counted there).
-                    segment[s] = s == 0 ? lit(unit_sample, unit_position, ray.dir)
-                                        : s < count ? sample_ray(ray, span.x, k * n + s) : vec4(0.0);
-#else
                     segment[s] = s < count ? sample_ray(ray, span.x, k * n + s) : vec4(0.0);
-#endif
                     segment_alpha[s] = segment[s].a;
                 }
                 float p = 1.0; // N = 1: the unit sample alone, uncorrected
@@ -405,11 +404,7 @@ vec4 march(Ray ray, uvec2 pixel, out uint samples) {
                 }
             }
 #endif
-#if SKIP_EMPTY && UNIT_TARGET
-            samples += uint(count - 1);
-#else
             samples += uint(count);
-#endif
             ++k;
             if (alpha >= params.termination) {
                 break;

@@ -152,38 +152,67 @@ impl BrickRanges {
     /// caster classifies with it (`params`' scale, offset and last entry;
     /// `table` is what the GPU binds).
     pub fn empty_space(&self, table: &[[f32; 4]], params: &RaycastParams) -> EmptySpace {
-        // nonzero[e] = entries before e with opacity != 0, for range queries.
-        let mut nonzero = Vec::with_capacity(table.len() + 1);
-        nonzero.push(0u32);
-        for entry in table {
-            let last = *nonzero.last().unwrap_or(&0);
-            nonzero.push(last + (entry[3] != 0.0) as u32);
-        }
-        let scale = params.tf_scale as f64;
-        let offset = params.tf_offset as f64;
-        let last = params.tf_last as f64;
-        let max_entry = table.len().saturating_sub(1) as i64;
-        let occupied = |[lo, hi]: [f32; 2]| -> bool {
-            if lo > hi {
-                return false; // no voxels (cannot happen for a valid volume)
-            }
-            let x = |v: f64| (v * scale + offset).clamp(0.0, 1.0) * last;
-            let (a, b) = (x(lo as f64), x(hi as f64));
-            // The shader computes x in f32 (and the trilinear value may leave
-            // [lo, hi] by rounding): widen by a bound on that error, in entries.
-            let magnitude = (lo.abs().max(hi.abs()) as f64) * scale.abs() + offset.abs() + 1.0;
-            let slack = 1 + (last * 16.0 * f32::EPSILON as f64 * magnitude).ceil() as i64;
-            let first = (a.min(b).floor() as i64 - slack).clamp(0, max_entry);
-            let end = (a.max(b).floor() as i64 + 1 + slack).clamp(0, max_entry);
-            nonzero[end as usize + 1] > nonzero[first as usize]
-        };
-        let occupied: Vec<bool> = self.ranges.par_iter().map(|&r| occupied(r)).collect();
+        let opacity = OpaqueEntries::new(table, params);
+        let occupied: Vec<bool> = self
+            .ranges
+            .par_iter()
+            .map(|&r| opacity.touched_by(r))
+            .collect();
         EmptySpace {
             dims: self.dims,
             empty: occupied.iter().filter(|&&o| !o).count(),
             occupied_bounds: bounds(&occupied, self.dims),
             distances: chessboard_distances(&occupied, self.dims),
         }
+    }
+}
+
+/// Which entries of a transfer-function table have a non-zero opacity, for
+/// the question the empty-space structures ask: can a value in a range
+/// classify to a non-zero opacity, as the ray caster classifies with the
+/// table (`params`' scale, offset and last entry)?
+pub(crate) struct OpaqueEntries {
+    /// nonzero[e]: entries before e with opacity != 0, for range queries.
+    nonzero: Vec<u32>,
+    scale: f64,
+    offset: f64,
+    last: f64,
+    max_entry: i64,
+}
+
+impl OpaqueEntries {
+    pub(crate) fn new(table: &[[f32; 4]], params: &RaycastParams) -> Self {
+        let mut nonzero = Vec::with_capacity(table.len() + 1);
+        nonzero.push(0u32);
+        for entry in table {
+            let last = *nonzero.last().unwrap_or(&0);
+            nonzero.push(last + (entry[3] != 0.0) as u32);
+        }
+        OpaqueEntries {
+            nonzero,
+            scale: params.tf_scale as f64,
+            offset: params.tf_offset as f64,
+            last: params.tf_last as f64,
+            max_entry: table.len().saturating_sub(1) as i64,
+        }
+    }
+
+    /// Whether a value in `[lo, hi]` (or one rounding takes just outside)
+    /// can touch a table entry of non-zero opacity.
+    pub(crate) fn touched_by(&self, [lo, hi]: [f32; 2]) -> bool {
+        if lo > hi {
+            return false; // no voxels (cannot happen for a valid volume)
+        }
+        let (scale, offset, last) = (self.scale, self.offset, self.last);
+        let x = |v: f64| (v * scale + offset).clamp(0.0, 1.0) * last;
+        let (a, b) = (x(lo as f64), x(hi as f64));
+        // The shader computes x in f32 (and the trilinear value may leave
+        // [lo, hi] by rounding): widen by a bound on that error, in entries.
+        let magnitude = (lo.abs().max(hi.abs()) as f64) * scale.abs() + offset.abs() + 1.0;
+        let slack = 1 + (last * 16.0 * f32::EPSILON as f64 * magnitude).ceil() as i64;
+        let first = (a.min(b).floor() as i64 - slack).clamp(0, self.max_entry);
+        let end = (a.max(b).floor() as i64 + 1 + slack).clamp(0, self.max_entry);
+        self.nonzero[end as usize + 1] > self.nonzero[first as usize]
     }
 }
 

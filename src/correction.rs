@@ -98,6 +98,15 @@ impl Correction {
         }
     }
 
+    /// Whether the method solves for the paper's target `1 - a_u`, under which
+    /// a segment whose unit sample is transparent composites nothing (p = 0).
+    pub fn has_unit_target(self) -> bool {
+        matches!(
+            self,
+            Correction::Polyfit | Correction::Exact | Correction::PolyfitRefined
+        )
+    }
+
     /// Whether the method corrects per voxel segment (needs a segment's samples first).
     pub fn is_per_segment(self) -> bool {
         matches!(

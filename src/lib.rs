@@ -8,6 +8,7 @@
 
 pub mod bricks;
 pub mod camera;
+pub mod clear_cells;
 pub mod correction;
 pub mod correction_bench;
 pub mod cpu;

@@ -7,6 +7,7 @@ pub mod real;
 use rayon::prelude::*;
 
 use crate::bricks::{BrickRanges, BRICK_SIZE};
+use crate::clear_cells::ClearCells;
 use crate::camera::Projection;
 use crate::image::Image;
 use crate::params::RaycastParams;
@@ -33,6 +34,8 @@ pub struct Bound<R> {
     table: Vec<[R; 4]>,
     /// The empty-space grid's distances (none without `skip_empty`).
     empty_space: Vec<u8>,
+    /// With `skip_empty` under the paper's target.
+    clear_cells: Option<ClearCells>,
     size: [u32; 2],
 }
 
@@ -49,6 +52,8 @@ impl<R: Real> Bound<R> {
         let voxels = scene.volume.voxels();
         let table = scene.table();
         let mut empty_space = Vec::new();
+        let unit_first = scene.sampling.skip_empty && scene.sampling.correction.has_unit_target();
+        let clear_cells = unit_first.then(|| ClearCells::new(&scene.volume, &table, &constants));
         if scene.sampling.skip_empty {
             let ranges = BrickRanges::new(&scene.volume, brick_size)?;
             empty_space = ranges.empty_space(&table, &constants).distances().to_vec();
@@ -69,6 +74,7 @@ impl<R: Real> Bound<R> {
                 .collect(),
             table: table.iter().map(|e| e.map(R::of)).collect(),
             empty_space,
+            clear_cells,
             size: constants.image_size,
         })
     }
@@ -81,6 +87,7 @@ impl<R: Real> Bound<R> {
             volume: &self.volume,
             table: &self.table,
             empty_space: &self.empty_space,
+            clear_cells: self.clear_cells.as_ref(),
         }
     }
 

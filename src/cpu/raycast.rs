@@ -3,6 +3,7 @@
 //! lavapipe to rounding (and in f64 give references).
 
 use super::real::{Real, V3};
+use crate::clear_cells::ClearCells;
 use crate::correction::{composite, pow_correct, segment_factor, Correction, MAX_OVERSAMPLE};
 use crate::params::RaycastParams;
 
@@ -86,13 +87,15 @@ pub struct Spec {
 
 /// What a pipeline binds: constants, the volume (normalised values, x
 /// fastest), the transfer-function table and (SKIP_EMPTY) the empty-space
-/// grid (`crate::bricks::EmptySpace::words`).
+/// grid (`crate::bricks::EmptySpace::distances`) and (SKIP_EMPTY under the
+/// paper's target) the clear-cell bits.
 pub struct Raycaster<'a, R> {
     pub params: Params<R>,
     pub spec: Spec,
     pub volume: &'a [R],
     pub table: &'a [[R; 4]],
     pub empty_space: &'a [u8],
+    pub clear_cells: Option<&'a ClearCells>,
 }
 
 /// How a ray is cut: segments of N samples from the box entry, the last one
@@ -367,6 +370,18 @@ impl<R: Real> Raycaster<'_, R> {
         }
     }
 
+    /// Whether the cell of the sample at voxel coordinates `v` is clear
+    /// (the shader's `clear_cell`; src/clear_cells.rs).
+    fn clear_cell(&self, v: V3<R>) -> bool {
+        let dims = self.params.dims;
+        let v = [v.x, v.y, v.z];
+        let i: [u32; 3] = std::array::from_fn(|a| {
+            let c = clamp(v[a], R::zero(), R::of_int(dims[a] as i64 - 1));
+            c.trunc_i32().min(dims[a] - 2) as u32
+        });
+        self.clear_cells.is_some_and(|cells| cells.is_clear(i))
+    }
+
     /// One pixel: composited colour over the background, accumulated opacity,
     /// and the number of samples taken. Segments, partial last segments and
     /// early termination as described in shaders/raycast.comp (`march`).
@@ -405,31 +420,22 @@ impl<R: Real> Raycaster<'_, R> {
             // One segment's samples (per-segment corrections only).
             let mut segment = [[R::zero(); 4]; MAX_OVERSAMPLE as usize];
             let mut segment_alpha = [R::zero(); MAX_OVERSAMPLE as usize];
-            // With skipping and the paper's target, the leap takes each segment's
-            // unit sample and passes on where it is transparent (p = 0).
-            let unit_first = self.spec.skip_empty && unit_target(correction);
-            let mut unit_sample = [R::zero(); 4]; // classified, not shaded
-            let mut unit_position = V3::new(R::zero(), R::zero(), R::zero());
+            // With skipping and the paper's target, the leap also passes over
+            // segments whose unit sample's cell is clear (p = 0).
+            let clear_cells = self.spec.skip_empty && correction.has_unit_target();
             let mut k = 0;
             while k < segments {
                 if self.spec.skip_empty {
                     // Leap over empty segments (their samples would all be transparent).
                     while k < segments {
-                        // Segment k's unit sample's position: the leap test's
-                        // and, under the paper's target, the sample's.
+                        // Segment k's unit sample's position, where the leap tests.
                         let v = self.sample_position(ray, t_enter, k * n);
                         let mut leap = self.empty_segments(v, segment_voxels, segment_rate);
+                        if leap == 0 && clear_cells && self.clear_cell(v) {
+                            leap = 1; // p = 0: the segment composites nothing
+                        }
                         if leap == 0 {
-                            if !unit_first {
-                                break;
-                            }
-                            unit_position = v;
-                            unit_sample = self.classify(self.sample_volume(v));
-                            samples += 1;
-                            if unit_sample[3] > R::zero() {
-                                break;
-                            }
-                            leap = 1;
+                            break;
                         }
                         k += leap;
                     }
@@ -441,10 +447,7 @@ impl<R: Real> Raycaster<'_, R> {
                 if correction.is_per_segment() {
                     // All N slots, the ones past a partial segment's end transparent.
                     for s in 0..n {
-                        segment[s] = if unit_first && s == 0 {
-                            // taken and counted by the leap, shaded now
-                            self.lit(unit_sample, unit_position, ray.dir)
-                        } else if s < count {
+                        segment[s] = if s < count {
                             self.sample_ray(ray, t_enter, k * n + s)
                         } else {
                             [R::zero(); 4]
@@ -471,7 +474,7 @@ impl<R: Real> Raycaster<'_, R> {
                         observe(alpha);
                     }
                 }
-                samples += count as u32 - unit_first as u32;
+                samples += count as u32;
                 k += 1;
                 if alpha >= self.params.termination {
                     break;
@@ -492,14 +495,6 @@ impl<R: Real> Raycaster<'_, R> {
     }
 }
 
-/// The corrections with the paper's target `1 - a_u` (the shader's
-/// UNIT_TARGET): a segment whose unit sample is transparent gets p = 0.
-fn unit_target(correction: Correction) -> bool {
-    matches!(
-        correction,
-        Correction::Polyfit | Correction::Exact | Correction::PolyfitRefined
-    )
-}
 
 /// PCG hash (Jarzynski & Olano 2020), as the shader's `pcg_hash`.
 pub fn pcg_hash(v: u32) -> u32 {

@@ -336,6 +336,9 @@ pub(crate) fn frame(
         inputs
             .empty_space
             .map_or(vk::ImageView::null(), |e| e.image.view),
+        inputs
+            .clear_cells
+            .map_or(vk::ImageView::null(), |c| c.image.view),
     ];
     let set = bind(&ctx, commands, pipeline, views, t)?;
 
@@ -451,7 +454,8 @@ pub(crate) fn frame(
 
     let inputs_bytes = volume.image.device_bytes
         + table.image.device_bytes
-        + inputs.empty_space.map_or(0, |e| e.device_bytes());
+        + inputs.empty_space.map_or(0, |e| e.device_bytes())
+        + inputs.clear_cells.map_or(0, |c| c.device_bytes());
     Ok(Frame {
         pixels: t.readback.read(0, pixels)?,
         sample_counts: t.readback.read(pixel_bytes, pixels)?,
@@ -466,7 +470,7 @@ fn bind(
     ctx: &Context,
     commands: &Commands,
     pipeline: &Pipeline,
-    views: [vk::ImageView; 4],
+    views: [vk::ImageView; 5],
     t: &Targets,
 ) -> Result<vk::DescriptorSet> {
     let d = &ctx.device;
@@ -489,6 +493,10 @@ fn bind(
     // SKIP_EMPTY do not use it, and need not have it written.
     if views[3] != vk::ImageView::null() {
         writes.push(write(5).image_info(&images[3]));
+    }
+    // Binding 6 likewise, only for the paper's target.
+    if views[4] != vk::ImageView::null() {
+        writes.push(write(6).image_info(&images[4]));
     }
     unsafe { d.update_descriptor_sets(&writes, &[]) };
     Ok(set)

@@ -182,6 +182,25 @@ impl EmptySpaceImage {
     }
 }
 
+/// The clear-cell bits on the device (binding 6), for empty-space skipping
+/// under the paper's target: a 3D R32_UINT image of 4x4x2 cells per texel
+/// (`crate::clear_cells::ClearCells::words`).
+pub struct ClearCellsImage {
+    image: Image,
+}
+
+impl ClearCellsImage {
+    /// Device memory the image occupies.
+    pub fn device_bytes(&self) -> u64 {
+        self.image.device_bytes
+    }
+    /// Words along x, y, z.
+    pub fn dims(&self) -> [u32; 3] {
+        let e = self.image.extent;
+        [e.width, e.height, e.depth]
+    }
+}
+
 /// What a ray-caster frame binds besides its targets.
 #[derive(Clone, Copy)]
 pub struct FrameInputs<'a> {
@@ -192,6 +211,9 @@ pub struct FrameInputs<'a> {
     /// Binding 5, which pipelines with SKIP_EMPTY read; `None` leaves it
     /// unwritten (for pipelines without, which do not declare it).
     pub empty_space: Option<&'a EmptySpaceImage>,
+    /// Binding 6, which pipelines with SKIP_EMPTY and the paper's target
+    /// read; `None` leaves it unwritten.
+    pub clear_cells: Option<&'a ClearCellsImage>,
 }
 
 /// How `Gpu::dispatch_tiled` renders a frame. The image is the same for any
@@ -377,6 +399,45 @@ impl Gpu {
         resources::upload(&self.ctx, &mut self.state().0, &grid.image, distances, what)
     }
 
+    /// Uploads clear-cell bits: `words` x-fastest, a grid of `dims` words.
+    pub fn upload_clear_cells(&self, dims: [u32; 3], words: &[u32]) -> Result<ClearCellsImage> {
+        let count = dims.iter().map(|&d| d as u64).product::<u64>();
+        if count == 0 || count != words.len() as u64 {
+            return Err(Error::input(format!(
+                "clear-cell bits of {dims:?} words need {count} words, got {}",
+                words.len()
+            )));
+        }
+        let max = self.ctx.limits.max_image_dimension3_d;
+        if dims.iter().any(|&d| d > max) {
+            return Err(Error::Unsupported(format!(
+                "clear-cell grid {dims:?} exceeds maxImageDimension3D {max}"
+            )));
+        }
+        let extent = vk::Extent3D {
+            width: dims[0],
+            height: dims[1],
+            depth: dims[2],
+        };
+        let (ty, format) = (vk::ImageType::TYPE_3D, vk::Format::R32_UINT);
+        let bytes = bytemuck::cast_slice(words);
+        let image = self.upload_image(ty, format, extent, bytes, "clear-cell bits")?;
+        Ok(ClearCellsImage { image })
+    }
+
+    /// Overwrites clear-cell bits of the same size (a new transfer function).
+    pub fn update_clear_cells(&self, cells: &ClearCellsImage, words: &[u32]) -> Result<()> {
+        let count = cells.dims().iter().map(|&d| d as usize).product::<usize>();
+        if words.len() != count {
+            return Err(Error::input(format!(
+                "{} clear-cell words for a grid of {count}",
+                words.len()
+            )));
+        }
+        let (what, bytes) = ("clear-cell bits", bytemuck::cast_slice(words));
+        resources::upload(&self.ctx, &mut self.state().0, &cells.image, bytes, what)
+    }
+
     /// Uploads a transfer-function table (at least 2 RGBA entries) as a 1D RGBA32F image.
     pub fn upload_table(&self, table: &[[f32; 4]]) -> Result<TableImage> {
         if table.len() < 2 {
@@ -448,6 +509,7 @@ impl Gpu {
             volume,
             table,
             empty_space: None,
+            clear_cells: None,
         };
         self.dispatch_tiled(pipeline, inputs, uniforms, size, FramePlan::whole(size))
     }
@@ -472,9 +534,12 @@ impl Gpu {
         if let Some(e) = inputs.empty_space {
             ours.push(e.image.ctx());
         }
+        if let Some(c) = inputs.clear_cells {
+            ours.push(c.image.ctx());
+        }
         if !ours.iter().all(|c| Arc::ptr_eq(c, &self.ctx)) {
             return Err(Error::input(
-                "pipeline, volume, table and empty-space grid must come from this Gpu",
+                "pipeline, volume, table, empty-space grid and clear-cell bits must come from this Gpu",
             ));
         }
         let (commands, targets) = &mut *self.state();

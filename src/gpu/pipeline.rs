@@ -11,13 +11,14 @@ use crate::{Error, Result};
 
 /// The shader interface, set 0, compute stage. Keep in sync with shaders/raycast.comp
 /// (and src/gpu/testdata/probe.comp, which uses bindings 0 to 4).
-pub(crate) const BINDINGS: [vk::DescriptorType; 6] = [
+pub(crate) const BINDINGS: [vk::DescriptorType; 7] = [
     vk::DescriptorType::STORAGE_IMAGE, // 0: volume, 3D, R8_UNORM / R16_UNORM / R32_SFLOAT
     vk::DescriptorType::STORAGE_IMAGE, // 1: transfer function table, 1D, RGBA32F
     vk::DescriptorType::STORAGE_IMAGE, // 2: output, 2D, RGBA32F, written by the shader
     vk::DescriptorType::UNIFORM_BUFFER, // 3: the caller's uniform bytes
     vk::DescriptorType::STORAGE_BUFFER, // 4: per-pixel sample counts, u32, written
     vk::DescriptorType::STORAGE_IMAGE, // 5: empty-space grid, 3D, R8_UINT, read (SKIP_EMPTY)
+    vk::DescriptorType::STORAGE_IMAGE, // 6: clear-cell bits, 3D, R32_UINT, read (SKIP_EMPTY, paper's target)
 ];
 
 /// The ray caster's push constants: the first pixel of the tile a dispatch

@@ -4,9 +4,10 @@
 //! its resources (volume, table, empty-space grid), and frames, split into
 //! submissions of bounded work.
 
-use super::{EmptySpaceImage, FrameInputs, FramePlan, Gpu, Pipeline, TableImage, VolumeImage};
+use super::{ClearCellsImage, EmptySpaceImage, FrameInputs, FramePlan, Gpu, Pipeline, TableImage, VolumeImage};
 use crate::bricks::{BrickRanges, EmptySpace, BRICK_SIZE};
 use crate::camera::Projection;
+use crate::clear_cells::ClearCells;
 use crate::correction::MAX_OVERSAMPLE;
 use crate::image::Image;
 use crate::params::RaycastParams;
@@ -162,6 +163,8 @@ pub struct PreparedScene {
     /// The volume's brick value ranges (kept to rebuild the empty-space grid
     /// when the transfer function changes) and the grid on the device.
     bricks: Option<(BrickRanges, EmptySpaceImage)>,
+    /// With skipping under the paper's target.
+    clear_cells: Option<ClearCellsImage>,
     pipeline: Pipeline,
     params: RaycastParams,
     variant: RaycastVariant,
@@ -200,6 +203,13 @@ impl PreparedScene {
         )?;
         let table_entries = scene.table();
         let table = gpu.upload_table(&table_entries)?;
+        let clear_cells = match uses_clear_cells(scene) {
+            true => {
+                let cells = ClearCells::new(volume, &table_entries, &params);
+                Some(gpu.upload_clear_cells(cells.dims(), cells.words())?)
+            }
+            false => None,
+        };
         let (bricks, rect) = if scene.sampling.skip_empty {
             let ranges = BrickRanges::new(volume, tuning.brick_size)?;
             let empty_space = ranges.empty_space(&table_entries, &params);
@@ -218,6 +228,7 @@ impl PreparedScene {
             volume: volume_image,
             table,
             bricks,
+            clear_cells,
             pipeline,
             tile_rows: tile_rows(&params, oversample, tuning.max_samples_per_submission),
             params,
@@ -245,6 +256,10 @@ impl PreparedScene {
         let table_entries = scene.table();
         let table = gpu.upload_table(&table_entries)?;
         let cull = self.tuning.cull;
+        if let Some(image) = &self.clear_cells {
+            let cells = ClearCells::new(&scene.volume, &table_entries, &params);
+            gpu.update_clear_cells(image, cells.words())?;
+        }
         self.rect = match &self.bricks {
             Some((ranges, grid)) => {
                 let empty_space = ranges.empty_space(&table_entries, &params);
@@ -297,6 +312,7 @@ impl PreparedScene {
             volume: &self.volume,
             table: &self.table,
             empty_space: self.bricks.as_ref().map(|(_, grid)| grid),
+            clear_cells: self.clear_cells.as_ref(),
         };
         let uniforms = bytemuck::bytes_of(&self.params);
         let [r, g, b] = self.params.background;
@@ -325,4 +341,10 @@ impl PreparedScene {
 /// Renders one frame of a scene on the GPU.
 pub fn render(gpu: &Gpu, scene: &Scene) -> Result<GpuFrame> {
     PreparedScene::new(gpu, scene)?.frame(gpu)
+}
+
+/// Whether a scene's pipeline reads the clear-cell bits: with skipping under
+/// the paper's target (the shader's SKIP_EMPTY && UNIT_TARGET).
+fn uses_clear_cells(scene: &Scene) -> bool {
+    scene.sampling.skip_empty && scene.sampling.correction.has_unit_target()
 }

@@ -115,6 +115,7 @@ fn a_plan_renders_its_rectangle_and_clears_the_rest() {
             volume: &volume,
             table: &table,
             empty_space: None,
+            clear_cells: None,
         };
         let plan = FramePlan {
             rect,
