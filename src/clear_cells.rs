@@ -68,7 +68,11 @@ impl ClearCells {
                 // Normalised voxel slices z = 2wz ..= 2wz + 2 (as far as there are).
                 let z0 = 2 * wz;
                 let slices: Vec<Vec<f32>> = (z0..(z0 + 3).min(nz))
-                    .map(|z| (0..nx * ny).map(|i| voxels.normalised(z * nx * ny + i)).collect())
+                    .map(|z| {
+                        (0..nx * ny)
+                            .map(|i| voxels.normalised(z * nx * ny + i))
+                            .collect()
+                    })
                     .collect();
                 for cz in z0..(z0 + 2).min(cells[2]) {
                     // The value range of each column of two voxels over z, z + 1.
@@ -85,9 +89,11 @@ impl ClearCells {
                                 range((cy + 1) * nx + cx),
                                 range((cy + 1) * nx + cx + 1),
                             ];
-                            let r = corners.iter().fold([f32::INFINITY, f32::NEG_INFINITY], |r, c| {
-                                [r[0].min(c[0]), r[1].max(c[1])]
-                            });
+                            let r = corners
+                                .iter()
+                                .fold([f32::INFINITY, f32::NEG_INFINITY], |r, c| {
+                                    [r[0].min(c[0]), r[1].max(c[1])]
+                                });
                             if !opacity.touched_by(r) {
                                 let i = [cx, cy, cz].map(|c| c as u32);
                                 slab[(cy >> 2) * wx + (cx >> 2)] |= 1 << bit(i);
@@ -121,8 +127,8 @@ impl ClearCells {
     pub fn is_clear(&self, i: [u32; 3]) -> bool {
         let w = i.map(|c| c as usize);
         let [wx, wy, _] = self.dims.map(|d| d as usize);
-        let index = ((w[2] >> WORD_SHIFT[2]) * wy + (w[1] >> WORD_SHIFT[1])) * wx
-            + (w[0] >> WORD_SHIFT[0]);
+        let index =
+            ((w[2] >> WORD_SHIFT[2]) * wy + (w[1] >> WORD_SHIFT[1])) * wx + (w[0] >> WORD_SHIFT[0]);
         self.words[index] >> bit(i) & 1 != 0
     }
 
@@ -169,14 +175,24 @@ mod tests {
             for z in 0..4 {
                 for y in 0..5 {
                     for x in 0..6 {
-                        let corner = [x, y, z].iter().zip(hot).all(|(&c, h)| c == h || c + 1 == h);
-                        assert_eq!(cells.is_clear([x, y, z]), !corner, "hot {hot:?}, cell {x} {y} {z}");
+                        let corner = [x, y, z]
+                            .iter()
+                            .zip(hot)
+                            .all(|(&c, h)| c == h || c + 1 == h);
+                        assert_eq!(
+                            cells.is_clear([x, y, z]),
+                            !corner,
+                            "hot {hot:?}, cell {x} {y} {z}"
+                        );
                         not_clear += corner as u32;
                     }
                 }
             }
             let expected = (120 - not_clear) as f64 / 120.0;
-            assert!((cells.clear_fraction() - expected).abs() < 1e-12, "hot {hot:?}");
+            assert!(
+                (cells.clear_fraction() - expected).abs() < 1e-12,
+                "hot {hot:?}"
+            );
         }
         // Bits past the last cell are never set (4x4x2 words over 6x5x4
         // cells): word (1, 1, 1) holds cells x 4..=5, y 4, z 2..=3, all clear.

@@ -7,8 +7,8 @@ pub mod real;
 use rayon::prelude::*;
 
 use crate::bricks::{BrickRanges, BRICK_SIZE};
-use crate::clear_cells::ClearCells;
 use crate::camera::Projection;
+use crate::clear_cells::ClearCells;
 use crate::image::Image;
 use crate::params::RaycastParams;
 use crate::scene::Scene;

@@ -495,7 +495,6 @@ impl<R: Real> Raycaster<'_, R> {
     }
 }
 
-
 /// PCG hash (Jarzynski & Olano 2020), as the shader's `pcg_hash`.
 pub fn pcg_hash(v: u32) -> u32 {
     let state = v.wrapping_mul(747796405).wrapping_add(2891336453);

@@ -4,7 +4,10 @@
 //! its resources (volume, table, empty-space grid), and frames, split into
 //! submissions of bounded work.
 
-use super::{ClearCellsImage, EmptySpaceImage, FrameInputs, FramePlan, Gpu, Pipeline, TableImage, VolumeImage};
+use super::{
+    ClearCellsImage, EmptySpaceImage, FrameInputs, FramePlan, Gpu, Pipeline, TableImage,
+    VolumeImage,
+};
 use crate::bricks::{BrickRanges, EmptySpace, BRICK_SIZE};
 use crate::camera::Projection;
 use crate::clear_cells::ClearCells;
