@@ -29,6 +29,7 @@
 
 use rayon::prelude::*;
 
+use crate::correction::Correction;
 use crate::params::RaycastParams;
 use crate::volume::Volume;
 use crate::{Error, Result};
@@ -53,12 +54,12 @@ fn bricks_along(voxels: u32, brick_size: u32) -> u32 {
     voxels.saturating_sub(1).max(1).div_ceil(brick_size)
 }
 
-/// The voxels brick `b` reads along an axis of `n` voxels: its cells' voxels
-/// and one more cell on each side, clamped to the volume.
-fn window(b: usize, shift: u32, n: usize) -> std::ops::RangeInclusive<usize> {
+/// The voxels brick `b` covers along an axis of `n` voxels: its cells'
+/// voxels and `margin` more cells on each side, clamped to the volume.
+fn window(b: usize, shift: u32, margin: usize, n: usize) -> std::ops::RangeInclusive<usize> {
     let size = 1usize << shift;
-    let lo = (b * size).saturating_sub(1);
-    let hi = (b * size + size + 1).min(n - 1);
+    let lo = (b * size).saturating_sub(margin);
+    let hi = (b * size + size + margin).min(n - 1);
     lo..=hi
 }
 
@@ -70,8 +71,28 @@ const EMPTY_RANGE: [f32; 2] = [f32::INFINITY, f32::NEG_INFINITY];
 
 impl BrickRanges {
     /// The ranges of `volume`'s bricks of `brick_size` cells per axis (a power
-    /// of two, 1..=1024). Three separable passes (x, y, z) of min/max windows.
+    /// of two, 1..=1024), each over its cells and one more cell on every side:
+    /// every sample of a segment whose unit sample lies in the brick.
     pub fn new(volume: &Volume, brick_size: u32) -> Result<Self> {
+        Self::with_margin(volume, brick_size, 1)
+    }
+
+    /// The ranges a ray caster with `correction` needs: under the paper's
+    /// target (`Correction::has_unit_target`) a segment whose unit sample is
+    /// transparent composites nothing, so a brick need cover only its own
+    /// cells (more bricks are empty); otherwise `new`'s.
+    pub fn for_correction(
+        volume: &Volume,
+        brick_size: u32,
+        correction: Correction,
+    ) -> Result<Self> {
+        let margin = if correction.has_unit_target() { 0 } else { 1 };
+        Self::with_margin(volume, brick_size, margin)
+    }
+
+    /// The ranges over each brick's cells and `margin` more cells on every
+    /// side. Three separable passes (x, y, z) of min/max windows.
+    pub fn with_margin(volume: &Volume, brick_size: u32, margin: usize) -> Result<Self> {
         if !brick_size.is_power_of_two() || brick_size > 1024 {
             return Err(Error::input(format!(
                 "brick size {brick_size} is not a power of two in 1..=1024"
@@ -91,7 +112,7 @@ impl BrickRanges {
                 let start = row * nx;
                 let values: Vec<f32> = (start..start + nx).map(|i| voxels.normalised(i)).collect();
                 for (b, range) in out.iter_mut().enumerate() {
-                    *range = values[window(b, shift, nx)]
+                    *range = values[window(b, shift, margin, nx)]
                         .iter()
                         .fold(EMPTY_RANGE, |r, &v| fold(r, [v, v]));
                 }
@@ -103,7 +124,7 @@ impl BrickRanges {
             .enumerate()
             .for_each(|(z, out)| {
                 for b in 0..by {
-                    for y in window(b, shift, ny) {
+                    for y in window(b, shift, margin, ny) {
                         let row = &along_x[(z * ny + y) * bx..][..bx];
                         for (r, &v) in out[b * bx..][..bx].iter_mut().zip(row) {
                             *r = fold(*r, v);
@@ -117,7 +138,7 @@ impl BrickRanges {
             .par_chunks_mut(bx * by)
             .enumerate()
             .for_each(|(b, out)| {
-                for z in window(b, shift, nz) {
+                for z in window(b, shift, margin, nz) {
                     let slice = &along_y[z * bx * by..][..bx * by];
                     for (r, &v) in out.iter_mut().zip(slice) {
                         *r = fold(*r, v);

@@ -280,7 +280,9 @@ mod tests {
         if !scene.sampling.skip_empty {
             return box_rect(&params, perspective);
         }
-        let ranges = BrickRanges::new(&scene.volume, BRICK_SIZE).unwrap();
+        let ranges =
+            BrickRanges::for_correction(&scene.volume, BRICK_SIZE, scene.sampling.correction)
+                .unwrap();
         let grid = ranges.empty_space(&scene.table(), &params);
         ranges.describe(&mut params);
         occupied_rect(&params, &grid, perspective)

@@ -76,10 +76,10 @@ fn json_reports_device_timing_samples_and_bytes() {
     // The 64^3 float volume in its native type: 1 MiB on the device.
     let volume = json["volume_device_bytes"].as_u64().unwrap();
     assert!((1 << 20..(1 << 20) + 65536).contains(&volume), "{json}");
-    // The module's variant and what it holds (no lighting: no gradient; two
-    // volume read sites, the samples' and the leap's unit sample's).
+    // The module's variant and what it holds (no lighting: no gradient; one
+    // volume read site, the samples'; the leap reads the clear-cell bits).
     assert_eq!(json["shader"]["voxel_format"], "float32", "{json}");
-    assert_eq!(json["shader"]["inventory"]["volume_samples"], 2, "{json}");
+    assert_eq!(json["shader"]["inventory"]["volume_samples"], 1, "{json}");
     assert_eq!(json["shader"]["inventory"]["transcendentals"], 0, "{json}");
     // Culled: the pixels whose rays can reach the rings, fewer than all.
     let rendered = json["rendered_pixels"].as_u64().unwrap();

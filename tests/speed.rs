@@ -6,7 +6,8 @@
 //!
 //! `cargo test --release --test speed -- --ignored --nocapture` runs the
 //! measurements quoted in the README ("Speed"): skipping, brick sizes,
-//! submissions, workgroup shapes, polyfit against none.
+//! submissions, workgroup shapes; `polyfit_against_none` the bar
+//! for the correction's cost.
 
 mod common;
 
@@ -552,7 +553,25 @@ fn measure() {
             ("every pixel".into(), scene.clone(), unculled),
         ];
         report(&gpu, configs, rounds);
+    }
+}
 
+/// The bar for the correction's cost, polyfit against none at x5 on
+/// both scenes, with and without early termination, in more rounds than
+/// `measure` (the machine is shared and the ratio is close to the bar):
+/// `cargo test --release --test speed polyfit_against_none -- --ignored --nocapture`.
+#[test]
+#[ignore]
+fn polyfit_against_none() {
+    let gpu = common::gpu();
+    let rounds = 11;
+    let scenes = [
+        ("engine", engine(512)),
+        ("Marschner-Lobb 128^3", marschner_lobb_scene(128, 512)),
+    ];
+    println!("device: {}", gpu.info().name);
+    for (name, scene) in &scenes {
+        println!("\n{name}, 512x512, x5 ({rounds} interleaved rounds; ratios: medians of per-round ratios to the first row)");
         // polyfit against none with early termination (the default) and
         // without it (then both stop at the box's far side, so the ratio is
         // the correction's cost, not how soon each method's opacity saturates).

@@ -55,7 +55,8 @@ impl<R: Real> Bound<R> {
         let unit_first = scene.sampling.skip_empty && scene.sampling.correction.has_unit_target();
         let clear_cells = unit_first.then(|| ClearCells::new(&scene.volume, &table, &constants));
         if scene.sampling.skip_empty {
-            let ranges = BrickRanges::new(&scene.volume, brick_size)?;
+            let ranges =
+                BrickRanges::for_correction(&scene.volume, brick_size, scene.sampling.correction)?;
             empty_space = ranges.empty_space(&table, &constants).distances().to_vec();
             ranges.describe(&mut constants);
         }

@@ -214,7 +214,8 @@ impl PreparedScene {
             false => None,
         };
         let (bricks, rect) = if scene.sampling.skip_empty {
-            let ranges = BrickRanges::new(volume, tuning.brick_size)?;
+            let ranges =
+                BrickRanges::for_correction(volume, tuning.brick_size, scene.sampling.correction)?;
             let empty_space = ranges.empty_space(&table_entries, &params);
             ranges.describe(&mut params);
             let rect = rendered_rect(&params, scene, tuning.cull, Some(&empty_space));
