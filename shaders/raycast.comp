@@ -15,18 +15,14 @@
 //   JITTER        1: a seeded per-pixel offset of the ray start;
 //   SKIP_EMPTY    1: empty-space skipping, leaping over voxel segments whose
 //                 brick holds no opacity (the empty-space grid at binding 5)
-//                 and, under the paper's target, over single segments whose
-//                 unit sample's cell is clear (the clear-cell bits at binding 6).
+//                 and over single segments whose unit sample's cell is clear
+//                 (the clear-cell bits at binding 6).
 // Numbers that shape no code (N, projection, workgroup) are specialization
 // constants.
 #extension GL_GOOGLE_include_directive : require
 #extension GL_EXT_control_flow_attributes : require
 
 #include "correction.glsl"
-
-// The corrections with the paper's target 1 - a_u, under which a segment whose
-// unit sample is transparent composites nothing (p = 0).
-#define UNIT_TARGET (CORRECTION == CORRECTION_POLYFIT || CORRECTION == CORRECTION_EXACT || CORRECTION == CORRECTION_POLYFIT_REFINED)
 
 #ifdef NAGA_VALIDATION
 // naga cannot read the spec-constant gl_WorkGroupSize that local_size_x_id
@@ -85,11 +81,9 @@ layout(std430, set = 0, binding = 4) buffer SampleCounts {
 // The empty-space grid (src/bricks.rs): per brick the chessboard distance in
 // bricks to the nearest occupied brick (0: occupied, sample it).
 layout(set = 0, binding = 5, r8ui) uniform readonly uimage3D empty_space;
-#if UNIT_TARGET
 // The clear-cell bits (src/clear_cells.rs): 4x4x2 cells to a word, a bit set
-// where every sample in the cell has opacity 0.
+// where a segment whose unit sample lies in the cell composites nothing.
 layout(set = 0, binding = 6, r32ui) uniform readonly uimage3D clear_cells;
-#endif
 #endif
 
 struct Ray {
@@ -260,9 +254,11 @@ int empty_segments(vec3 v, vec3 segment_voxels, vec3 segment_rate) {
 }
 #endif
 
-#if SKIP_EMPTY && UNIT_TARGET
-// Whether the cell of the sample at voxel coordinates v is clear: every
-// sample in it, this one too, has opacity 0 (src/clear_cells.rs).
+#if SKIP_EMPTY
+// Whether the cell of the unit sample at voxel coordinates v is clear: the
+// segment composites nothing (src/clear_cells.rs: under the paper's target
+// every sample in the cell has opacity 0, so p = 0; otherwise every sample
+// in it and in the cells next to it).
 bool clear_cell(vec3 v) {
     ivec3 i = min(ivec3(clamp(v, vec3(0.0), vec3(params.dims - 1))), params.dims - 2);
     uint word = imageLoad(clear_cells, i >> ivec3(2, 2, 1)).r;
@@ -317,14 +313,16 @@ float correction_factor(float a[MAX_OVERSAMPLE], int count, float inv_n) {
 // and count no samples), in a loop of their own: on SIMD devices (lavapipe
 // runs both sides of a divergent branch) lanes in empty space leap ahead
 // cheaply while the others wait, and every pass of the outer loop samples.
-// With the paper's target (UNIT_TARGET) the leap also passes over each
-// segment whose unit sample's cell is clear (src/clear_cells.rs): its unit
-// sample would be transparent, so p = 0 and the segment composites nothing,
-// whatever its other samples hold. One bit read instead of N samples; a
-// segment in a cell that is not clear is sampled whole, its unit sample
-// too (taking the unit sample in the leap instead, to pass on where it is
-// transparent, made the engine 1.2x slower on lavapipe: an `if` there runs
-// for all 8 lanes of a SIMD vector whenever one of them takes it).
+// The leap also passes over each segment whose unit sample's cell is clear
+// (src/clear_cells.rs): one bit read instead of N samples. Under the
+// paper's target (polyfit, exact, polyfit-refined) a cell is clear where its
+// own samples are transparent: the unit sample would be, so p = 0 and the
+// segment composites nothing, whatever its other samples hold; for the other
+// corrections where the samples of the cells next to it are too. A segment
+// in a cell that is not clear is sampled whole (taking its unit sample in
+// the leap instead, to pass on where it is transparent, made the engine 1.2x
+// slower on lavapipe: an `if` there runs for all 8 lanes of a SIMD vector
+// whenever one of them takes it).
 vec4 march(Ray ray, uvec2 pixel, out uint samples) {
     int n = OVERSAMPLE;
     vec2 span = intersect_box(ray);
@@ -350,11 +348,9 @@ vec4 march(Ray ray, uvec2 pixel, out uint samples) {
                 // Segment k's unit sample's position, where the leap tests.
                 vec3 v = sample_position(ray, span.x, k * n);
                 int leap = empty_segments(v, segment_voxels, segment_rate);
-#if UNIT_TARGET
                 if (leap == 0 && clear_cell(v)) {
-                    leap = 1; // p = 0: the segment composites nothing
+                    leap = 1; // the segment composites nothing
                 }
-#endif
                 if (leap == 0) {
                     break;
                 }

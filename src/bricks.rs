@@ -383,9 +383,9 @@ mod tests {
             for by in 0..2 {
                 for bx in 0..5 {
                     let mut want = EMPTY_RANGE;
-                    for z in window(bz, 2, 5) {
-                        for y in window(by, 2, 9) {
-                            for x in window(bx, 2, 19) {
+                    for z in window(bz, 2, 1, 5) {
+                        for y in window(by, 2, 1, 9) {
+                            for x in window(bx, 2, 1, 19) {
                                 let v = (x + 100 * y + 10000 * z) as f32;
                                 want = fold(want, [v, v]);
                             }

@@ -1,22 +1,26 @@
-//! Clear cells: one bit per cell of the volume, set where every value a
-//! trilinear sample in the cell can take classifies to opacity 0.
-//!
-//! Under the paper's target `1 - a_u` a voxel segment whose unit sample is
-//! transparent composites nothing (p = 0), whatever its other samples hold.
-//! The ray caster (shaders/raycast.comp, `clear_cell`, and its CPU port)
-//! therefore passes over a segment whose unit sample lies in a clear cell
-//! without taking that sample: one bit read instead of eight voxel reads and
-//! a table look-up, in the leap loop where lavapipe's SIMD lanes wait for
-//! each other. Only the pipelines with that target and with empty-space
-//! skipping read it (the bricks, src/bricks.rs, pass over whole empty
-//! bricks; the bits over single segments inside occupied ones).
+//! Clear cells: one bit per cell of the volume, set where a voxel segment
+//! whose unit sample lies in the cell composites nothing, so that the ray
+//! caster (shaders/raycast.comp, `clear_cell`, and its CPU port) passes over
+//! it without taking its samples: one bit read instead of N samples, in the
+//! leap loop, inside bricks that are not empty (src/bricks.rs passes over
+//! whole empty bricks; the bits over single segments).
 //!
 //! A cell is the 2x2x2 voxels a trilinear sample reads, named by its lowest
 //! corner, `i = min(int(clamp(v, 0, dims - 1)), dims - 2)` per axis; a
 //! sample is a convex combination of them, so it lies in their value range
-//! up to rounding, which `OpaqueEntries` widens for. A clear cell's samples
-//! have opacity 0 exactly, so the image is bit for bit the one the unit
-//! sample would have given; only the sample counts change.
+//! up to rounding, which `OpaqueEntries` widens for. Which samples a bit
+//! vouches for (`Reach`) depends on the correction:
+//!
+//! - Under the paper's target `1 - a_u` a segment whose unit sample is
+//!   transparent composites nothing (p = 0), whatever its other samples
+//!   hold: the cell's own samples must have opacity 0.
+//! - The other corrections composite every sample, and a segment's samples
+//!   lie in its unit sample's cell or in the next one over on each axis
+//!   (src/bricks.rs): the samples of the cell and of the 26 around it must.
+//!
+//! Either way the skipped samples would have composited opacity 0 exactly,
+//! so the image is bit for bit the one without skipping; only the sample
+//! counts change.
 //!
 //! Bits are packed 4x4x2 cells to a 32-bit word (bit `(x & 3) | (y & 3) << 2
 //! | (z & 1) << 4` of word `(x >> 2, y >> 2, z >> 1)`), an R32_UINT image of
@@ -25,6 +29,7 @@
 use rayon::prelude::*;
 
 use crate::bricks::OpaqueEntries;
+use crate::correction::Correction;
 use crate::params::RaycastParams;
 use crate::volume::Volume;
 
@@ -47,56 +52,113 @@ fn bit(i: [u32; 3]) -> u32 {
     (i[0] & 3) | (i[1] & 3) << 2 | (i[2] & 1) << 4
 }
 
+/// Which samples a set bit vouches for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Reach {
+    /// The samples in the cell itself: enough under the paper's target,
+    /// where only the unit sample's opacity decides.
+    Cell,
+    /// The samples in the cell and in the cells next to it (26 of them):
+    /// every sample of a segment whose unit sample lies in the cell, for the
+    /// corrections that composite each sample.
+    Neighbourhood,
+}
+
+impl Reach {
+    /// The reach a ray caster with `correction` needs.
+    pub fn for_correction(correction: Correction) -> Self {
+        match correction.has_unit_target() {
+            true => Reach::Cell,
+            false => Reach::Neighbourhood,
+        }
+    }
+}
+
 impl ClearCells {
     /// The bits of `volume`'s cells under the transfer-function `table` as
     /// the ray caster classifies with it (`params`' scale, offset and last
-    /// entry). One pass over the volume, a word's slab of cells at a time.
-    pub fn new(volume: &Volume, table: &[[f32; 4]], params: &RaycastParams) -> Self {
+    /// entry), each set where every sample within `reach` classifies to
+    /// opacity 0. One pass over the volume, a word's slab of cells at a time.
+    pub fn new(volume: &Volume, table: &[[f32; 4]], params: &RaycastParams, reach: Reach) -> Self {
         let opacity = OpaqueEntries::new(table, params);
         let [nx, ny, nz] = volume.dims().map(|d| d as usize);
         let cells = [nx - 1, ny - 1, nz - 1]; // volumes have at least 2 voxels per axis
         let dims: [u32; 3] =
             std::array::from_fn(|a| (cells[a] as u32).div_ceil(1 << WORD_SHIFT[a]));
         let [wx, wy, _] = dims.map(|d| d as usize);
+        let r = match reach {
+            Reach::Cell => 0,
+            Reach::Neighbourhood => 1,
+        };
         let voxels = volume.voxels();
+        let normalised_slice = |z: usize| -> Vec<f32> {
+            (0..nx * ny)
+                .map(|i| voxels.normalised(z * nx * ny + i))
+                .collect()
+        };
+        // Whether each cell of slice z is clear itself, from its two voxel slices.
+        let cell_slice = |lower: &[f32], upper: &[f32]| -> Vec<bool> {
+            let range = |i: usize| {
+                let (a, b) = (lower[i], upper[i]);
+                [a.min(b), a.max(b)]
+            };
+            let mut clear = Vec::with_capacity(cells[0] * cells[1]);
+            for cy in 0..cells[1] {
+                for cx in 0..cells[0] {
+                    let corners = [
+                        range(cy * nx + cx),
+                        range(cy * nx + cx + 1),
+                        range((cy + 1) * nx + cx),
+                        range((cy + 1) * nx + cx + 1),
+                    ];
+                    let r = corners
+                        .iter()
+                        .fold([f32::INFINITY, f32::NEG_INFINITY], |r, c| {
+                            [r[0].min(c[0]), r[1].max(c[1])]
+                        });
+                    clear.push(!opacity.touched_by(r));
+                }
+            }
+            clear
+        };
+        // Cells within r of each other along an axis of n cells (positions
+        // past the volume's faces clamp into its border cells).
+        let near = |c: usize, n: usize| c.saturating_sub(r)..=(c + r).min(n - 1);
         let mut words = vec![0u32; dims.iter().map(|&d| d as usize).product()];
         let clear: u64 = words
             .par_chunks_mut(wx * wy)
             .enumerate()
             .map(|(wz, slab)| {
-                let mut clear = 0;
-                // Normalised voxel slices z = 2wz ..= 2wz + 2 (as far as there are).
+                // The cell slices this word's two read, and their voxel slices.
                 let z0 = 2 * wz;
-                let slices: Vec<Vec<f32>> = (z0..(z0 + 3).min(nz))
+                let z_last = (z0 + 1).min(cells[2] - 1);
+                let first = z0.saturating_sub(r);
+                let last = (z_last + r).min(cells[2] - 1);
+                let voxel_slices: Vec<Vec<f32>> =
+                    (first..=last + 1).map(normalised_slice).collect();
+                // Per cell slice, clear within r along x and y.
+                let slices: Vec<Vec<bool>> = (first..=last)
                     .map(|z| {
-                        (0..nx * ny)
-                            .map(|i| voxels.normalised(z * nx * ny + i))
-                            .collect()
+                        let own =
+                            cell_slice(&voxel_slices[z - first], &voxel_slices[z - first + 1]);
+                        let mut within = vec![false; own.len()];
+                        for cy in 0..cells[1] {
+                            for cx in 0..cells[0] {
+                                within[cy * cells[0] + cx] = near(cy, cells[1])
+                                    .all(|y| near(cx, cells[0]).all(|x| own[y * cells[0] + x]));
+                            }
+                        }
+                        within
                     })
                     .collect();
-                for cz in z0..(z0 + 2).min(cells[2]) {
-                    // The value range of each column of two voxels over z, z + 1.
-                    let (lower, upper) = (&slices[cz - z0], &slices[cz - z0 + 1]);
-                    let range = |i: usize| {
-                        let (a, b) = (lower[i], upper[i]);
-                        [a.min(b), a.max(b)]
-                    };
+                let mut clear = 0;
+                for cz in z0..=z_last {
                     for cy in 0..cells[1] {
                         for cx in 0..cells[0] {
-                            let corners = [
-                                range(cy * nx + cx),
-                                range(cy * nx + cx + 1),
-                                range((cy + 1) * nx + cx),
-                                range((cy + 1) * nx + cx + 1),
-                            ];
-                            let r = corners
-                                .iter()
-                                .fold([f32::INFINITY, f32::NEG_INFINITY], |r, c| {
-                                    [r[0].min(c[0]), r[1].max(c[1])]
-                                });
-                            if !opacity.touched_by(r) {
-                                let i = [cx, cy, cz].map(|c| c as u32);
-                                slab[(cy >> 2) * wx + (cx >> 2)] |= 1 << bit(i);
+                            let i = cy * cells[0] + cx;
+                            if near(cz, cells[2]).all(|z| slices[z - first][i]) {
+                                let cell = [cx, cy, cz].map(|c| c as u32);
+                                slab[(cy >> 2) * wx + (cx >> 2)] |= 1 << bit(cell);
                                 clear += 1;
                             }
                         }
@@ -148,7 +210,7 @@ mod tests {
 
     /// 7x6x5 voxels (6x5x4 cells: a partial word on every axis), 0 but for
     /// one voxel of 1 at `hot`, under `ramp` (opacity 0 up to 15% of the window).
-    fn clear_cells_around(hot: [u32; 3]) -> ClearCells {
+    fn clear_cells_around(hot: [u32; 3], reach: Reach) -> ClearCells {
         let dims = [7u32, 6, 5];
         let mut voxels = vec![0.0f32; 7 * 6 * 5];
         voxels[((hot[2] * dims[1] + hot[1]) * dims[0] + hot[0]) as usize] = 1.0;
@@ -162,14 +224,25 @@ mod tests {
             lighting: None,
         };
         let params = RaycastParams::new(&scene).unwrap();
-        ClearCells::new(&scene.volume, &scene.table(), &params)
+        ClearCells::new(&scene.volume, &scene.table(), &params, reach)
     }
 
-    /// The cells with the opaque voxel as a corner are not clear; every other is.
+    /// Within `reach`, the cells with the opaque voxel as a corner are not
+    /// clear (and, with the neighbourhood, the cells next to them); every
+    /// other is.
     #[test]
-    fn a_cell_is_clear_unless_a_corner_classifies_opaque() {
-        for hot in [[3, 2, 2], [0, 0, 0], [6, 5, 4], [4, 4, 1]] {
-            let cells = clear_cells_around(hot);
+    fn a_cell_is_clear_unless_a_corner_within_reach_classifies_opaque() {
+        for (hot, reach) in [[3, 2, 2], [0, 0, 0], [6, 5, 4], [4, 4, 1]]
+            .into_iter()
+            .flat_map(|hot| [(hot, Reach::Cell), (hot, Reach::Neighbourhood)])
+        {
+            let cells = clear_cells_around(hot, reach);
+            // Cells with the voxel as a corner: c in hot - 1 ..= hot per axis;
+            // their neighbours: c in hot - 2 ..= hot + 1.
+            let (below, above) = match reach {
+                Reach::Cell => (1, 0),
+                Reach::Neighbourhood => (2, 1),
+            };
             assert_eq!(cells.dims(), [2, 2, 2]);
             let mut not_clear = 0;
             for z in 0..4 {
@@ -178,11 +251,11 @@ mod tests {
                         let corner = [x, y, z]
                             .iter()
                             .zip(hot)
-                            .all(|(&c, h)| c == h || c + 1 == h);
+                            .all(|(&c, h)| c + below >= h && c <= h + above);
                         assert_eq!(
                             cells.is_clear([x, y, z]),
                             !corner,
-                            "hot {hot:?}, cell {x} {y} {z}"
+                            "hot {hot:?}, {reach:?}, cell {x} {y} {z}"
                         );
                         not_clear += corner as u32;
                     }
@@ -196,7 +269,7 @@ mod tests {
         }
         // Bits past the last cell are never set (4x4x2 words over 6x5x4
         // cells): word (1, 1, 1) holds cells x 4..=5, y 4, z 2..=3, all clear.
-        let last_word = clear_cells_around([3, 2, 2]).words()[7];
+        let last_word = clear_cells_around([3, 2, 2], Reach::Cell).words()[7];
         assert_eq!(last_word, 0b11 | 0b11 << 16, "{last_word:#034b}");
     }
 }

@@ -8,7 +8,7 @@ use rayon::prelude::*;
 
 use crate::bricks::{BrickRanges, BRICK_SIZE};
 use crate::camera::Projection;
-use crate::clear_cells::ClearCells;
+use crate::clear_cells::{ClearCells, Reach};
 use crate::image::Image;
 use crate::params::RaycastParams;
 use crate::scene::Scene;
@@ -34,7 +34,7 @@ pub struct Bound<R> {
     table: Vec<[R; 4]>,
     /// The empty-space grid's distances (none without `skip_empty`).
     empty_space: Vec<u8>,
-    /// With `skip_empty` under the paper's target.
+    /// The clear-cell bits (none without `skip_empty`).
     clear_cells: Option<ClearCells>,
     size: [u32; 2],
 }
@@ -52,8 +52,9 @@ impl<R: Real> Bound<R> {
         let voxels = scene.volume.voxels();
         let table = scene.table();
         let mut empty_space = Vec::new();
-        let unit_first = scene.sampling.skip_empty && scene.sampling.correction.has_unit_target();
-        let clear_cells = unit_first.then(|| ClearCells::new(&scene.volume, &table, &constants));
+        let reach = Reach::for_correction(scene.sampling.correction);
+        let clear_cells = (scene.sampling.skip_empty)
+            .then(|| ClearCells::new(&scene.volume, &table, &constants, reach));
         if scene.sampling.skip_empty {
             let ranges =
                 BrickRanges::for_correction(&scene.volume, brick_size, scene.sampling.correction)?;

@@ -87,8 +87,7 @@ pub struct Spec {
 
 /// What a pipeline binds: constants, the volume (normalised values, x
 /// fastest), the transfer-function table and (SKIP_EMPTY) the empty-space
-/// grid (`crate::bricks::EmptySpace::distances`) and (SKIP_EMPTY under the
-/// paper's target) the clear-cell bits.
+/// grid (`crate::bricks::EmptySpace::distances`) and the clear-cell bits.
 pub struct Raycaster<'a, R> {
     pub params: Params<R>,
     pub spec: Spec,
@@ -420,9 +419,6 @@ impl<R: Real> Raycaster<'_, R> {
             // One segment's samples (per-segment corrections only).
             let mut segment = [[R::zero(); 4]; MAX_OVERSAMPLE as usize];
             let mut segment_alpha = [R::zero(); MAX_OVERSAMPLE as usize];
-            // With skipping and the paper's target, the leap also passes over
-            // segments whose unit sample's cell is clear (p = 0).
-            let clear_cells = self.spec.skip_empty && correction.has_unit_target();
             let mut k = 0;
             while k < segments {
                 if self.spec.skip_empty {
@@ -431,8 +427,8 @@ impl<R: Real> Raycaster<'_, R> {
                         // Segment k's unit sample's position, where the leap tests.
                         let v = self.sample_position(ray, t_enter, k * n);
                         let mut leap = self.empty_segments(v, segment_voxels, segment_rate);
-                        if leap == 0 && clear_cells && self.clear_cell(v) {
-                            leap = 1; // p = 0: the segment composites nothing
+                        if leap == 0 && self.clear_cell(v) {
+                            leap = 1; // the segment composites nothing
                         }
                         if leap == 0 {
                             break;

@@ -494,7 +494,7 @@ fn bind(
     if views[3] != vk::ImageView::null() {
         writes.push(write(5).image_info(&images[3]));
     }
-    // Binding 6 likewise, only for the paper's target.
+    // Binding 6 likewise.
     if views[4] != vk::ImageView::null() {
         writes.push(write(6).image_info(&images[4]));
     }

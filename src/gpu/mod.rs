@@ -182,8 +182,8 @@ impl EmptySpaceImage {
     }
 }
 
-/// The clear-cell bits on the device (binding 6), for empty-space skipping
-/// under the paper's target: a 3D R32_UINT image of 4x4x2 cells per texel
+/// The clear-cell bits on the device (binding 6), for empty-space skipping:
+/// a 3D R32_UINT image of 4x4x2 cells per texel
 /// (`crate::clear_cells::ClearCells::words`).
 pub struct ClearCellsImage {
     image: Image,
@@ -211,8 +211,8 @@ pub struct FrameInputs<'a> {
     /// Binding 5, which pipelines with SKIP_EMPTY read; `None` leaves it
     /// unwritten (for pipelines without, which do not declare it).
     pub empty_space: Option<&'a EmptySpaceImage>,
-    /// Binding 6, which pipelines with SKIP_EMPTY and the paper's target
-    /// read; `None` leaves it unwritten.
+    /// Binding 6, which pipelines with SKIP_EMPTY read; `None` leaves it
+    /// unwritten.
     pub clear_cells: Option<&'a ClearCellsImage>,
 }
 

@@ -18,7 +18,7 @@ pub(crate) const BINDINGS: [vk::DescriptorType; 7] = [
     vk::DescriptorType::UNIFORM_BUFFER, // 3: the caller's uniform bytes
     vk::DescriptorType::STORAGE_BUFFER, // 4: per-pixel sample counts, u32, written
     vk::DescriptorType::STORAGE_IMAGE, // 5: empty-space grid, 3D, R8_UINT, read (SKIP_EMPTY)
-    vk::DescriptorType::STORAGE_IMAGE, // 6: clear-cell bits, 3D, R32_UINT, read (SKIP_EMPTY, paper's target)
+    vk::DescriptorType::STORAGE_IMAGE, // 6: clear-cell bits, 3D, R32_UINT, read (SKIP_EMPTY)
 ];
 
 /// The ray caster's push constants: the first pixel of the tile a dispatch

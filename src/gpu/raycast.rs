@@ -10,7 +10,7 @@ use super::{
 };
 use crate::bricks::{BrickRanges, EmptySpace, BRICK_SIZE};
 use crate::camera::Projection;
-use crate::clear_cells::ClearCells;
+use crate::clear_cells::{ClearCells, Reach};
 use crate::correction::MAX_OVERSAMPLE;
 use crate::image::Image;
 use crate::params::RaycastParams;
@@ -166,7 +166,7 @@ pub struct PreparedScene {
     /// The volume's brick value ranges (kept to rebuild the empty-space grid
     /// when the transfer function changes) and the grid on the device.
     bricks: Option<(BrickRanges, EmptySpaceImage)>,
-    /// With skipping under the paper's target.
+    /// With skipping.
     clear_cells: Option<ClearCellsImage>,
     pipeline: Pipeline,
     params: RaycastParams,
@@ -206,9 +206,10 @@ impl PreparedScene {
         )?;
         let table_entries = scene.table();
         let table = gpu.upload_table(&table_entries)?;
-        let clear_cells = match uses_clear_cells(scene) {
+        let reach = Reach::for_correction(scene.sampling.correction);
+        let clear_cells = match scene.sampling.skip_empty {
             true => {
-                let cells = ClearCells::new(volume, &table_entries, &params);
+                let cells = ClearCells::new(volume, &table_entries, &params, reach);
                 Some(gpu.upload_clear_cells(cells.dims(), cells.words())?)
             }
             false => None,
@@ -261,7 +262,8 @@ impl PreparedScene {
         let table = gpu.upload_table(&table_entries)?;
         let cull = self.tuning.cull;
         if let Some(image) = &self.clear_cells {
-            let cells = ClearCells::new(&scene.volume, &table_entries, &params);
+            let reach = Reach::for_correction(scene.sampling.correction);
+            let cells = ClearCells::new(&scene.volume, &table_entries, &params, reach);
             gpu.update_clear_cells(image, cells.words())?;
         }
         self.rect = match &self.bricks {
@@ -345,10 +347,4 @@ impl PreparedScene {
 /// Renders one frame of a scene on the GPU.
 pub fn render(gpu: &Gpu, scene: &Scene) -> Result<GpuFrame> {
     PreparedScene::new(gpu, scene)?.frame(gpu)
-}
-
-/// Whether a scene's pipeline reads the clear-cell bits: with skipping under
-/// the paper's target (the shader's SKIP_EMPTY && UNIT_TARGET).
-fn uses_clear_cells(scene: &Scene) -> bool {
-    scene.sampling.skip_empty && scene.sampling.correction.has_unit_target()
 }
