@@ -224,15 +224,32 @@ impl OpaqueEntries {
         if lo > hi {
             return false; // no voxels (cannot happen for a valid volume)
         }
-        let (scale, offset, last) = (self.scale, self.offset, self.last);
-        let x = |v: f64| (v * scale + offset).clamp(0.0, 1.0) * last;
-        let (a, b) = (x(lo as f64), x(hi as f64));
-        // The shader computes x in f32 (and the trilinear value may leave
-        // [lo, hi] by rounding): widen by a bound on that error, in entries.
-        let magnitude = (lo.abs().max(hi.abs()) as f64) * scale.abs() + offset.abs() + 1.0;
-        let slack = 1 + (last * 16.0 * f32::EPSILON as f64 * magnitude).ceil() as i64;
-        let first = (a.min(b).floor() as i64 - slack).clamp(0, self.max_entry);
-        let end = (a.max(b).floor() as i64 + 1 + slack).clamp(0, self.max_entry);
+        let (a, b) = (self.entry(lo), self.entry(hi));
+        self.touched_between(a.min(b), a.max(b), self.slack(lo.abs().max(hi.abs())))
+    }
+
+    /// The table entry below value `v`'s table coordinate (as `classify`
+    /// takes it, in f64); monotone in `v`, so a range's entries lie between
+    /// its ends' (for either sign of the scale).
+    pub(crate) fn entry(&self, v: f32) -> i64 {
+        // Truncation is the floor of the clamped, non-negative coordinate (and
+        // cheaper: without SSE4.1, f64::floor is a libm call).
+        ((v as f64 * self.scale + self.offset).clamp(0.0, 1.0) * self.last) as i64
+    }
+
+    /// The entries to widen by for values of magnitude up to `magnitude`: the
+    /// shader computes the table coordinate in f32 (and a trilinear value may
+    /// leave its corners' range by rounding); a bound on that error, in entries.
+    pub(crate) fn slack(&self, magnitude: f32) -> i64 {
+        let m = magnitude as f64 * self.scale.abs() + self.offset.abs() + 1.0;
+        1 + (self.last * 16.0 * f32::EPSILON as f64 * m).ceil() as i64
+    }
+
+    /// Whether an entry from `first - slack` to `last + 1 + slack` has
+    /// opacity != 0.
+    pub(crate) fn touched_between(&self, first: i64, last: i64, slack: i64) -> bool {
+        let first = (first - slack).clamp(0, self.max_entry);
+        let end = (last + 1 + slack).clamp(0, self.max_entry);
         self.nonzero[end as usize + 1] > self.nonzero[first as usize]
     }
 }

@@ -81,8 +81,9 @@ impl ClearCells {
     /// opacity 0. One pass over the volume, a word's slab of cells at a time.
     pub fn new(volume: &Volume, table: &[[f32; 4]], params: &RaycastParams, reach: Reach) -> Self {
         let opacity = OpaqueEntries::new(table, params);
-        let [nx, ny, nz] = volume.dims().map(|d| d as usize);
-        let cells = [nx - 1, ny - 1, nz - 1]; // volumes have at least 2 voxels per axis
+        let [nx, ny, _] = volume.dims().map(|d| d as usize);
+        // Volumes have at least 2 voxels per axis.
+        let cells = volume.dims().map(|d| d as usize - 1);
         let dims: [u32; 3] =
             std::array::from_fn(|a| (cells[a] as u32).div_ceil(1 << WORD_SHIFT[a]));
         let [wx, wy, _] = dims.map(|d| d as usize);
@@ -91,74 +92,93 @@ impl ClearCells {
             Reach::Neighbourhood => 1,
         };
         let voxels = volume.voxels();
-        let normalised_slice = |z: usize| -> Vec<f32> {
-            (0..nx * ny)
-                .map(|i| voxels.normalised(z * nx * ny + i))
+        // A voxel slice's table entries (`OpaqueEntries::entry`; a table has
+        // far fewer than 2^31) and the largest magnitude of its values.
+        let entry_slice = |z: usize| -> (Vec<i32>, f32) {
+            let mut magnitude = 0.0f32;
+            let entries = voxels.map_normalised(z * nx * ny..(z + 1) * nx * ny, |v| {
+                magnitude = magnitude.max(v.abs());
+                opacity.entry(v) as i32
+            });
+            (entries, magnitude)
+        };
+        // Whether each cell of a slice is clear itself, from the entries of
+        // its two voxel slices: the range of its corners' entries (min and max
+        // over z, then x, then y), widened by the slack for the largest
+        // magnitude around (at least that of the cell's own values: never
+        // clear where `touched_by` of their range would say not).
+        let cell_slice = |lower: &[i32], upper: &[i32], slack: i64| -> Vec<bool> {
+            let (cx, cy) = (cells[0], cells[1]);
+            let column: Vec<[i32; 2]> = lower
+                .iter()
+                .zip(upper)
+                .map(|(&a, &b)| [a.min(b), a.max(b)])
+                .collect();
+            let join = |a: [i32; 2], b: [i32; 2]| [a[0].min(b[0]), a[1].max(b[1])];
+            let mut pairs = Vec::with_capacity(cx * ny);
+            for row in column.chunks_exact(nx) {
+                pairs.extend(row.windows(2).map(|w| join(w[0], w[1])));
+            }
+            (0..cx * cy)
+                .map(|i| {
+                    let [first, last] = join(pairs[i], pairs[i + cx]);
+                    !opacity.touched_between(first as i64, last as i64, slack)
+                })
                 .collect()
         };
-        // Whether each cell of slice z is clear itself, from its two voxel slices.
-        let cell_slice = |lower: &[f32], upper: &[f32]| -> Vec<bool> {
-            let range = |i: usize| {
-                let (a, b) = (lower[i], upper[i]);
-                [a.min(b), a.max(b)]
-            };
-            let mut clear = Vec::with_capacity(cells[0] * cells[1]);
-            for cy in 0..cells[1] {
-                for cx in 0..cells[0] {
-                    let corners = [
-                        range(cy * nx + cx),
-                        range(cy * nx + cx + 1),
-                        range((cy + 1) * nx + cx),
-                        range((cy + 1) * nx + cx + 1),
-                    ];
-                    let r = corners
-                        .iter()
-                        .fold([f32::INFINITY, f32::NEG_INFINITY], |r, c| {
-                            [r[0].min(c[0]), r[1].max(c[1])]
-                        });
-                    clear.push(!opacity.touched_by(r));
-                }
+        // Clear within r cells along x and y too (positions past the
+        // volume's faces clamp into its border cells, so the cells next to a
+        // border cell are only those inside).
+        let within_slice = |own: Vec<bool>| -> Vec<bool> {
+            if r == 0 {
+                return own;
             }
-            clear
+            let (cx, cy) = (cells[0], cells[1]);
+            let along_x: Vec<bool> = (0..cx * cy)
+                .map(|i| {
+                    let x = i % cx;
+                    own[i] && (x == 0 || own[i - 1]) && (x + 1 == cx || own[i + 1])
+                })
+                .collect();
+            (0..cx * cy)
+                .map(|i| {
+                    let y = i / cx;
+                    along_x[i] && (y == 0 || along_x[i - cx]) && (y + 1 == cy || along_x[i + cx])
+                })
+                .collect()
         };
-        // Cells within r of each other along an axis of n cells (positions
-        // past the volume's faces clamp into its border cells).
-        let near = |c: usize, n: usize| c.saturating_sub(r)..=(c + r).min(n - 1);
         let mut words = vec![0u32; dims.iter().map(|&d| d as usize).product()];
+        // Slabs of SLAB_WORDS words along z per task, so that the slices
+        // within r of a slab's are few next to its own.
+        const SLAB_WORDS: usize = 4;
         let clear: u64 = words
-            .par_chunks_mut(wx * wy)
+            .par_chunks_mut(wx * wy * SLAB_WORDS)
             .enumerate()
-            .map(|(wz, slab)| {
-                // The cell slices this word's two read, and their voxel slices.
-                let z0 = 2 * wz;
-                let z_last = (z0 + 1).min(cells[2] - 1);
+            .map(|(task, slab)| {
+                // This slab's cell slices, those within r of them, and their
+                // voxel slices.
+                let z0 = 2 * SLAB_WORDS * task;
+                let z_last = (z0 + 2 * SLAB_WORDS - 1).min(cells[2] - 1);
                 let first = z0.saturating_sub(r);
                 let last = (z_last + r).min(cells[2] - 1);
-                let voxel_slices: Vec<Vec<f32>> =
-                    (first..=last + 1).map(normalised_slice).collect();
-                // Per cell slice, clear within r along x and y.
-                let slices: Vec<Vec<bool>> = (first..=last)
-                    .map(|z| {
-                        let own =
-                            cell_slice(&voxel_slices[z - first], &voxel_slices[z - first + 1]);
-                        let mut within = vec![false; own.len()];
-                        for cy in 0..cells[1] {
-                            for cx in 0..cells[0] {
-                                within[cy * cells[0] + cx] = near(cy, cells[1])
-                                    .all(|y| near(cx, cells[0]).all(|x| own[y * cells[0] + x]));
-                            }
-                        }
-                        within
-                    })
+                let voxel_slices: Vec<(Vec<i32>, f32)> =
+                    (first..=last + 1).map(entry_slice).collect();
+                let magnitude = voxel_slices.iter().map(|s| s.1).fold(0.0, f32::max);
+                let slack = opacity.slack(magnitude);
+                let slices: Vec<Vec<bool>> = voxel_slices
+                    .windows(2)
+                    .map(|pair| within_slice(cell_slice(&pair[0].0, &pair[1].0, slack)))
                     .collect();
                 let mut clear = 0;
                 for cz in z0..=z_last {
+                    let near = cz.saturating_sub(r)..=(cz + r).min(cells[2] - 1);
                     for cy in 0..cells[1] {
                         for cx in 0..cells[0] {
                             let i = cy * cells[0] + cx;
-                            if near(cz, cells[2]).all(|z| slices[z - first][i]) {
+                            if near.clone().all(|z| slices[z - first][i]) {
                                 let cell = [cx, cy, cz].map(|c| c as u32);
-                                slab[(cy >> 2) * wx + (cx >> 2)] |= 1 << bit(cell);
+                                let word = (((cz - z0) >> 1) * wy + (cy >> 2)) * wx + (cx >> 2);
+                                slab[word] |= 1 << bit(cell);
                                 clear += 1;
                             }
                         }
@@ -271,5 +291,69 @@ mod tests {
         // cells): word (1, 1, 1) holds cells x 4..=5, y 4, z 2..=3, all clear.
         let last_word = clear_cells_around([3, 2, 2], Reach::Cell).words()[7];
         assert_eq!(last_word, 0b11 | 0b11 << 16, "{last_word:#034b}");
+    }
+
+    /// Against the definition, cell by cell, on a volume of several slabs:
+    /// a cell is clear where the range of its 8 voxels touches no opaque
+    /// entry, and within the neighbourhood where every cell next to it is.
+    #[test]
+    fn the_bits_are_the_definition() {
+        let dims = [13u32, 11, 37]; // 36 cells along z: 18 words, 5 slabs of 4
+        let mut voxels = Vec::new();
+        let mut state = 12345u32;
+        for _ in 0..dims.iter().product::<u32>() {
+            state = state.wrapping_mul(1664525).wrapping_add(1013904223);
+            // Mostly below ramp's opaque range (15% of the window), some above.
+            voxels.push(if state >> 28 == 0 {
+                0.5
+            } else {
+                (state >> 8) as f32 / 2e8
+            });
+        }
+        let volume = Volume::new(dims, [1.0; 3], Voxels::F32(voxels.clone())).unwrap();
+        let camera = Camera::orbit(volume.extent(), 0.0, 0.0, Projection::Perspective, 8, 8);
+        let scene = Scene {
+            transfer: TransferFunction::preset("ramp", [0.0, 1.0]).unwrap(),
+            volume,
+            camera,
+            sampling: Sampling::default(),
+            lighting: None,
+        };
+        let params = RaycastParams::new(&scene).unwrap();
+        let table = scene.table();
+        let opacity = OpaqueEntries::new(&table, &params);
+        let at = |x: u32, y: u32, z: u32| voxels[((z * dims[1] + y) * dims[0] + x) as usize];
+        let cells = dims.map(|d| d - 1);
+        let own = |[x, y, z]: [u32; 3]| {
+            let corners = (0..8).map(|c| at(x + (c & 1), y + (c >> 1 & 1), z + (c >> 2 & 1)));
+            let range = corners.fold([f32::INFINITY, f32::NEG_INFINITY], |r, v| {
+                [r[0].min(v), r[1].max(v)]
+            });
+            !opacity.touched_by(range)
+        };
+        let near = |c: u32, n: u32| c.saturating_sub(1)..=(c + 1).min(n - 1);
+        let bits = ClearCells::new(&scene.volume, &table, &params, Reach::Cell);
+        let wide = ClearCells::new(&scene.volume, &table, &params, Reach::Neighbourhood);
+        let (mut clear, mut clear_wide) = (0, 0);
+        for z in 0..cells[2] {
+            for y in 0..cells[1] {
+                for x in 0..cells[0] {
+                    let expected = own([x, y, z]);
+                    assert_eq!(bits.is_clear([x, y, z]), expected, "cell {x} {y} {z}");
+                    let expected_wide = near(z, cells[2]).all(|z| {
+                        near(y, cells[1]).all(|y| near(x, cells[0]).all(|x| own([x, y, z])))
+                    });
+                    assert_eq!(wide.is_clear([x, y, z]), expected_wide, "wide {x} {y} {z}");
+                    clear += expected as u32;
+                    clear_wide += expected_wide as u32;
+                }
+            }
+        }
+        // Neither all nor none (so the comparison says something).
+        let all = cells.iter().product::<u32>();
+        assert!(
+            0 < clear_wide && clear_wide < clear && clear < all,
+            "{clear_wide} {clear} {all}"
+        );
     }
 }

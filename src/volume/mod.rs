@@ -178,6 +178,28 @@ impl Voxels {
         }
     }
 
+    /// Voxels `range` as the shader reads them (`normalised`), each through
+    /// `f`: one match for the whole run, so the loop is tight.
+    pub fn map_normalised<T>(
+        &self,
+        range: std::ops::Range<usize>,
+        mut f: impl FnMut(f32) -> T,
+    ) -> Vec<T> {
+        match self {
+            Voxels::U8(v) => v[range].iter().map(|&x| f(x as f32 / 255.0)).collect(),
+            Voxels::U16(v) => v[range].iter().map(|&x| f(x as f32 / 65535.0)).collect(),
+            Voxels::I8(v) => v[range]
+                .iter()
+                .map(|&x| f((x as f32 / 127.0).max(-1.0)))
+                .collect(),
+            Voxels::I16(v) => v[range]
+                .iter()
+                .map(|&x| f((x as f32 / 32767.0).max(-1.0)))
+                .collect(),
+            Voxels::F32(v) => v[range].iter().map(|&x| f(x)).collect(),
+        }
+    }
+
     /// The raw bytes, little-endian, as uploaded to the GPU.
     pub fn to_le_bytes(&self) -> Vec<u8> {
         match self {
