@@ -44,15 +44,12 @@ fn pipelines_hold_only_what_their_scene_uses() {
                 found.functions.join(" ")
             );
             // Lighting alone brings the gradient's six extra volume reads and
-            // the specular pow; jitter alone brings the hash. Under the
-            // paper's target the leap reads its unit sample at a call site of
-            // its own (classified there, shaded only once composited).
-            let unit_target = matches!(
-                correction,
-                Correction::Polyfit | Correction::Exact | Correction::PolyfitRefined
-            );
-            let reads = 1 + unit_target as usize + if lighting { 6 } else { 0 };
+            // the specular pow; jitter alone brings the hash. Every method
+            // reads the volume at one call site (the leap reads the
+            // clear-cell bits, not the volume), and skips with clear cells.
+            let reads = 1 + if lighting { 6 } else { 0 };
             assert_eq!(found.volume_samples, reads, "{correction} {found:?}");
+            assert!(has(&found, "clear_cell"), "{correction} {found:?}");
             assert_eq!(has(&found, "shade"), lighting);
             assert_eq!(has(&found, "jitter_offset"), jitter);
             // Only pow and pow-target need transcendentals.
