@@ -18,7 +18,10 @@
 //! axis, B the brick size) takes the min and max over voxels
 //! bB - 1 ..= bB + B + 1. A trilinear sample is a convex combination of its
 //! cell's voxels, so it lies in that range up to rounding, which the table
-//! look-up below widens for.
+//! look-up below widens for. Under the paper's target (`for_correction`) a
+//! segment whose unit sample is transparent composites nothing, so there a
+//! brick covers only its own cells' voxels, bB ..= bB + B (more bricks are
+//! empty).
 //!
 //! A brick is empty when every transfer-function table entry that a value in
 //! its range can touch (with a margin for rounding) has opacity exactly 0:
@@ -413,6 +416,12 @@ mod tests {
             }
         }
         assert!(BrickRanges::new(&vol, 3).is_err());
+        // Under the paper's target, a brick's own cells only: brick (1, 1, 0)
+        // reads x voxels 4..=8, y 4..=8, z 0..=4.
+        let own = BrickRanges::for_correction(&vol, 4, Correction::Polyfit).unwrap();
+        assert_eq!(own.range(1 + 5), [(4 + 400) as f32, (8 + 800 + 40000) as f32]);
+        let table = BrickRanges::for_correction(&vol, 4, Correction::Table).unwrap();
+        assert_eq!(table, ranges);
     }
 
     #[test]
