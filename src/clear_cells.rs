@@ -24,7 +24,8 @@
 //!
 //! Bits are packed 4x4x2 cells to a 32-bit word (bit `(x & 3) | (y & 3) << 2
 //! | (z & 1) << 4` of word `(x >> 2, y >> 2, z >> 1)`), an R32_UINT image of
-//! a 32nd of a byte per cell: a 128th of a float volume's memory.
+//! an eighth of a byte per cell: an eighth of a uint8 volume's memory, a
+//! 32nd of a float volume's.
 
 use rayon::prelude::*;
 
