@@ -8,8 +8,8 @@
 //! running the ray caster. That pays on lavapipe above all, where every loop
 //! body of the shader runs at least once per SIMD vector, whatever its lanes
 //! decide: a vector of rays that all miss the volume costs a whole pass of the
-//! ray loop (a unit sample and a segment's samples), about a fifth of the
-//! Marschner-Lobb frame (README, "Speed").
+//! ray loop (the leap's tests and a segment's samples), about a fifth of the
+//! Marschner-Lobb frame before culling (README, "Speed").
 //!
 //! The rectangle is conservative: it is the projection of the box of all
 //! occupied bricks (widened for rounding, clipped to the volume box), and a
