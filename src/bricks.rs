@@ -419,7 +419,10 @@ mod tests {
         // Under the paper's target, a brick's own cells only: brick (1, 1, 0)
         // reads x voxels 4..=8, y 4..=8, z 0..=4.
         let own = BrickRanges::for_correction(&vol, 4, Correction::Polyfit).unwrap();
-        assert_eq!(own.range(1 + 5), [(4 + 400) as f32, (8 + 800 + 40000) as f32]);
+        assert_eq!(
+            own.range(1 + 5),
+            [(4 + 400) as f32, (8 + 800 + 40000) as f32]
+        );
         let table = BrickRanges::for_correction(&vol, 4, Correction::Table).unwrap();
         assert_eq!(table, ranges);
     }
