@@ -12,6 +12,8 @@
 #        --volume ../shared/data/engine.nrrd --size 512x512
 # Prints, per method, each commit's median over rounds, its samples per
 # frame, and B / A as the median (and range) of the per-round ratios.
+# VOXCAST_BIN_A and VOXCAST_BIN_B, if both set, are the binaries to time
+# instead (REV_A and REV_B are then only their labels; the tests use this).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -40,7 +42,13 @@ bash scripts/setup.sh
 root=$(pwd)
 mkdir -p target/ab
 bins=()
-for rev in "${revs[@]}"; do
+if [ -n "${VOXCAST_BIN_A:-}" ] && [ -n "${VOXCAST_BIN_B:-}" ]; then
+  bins=("$VOXCAST_BIN_A" "$VOXCAST_BIN_B")
+  revs_to_build=()
+else
+  revs_to_build=("${revs[@]}")
+fi
+for rev in ${revs_to_build[@]+"${revs_to_build[@]}"}; do
   sha=$(git rev-parse --verify --quiet "$rev^{commit}") || { echo "ab-commits: no commit $rev" >&2; exit 2; }
   bin="$root/target/ab/voxcast-$sha"
   if [ ! -x "$bin" ]; then

@@ -366,6 +366,63 @@ fn scaling_writes_its_report() {
     assert!(last["volume_bytes"].as_u64().unwrap() >= side.pow(3));
 }
 
+/// scripts/ab-commits.sh interleaves two builds and reports their ratio
+/// (here the test's binary twice, under two labels, which skips the builds);
+/// bad arguments are refused before anything is built.
+#[test]
+fn ab_commits_script_compares_two_builds() {
+    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/scripts/ab-commits.sh");
+    let bin = env!("CARGO_BIN_EXE_voxcast");
+    let run = Command::new("bash")
+        .arg(script)
+        .args([
+            "--rounds",
+            "2",
+            "--methods",
+            "polyfit,none",
+            "old",
+            "new",
+            "--",
+        ])
+        .args(["--ml-size", "16", "--size", "24x16"])
+        .env("VOXCAST_BIN_A", bin)
+        .env("VOXCAST_BIN_B", bin)
+        .output()
+        .unwrap();
+    assert!(run.status.success(), "{}", stderr(&run));
+    let table = String::from_utf8_lossy(&run.stdout);
+    assert!(
+        table.contains("| method | old ms | old samples | new ms |"),
+        "{table}"
+    );
+    for method in ["polyfit", "none"] {
+        let row = table
+            .lines()
+            .find(|l| l.starts_with(&format!("| {method} |")))
+            .unwrap_or_else(|| panic!("no {method} row in:\n{table}"));
+        // The same binary on both sides: the same samples.
+        let cells: Vec<&str> = row.split('|').map(str::trim).collect();
+        assert_eq!(cells[3], cells[5], "{row}");
+    }
+    for args in [
+        &["only-one"][..],
+        &["--rounds", "0", "a", "b"],
+        &["a", "b", "c"],
+    ] {
+        let refused = Command::new("bash")
+            .arg(script)
+            .args(args)
+            .output()
+            .unwrap();
+        assert_eq!(
+            refused.status.code(),
+            Some(2),
+            "{args:?}: {}",
+            stderr(&refused)
+        );
+    }
+}
+
 /// scripts/gpu-bench.sh is ready for a real GPU: here it runs on lavapipe,
 /// quick, with the test's binary.
 #[test]
