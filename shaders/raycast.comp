@@ -215,9 +215,16 @@ vec4 sample_ray(Ray ray, float t_start, int j) {
 // the rounding of sample positions (about 1e-3 voxels at 8192 voxels).
 #define LEAP_MARGIN 0.0625
 
+// The cell (its lowest voxel) of the sample at voxel coordinates v: the
+// 2x2x2 voxels sample_volume reads. The leap tests the brick grid and the
+// clear-cell bits at the cell of each segment's unit sample.
+ivec3 cell_of(vec3 v) {
+    return min(ivec3(clamp(v, vec3(0.0), vec3(params.dims - 1))), params.dims - 2);
+}
+
 // How many voxel segments from segment k on composite nothing: 0 when the
-// brick of the cell of segment k's unit sample (at voxel coordinates v) is
-// occupied. A segment's samples stay
+// brick of `cell`, the cell of segment k's unit sample (at voxel coordinates
+// v), is occupied. A segment's samples stay
 // within one cell of its unit sample's on every axis, and the bricks' value
 // ranges cover one cell around their own (src/bricks.rs), so every sample of a
 // segment whose unit sample lies in an empty brick has opacity 0 exactly. A
@@ -227,9 +234,8 @@ vec4 sample_ray(Ray ray, float t_start, int j) {
 // `segment_rate` is its reciprocal (per ray: a multiplication here, not a
 // division). The leap only saves tests: it passes no segment the test would
 // sample, so devices that round differently still sample the same segments.
-int empty_segments(vec3 v, vec3 segment_voxels, vec3 segment_rate) {
-    vec3 c = clamp(v, vec3(0.0), vec3(params.dims - 1));
-    ivec3 b = min(ivec3(c), params.dims - 2) >> params.brick_shift;
+int empty_segments(ivec3 cell, vec3 v, vec3 segment_voxels, vec3 segment_rate) {
+    ivec3 b = cell >> params.brick_shift;
     int d = int(imageLoad(empty_space, b).r);
     if (d == 0) {
         return 0;
@@ -255,12 +261,11 @@ int empty_segments(vec3 v, vec3 segment_voxels, vec3 segment_rate) {
 #endif
 
 #if SKIP_EMPTY
-// Whether the cell of the unit sample at voxel coordinates v is clear: the
-// segment composites nothing (src/clear_cells.rs: under the paper's target
-// every sample in the cell has opacity 0, so p = 0; otherwise every sample
-// in it and in the cells next to it).
-bool clear_cell(vec3 v) {
-    ivec3 i = min(ivec3(clamp(v, vec3(0.0), vec3(params.dims - 1))), params.dims - 2);
+// Whether `cell`, the cell of a segment's unit sample, is clear: the segment
+// composites nothing (src/clear_cells.rs: under the paper's target every
+// sample in the cell has opacity 0, so p = 0; otherwise every sample in it
+// and in the cells next to it).
+bool clear_cell(ivec3 i) {
     uint word = imageLoad(clear_cells, i >> ivec3(2, 2, 1)).r;
     return ((word >> uint((i.x & 3) | (i.y & 3) << 2 | (i.z & 1) << 4)) & 1u) != 0u;
 }
@@ -347,8 +352,9 @@ vec4 march(Ray ray, uvec2 pixel, out uint samples) {
             while (k < segments) {
                 // Segment k's unit sample's position, where the leap tests.
                 vec3 v = sample_position(ray, span.x, k * n);
-                int leap = empty_segments(v, segment_voxels, segment_rate);
-                if (leap == 0 && clear_cell(v)) {
+                ivec3 cell = cell_of(v);
+                int leap = empty_segments(cell, v, segment_voxels, segment_rate);
+                if (leap == 0 && clear_cell(cell)) {
                     leap = 1; // the segment composites nothing
                 }
                 if (leap == 0) {

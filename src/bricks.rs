@@ -73,17 +73,12 @@ fn fold(range: [f32; 2], value: [f32; 2]) -> [f32; 2] {
 const EMPTY_RANGE: [f32; 2] = [f32::INFINITY, f32::NEG_INFINITY];
 
 impl BrickRanges {
-    /// The ranges of `volume`'s bricks of `brick_size` cells per axis (a power
-    /// of two, 1..=1024), each over its cells and one more cell on every side:
-    /// every sample of a segment whose unit sample lies in the brick.
-    pub fn new(volume: &Volume, brick_size: u32) -> Result<Self> {
-        Self::with_margin(volume, brick_size, 1)
-    }
-
-    /// The ranges a ray caster with `correction` needs: under the paper's
-    /// target (`Correction::has_unit_target`) a segment whose unit sample is
-    /// transparent composites nothing, so a brick need cover only its own
-    /// cells (more bricks are empty); otherwise `new`'s.
+    /// The ranges a ray caster with `correction` needs: each brick's over
+    /// every sample of a segment whose unit sample lies in it, its cells and
+    /// one more cell on every side; under the paper's target
+    /// (`Correction::has_unit_target`) a segment whose unit sample is
+    /// transparent composites nothing, so there a brick covers only its own
+    /// cells (more bricks are empty).
     pub fn for_correction(
         volume: &Volume,
         brick_size: u32,
@@ -93,7 +88,8 @@ impl BrickRanges {
         Self::with_margin(volume, brick_size, margin)
     }
 
-    /// The ranges over each brick's cells and `margin` more cells on every
+    /// The ranges of `volume`'s bricks of `brick_size` cells per axis (a power
+    /// of two, 1..=1024), each over its cells and `margin` more cells on every
     /// side. Three separable passes (x, y, z) of min/max windows.
     pub fn with_margin(volume: &Volume, brick_size: u32, margin: usize) -> Result<Self> {
         if !brick_size.is_power_of_two() || brick_size > 1024 {
@@ -113,7 +109,7 @@ impl BrickRanges {
             .enumerate()
             .for_each(|(row, out)| {
                 let start = row * nx;
-                let values: Vec<f32> = (start..start + nx).map(|i| voxels.normalised(i)).collect();
+                let values = voxels.map_normalised(start..start + nx, |v| v);
                 for (b, range) in out.iter_mut().enumerate() {
                     *range = values[window(b, shift, margin, nx)]
                         .iter()
@@ -392,7 +388,7 @@ mod tests {
     fn ranges_cover_the_cells_and_one_more_cell_on_each_side() {
         let dims = [19, 9, 5];
         let vol = volume(dims, |x, y, z| (x + 100 * y + 10000 * z) as f32);
-        let ranges = BrickRanges::new(&vol, 4).unwrap();
+        let ranges = BrickRanges::with_margin(&vol, 4, 1).unwrap();
         // 18 cells along x: 5 bricks; 8 along y: 2; 4 along z: 1.
         assert_eq!(ranges.dims(), [5, 2, 1]);
         // Brick (1, 1, 0): x voxels 3..=9, y 3..=8 (clamped), z 0..=4 (clamped).
@@ -415,7 +411,7 @@ mod tests {
                 }
             }
         }
-        assert!(BrickRanges::new(&vol, 3).is_err());
+        assert!(BrickRanges::with_margin(&vol, 3, 1).is_err());
         // Under the paper's target, a brick's own cells only: brick (1, 1, 0)
         // reads x voxels 4..=8, y 4..=8, z 0..=4.
         let own = BrickRanges::for_correction(&vol, 4, Correction::Polyfit).unwrap();
@@ -433,7 +429,7 @@ mod tests {
         let vol = volume([33, 33, 33], |x, y, z| {
             ((x, y, z) == (20, 20, 20)) as u32 as f32
         });
-        let ranges = BrickRanges::new(&vol, 8).unwrap();
+        let ranges = BrickRanges::with_margin(&vol, 8, 1).unwrap();
         let table: Vec<[f32; 4]> = (0..1024)
             .map(|i| [1.0, 1.0, 1.0, if i > 1000 { 0.5 } else { 0.0 }])
             .collect();
@@ -461,7 +457,7 @@ mod tests {
         let vol = volume([33, 33, 33], |x, y, z| {
             ((x, y, z) == (17, 17, 17)) as u32 as f32
         });
-        let grid = BrickRanges::new(&vol, 8)
+        let grid = BrickRanges::with_margin(&vol, 8, 1)
             .unwrap()
             .empty_space(&table, &params);
         let count = (0..grid.bricks())

@@ -34,23 +34,28 @@ use crate::correction::Correction;
 use crate::params::RaycastParams;
 use crate::volume::Volume;
 
-/// Cells per word along x, y and z, as shifts.
-pub const WORD_SHIFT: [u32; 3] = [2, 2, 1];
-
 /// The clear-cell bits of a volume under a transfer function.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct ClearCells {
-    /// Words along x, y, z.
-    dims: [u32; 3],
-    /// x fastest.
+    /// Cells along x, y, z (voxels - 1).
+    cells: [u32; 3],
+    /// x fastest; bits past the last cell are 0.
     words: Vec<u32>,
-    clear: u64,
-    cells: u64,
 }
 
-/// The bit of cell `i` within its word.
-fn bit(i: [u32; 3]) -> u32 {
-    (i[0] & 3) | (i[1] & 3) << 2 | (i[2] & 1) << 4
+/// Words along x, y, z for `cells` cells (4x4x2 cells to a word).
+fn word_dims(cells: [u32; 3]) -> [u32; 3] {
+    [
+        cells[0].div_ceil(4),
+        cells[1].div_ceil(4),
+        cells[2].div_ceil(2),
+    ]
+}
+
+/// The word of cell `i` in a grid `wx` x `wy` words across, and its bit there.
+fn word_and_bit(i: [usize; 3], [wx, wy]: [usize; 2]) -> (usize, u32) {
+    let word = ((i[2] >> 1) * wy + (i[1] >> 2)) * wx + (i[0] >> 2);
+    (word, (i[0] & 3 | (i[1] & 3) << 2 | (i[2] & 1) << 4) as u32)
 }
 
 /// Which samples a set bit vouches for.
@@ -84,9 +89,9 @@ impl ClearCells {
         let opacity = OpaqueEntries::new(table, params);
         let [nx, ny, _] = volume.dims().map(|d| d as usize);
         // Volumes have at least 2 voxels per axis.
-        let cells = volume.dims().map(|d| d as usize - 1);
-        let dims: [u32; 3] =
-            std::array::from_fn(|a| (cells[a] as u32).div_ceil(1 << WORD_SHIFT[a]));
+        let cell_dims = volume.dims().map(|d| d - 1);
+        let cells = cell_dims.map(|c| c as usize);
+        let dims = word_dims(cell_dims);
         let [wx, wy, _] = dims.map(|d| d as usize);
         let r = match reach {
             Reach::Cell => 0,
@@ -152,10 +157,10 @@ impl ClearCells {
         // Slabs of SLAB_WORDS words along z per task, so that the slices
         // within r of a slab's are few next to its own.
         const SLAB_WORDS: usize = 4;
-        let clear: u64 = words
+        words
             .par_chunks_mut(wx * wy * SLAB_WORDS)
             .enumerate()
-            .map(|(task, slab)| {
+            .for_each(|(task, slab)| {
                 // This slab's cell slices, those within r of them, and their
                 // voxel slices.
                 let z0 = 2 * SLAB_WORDS * task;
@@ -170,35 +175,29 @@ impl ClearCells {
                     .windows(2)
                     .map(|pair| within_slice(cell_slice(&pair[0].0, &pair[1].0, slack)))
                     .collect();
-                let mut clear = 0;
+                let slab_start = task * SLAB_WORDS * wx * wy;
                 for cz in z0..=z_last {
                     let near = cz.saturating_sub(r)..=(cz + r).min(cells[2] - 1);
                     for cy in 0..cells[1] {
                         for cx in 0..cells[0] {
                             let i = cy * cells[0] + cx;
                             if near.clone().all(|z| slices[z - first][i]) {
-                                let cell = [cx, cy, cz].map(|c| c as u32);
-                                let word = (((cz - z0) >> 1) * wy + (cy >> 2)) * wx + (cx >> 2);
-                                slab[word] |= 1 << bit(cell);
-                                clear += 1;
+                                let (word, bit) = word_and_bit([cx, cy, cz], [wx, wy]);
+                                slab[word - slab_start] |= 1 << bit;
                             }
                         }
                     }
                 }
-                clear
-            })
-            .sum();
+            });
         ClearCells {
-            dims,
+            cells: cell_dims,
             words,
-            clear,
-            cells: cells.iter().map(|&c| c as u64).product(),
         }
     }
 
     /// Words along x, y, z (the R32_UINT image's size).
     pub fn dims(&self) -> [u32; 3] {
-        self.dims
+        word_dims(self.cells)
     }
 
     /// The words, x fastest, as the GPU binds them.
@@ -208,16 +207,16 @@ impl ClearCells {
 
     /// Whether cell `i` (its lowest voxel) is clear: the shader's `clear_cell`.
     pub fn is_clear(&self, i: [u32; 3]) -> bool {
-        let w = i.map(|c| c as usize);
-        let [wx, wy, _] = self.dims.map(|d| d as usize);
-        let index =
-            ((w[2] >> WORD_SHIFT[2]) * wy + (w[1] >> WORD_SHIFT[1])) * wx + (w[0] >> WORD_SHIFT[0]);
-        self.words[index] >> bit(i) & 1 != 0
+        let [wx, wy, _] = self.dims().map(|d| d as usize);
+        let (word, bit) = word_and_bit(i.map(|c| c as usize), [wx, wy]);
+        self.words[word] >> bit & 1 != 0
     }
 
     /// The share of cells that are clear.
     pub fn clear_fraction(&self) -> f64 {
-        self.clear as f64 / self.cells as f64
+        let clear: u32 = self.words.iter().map(|w| w.count_ones()).sum();
+        let cells: u64 = self.cells.iter().map(|&c| c as u64).product();
+        clear as f64 / cells as f64
     }
 }
 
@@ -229,12 +228,9 @@ mod tests {
     use crate::volume::Voxels;
     use crate::{Camera, Projection, Sampling};
 
-    /// 7x6x5 voxels (6x5x4 cells: a partial word on every axis), 0 but for
-    /// one voxel of 1 at `hot`, under `ramp` (opacity 0 up to 15% of the window).
-    fn clear_cells_around(hot: [u32; 3], reach: Reach) -> ClearCells {
-        let dims = [7u32, 6, 5];
-        let mut voxels = vec![0.0f32; 7 * 6 * 5];
-        voxels[((hot[2] * dims[1] + hot[1]) * dims[0] + hot[0]) as usize] = 1.0;
+    /// Float voxels of `dims` under `ramp` over [0, 1] (opacity 0 up to 15%
+    /// of the window): the scene's table and constants.
+    fn ramp(dims: [u32; 3], voxels: Vec<f32>) -> (Volume, Vec<[f32; 4]>, RaycastParams) {
         let volume = Volume::new(dims, [1.0; 3], Voxels::F32(voxels)).unwrap();
         let camera = Camera::orbit(volume.extent(), 0.0, 0.0, Projection::Perspective, 8, 8);
         let scene = Scene {
@@ -244,8 +240,18 @@ mod tests {
             sampling: Sampling::default(),
             lighting: None,
         };
-        let params = RaycastParams::new(&scene).unwrap();
-        ClearCells::new(&scene.volume, &scene.table(), &params, reach)
+        let (params, table) = (RaycastParams::new(&scene).unwrap(), scene.table());
+        (scene.volume, table, params)
+    }
+
+    /// 7x6x5 voxels (6x5x4 cells: a partial word on every axis), 0 but for
+    /// one voxel of 1 at `hot`, under `ramp`.
+    fn clear_cells_around(hot: [u32; 3], reach: Reach) -> ClearCells {
+        let dims = [7u32, 6, 5];
+        let mut voxels = vec![0.0f32; 7 * 6 * 5];
+        voxels[((hot[2] * dims[1] + hot[1]) * dims[0] + hot[0]) as usize] = 1.0;
+        let (volume, table, params) = ramp(dims, voxels);
+        ClearCells::new(&volume, &table, &params, reach)
     }
 
     /// Within `reach`, the cells with the opaque voxel as a corner are not
@@ -311,17 +317,7 @@ mod tests {
                 (state >> 8) as f32 / 2e8
             });
         }
-        let volume = Volume::new(dims, [1.0; 3], Voxels::F32(voxels.clone())).unwrap();
-        let camera = Camera::orbit(volume.extent(), 0.0, 0.0, Projection::Perspective, 8, 8);
-        let scene = Scene {
-            transfer: TransferFunction::preset("ramp", [0.0, 1.0]).unwrap(),
-            volume,
-            camera,
-            sampling: Sampling::default(),
-            lighting: None,
-        };
-        let params = RaycastParams::new(&scene).unwrap();
-        let table = scene.table();
+        let (volume, table, params) = ramp(dims, voxels.clone());
         let opacity = OpaqueEntries::new(&table, &params);
         let at = |x: u32, y: u32, z: u32| voxels[((z * dims[1] + y) * dims[0] + x) as usize];
         let cells = dims.map(|d| d - 1);
@@ -333,8 +329,8 @@ mod tests {
             !opacity.touched_by(range)
         };
         let near = |c: u32, n: u32| c.saturating_sub(1)..=(c + 1).min(n - 1);
-        let bits = ClearCells::new(&scene.volume, &table, &params, Reach::Cell);
-        let wide = ClearCells::new(&scene.volume, &table, &params, Reach::Neighbourhood);
+        let bits = ClearCells::new(&volume, &table, &params, Reach::Cell);
+        let wide = ClearCells::new(&volume, &table, &params, Reach::Neighbourhood);
         let (mut clear, mut clear_wide) = (0, 0);
         for z in 0..cells[2] {
             for y in 0..cells[1] {

@@ -433,6 +433,15 @@ fn interleaved(gpu: &Gpu, variants: &[PreparedScene], rounds: usize) -> Vec<[f64
         .collect()
 }
 
+/// The scenes the README's measurements time, 512x512 (the device printed).
+fn measured_scenes(gpu: &Gpu) -> [(&'static str, Scene); 2] {
+    println!("device: {}", gpu.info().name);
+    [
+        ("engine", engine(512)),
+        ("Marschner-Lobb 128^3", marschner_lobb_scene(128, 512)),
+    ]
+}
+
 /// The README's measurements (not a check: run with --ignored --nocapture,
 /// in release, on an otherwise idle machine if there is one).
 #[test]
@@ -440,11 +449,7 @@ fn interleaved(gpu: &Gpu, variants: &[PreparedScene], rounds: usize) -> Vec<[f64
 fn measure() {
     let gpu = common::gpu();
     let rounds = 5;
-    let scenes = [
-        ("engine", engine(512)),
-        ("Marschner-Lobb 128^3", marschner_lobb_scene(128, 512)),
-    ];
-    println!("device: {}", gpu.info().name);
+    let scenes = measured_scenes(&gpu);
     for (name, scene) in &scenes {
         println!("\n{name}, 512x512, x5 polyfit (GPU ms: timestamps, wall; CPU ms: process CPU time per frame; ratios: medians of per-round ratios to the first row)");
         let start = Instant::now();
@@ -565,11 +570,7 @@ fn measure() {
 fn polyfit_against_none() {
     let gpu = common::gpu();
     let rounds = 11;
-    let scenes = [
-        ("engine", engine(512)),
-        ("Marschner-Lobb 128^3", marschner_lobb_scene(128, 512)),
-    ];
-    println!("device: {}", gpu.info().name);
+    let scenes = measured_scenes(&gpu);
     for (name, scene) in &scenes {
         println!("\n{name}, 512x512, x5 ({rounds} interleaved rounds; ratios: medians of per-round ratios to the first row)");
         // polyfit against none with early termination (the default) and

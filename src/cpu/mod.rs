@@ -51,14 +51,13 @@ impl<R: Real> Bound<R> {
         let mut constants = RaycastParams::new(scene)?;
         let voxels = scene.volume.voxels();
         let table = scene.table();
-        let mut empty_space = Vec::new();
-        let reach = Reach::for_correction(scene.sampling.correction);
-        let clear_cells = (scene.sampling.skip_empty)
-            .then(|| ClearCells::new(&scene.volume, &table, &constants, reach));
+        let (mut empty_space, mut clear_cells) = (Vec::new(), None);
         if scene.sampling.skip_empty {
-            let ranges =
-                BrickRanges::for_correction(&scene.volume, brick_size, scene.sampling.correction)?;
+            let correction = scene.sampling.correction;
+            let ranges = BrickRanges::for_correction(&scene.volume, brick_size, correction)?;
             empty_space = ranges.empty_space(&table, &constants).distances().to_vec();
+            let reach = Reach::for_correction(correction);
+            clear_cells = Some(ClearCells::new(&scene.volume, &table, &constants, reach));
             ranges.describe(&mut constants);
         }
         Ok(Bound {
@@ -71,9 +70,7 @@ impl<R: Real> Bound<R> {
                 jitter: scene.sampling.jitter.is_some(),
                 skip_empty: scene.sampling.skip_empty,
             },
-            volume: (0..voxels.len())
-                .map(|i| R::of(voxels.normalised(i)))
-                .collect(),
+            volume: voxels.map_normalised(0..voxels.len(), R::of),
             table: table.iter().map(|e| e.map(R::of)).collect(),
             empty_space,
             clear_cells,

@@ -262,22 +262,35 @@ impl<R: Real> Raycaster<'_, R> {
         self.lit(self.classify(self.sample_volume(v)), v, ray.dir)
     }
 
+    /// The cell (its lowest voxel) of the sample at voxel coordinates `v`:
+    /// the 2x2x2 voxels `sample_volume` reads (the shader's `cell_of`).
+    fn cell_of(&self, v: V3<R>) -> [i32; 3] {
+        let dims = self.params.dims;
+        let v = [v.x, v.y, v.z];
+        std::array::from_fn(|a| {
+            let c = clamp(v[a], R::zero(), R::of_int(dims[a] as i64 - 1));
+            c.trunc_i32().min(dims[a] - 2)
+        })
+    }
+
     /// How many voxel segments from segment k on composite nothing: 0 when
-    /// the brick of the cell of segment k's unit sample (at voxel
-    /// coordinates `v`) is occupied, else 1 plus
+    /// the brick of `cell`, the cell of segment k's unit sample (at voxel
+    /// coordinates `v`), is occupied, else 1 plus
     /// the segments after it whose unit samples surely stay in the cube of
     /// empty bricks around it (SKIP_EMPTY; the shader's `empty_segments`, see
     /// src/bricks.rs).
-    pub fn empty_segments(&self, v: V3<R>, segment_voxels: V3<R>, segment_rate: V3<R>) -> usize {
+    pub fn empty_segments(
+        &self,
+        cell: [i32; 3],
+        v: V3<R>,
+        segment_voxels: V3<R>,
+        segment_rate: V3<R>,
+    ) -> usize {
         let p = &self.params;
-        let dims = p.dims;
         let v = [v.x, v.y, v.z];
         let step = [segment_voxels.x, segment_voxels.y, segment_voxels.z];
         let rate = [segment_rate.x, segment_rate.y, segment_rate.z];
-        let b: [i32; 3] = std::array::from_fn(|a| {
-            let c = clamp(v[a], R::zero(), R::of_int(dims[a] as i64 - 1));
-            c.trunc_i32().min(dims[a] - 2) >> p.brick_shift
-        });
+        let b = cell.map(|c| c >> p.brick_shift);
         let [bx, by, _] = p.brick_dims;
         let index = ((b[2] * by + b[1]) * bx + b[0]) as usize; // imageLoad(empty_space, b)
         let d = self.empty_space[index] as i32;
@@ -369,15 +382,10 @@ impl<R: Real> Raycaster<'_, R> {
         }
     }
 
-    /// Whether the cell of the sample at voxel coordinates `v` is clear
-    /// (the shader's `clear_cell`; src/clear_cells.rs).
-    fn clear_cell(&self, v: V3<R>) -> bool {
-        let dims = self.params.dims;
-        let v = [v.x, v.y, v.z];
-        let i: [u32; 3] = std::array::from_fn(|a| {
-            let c = clamp(v[a], R::zero(), R::of_int(dims[a] as i64 - 1));
-            c.trunc_i32().min(dims[a] - 2) as u32
-        });
+    /// Whether `cell`, the cell of a segment's unit sample, is clear (the
+    /// shader's `clear_cell`; src/clear_cells.rs).
+    fn clear_cell(&self, cell: [i32; 3]) -> bool {
+        let i = cell.map(|c| c as u32);
         self.clear_cells.is_some_and(|cells| cells.is_clear(i))
     }
 
@@ -426,8 +434,9 @@ impl<R: Real> Raycaster<'_, R> {
                     while k < segments {
                         // Segment k's unit sample's position, where the leap tests.
                         let v = self.sample_position(ray, t_enter, k * n);
-                        let mut leap = self.empty_segments(v, segment_voxels, segment_rate);
-                        if leap == 0 && self.clear_cell(v) {
+                        let cell = self.cell_of(v);
+                        let mut leap = self.empty_segments(cell, v, segment_voxels, segment_rate);
+                        if leap == 0 && self.clear_cell(cell) {
                             leap = 1; // the segment composites nothing
                         }
                         if leap == 0 {

@@ -489,14 +489,13 @@ fn bind(
         write(3).buffer_info(&uniforms),
         write(4).buffer_info(&samples),
     ];
-    // Binding 5 only where there is an empty-space grid: pipelines without
-    // SKIP_EMPTY do not use it, and need not have it written.
-    if views[3] != vk::ImageView::null() {
-        writes.push(write(5).image_info(&images[3]));
-    }
-    // Binding 6 likewise.
-    if views[4] != vk::ImageView::null() {
-        writes.push(write(6).image_info(&images[4]));
+    // Bindings 5 and 6 only where there is an empty-space grid and clear-cell
+    // bits: pipelines without SKIP_EMPTY do not use them, and need not have
+    // them written.
+    for (binding, i) in [(5, 3), (6, 4)] {
+        if views[i] != vk::ImageView::null() {
+            writes.push(write(binding).image_info(&images[i]));
+        }
     }
     unsafe { d.update_descriptor_sets(&writes, &[]) };
     Ok(set)

@@ -363,55 +363,51 @@ impl Gpu {
     /// Uploads an empty-space grid: `distances` x-fastest, one byte per brick
     /// of a grid of `dims` bricks.
     pub fn upload_empty_space(&self, dims: [u32; 3], distances: &[u8]) -> Result<EmptySpaceImage> {
-        let count = dims.iter().map(|&d| d as u64).product::<u64>();
-        if count == 0 || count != distances.len() as u64 {
-            return Err(Error::input(format!(
-                "an empty-space grid of {dims:?} bricks needs {count} bytes, got {}",
-                distances.len()
-            )));
-        }
-        let max = self.ctx.limits.max_image_dimension3_d;
-        if dims.iter().any(|&d| d > max) {
-            return Err(Error::Unsupported(format!(
-                "empty-space grid {dims:?} exceeds maxImageDimension3D {max}"
-            )));
-        }
-        let extent = vk::Extent3D {
-            width: dims[0],
-            height: dims[1],
-            depth: dims[2],
-        };
-        let (ty, format) = (vk::ImageType::TYPE_3D, vk::Format::R8_UINT);
-        let image = self.upload_image(ty, format, extent, distances, "empty-space grid")?;
+        let what = "empty-space grid";
+        let image =
+            self.upload_grid(dims, vk::Format::R8_UINT, distances.len(), distances, what)?;
         Ok(EmptySpaceImage { image })
     }
 
     /// Overwrites an empty-space grid of the same size (a new transfer function).
     pub fn update_empty_space(&self, grid: &EmptySpaceImage, distances: &[u8]) -> Result<()> {
-        let count = grid.dims().iter().map(|&d| d as usize).product::<usize>();
-        if distances.len() != count {
-            return Err(Error::input(format!(
-                "{} empty-space bytes for a grid of {count}",
-                distances.len()
-            )));
-        }
-        let what = "empty-space grid";
-        resources::upload(&self.ctx, &mut self.state().0, &grid.image, distances, what)
+        self.update_grid(&grid.image, distances.len(), distances, "empty-space grid")
     }
 
     /// Uploads clear-cell bits: `words` x-fastest, a grid of `dims` words.
     pub fn upload_clear_cells(&self, dims: [u32; 3], words: &[u32]) -> Result<ClearCellsImage> {
+        let (format, bytes) = (vk::Format::R32_UINT, bytemuck::cast_slice(words));
+        let image = self.upload_grid(dims, format, words.len(), bytes, "clear-cell bits")?;
+        Ok(ClearCellsImage { image })
+    }
+
+    /// Overwrites clear-cell bits of the same size (a new transfer function).
+    pub fn update_clear_cells(&self, cells: &ClearCellsImage, words: &[u32]) -> Result<()> {
+        let bytes = bytemuck::cast_slice(words);
+        self.update_grid(&cells.image, words.len(), bytes, "clear-cell bits")
+    }
+
+    /// Uploads a 3D grid of `dims` texels of `format`, the `texels` of
+    /// `bytes` x-fastest: one for every cell of the grid, within
+    /// maxImageDimension3D.
+    fn upload_grid(
+        &self,
+        dims: [u32; 3],
+        format: vk::Format,
+        texels: usize,
+        bytes: &[u8],
+        what: &str,
+    ) -> Result<Image> {
         let count = dims.iter().map(|&d| d as u64).product::<u64>();
-        if count == 0 || count != words.len() as u64 {
+        if count == 0 || count != texels as u64 {
             return Err(Error::input(format!(
-                "clear-cell bits of {dims:?} words need {count} words, got {}",
-                words.len()
+                "a {what} of {dims:?} needs {count} texels, got {texels}"
             )));
         }
         let max = self.ctx.limits.max_image_dimension3_d;
         if dims.iter().any(|&d| d > max) {
             return Err(Error::Unsupported(format!(
-                "clear-cell grid {dims:?} exceeds maxImageDimension3D {max}"
+                "{what} {dims:?} exceeds maxImageDimension3D {max}"
             )));
         }
         let extent = vk::Extent3D {
@@ -419,23 +415,22 @@ impl Gpu {
             height: dims[1],
             depth: dims[2],
         };
-        let (ty, format) = (vk::ImageType::TYPE_3D, vk::Format::R32_UINT);
-        let bytes = bytemuck::cast_slice(words);
-        let image = self.upload_image(ty, format, extent, bytes, "clear-cell bits")?;
-        Ok(ClearCellsImage { image })
+        self.upload_image(vk::ImageType::TYPE_3D, format, extent, bytes, what)
     }
 
-    /// Overwrites clear-cell bits of the same size (a new transfer function).
-    pub fn update_clear_cells(&self, cells: &ClearCellsImage, words: &[u32]) -> Result<()> {
-        let count = cells.dims().iter().map(|&d| d as usize).product::<usize>();
-        if words.len() != count {
+    /// Overwrites a grid `upload_grid` made with as many texels.
+    fn update_grid(&self, image: &Image, texels: usize, bytes: &[u8], what: &str) -> Result<()> {
+        let e = image.extent;
+        let count = [e.width, e.height, e.depth]
+            .iter()
+            .map(|&d| d as usize)
+            .product::<usize>();
+        if texels != count {
             return Err(Error::input(format!(
-                "{} clear-cell words for a grid of {count}",
-                words.len()
+                "{texels} texels for a {what} of {count}"
             )));
         }
-        let (what, bytes) = ("clear-cell bits", bytemuck::cast_slice(words));
-        resources::upload(&self.ctx, &mut self.state().0, &cells.image, bytes, what)
+        resources::upload(&self.ctx, &mut self.state().0, image, bytes, what)
     }
 
     /// Uploads a transfer-function table (at least 2 RGBA entries) as a 1D RGBA32F image.

@@ -17,6 +17,7 @@ use crate::params::RaycastParams;
 use crate::scene::Scene;
 use crate::screen_rect::{box_rect, occupied_rect, PixelRect};
 use crate::shader::{self, RaycastVariant};
+use crate::volume::Volume;
 use crate::{Error, Result};
 
 /// Specialization-constant ids. Keep in sync with shaders/raycast.comp.
@@ -159,15 +160,78 @@ pub fn tile_rows(params: &RaycastParams, oversample: u32, budget: u64) -> u32 {
     (budget / per_row.max(1)).clamp(1, u32::MAX as u64) as u32
 }
 
+/// Empty-space skipping's structures: the volume's brick value ranges (kept
+/// to rebuild the rest when the transfer function changes), and on the
+/// device the empty-space grid and the clear-cell bits.
+struct Skipping {
+    ranges: BrickRanges,
+    reach: Reach,
+    grid: EmptySpaceImage,
+    cells: ClearCellsImage,
+}
+
+impl Skipping {
+    /// Builds and uploads them for `scene` under its transfer-function
+    /// `table`; writes the grid's shape into `params`.
+    fn new(
+        gpu: &Gpu,
+        scene: &Scene,
+        table: &[[f32; 4]],
+        params: &mut RaycastParams,
+        brick_size: u32,
+    ) -> Result<(Self, EmptySpace)> {
+        let correction = scene.sampling.correction;
+        let ranges = BrickRanges::for_correction(&scene.volume, brick_size, correction)?;
+        let reach = Reach::for_correction(correction);
+        let (empty_space, cells) = build(&ranges, reach, &scene.volume, table, params);
+        let grid = gpu.upload_empty_space(empty_space.dims(), empty_space.distances())?;
+        let cells = gpu.upload_clear_cells(cells.dims(), cells.words())?;
+        let skipping = Skipping {
+            ranges,
+            reach,
+            grid,
+            cells,
+        };
+        Ok((skipping, empty_space))
+    }
+
+    /// Rebuilds the grid and the bits under a new transfer-function `table`
+    /// (the same volume) and overwrites them on the device.
+    fn update(
+        &self,
+        gpu: &Gpu,
+        volume: &Volume,
+        table: &[[f32; 4]],
+        params: &mut RaycastParams,
+    ) -> Result<EmptySpace> {
+        let (empty_space, cells) = build(&self.ranges, self.reach, volume, table, params);
+        gpu.update_empty_space(&self.grid, empty_space.distances())?;
+        gpu.update_clear_cells(&self.cells, cells.words())?;
+        Ok(empty_space)
+    }
+}
+
+/// The empty-space grid and the clear-cell bits under a transfer-function
+/// `table`; writes the grid's shape into `params`.
+fn build(
+    ranges: &BrickRanges,
+    reach: Reach,
+    volume: &Volume,
+    table: &[[f32; 4]],
+    params: &mut RaycastParams,
+) -> (EmptySpace, ClearCells) {
+    let empty_space = ranges.empty_space(table, params);
+    let cells = ClearCells::new(volume, table, params, reach);
+    ranges.describe(params);
+    (empty_space, cells)
+}
+
 /// A scene uploaded and compiled, ready to render any number of frames.
 pub struct PreparedScene {
     volume: VolumeImage,
     table: TableImage,
-    /// The volume's brick value ranges (kept to rebuild the empty-space grid
-    /// when the transfer function changes) and the grid on the device.
-    bricks: Option<(BrickRanges, EmptySpaceImage)>,
-    /// With skipping.
-    clear_cells: Option<ClearCellsImage>,
+    /// With `skip_empty`.
+    skipping: Option<Skipping>,
     pipeline: Pipeline,
     params: RaycastParams,
     variant: RaycastVariant,
@@ -206,25 +270,15 @@ impl PreparedScene {
         )?;
         let table_entries = scene.table();
         let table = gpu.upload_table(&table_entries)?;
-        let reach = Reach::for_correction(scene.sampling.correction);
-        let clear_cells = match scene.sampling.skip_empty {
+        let (skipping, empty_space) = match scene.sampling.skip_empty {
             true => {
-                let cells = ClearCells::new(volume, &table_entries, &params, reach);
-                Some(gpu.upload_clear_cells(cells.dims(), cells.words())?)
+                let brick_size = tuning.brick_size;
+                let (s, e) = Skipping::new(gpu, scene, &table_entries, &mut params, brick_size)?;
+                (Some(s), Some(e))
             }
-            false => None,
+            false => (None, None),
         };
-        let (bricks, rect) = if scene.sampling.skip_empty {
-            let ranges =
-                BrickRanges::for_correction(volume, tuning.brick_size, scene.sampling.correction)?;
-            let empty_space = ranges.empty_space(&table_entries, &params);
-            ranges.describe(&mut params);
-            let rect = rendered_rect(&params, scene, tuning.cull, Some(&empty_space));
-            let grid = gpu.upload_empty_space(empty_space.dims(), empty_space.distances())?;
-            (Some((ranges, grid)), rect)
-        } else {
-            (None, rendered_rect(&params, scene, tuning.cull, None))
-        };
+        let rect = rendered_rect(&params, scene, tuning.cull, empty_space.as_ref());
         let variant = variant(scene);
         let spec = spec_constants(scene, tuning.workgroup);
         let pipeline = gpu.pipeline(&shader::raycast(variant)?, &spec, tuning.workgroup)?;
@@ -232,8 +286,7 @@ impl PreparedScene {
         Ok(PreparedScene {
             volume: volume_image,
             table,
-            bricks,
-            clear_cells,
+            skipping,
             pipeline,
             tile_rows: tile_rows(&params, oversample, tuning.max_samples_per_submission),
             params,
@@ -260,21 +313,11 @@ impl PreparedScene {
         let mut params = RaycastParams::new(scene)?;
         let table_entries = scene.table();
         let table = gpu.upload_table(&table_entries)?;
-        let cull = self.tuning.cull;
-        if let Some(image) = &self.clear_cells {
-            let reach = Reach::for_correction(scene.sampling.correction);
-            let cells = ClearCells::new(&scene.volume, &table_entries, &params, reach);
-            gpu.update_clear_cells(image, cells.words())?;
-        }
-        self.rect = match &self.bricks {
-            Some((ranges, grid)) => {
-                let empty_space = ranges.empty_space(&table_entries, &params);
-                ranges.describe(&mut params);
-                gpu.update_empty_space(grid, empty_space.distances())?;
-                rendered_rect(&params, scene, cull, Some(&empty_space))
-            }
-            None => rendered_rect(&params, scene, cull, None),
+        let empty_space = match &self.skipping {
+            Some(s) => Some(s.update(gpu, &scene.volume, &table_entries, &mut params)?),
+            None => None,
         };
+        self.rect = rendered_rect(&params, scene, self.tuning.cull, empty_space.as_ref());
         self.table = table;
         self.tile_rows = tile_rows(
             &params,
@@ -317,8 +360,8 @@ impl PreparedScene {
         let inputs = FrameInputs {
             volume: &self.volume,
             table: &self.table,
-            empty_space: self.bricks.as_ref().map(|(_, grid)| grid),
-            clear_cells: self.clear_cells.as_ref(),
+            empty_space: self.skipping.as_ref().map(|s| &s.grid),
+            clear_cells: self.skipping.as_ref().map(|s| &s.cells),
         };
         let uniforms = bytemuck::bytes_of(&self.params);
         let [r, g, b] = self.params.background;

@@ -170,10 +170,10 @@ impl Voxels {
     /// Voxel `i` as the shader reads it: normalised for UNORM and SNORM types.
     pub fn normalised(&self, i: usize) -> f32 {
         match self {
-            Voxels::U8(v) => v[i] as f32 / 255.0,
-            Voxels::U16(v) => v[i] as f32 / 65535.0,
-            Voxels::I8(v) => (v[i] as f32 / 127.0).max(-1.0),
-            Voxels::I16(v) => (v[i] as f32 / 32767.0).max(-1.0),
+            Voxels::U8(v) => unorm8(v[i]),
+            Voxels::U16(v) => unorm16(v[i]),
+            Voxels::I8(v) => snorm8(v[i]),
+            Voxels::I16(v) => snorm16(v[i]),
             Voxels::F32(v) => v[i],
         }
     }
@@ -186,16 +186,10 @@ impl Voxels {
         mut f: impl FnMut(f32) -> T,
     ) -> Vec<T> {
         match self {
-            Voxels::U8(v) => v[range].iter().map(|&x| f(x as f32 / 255.0)).collect(),
-            Voxels::U16(v) => v[range].iter().map(|&x| f(x as f32 / 65535.0)).collect(),
-            Voxels::I8(v) => v[range]
-                .iter()
-                .map(|&x| f((x as f32 / 127.0).max(-1.0)))
-                .collect(),
-            Voxels::I16(v) => v[range]
-                .iter()
-                .map(|&x| f((x as f32 / 32767.0).max(-1.0)))
-                .collect(),
+            Voxels::U8(v) => v[range].iter().map(|&x| f(unorm8(x))).collect(),
+            Voxels::U16(v) => v[range].iter().map(|&x| f(unorm16(x))).collect(),
+            Voxels::I8(v) => v[range].iter().map(|&x| f(snorm8(x))).collect(),
+            Voxels::I16(v) => v[range].iter().map(|&x| f(snorm16(x))).collect(),
             Voxels::F32(v) => v[range].iter().map(|&x| f(x)).collect(),
         }
     }
@@ -328,7 +322,7 @@ impl Volume {
                     .map(|i| (value(i) * 32767.0).round() as i16)
                     .collect(),
             ),
-            (VoxelType::F32, _) => Voxels::F32((0..n).map(|i| self.voxels.normalised(i)).collect()),
+            (VoxelType::F32, _) => Voxels::F32(self.voxels.map_normalised(0..n, |v| v)),
         };
         Volume {
             dims: self.dims,
@@ -336,6 +330,21 @@ impl Volume {
             voxels,
         }
     }
+}
+
+// How the shader reads each integer type: UNORM and SNORM formats (SNORM
+// clamps the most negative value to -1).
+fn unorm8(x: u8) -> f32 {
+    x as f32 / 255.0
+}
+fn unorm16(x: u16) -> f32 {
+    x as f32 / 65535.0
+}
+fn snorm8(x: i8) -> f32 {
+    (x as f32 / 127.0).max(-1.0)
+}
+fn snorm16(x: i16) -> f32 {
+    (x as f32 / 32767.0).max(-1.0)
 }
 
 /// The voxel count of `dims`, or an error for zero, single-voxel or absurd sizes.
