@@ -2,10 +2,11 @@
 // A test bench for the corrections: evaluates the very GLSL functions the ray
 // caster uses (correction.glsl) for a buffer of test cases, so tests can pin
 // the shader's arithmetic itself against the CPU port (src/correction.rs).
-// Keep in sync with src/gpu/bench.rs (case and result layouts).
+// The case and result layouts are src/correction_bench.rs's.
 #extension GL_GOOGLE_include_directive : require
 
 #include "correction.glsl"
+#include "segment_methods.glsl"
 
 #ifdef NAGA_VALIDATION
 layout(local_size_x = 64, local_size_y = 1, local_size_z = 1) in;
@@ -17,12 +18,12 @@ layout(local_size_x_id = 0, local_size_y = 1, local_size_z = 1) in;
 // count transparent.
 layout(constant_id = 1) const int OVERSAMPLE = 2;
 
-// Case i: word 0 the sample count (1..=N), words 1..MAX_OVERSAMPLE the opacities' bits.
+// Case i: word 0 the sample count (1..=N), words 1..MAX_OVERSAMPLE the
+// opacities' bits (src/correction_bench.rs writes them).
 #define CASE_WORDS (1 + MAX_OVERSAMPLE)
-// Result i: p of polyfit, exact, polyfit-refined, pow-target; then the
-// segment's composited opacity under none, pow, polyfit, exact,
-// polyfit-refined, pow-target.
-#define RESULT_FLOATS 10
+// Result i: p of each of SEGMENT_METHODS; then the segment's composited
+// opacity without correction, with pow, and with each of SEGMENT_METHODS.
+#define RESULT_FLOATS (2 + 2 * SEGMENT_METHOD_COUNT)
 
 layout(std430, set = 0, binding = 0) readonly buffer Cases {
     uint cases[];
@@ -58,24 +59,17 @@ void main() {
         a[s] = s < count ? uintBitsToFloat(cases[base + 1 + s]) : 0.0;
     }
     float inv_n = 1.0 / float(n);
-    float p_polyfit = segment_factor(CORRECTION_POLYFIT, a, n, inv_n);
-    float p_exact = segment_factor(CORRECTION_EXACT, a, n, inv_n);
-    float p_refined = segment_factor(CORRECTION_POLYFIT_REFINED, a, n, inv_n);
-    float p_pow_target = segment_factor(CORRECTION_POW_TARGET, a, n, inv_n);
+    uint out_base = i * RESULT_FLOATS;
     vec3 color = vec3(0.0);
     float pow_alpha = 0.0;
     for (int s = 0; s < n; ++s) {
         composite(color, pow_alpha, vec3(0.0), pow_correct(a[s], inv_n));
     }
-    uint out_base = i * RESULT_FLOATS;
-    results[out_base + 0] = p_polyfit;
-    results[out_base + 1] = p_exact;
-    results[out_base + 2] = p_refined;
-    results[out_base + 3] = p_pow_target;
-    results[out_base + 4] = segment_opacity(a, n, 1.0);
-    results[out_base + 5] = pow_alpha;
-    results[out_base + 6] = segment_opacity(a, n, p_polyfit);
-    results[out_base + 7] = segment_opacity(a, n, p_exact);
-    results[out_base + 8] = segment_opacity(a, n, p_refined);
-    results[out_base + 9] = segment_opacity(a, n, p_pow_target);
+    results[out_base + SEGMENT_METHOD_COUNT] = segment_opacity(a, n, 1.0);
+    results[out_base + SEGMENT_METHOD_COUNT + 1] = pow_alpha;
+    for (int m = 0; m < SEGMENT_METHOD_COUNT; ++m) {
+        float p = segment_factor(SEGMENT_METHODS[m], a, n, inv_n);
+        results[out_base + m] = p;
+        results[out_base + SEGMENT_METHOD_COUNT + 2 + m] = segment_opacity(a, n, p);
+    }
 }

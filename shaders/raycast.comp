@@ -1,24 +1,25 @@
 #version 450
 // The voxcast ray caster: one invocation per pixel, front-to-back compositing
 // of N samples per voxel length with the opacity correction chosen at
-// pipeline creation. The CPU port is src/cpu/raycast.rs: keep the two in
-// sync, line by line and in the same order of operations, so that lavapipe
-// (which does not fuse multiply-adds) and the f32 CPU reference agree to
-// rounding.
+// pipeline creation. The CPU port is src/cpu/raycast.rs: the same functions,
+// line by line and in the same order of operations, so that lavapipe (which
+// does not fuse multiply-adds) and the f32 CPU reference agree to rounding.
 //
-// The host (src/shader.rs) compiles one module per variant, defining:
-//   VOXEL_FORMAT  r8, r16, r8_snorm, r16_snorm or r32f: storage images that are
-//                 read need a format qualifier, a compile-time token;
-//   CORRECTION    the opacity correction (CORRECTION_* in correction.glsl):
-//                 only its code is compiled in;
-//   LIGHTING      1: gradient-based Blinn-Phong shading with a headlight;
-//   JITTER        1: a seeded per-pixel offset of the ray start;
-//   SKIP_EMPTY    1: empty-space skipping, leaping over voxel segments whose
-//                 brick holds no opacity (the empty-space grid at binding 5)
-//                 and over single segments whose unit sample's cell is clear
-//                 (the clear-cell bits at binding 6).
-// Numbers that shape no code (N, projection, workgroup) are specialization
-// constants.
+// The host (src/shader.rs, RaycastVariant::defines) compiles one module per
+// variant, defining:
+//   VOXEL_FORMAT       r8, r16, r8_snorm, r16_snorm or r32f: storage images
+//                      that are read need a format qualifier, a compile-time token;
+//   PER_SEGMENT        1: the correction is one factor per voxel segment,
+//                      SEGMENT_FACTOR (a function of correction.glsl);
+//   SAMPLE_CORRECTION  where defined: the per-sample correction's function;
+//   LIGHTING           1: gradient-based Blinn-Phong shading with a headlight;
+//   JITTER             1: a seeded per-pixel offset of the ray start;
+//   SKIP_EMPTY         1: empty-space skipping, leaping over voxel segments
+//                      whose brick holds no opacity (the empty-space grid at
+//                      binding 5) and over single segments whose unit
+//                      sample's cell is clear (the clear-cell bits at binding 6).
+// Only the code a variant uses is compiled in. Numbers that shape no code
+// (N, projection, workgroup) are specialization constants.
 #extension GL_GOOGLE_include_directive : require
 #extension GL_EXT_control_flow_attributes : require
 
@@ -26,18 +27,18 @@
 
 #ifdef NAGA_VALIDATION
 // naga cannot read the spec-constant gl_WorkGroupSize that local_size_x_id
-// produces; build.rs validates a twin of this module with a literal size.
+// produces; src/shader.rs's tests validate a twin of this module with a
+// literal size.
 layout(local_size_x = 8, local_size_y = 8, local_size_z = 1) in;
 #else
 layout(local_size_x_id = 0, local_size_y_id = 1, local_size_z = 1) in;
 #endif
 
-// Specialization constants: each pipeline carries only the code its scene uses.
-// Keep in sync with src/gpu/raycast.rs (SpecId).
+// Specialization constants (SpecId in Rust; the ids are checked by reflection).
 layout(constant_id = 2) const int OVERSAMPLE = 1;   // N, samples per voxel length, 1..=MAX_OVERSAMPLE
 layout(constant_id = 4) const int PERSPECTIVE = 0;  // 0: orthographic, 1: perspective
 
-// Keep in sync with src/gpu/params.rs (RaycastParams); std140.
+// RaycastParams in src/params.rs (std140; the layout is checked by reflection).
 struct ParamsData {
     vec3 eye;          float unit_step;     // ray origin (perspective) or view centre (orthographic); d0
     vec3 right;        float sample_step;   // screen x axis scaled to the view's half width; d0 / N
@@ -56,14 +57,13 @@ layout(std140, set = 0, binding = 3) uniform Params {
     ParamsData data;
 } params_block;
 // A private copy of the uniform block, made once at the start of main, which
-// every function reads. Lavapipe loads uniform-block members through offsets
-// it cannot prove uniform lane by lane (an extract, a load and an insert per
-// lane, 243 inserts in the polyfit module); from the copy they are registers
-// (15 inserts left), and Marschner-Lobb 128^3 renders about a quarter faster.
+// every function reads: lavapipe loads uniform-block members lane by lane
+// through offsets it cannot prove uniform, and from the copy they are
+// registers.
 ParamsData params;
 
 // The tile of the image this dispatch renders (large images are split into
-// several submissions): its first pixel. Keep in sync with src/gpu/dispatch.rs.
+// several submissions): its first pixel (TILE_PUSH_BYTES in Rust).
 layout(push_constant) uniform Tile {
     uvec2 pixel_offset;
     uint row_stride; // the workgroup row permutation's stride (see main)
@@ -78,10 +78,10 @@ layout(std430, set = 0, binding = 4) buffer SampleCounts {
     uint sample_counts[];
 };
 #if SKIP_EMPTY
-// The empty-space grid (src/bricks.rs): per brick the chessboard distance in
+// The empty-space grid (src/skip/bricks.rs): per brick the chessboard distance in
 // bricks to the nearest occupied brick (0: occupied, sample it).
 layout(set = 0, binding = 5, r8ui) uniform readonly uimage3D empty_space;
-// The clear-cell bits (src/clear_cells.rs): 4x4x2 cells to a word, a bit set
+// The clear-cell bits (src/skip/clear_cells.rs): 4x4x2 cells to a word, a bit set
 // where a segment whose unit sample lies in the cell composites nothing.
 layout(set = 0, binding = 6, r32ui) uniform readonly uimage3D clear_cells;
 #endif
@@ -211,10 +211,6 @@ vec4 sample_ray(Ray ray, float t_start, int j) {
 }
 
 #if SKIP_EMPTY
-// How far a leap past an empty brick stays inside it, in voxels: a bound on
-// the rounding of sample positions (about 1e-3 voxels at 8192 voxels).
-#define LEAP_MARGIN 0.0625
-
 // The cell (its lowest voxel) of the sample at voxel coordinates v: the
 // 2x2x2 voxels sample_volume reads. The leap tests the brick grid and the
 // clear-cell bits at the cell of each segment's unit sample.
@@ -224,13 +220,13 @@ ivec3 cell_of(vec3 v) {
 
 // How many voxel segments from segment k on composite nothing: 0 when the
 // brick of `cell`, the cell of segment k's unit sample (at voxel coordinates
-// v), is occupied. A segment's samples stay
-// within one cell of its unit sample's on every axis, and the bricks' value
-// ranges cover one cell around their own (src/bricks.rs), so every sample of a
-// segment whose unit sample lies in an empty brick has opacity 0 exactly. A
-// brick at distance d has only empty bricks within d - 1 of it, so the leap runs on to
-// the last segment whose unit sample is sure (by LEAP_MARGIN) to stay in that
-// cube, stepping `segment_voxels` (voxels per segment along the ray) at a time;
+// v), is occupied. A segment's samples stay within one cell of its unit
+// sample's on every axis, and the bricks' value ranges cover one cell around
+// their own (src/skip/bricks.rs), so every sample of a segment whose unit
+// sample lies in an empty brick has opacity 0 exactly. A brick at distance d
+// has only empty bricks within d - 1 of it, so the leap runs on to the last
+// segment whose unit sample is sure (by LEAP_MARGIN) to stay in that cube,
+// stepping `segment_voxels` (voxels per segment along the ray) at a time;
 // `segment_rate` is its reciprocal (per ray: a multiplication here, not a
 // division). The leap only saves tests: it passes no segment the test would
 // sample, so devices that round differently still sample the same segments.
@@ -258,11 +254,9 @@ int empty_segments(ivec3 cell, vec3 v, vec3 segment_voxels, vec3 segment_rate) {
     }
     return 1 + int(max(steps, 0.0));
 }
-#endif
 
-#if SKIP_EMPTY
 // Whether `cell`, the cell of a segment's unit sample, is clear: the segment
-// composites nothing (src/clear_cells.rs: under the paper's target every
+// composites nothing (src/skip/clear_cells.rs: under the paper's target every
 // sample in the cell has opacity 0, so p = 0; otherwise every sample in it
 // and in the cells next to it).
 bool clear_cell(ivec3 i) {
@@ -287,22 +281,6 @@ float jitter_offset(uvec2 pixel) {
 }
 #endif
 
-#if CORRECTION >= CORRECTION_POLYFIT
-// The per-segment correction's factor, chosen at compile time so the module
-// holds only that method's code.
-float correction_factor(float a[MAX_OVERSAMPLE], int count, float inv_n) {
-#if CORRECTION == CORRECTION_POLYFIT
-    return polyfit_factor(a, count);
-#elif CORRECTION == CORRECTION_EXACT
-    return exact_factor(a, count);
-#elif CORRECTION == CORRECTION_POLYFIT_REFINED
-    return polyfit_refined_factor(a, count);
-#else
-    return pow_target_factor(a, count, inv_n);
-#endif
-}
-#endif
-
 // Segments: the ray from its box entry is cut into voxel-length segments;
 // segment k holds samples j = kN .. kN + N - 1, and its first sample (j = kN) is
 // the unit sample, at the very position unit sampling (N = 1) takes. The last
@@ -319,15 +297,9 @@ float correction_factor(float a[MAX_OVERSAMPLE], int count, float inv_n) {
 // runs both sides of a divergent branch) lanes in empty space leap ahead
 // cheaply while the others wait, and every pass of the outer loop samples.
 // The leap also passes over each segment whose unit sample's cell is clear
-// (src/clear_cells.rs): one bit read instead of N samples. Under the
-// paper's target (polyfit, exact, polyfit-refined) a cell is clear where its
-// own samples are transparent: the unit sample would be, so p = 0 and the
-// segment composites nothing, whatever its other samples hold; for the other
-// corrections where the samples of the cells next to it are too. A segment
-// in a cell that is not clear is sampled whole (taking its unit sample in
-// the leap instead, to pass on where it is transparent, made the engine 1.2x
-// slower on lavapipe: an `if` there runs for all 8 lanes of a SIMD vector
-// whenever one of them takes it).
+// (src/skip/clear_cells.rs): one bit read instead of N samples. A segment in
+// a cell that is not clear is sampled whole: the leap takes no sample, since
+// an `if` there runs for all lanes of a SIMD vector whenever one takes it.
 vec4 march(Ray ray, uvec2 pixel, out uint samples) {
     int n = OVERSAMPLE;
     vec2 span = intersect_box(ray);
@@ -367,7 +339,7 @@ vec4 march(Ray ray, uvec2 pixel, out uint samples) {
             }
 #endif
             int count = k == segments - 1 ? last_count : n;
-#if CORRECTION >= CORRECTION_POLYFIT // the per-segment corrections
+#if PER_SEGMENT
             {
                 // All N slots are used; those past a partial segment's end are
                 // transparent, a factor 1 in F and nothing when composited, so the
@@ -380,7 +352,7 @@ vec4 march(Ray ray, uvec2 pixel, out uint samples) {
                 }
                 float p = 1.0; // N = 1: the unit sample alone, uncorrected
                 if (n > 1) {
-                    p = correction_factor(segment_alpha, n, inv_n);
+                    p = SEGMENT_FACTOR(segment_alpha, n, inv_n);
                 }
                 [[unroll]] for (int s = 0; s < n; ++s) {
                     composite(color, alpha, segment[s].rgb, p * segment[s].a);
@@ -390,17 +362,17 @@ vec4 march(Ray ray, uvec2 pixel, out uint samples) {
             {
                 // The constant trip count N (with the samples past a partial
                 // segment's end skipped) lets the driver unroll this loop as it
-                // does the per-segment ones: the methods are timed alike.
+                // does the per-segment ones, so the methods are timed alike.
                 [[unroll]] for (int s = 0; s < n; ++s) {
                     if (s < count) {
                         vec4 rgba = sample_ray(ray, span.x, k * n + s);
                         float a = rgba.a;
-#if CORRECTION == CORRECTION_POW
+#ifdef SAMPLE_CORRECTION
                         if (n > 1) {
-                            a = pow_correct(a, inv_n);
+                            a = SAMPLE_CORRECTION(a, inv_n);
                         }
 #endif
-                        // CORRECTION_TABLE: the table itself holds corrected opacities.
+                        // A baked correction: the table itself holds corrected opacities.
                         composite(color, alpha, rgba.rgb, a);
                     }
                 }

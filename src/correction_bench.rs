@@ -8,31 +8,43 @@ use crate::cpu::real::V3;
 use crate::gpu::Gpu;
 use crate::{Error, Result};
 
-/// Words per case: the sample count, then MAX_OVERSAMPLE opacities.
-/// Keep in sync with shaders/correction_bench.comp (CASE_WORDS).
+/// Words per case: the sample count, then MAX_OVERSAMPLE opacities (the
+/// shader's CASE_WORDS).
 const CASE_WORDS: usize = 1 + MAX_OVERSAMPLE as usize;
-/// Floats per result. Keep in sync with shaders/correction_bench.comp (RESULT_FLOATS).
-const RESULT_FLOATS: usize = 10;
 /// Specialization constant of N in the bench shader.
 const SPEC_OVERSAMPLE: u32 = 1;
 const WORKGROUP: u32 = 64;
 
-/// The per-segment methods the bench evaluates, in result order.
-pub const SEGMENT_METHODS: [Correction; 4] = [
-    Correction::Polyfit,
-    Correction::Exact,
-    Correction::PolyfitRefined,
-    Correction::PowTarget,
-];
+/// The per-segment methods the bench evaluates, in result order (the
+/// shader's SEGMENT_METHODS).
+pub fn segment_methods() -> Vec<Correction> {
+    Correction::per_segment().collect()
+}
+
+/// Floats per result (the shader's RESULT_FLOATS): `BenchResult`'s.
+fn result_floats() -> usize {
+    2 + 2 * segment_methods().len()
+}
 
 /// What the bench computes for one segment.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct BenchResult {
-    /// p of each of `SEGMENT_METHODS`.
-    pub factor: [f32; 4],
+    /// p of each of `segment_methods()`.
+    pub factor: Vec<f32>,
     /// The segment's composited opacity without correction, with `pow`, and
-    /// with each of `SEGMENT_METHODS`.
-    pub opacity: [f32; 6],
+    /// with each of `segment_methods()`.
+    pub opacity: Vec<f32>,
+}
+
+impl BenchResult {
+    /// The result of the shader's layout: the factors, then the opacities.
+    fn of(floats: &[f32]) -> Self {
+        let methods = segment_methods().len();
+        BenchResult {
+            factor: floats[..methods].to_vec(),
+            opacity: floats[methods..].to_vec(),
+        }
+    }
 }
 
 fn check(oversample: u32, cases: &[Vec<f32>]) -> Result<()> {
@@ -66,20 +78,18 @@ pub fn run_gpu(gpu: &Gpu, oversample: u32, cases: &[Vec<f32>]) -> Result<Vec<Ben
         }
     }
     let count = cases.len() as u32;
+    let floats_per_case = result_floats();
     let out = gpu.run_kernel(
         &kernel,
         bytemuck::cast_slice(&words),
-        cases.len() * RESULT_FLOATS * 4,
+        cases.len() * floats_per_case * 4,
         &count.to_le_bytes(),
         count,
     )?;
     let floats: Vec<f32> = bytemuck::pod_collect_to_vec(&out.bytes);
     Ok(floats
-        .chunks_exact(RESULT_FLOATS)
-        .map(|r| BenchResult {
-            factor: [r[0], r[1], r[2], r[3]],
-            opacity: [r[4], r[5], r[6], r[7], r[8], r[9]],
-        })
+        .chunks_exact(floats_per_case)
+        .map(BenchResult::of)
         .collect())
 }
 
@@ -94,20 +104,15 @@ pub fn run_cpu(oversample: u32, cases: &[Vec<f32>]) -> Result<Vec<BenchResult>> 
             let mut a = [0.0f32; MAX_OVERSAMPLE as usize];
             a[..case.len()].copy_from_slice(case);
             let a = &a[..n];
-            let factor = SEGMENT_METHODS.map(|m| segment_factor(m, a, inv_n));
+            let factor: Vec<f32> = segment_methods()
+                .into_iter()
+                .map(|m| segment_factor(m, a, inv_n))
+                .collect();
             let pow_alpha = composited(a.iter().map(|&x| pow_correct(x, inv_n)));
             let opacity_with = |p: f32| composited(a.iter().map(|&x| p * x));
-            BenchResult {
-                factor,
-                opacity: [
-                    opacity_with(1.0),
-                    pow_alpha,
-                    opacity_with(factor[0]),
-                    opacity_with(factor[1]),
-                    opacity_with(factor[2]),
-                    opacity_with(factor[3]),
-                ],
-            }
+            let mut opacity = vec![opacity_with(1.0), pow_alpha];
+            opacity.extend(factor.iter().map(|&p| opacity_with(p)));
+            BenchResult { factor, opacity }
         })
         .collect())
 }

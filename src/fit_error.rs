@@ -6,9 +6,7 @@
 use rayon::prelude::*;
 use serde::Serialize;
 
-use crate::correction::{
-    exact_root, polyfit_factor, polyfit_refined_factor, pow_target, pow_target_factor, Correction,
-};
+use crate::correction::{pow_target, Correction, Scheme, Target};
 use crate::cpu::Bound;
 use crate::scene::Scene;
 use crate::{Error, Result};
@@ -68,7 +66,7 @@ pub struct FitError {
     pub unit_transparent: u64,
     /// The mean opacity the pow correction gives those segments (what they lose).
     pub unit_transparent_pow_opacity: f64,
-    /// polyfit, polyfit-refined, pow-target.
+    /// Every approximate per-segment method (`fitted_methods`).
     pub methods: Vec<MethodError>,
 }
 
@@ -126,21 +124,62 @@ impl Accumulator {
     }
 }
 
-/// The fast methods measured, in report order.
-const METHODS: [Correction; 3] = [
-    Correction::Polyfit,
-    Correction::PolyfitRefined,
-    Correction::PowTarget,
-];
+/// A method measured: a per-segment method whose factor approximates the
+/// root of its target.
+#[derive(Debug, Clone, Copy)]
+struct Fitted {
+    method: Correction,
+    /// Its factor, in f64.
+    factor: fn(&[f64], f64) -> f64,
+    target: Target,
+}
 
-#[derive(Debug, Clone, Default)]
+/// The methods measured, in report order.
+fn fitted_methods() -> Vec<Fitted> {
+    Correction::ALL
+        .into_iter()
+        .filter_map(|method| match method.method::<f64>().scheme {
+            Scheme::PerSegment {
+                cpu,
+                target,
+                exact: false,
+                ..
+            } => Some(Fitted {
+                method,
+                factor: cpu,
+                target,
+            }),
+            _ => None,
+        })
+        .collect()
+}
+
+#[derive(Debug, Clone)]
 struct Totals {
+    methods: Vec<Fitted>,
     segments: u64,
     non_empty: u64,
     unit_transparent: u64,
     unit_transparent_pow_opacity: f64,
-    factor: [Accumulator; 3],
-    opacity: [Accumulator; 3],
+    /// Per method of `methods`.
+    factor: Vec<Accumulator>,
+    opacity: Vec<Accumulator>,
+}
+
+impl Default for Totals {
+    fn default() -> Self {
+        let methods = fitted_methods();
+        let count = methods.len();
+        Totals {
+            methods,
+            segments: 0,
+            non_empty: 0,
+            unit_transparent: 0,
+            unit_transparent_pow_opacity: 0.0,
+            factor: vec![Accumulator::default(); count],
+            opacity: vec![Accumulator::default(); count],
+        }
+    }
 }
 
 impl Totals {
@@ -149,7 +188,7 @@ impl Totals {
         self.non_empty += o.non_empty;
         self.unit_transparent += o.unit_transparent;
         self.unit_transparent_pow_opacity += o.unit_transparent_pow_opacity;
-        for i in 0..METHODS.len() {
+        for i in 0..self.methods.len() {
             self.factor[i] = std::mem::take(&mut self.factor[i]).merge(&o.factor[i]);
             self.opacity[i] = std::mem::take(&mut self.opacity[i]).merge(&o.opacity[i]);
         }
@@ -169,26 +208,8 @@ impl Totals {
             self.unit_transparent += 1;
             self.unit_transparent_pow_opacity += 1.0 - pow_target(a, inv_n);
         }
-        // The exact roots of the two targets (the paper's, and the pow one).
-        let unit = a[0];
-        let exact_unit = if unit > 0.0 {
-            exact_root(a, 1.0 - unit, unit)
-        } else {
-            0.0
-        };
-        let target = pow_target(a, inv_n);
-        // (A target of 1 leaves nothing to correct: p = 0, as pow-target has it.)
-        let exact_pow = if target < 1.0 {
-            exact_root(a, target, 1.0 - target)
-        } else {
-            0.0
-        };
-        let fits = [
-            (polyfit_factor(a), exact_unit),
-            (polyfit_refined_factor(a), exact_unit),
-            (pow_target_factor(a, inv_n), exact_pow),
-        ];
-        for (i, (fit, exact)) in fits.into_iter().enumerate() {
+        for (i, m) in self.methods.iter().enumerate() {
+            let (fit, exact) = ((m.factor)(a, inv_n), m.target.exact_root(a, inv_n));
             self.factor[i].add((fit - exact).abs());
             self.opacity[i].add((opacity(fit) - opacity(exact)).abs());
         }
@@ -217,11 +238,12 @@ pub fn fit_error(scene: &Scene) -> Result<FitError> {
             totals
         })
         .reduce(Totals::default, |a, b| a.merge(&b));
-    let methods = METHODS
+    let methods = totals
+        .methods
         .iter()
         .enumerate()
-        .map(|(i, &method)| MethodError {
-            method,
+        .map(|(i, m)| MethodError {
+            method: m.method,
             factor: totals.factor[i].stats(),
             opacity: totals.opacity[i].stats(),
         })

@@ -6,9 +6,7 @@
 //! the GPU with [`gpu::raycast::render`] or on the CPU with [`cpu::render`];
 //! [`metrics::difference`] compares the two.
 
-pub mod bricks;
 pub mod camera;
-pub mod clear_cells;
 pub mod correction;
 pub mod correction_bench;
 pub mod cpu;
@@ -21,8 +19,8 @@ pub mod params;
 pub mod paraview;
 pub mod scene;
 pub mod scene_file;
-pub mod screen_rect;
 pub mod shader;
+pub mod skip;
 pub mod study;
 pub mod transfer;
 pub mod volume;

@@ -8,8 +8,9 @@ use crate::scene::Scene;
 use crate::transfer::TABLE_SIZE;
 use crate::Result;
 
-/// Keep in sync with shaders/raycast.comp (uniform block `Params`, std140:
-/// every `vec3` is followed by a scalar that fills its 16-byte slot).
+/// The shader's uniform block `Params` (shaders/raycast.comp, std140: every
+/// `vec3` is followed by a scalar that fills its 16-byte slot); the test
+/// below checks the layout against the SPIR-V by reflection.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
 pub struct RaycastParams {

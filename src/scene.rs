@@ -24,7 +24,7 @@ pub struct Sampling {
     /// banding for noise. `None`: every ray starts at its box entry.
     pub jitter: Option<u32>,
     /// Empty-space skipping: leap over voxel segments whose brick holds no
-    /// opacity under the transfer function (`crate::bricks`). The image is
+    /// opacity under the transfer function (`crate::skip`). The image is
     /// the same bit for bit; only fewer samples are taken. On by default;
     /// off for comparisons.
     pub skip_empty: bool,
@@ -159,12 +159,12 @@ impl Scene {
         Ok(())
     }
 
-    /// The transfer-function table the renderers use: pre-corrected for the
-    /// `table` method, plain otherwise.
+    /// The transfer-function table the renderers use: pre-corrected for a
+    /// method baked into it (`table`), plain otherwise.
     pub fn table(&self) -> Vec<[f32; 4]> {
-        match self.sampling.correction {
-            Correction::Table => self.transfer.corrected_table(self.sampling.oversample),
-            _ => self.transfer.table(),
+        match self.sampling.correction.is_baked() {
+            true => self.transfer.corrected_table(self.sampling.oversample),
+            false => self.transfer.table(),
         }
     }
 }

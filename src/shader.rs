@@ -5,6 +5,11 @@
 //! them, no gradient loads without lighting). N, the projection and the
 //! workgroup stay specialization constants (numbers, not code).
 //!
+//! The facts the shaders share with Rust (limits, tolerances, the methods'
+//! codes and functions) are not written in GLSL: `facts.glsl` and
+//! `segment_methods.glsl` are generated here from the Rust constants and the
+//! correction table, and served to `#include`.
+//!
 //! Modules are compiled once per process and variant and cached. The tests in
 //! this module validate every variant with naga and reflect the uniform block.
 
@@ -14,7 +19,11 @@ use std::sync::{Arc, Mutex, OnceLock};
 use glslang::include::{IncludeHandler, IncludeResult, IncludeType};
 use glslang::{Compiler, CompilerOptions, ShaderInput, ShaderSource, ShaderStage};
 
-use crate::correction::Correction;
+use crate::correction::{
+    pow2, Correction, Scheme, EXACT_MAX_ITERATIONS, MAX_OVERSAMPLE, POW_TARGET_RESCALE,
+};
+use crate::cpu::real::Real;
+use crate::skip::LEAP_MARGIN;
 use crate::volume::VoxelType;
 use crate::{Error, Result};
 
@@ -71,7 +80,8 @@ impl RaycastVariant {
         all
     }
 
-    /// The preprocessor definitions of this variant.
+    /// The preprocessor definitions of this variant (see the head of
+    /// shaders/raycast.comp).
     pub fn defines(&self) -> Vec<(&'static str, String)> {
         let format = match self.voxel_type {
             VoxelType::U8 => "r8",
@@ -80,13 +90,25 @@ impl RaycastVariant {
             VoxelType::I16 => "r16_snorm",
             VoxelType::F32 => "r32f",
         };
-        vec![
+        let flag = |on: bool| (on as u32).to_string();
+        let mut defines = vec![
             ("VOXEL_FORMAT", format.to_string()),
-            ("CORRECTION", self.correction.shader_code().to_string()),
-            ("LIGHTING", (self.lighting as u32).to_string()),
-            ("JITTER", (self.jitter as u32).to_string()),
-            ("SKIP_EMPTY", (self.skip_empty as u32).to_string()),
-        ]
+            ("LIGHTING", flag(self.lighting)),
+            ("JITTER", flag(self.jitter)),
+            ("SKIP_EMPTY", flag(self.skip_empty)),
+        ];
+        match self.correction.method::<f32>().scheme {
+            Scheme::Uncorrected | Scheme::Baked => defines.push(("PER_SEGMENT", flag(false))),
+            Scheme::PerSample { glsl, .. } => {
+                defines.push(("PER_SEGMENT", flag(false)));
+                defines.push(("SAMPLE_CORRECTION", glsl.to_string()));
+            }
+            Scheme::PerSegment { glsl, .. } => {
+                defines.push(("PER_SEGMENT", flag(true)));
+                defines.push(("SEGMENT_FACTOR", glsl.to_string()));
+            }
+        }
+        defines
     }
 }
 
@@ -121,7 +143,7 @@ pub fn compile(file: &str, defines: &[(&str, String)]) -> Result<Vec<u32>> {
     let failed = |e: String| Error::Shader(format!("shaders/{file} with {defines:?}: {e}"));
     let text = source(file).ok_or_else(|| failed("no such embedded shader".into()))?;
     let compiler = Compiler::acquire().ok_or_else(|| failed("glslang did not start".into()))?;
-    let source = ShaderSource::from(text.to_string());
+    let source = ShaderSource::from(text);
     let defines: Vec<(&str, Option<&str>)> = defines
         .iter()
         .map(|(k, v)| (*k, Some(v.as_str())))
@@ -141,8 +163,73 @@ pub fn compile(file: &str, defines: &[(&str, String)]) -> Result<Vec<u32>> {
     shader.compile().map_err(|e| failed(e.to_string()))
 }
 
-fn source(name: &str) -> Option<&'static str> {
-    SOURCES.iter().find(|(n, _)| *n == name).map(|(_, s)| *s)
+/// An embedded or generated source by its `#include` name.
+fn source(name: &str) -> Option<String> {
+    match name {
+        "facts.glsl" => Some(facts()),
+        "segment_methods.glsl" => Some(segment_methods()),
+        _ => SOURCES
+            .iter()
+            .find(|(n, _)| *n == name)
+            .map(|(_, s)| s.to_string()),
+    }
+}
+
+/// A float as a GLSL literal that reads back as the same f32 (Rust's
+/// shortest round-trip form, with a point or an exponent).
+fn glsl_float(x: f32) -> String {
+    format!("{x:?}")
+}
+
+/// The GLSL name of a method's code: `CORRECTION_POLYFIT_REFINED`.
+pub fn code_name(correction: Correction) -> String {
+    format!(
+        "CORRECTION_{}",
+        correction.name().to_uppercase().replace('-', "_")
+    )
+}
+
+/// `facts.glsl`: the constants the shaders share with the CPU reference, and
+/// every method's code.
+fn facts() -> String {
+    let mut text = String::from("// Written by src/shader.rs from the Rust constants.\n");
+    let mut define = |name: &str, value: String| text += &format!("#define {name} {value}\n");
+    define("MAX_OVERSAMPLE", MAX_OVERSAMPLE.to_string());
+    define("EXACT_TOLERANCE", glsl_float(f32::EXACT_TOLERANCE));
+    define("EXACT_MAX_ITERATIONS", EXACT_MAX_ITERATIONS.to_string());
+    define("FLOAT_EPSILON", glsl_float(f32::EPSILON));
+    define("POW_TARGET_RESCALE", glsl_float(POW_TARGET_RESCALE as f32));
+    define("POW2_RESCALE", glsl_float(pow2(POW_TARGET_RESCALE)));
+    define("POW2_MINUS_RESCALE", glsl_float(pow2(-POW_TARGET_RESCALE)));
+    define("LEAP_MARGIN", glsl_float(LEAP_MARGIN));
+    for correction in Correction::ALL {
+        define(&code_name(correction), correction.shader_code().to_string());
+    }
+    text
+}
+
+/// `segment_methods.glsl`, for the correction bench: the per-segment methods'
+/// codes in `ALL`'s order and `segment_factor`, which calls one by its code.
+fn segment_methods() -> String {
+    let methods: Vec<_> = Correction::per_segment().collect();
+    let codes: Vec<_> = methods.iter().map(|&m| code_name(m)).collect();
+    let mut text = format!(
+        "// Written by src/shader.rs from the correction table.\n\
+         #define SEGMENT_METHOD_COUNT {}\n\
+         const int SEGMENT_METHODS[SEGMENT_METHOD_COUNT] = int[]({});\n\n\
+         float segment_factor(int method, float a[MAX_OVERSAMPLE], int count, float inv_n) {{\n",
+        methods.len(),
+        codes.join(", ")
+    );
+    for (method, code) in methods.iter().zip(&codes) {
+        if let Scheme::PerSegment { glsl, .. } = method.method::<f32>().scheme {
+            text += &format!(
+                "    if (method == {code}) {{\n        return {glsl}(a, count, inv_n);\n    }}\n"
+            );
+        }
+    }
+    text += "    return 1.0; // not a per-segment method: composite as sampled\n}\n";
+    text
 }
 
 /// Resolves `#include "file"` against the embedded sources.
@@ -158,7 +245,7 @@ impl IncludeHandler for Embedded {
     ) -> Option<IncludeResult> {
         source(header_name).map(|data| IncludeResult {
             name: header_name.to_string(),
-            data: data.to_string(),
+            data,
         })
     }
 }
@@ -264,7 +351,8 @@ pub(crate) mod tests {
     #[test]
     fn every_variant_compiles_and_validates() {
         let all = RaycastVariant::all();
-        assert_eq!(all.len(), 5 * 7 * 2 * 2 * 2);
+        let corrections = Correction::ALL.len();
+        assert_eq!(all.len(), VoxelType::ALL.len() * corrections * 2 * 2 * 2);
         for variant in all {
             raycast(variant).unwrap();
             validate(&twin("raycast.comp", &variant.defines()));
@@ -312,6 +400,67 @@ pub(crate) mod tests {
             ),
             other => panic!("binding 3's member is not a struct: {other:?}"),
         }
+    }
+
+    /// Each method's module calls the GLSL function its table entry names.
+    #[test]
+    fn variants_call_the_functions_the_table_names() {
+        for correction in Correction::ALL {
+            let variant = RaycastVariant {
+                voxel_type: VoxelType::F32,
+                correction,
+                lighting: false,
+                jitter: false,
+                skip_empty: false,
+            };
+            let found = inventory(&raycast(variant).unwrap());
+            let has = |name: &str| found.functions.iter().any(|f| f == name);
+            match correction.method::<f32>().scheme {
+                Scheme::Uncorrected | Scheme::Baked => {
+                    assert!(!has("pow_correct") && !has("quadratic_root"), "{found:?}")
+                }
+                Scheme::PerSample { glsl, .. } | Scheme::PerSegment { glsl, .. } => {
+                    assert!(has(glsl), "{correction}: no {glsl} in {found:?}")
+                }
+            }
+        }
+    }
+
+    /// facts.glsl holds the Rust constants, as literals that read back
+    /// exactly, and every method's code.
+    #[test]
+    fn facts_are_the_rust_constants() {
+        let facts = facts();
+        let value = |name: &str| {
+            facts
+                .lines()
+                .find_map(|l| l.strip_prefix(&format!("#define {name} ")))
+                .unwrap_or_else(|| panic!("no {name} in {facts}"))
+                .to_string()
+        };
+        assert_eq!(value("MAX_OVERSAMPLE"), MAX_OVERSAMPLE.to_string());
+        assert_eq!(
+            value("EXACT_MAX_ITERATIONS"),
+            EXACT_MAX_ITERATIONS.to_string()
+        );
+        let float = |name: &str| value(name).parse::<f32>().unwrap();
+        assert_eq!(float("EXACT_TOLERANCE"), f32::EXACT_TOLERANCE);
+        assert_eq!(float("FLOAT_EPSILON"), f32::EPSILON);
+        assert_eq!(float("LEAP_MARGIN"), LEAP_MARGIN);
+        assert_eq!(float("POW2_RESCALE"), pow2(POW_TARGET_RESCALE));
+        assert_eq!(float("POW2_MINUS_RESCALE"), pow2(-POW_TARGET_RESCALE));
+        assert_eq!(float("POW_TARGET_RESCALE"), POW_TARGET_RESCALE as f32);
+        assert!(value("EXACT_TOLERANCE").contains(['.', 'e']));
+        for correction in Correction::ALL {
+            assert_eq!(
+                value(&code_name(correction)),
+                correction.shader_code().to_string()
+            );
+        }
+        assert_eq!(
+            code_name(Correction::PolyfitRefined),
+            "CORRECTION_POLYFIT_REFINED"
+        );
     }
 
     #[test]

@@ -6,7 +6,7 @@
 mod common;
 
 use voxcast::correction::MAX_OVERSAMPLE;
-use voxcast::correction_bench::{run_cpu, run_gpu, BenchResult, SEGMENT_METHODS};
+use voxcast::correction_bench::{run_cpu, run_gpu, segment_methods, BenchResult};
 use voxcast::gpu::Gpu;
 use voxcast::metrics::difference;
 use voxcast::transfer::{ControlPoint, TransferFunction};
@@ -120,10 +120,10 @@ fn assert_sane(label: &str, r: &BenchResult) {
         assert!(
             (0.0..=1.0).contains(p),
             "{label}: {} p = {p}",
-            SEGMENT_METHODS[i]
+            segment_methods()[i]
         );
     }
-    for a in r.opacity {
+    for &a in &r.opacity {
         assert!((0.0..=1.0).contains(&a), "{label}: opacity {a}");
     }
 }
@@ -133,7 +133,7 @@ fn assert_agree(label: &str, a: &[f32], g: &BenchResult, c: &BenchResult) -> (f3
     assert_sane(&format!("{label} (GPU)"), g);
     assert_sane(&format!("{label} (CPU)"), c);
     let mut worst = (0.0f32, 0.0f64);
-    for (method, (&pg, &pc)) in SEGMENT_METHODS.iter().zip(g.factor.iter().zip(&c.factor)) {
+    for (method, (&pg, &pc)) in segment_methods().iter().zip(g.factor.iter().zip(&c.factor)) {
         let d = (opacity_f64(a, pg) - opacity_f64(a, pc)).abs();
         assert!(
             d <= OPACITY_TOLERANCE,
@@ -173,8 +173,13 @@ fn named_segments_through_the_shader_functions() {
             assert_agree(&label, a, g, c);
             // What each named case must give (CPU and GPU alike).
             for r in [g, c] {
-                let [polyfit, exact, newton, pow_target] = r.factor;
-                let [none, pow, ..] = r.opacity;
+                // The factors of polyfit, exact, polyfit-refined and pow-target.
+                let [polyfit, exact, newton, pow_target, ..] = r.factor[..] else {
+                    panic!("{label}: {} factors", r.factor.len());
+                };
+                let [none, pow, ..] = r.opacity[..] else {
+                    panic!("{label}: {} opacities", r.opacity.len());
+                };
                 if a.iter().all(|&x| x == 0.0) {
                     assert_eq!(r.opacity, [0.0; 6], "{label}");
                 }

@@ -287,7 +287,7 @@ fn culling_changes_no_pixel() {
         assert_same_frame(&a, &b, label);
         assert_eq!(
             b.rect,
-            voxcast::screen_rect::PixelRect::full([b.image.width, b.image.height])
+            voxcast::skip::PixelRect::full([b.image.width, b.image.height])
         );
         println!(
             "{label}: renders {:?} of {}x{}",

@@ -6,12 +6,11 @@ pub mod real;
 
 use rayon::prelude::*;
 
-use crate::bricks::{BrickRanges, BRICK_SIZE};
 use crate::camera::Projection;
-use crate::clear_cells::{ClearCells, Reach};
 use crate::image::Image;
 use crate::params::RaycastParams;
 use crate::scene::Scene;
+use crate::skip::{ClearCells, Skipping, BRICK_SIZE};
 use crate::Result;
 use raycast::{Params, Raycaster, Spec};
 use real::Real;
@@ -53,12 +52,10 @@ impl<R: Real> Bound<R> {
         let table = scene.table();
         let (mut empty_space, mut clear_cells) = (Vec::new(), None);
         if scene.sampling.skip_empty {
-            let correction = scene.sampling.correction;
-            let ranges = BrickRanges::for_correction(&scene.volume, brick_size, correction)?;
-            empty_space = ranges.empty_space(&table, &constants).distances().to_vec();
-            let reach = Reach::for_correction(correction);
-            clear_cells = Some(ClearCells::new(&scene.volume, &table, &constants, reach));
-            ranges.describe(&mut constants);
+            let skipping = Skipping::new(scene, brick_size)?;
+            let maps = skipping.build(&scene.volume, &table, &mut constants);
+            empty_space = maps.empty_space.distances().to_vec();
+            clear_cells = Some(maps.clear_cells);
         }
         Ok(Bound {
             params: Params::of(&constants),

@@ -3,13 +3,9 @@
 //! lavapipe to rounding (and in f64 give references).
 
 use super::real::{Real, V3};
-use crate::clear_cells::ClearCells;
-use crate::correction::{composite, pow_correct, segment_factor, Correction, MAX_OVERSAMPLE};
+use crate::correction::{composite, Correction, Scheme, MAX_OVERSAMPLE};
 use crate::params::RaycastParams;
-
-/// How far a leap past an empty brick stays inside it, in voxels (the shader's
-/// LEAP_MARGIN).
-pub const LEAP_MARGIN: f32 = 0.0625;
+use crate::skip::{ClearCells, LEAP_MARGIN};
 
 /// The shader's uniform block, in precision R.
 #[derive(Debug, Clone, Copy)]
@@ -87,7 +83,7 @@ pub struct Spec {
 
 /// What a pipeline binds: constants, the volume (normalised values, x
 /// fastest), the transfer-function table and (SKIP_EMPTY) the empty-space
-/// grid (`crate::bricks::EmptySpace::distances`) and the clear-cell bits.
+/// grid (`crate::skip::bricks::EmptySpace::distances`) and the clear-cell bits.
 pub struct Raycaster<'a, R> {
     pub params: Params<R>,
     pub spec: Spec,
@@ -278,7 +274,7 @@ impl<R: Real> Raycaster<'_, R> {
     /// coordinates `v`), is occupied, else 1 plus
     /// the segments after it whose unit samples surely stay in the cube of
     /// empty bricks around it (SKIP_EMPTY; the shader's `empty_segments`, see
-    /// src/bricks.rs).
+    /// src/skip/bricks.rs).
     pub fn empty_segments(
         &self,
         cell: [i32; 3],
@@ -383,7 +379,7 @@ impl<R: Real> Raycaster<'_, R> {
     }
 
     /// Whether `cell`, the cell of a segment's unit sample, is clear (the
-    /// shader's `clear_cell`; src/clear_cells.rs).
+    /// shader's `clear_cell`; src/skip/clear_cells.rs).
     fn clear_cell(&self, cell: [i32; 3]) -> bool {
         let i = cell.map(|c| c as u32);
         self.clear_cells.is_some_and(|cells| cells.is_clear(i))
@@ -405,7 +401,9 @@ impl<R: Real> Raycaster<'_, R> {
         mut observe: impl FnMut(R),
     ) -> ([R; 4], u32) {
         let n = self.spec.oversample;
-        let correction = self.spec.correction;
+        // The variant's correction (the shader's PER_SEGMENT, SEGMENT_FACTOR
+        // and SAMPLE_CORRECTION).
+        let scheme = self.spec.correction.method::<R>().scheme;
         let mut color = V3::new(R::zero(), R::zero(), R::zero());
         let mut alpha = R::zero();
         let mut samples = 0u32;
@@ -449,7 +447,11 @@ impl<R: Real> Raycaster<'_, R> {
                     }
                 }
                 let count = if k == segments - 1 { last_count } else { n };
-                if correction.is_per_segment() {
+                if let Scheme::PerSegment {
+                    cpu: segment_factor,
+                    ..
+                } = scheme
+                {
                     // All N slots, the ones past a partial segment's end transparent.
                     for s in 0..n {
                         segment[s] = if s < count {
@@ -461,7 +463,7 @@ impl<R: Real> Raycaster<'_, R> {
                     }
                     let mut p = R::one(); // N = 1: the unit sample alone, uncorrected
                     if n > 1 {
-                        p = segment_factor(correction, &segment_alpha[..n], inv_n);
+                        p = segment_factor(&segment_alpha[..n], inv_n);
                     }
                     for rgba in &segment[..n] {
                         composite(&mut color, &mut alpha, rgb(rgba), p * rgba[3]);
@@ -471,10 +473,16 @@ impl<R: Real> Raycaster<'_, R> {
                     for s in 0..count {
                         let rgba = self.sample_ray(ray, t_enter, k * n + s);
                         let mut a = rgba[3];
-                        if correction == Correction::Pow && n > 1 {
-                            a = pow_correct(a, inv_n);
+                        if let Scheme::PerSample {
+                            cpu: sample_correction,
+                            ..
+                        } = scheme
+                        {
+                            if n > 1 {
+                                a = sample_correction(a, inv_n);
+                            }
                         }
-                        // Correction::Table: the table itself holds corrected opacities.
+                        // A baked correction: the table itself holds corrected opacities.
                         composite(&mut color, &mut alpha, rgb(&rgba), a);
                         observe(alpha);
                     }

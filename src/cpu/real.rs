@@ -32,7 +32,7 @@ impl Real for f32 {
     fn trunc_i32(self) -> i32 {
         self as i32
     }
-    // Keep in sync with shaders/correction.glsl (EXACT_TOLERANCE).
+    // The shader's EXACT_TOLERANCE (src/shader.rs writes it from this).
     const EXACT_TOLERANCE: f32 = 1e-6;
 }
 

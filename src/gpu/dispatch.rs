@@ -12,7 +12,7 @@ use super::pipeline::{descriptor_write, Pipeline, BINDINGS, TILE_PUSH_BYTES};
 use super::resources::{barrier, Buffer, Image, DEVICE, READBACK, UNIFORM};
 use super::{Frame, FrameInputs, FramePlan};
 use crate::error::VkContext;
-use crate::screen_rect::PixelRect;
+use crate::skip::screen_rect::PixelRect;
 use crate::{Error, Result};
 
 /// What a submission needs, reused (one submission at a time, host waits for each).

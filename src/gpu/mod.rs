@@ -21,7 +21,7 @@ use std::sync::{Arc, Mutex};
 
 use ash::vk;
 
-use crate::screen_rect::PixelRect;
+use crate::skip::screen_rect::PixelRect;
 use crate::volume::VoxelType;
 use crate::{Error, Result};
 use context::Context;
@@ -163,7 +163,7 @@ impl TableImage {
 
 /// The empty-space grid on the device (binding 5), for empty-space
 /// skipping: a 3D R8_UINT image, one texel per brick holding its distance to
-/// the nearest occupied brick (`crate::bricks::EmptySpace::distances`). An
+/// the nearest occupied brick (`crate::skip::bricks::EmptySpace::distances`). An
 /// image rather than a storage buffer: lavapipe's image loads are much
 /// cheaper than its indexed buffer loads.
 pub struct EmptySpaceImage {
@@ -184,7 +184,7 @@ impl EmptySpaceImage {
 
 /// The clear-cell bits on the device (binding 6), for empty-space skipping:
 /// a 3D R32_UINT image of 4x4x2 cells per texel
-/// (`crate::clear_cells::ClearCells::words`).
+/// (`crate::skip::clear_cells::ClearCells::words`).
 pub struct ClearCellsImage {
     image: Image,
 }

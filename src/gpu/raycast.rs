@@ -8,16 +8,14 @@ use super::{
     ClearCellsImage, EmptySpaceImage, FrameInputs, FramePlan, Gpu, Pipeline, TableImage,
     VolumeImage,
 };
-use crate::bricks::{BrickRanges, EmptySpace, BRICK_SIZE};
 use crate::camera::Projection;
-use crate::clear_cells::{ClearCells, Reach};
-use crate::correction::MAX_OVERSAMPLE;
+use crate::correction::{Correction, MAX_OVERSAMPLE};
 use crate::image::Image;
 use crate::params::RaycastParams;
 use crate::scene::Scene;
-use crate::screen_rect::{box_rect, occupied_rect, PixelRect};
 use crate::shader::{self, RaycastVariant};
-use crate::volume::Volume;
+use crate::skip::screen_rect::rendered_rect;
+use crate::skip::{EmptySpace, PixelRect, SkipMaps, Skipping, BRICK_SIZE};
 use crate::{Error, Result};
 
 /// Specialization-constant ids. Keep in sync with shaders/raycast.comp.
@@ -54,7 +52,7 @@ pub fn variant(scene: &Scene) -> RaycastVariant {
     // `none` module does the same work without a per-segment method's
     // bookkeeping (measured 1.7x the frame time of `none` at x1).
     let correction = match scene.sampling.oversample {
-        1 => crate::correction::Correction::None,
+        1 => Correction::None,
         _ => scene.sampling.correction,
     };
     RaycastVariant {
@@ -68,22 +66,6 @@ pub fn variant(scene: &Scene) -> RaycastVariant {
 
 fn perspective(scene: &Scene) -> bool {
     scene.camera.projection == Projection::Perspective
-}
-
-/// The pixels a frame renders: with culling, those whose rays can reach an
-/// occupied brick of `grid` (without skipping: the volume box), else the
-/// whole image. `params` as `BrickRanges::describe` left them.
-fn rendered_rect(
-    params: &RaycastParams,
-    scene: &Scene,
-    cull: bool,
-    grid: Option<&EmptySpace>,
-) -> PixelRect {
-    match (cull, grid) {
-        (false, _) => PixelRect::full(params.image_size),
-        (true, Some(grid)) => occupied_rect(params, grid, perspective(scene)),
-        (true, None) => box_rect(params, perspective(scene)),
-    }
 }
 
 /// The specialization constants of a scene's pipeline with a workgroup shape
@@ -131,7 +113,7 @@ pub struct Tuning {
     pub permute_rows: bool,
     /// Render only the rectangle of pixels whose rays can reach an occupied
     /// brick (without skipping: the volume box) and clear the others to the
-    /// background (src/screen_rect.rs): the same image and sample counts.
+    /// background (src/skip/screen_rect.rs): the same image and sample counts.
     pub cull: bool,
 }
 
@@ -160,19 +142,18 @@ pub fn tile_rows(params: &RaycastParams, oversample: u32, budget: u64) -> u32 {
     (budget / per_row.max(1)).clamp(1, u32::MAX as u64) as u32
 }
 
-/// Empty-space skipping's structures: the volume's brick value ranges (kept
-/// to rebuild the rest when the transfer function changes), and on the
-/// device the empty-space grid and the clear-cell bits.
-struct Skipping {
-    ranges: BrickRanges,
-    reach: Reach,
+/// Empty-space skipping on the device: what the volume keeps for new
+/// transfer functions, and the empty-space grid and the clear-cell bits.
+struct DeviceSkipping {
+    skipping: Skipping,
     grid: EmptySpaceImage,
     cells: ClearCellsImage,
 }
 
-impl Skipping {
-    /// Builds and uploads them for `scene` under its transfer-function
-    /// `table`; writes the grid's shape into `params`.
+impl DeviceSkipping {
+    /// Builds (`Skipping::build`) and uploads the structures for `scene`
+    /// under its transfer-function `table`; writes the grid's shape into
+    /// `params`.
     fn new(
         gpu: &Gpu,
         scene: &Scene,
@@ -180,50 +161,38 @@ impl Skipping {
         params: &mut RaycastParams,
         brick_size: u32,
     ) -> Result<(Self, EmptySpace)> {
-        let correction = scene.sampling.correction;
-        let ranges = BrickRanges::for_correction(&scene.volume, brick_size, correction)?;
-        let reach = Reach::for_correction(correction);
-        let (empty_space, cells) = build(&ranges, reach, &scene.volume, table, params);
+        let skipping = Skipping::new(scene, brick_size)?;
+        let SkipMaps {
+            empty_space,
+            clear_cells,
+        } = skipping.build(&scene.volume, table, params);
         let grid = gpu.upload_empty_space(empty_space.dims(), empty_space.distances())?;
-        let cells = gpu.upload_clear_cells(cells.dims(), cells.words())?;
-        let skipping = Skipping {
-            ranges,
-            reach,
+        let cells = gpu.upload_clear_cells(clear_cells.dims(), clear_cells.words())?;
+        let device = DeviceSkipping {
+            skipping,
             grid,
             cells,
         };
-        Ok((skipping, empty_space))
+        Ok((device, empty_space))
     }
 
-    /// Rebuilds the grid and the bits under a new transfer-function `table`
-    /// (the same volume) and overwrites them on the device.
+    /// Rebuilds the structures under a new transfer-function `table` (the
+    /// same volume) and overwrites them on the device.
     fn update(
         &self,
         gpu: &Gpu,
-        volume: &Volume,
+        scene: &Scene,
         table: &[[f32; 4]],
         params: &mut RaycastParams,
     ) -> Result<EmptySpace> {
-        let (empty_space, cells) = build(&self.ranges, self.reach, volume, table, params);
+        let SkipMaps {
+            empty_space,
+            clear_cells,
+        } = self.skipping.build(&scene.volume, table, params);
         gpu.update_empty_space(&self.grid, empty_space.distances())?;
-        gpu.update_clear_cells(&self.cells, cells.words())?;
+        gpu.update_clear_cells(&self.cells, clear_cells.words())?;
         Ok(empty_space)
     }
-}
-
-/// The empty-space grid and the clear-cell bits under a transfer-function
-/// `table`; writes the grid's shape into `params`.
-fn build(
-    ranges: &BrickRanges,
-    reach: Reach,
-    volume: &Volume,
-    table: &[[f32; 4]],
-    params: &mut RaycastParams,
-) -> (EmptySpace, ClearCells) {
-    let empty_space = ranges.empty_space(table, params);
-    let cells = ClearCells::new(volume, table, params, reach);
-    ranges.describe(params);
-    (empty_space, cells)
 }
 
 /// A scene uploaded and compiled, ready to render any number of frames.
@@ -231,7 +200,7 @@ pub struct PreparedScene {
     volume: VolumeImage,
     table: TableImage,
     /// With `skip_empty`.
-    skipping: Option<Skipping>,
+    skipping: Option<DeviceSkipping>,
     pipeline: Pipeline,
     params: RaycastParams,
     variant: RaycastVariant,
@@ -273,12 +242,18 @@ impl PreparedScene {
         let (skipping, empty_space) = match scene.sampling.skip_empty {
             true => {
                 let brick_size = tuning.brick_size;
-                let (s, e) = Skipping::new(gpu, scene, &table_entries, &mut params, brick_size)?;
+                let (s, e) =
+                    DeviceSkipping::new(gpu, scene, &table_entries, &mut params, brick_size)?;
                 (Some(s), Some(e))
             }
             false => (None, None),
         };
-        let rect = rendered_rect(&params, scene, tuning.cull, empty_space.as_ref());
+        let rect = rendered_rect(
+            &params,
+            perspective(scene),
+            tuning.cull,
+            empty_space.as_ref(),
+        );
         let variant = variant(scene);
         let spec = spec_constants(scene, tuning.workgroup);
         let pipeline = gpu.pipeline(&shader::raycast(variant)?, &spec, tuning.workgroup)?;
@@ -314,10 +289,11 @@ impl PreparedScene {
         let table_entries = scene.table();
         let table = gpu.upload_table(&table_entries)?;
         let empty_space = match &self.skipping {
-            Some(s) => Some(s.update(gpu, &scene.volume, &table_entries, &mut params)?),
+            Some(s) => Some(s.update(gpu, scene, &table_entries, &mut params)?),
             None => None,
         };
-        self.rect = rendered_rect(&params, scene, self.tuning.cull, empty_space.as_ref());
+        let cull = self.tuning.cull;
+        self.rect = rendered_rect(&params, perspective(scene), cull, empty_space.as_ref());
         self.table = table;
         self.tile_rows = tile_rows(
             &params,

@@ -2,7 +2,7 @@
 //! whose unit sample lies in the cell composites nothing, so that the ray
 //! caster (shaders/raycast.comp, `clear_cell`, and its CPU port) passes over
 //! it without taking its samples: one bit read instead of N samples, in the
-//! leap loop, inside bricks that are not empty (src/bricks.rs passes over
+//! leap loop, inside bricks that are not empty (src/skip/bricks.rs passes over
 //! whole empty bricks; the bits over single segments).
 //!
 //! A cell is the 2x2x2 voxels a trilinear sample reads, named by its lowest
@@ -16,7 +16,7 @@
 //!   hold: the cell's own samples must have opacity 0.
 //! - The other corrections composite every sample, and a segment's samples
 //!   lie in its unit sample's cell or in the next one over on each axis
-//!   (src/bricks.rs): the samples of the cell and of the 26 around it must.
+//!   (src/skip/bricks.rs): the samples of the cell and of the 26 around it must.
 //!
 //! Either way the skipped samples would have composited opacity 0 exactly,
 //! so the image is bit for bit the one without skipping; only the sample
@@ -29,7 +29,7 @@
 
 use rayon::prelude::*;
 
-use crate::bricks::OpaqueEntries;
+use super::bricks::OpaqueEntries;
 use crate::correction::Correction;
 use crate::params::RaycastParams;
 use crate::volume::Volume;

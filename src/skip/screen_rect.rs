@@ -2,7 +2,7 @@
 //! occupied brick of the empty-space grid.
 //!
 //! With empty-space skipping a ray samples only segments whose unit sample
-//! lies in an occupied brick (src/bricks.rs). A ray that never comes near one
+//! lies in an occupied brick (src/skip/bricks.rs). A ray that never comes near one
 //! takes no sample and composites nothing: its pixel is the background with
 //! opacity 0 and 0 samples, which the GPU can write with a clear instead of
 //! running the ray caster. That pays on lavapipe above all, where every loop
@@ -20,7 +20,7 @@
 
 use glam::{DMat3, DVec3};
 
-use crate::bricks::EmptySpace;
+use super::bricks::EmptySpace;
 use crate::params::RaycastParams;
 
 /// How far the box of occupied bricks is widened, in voxels: far more than
@@ -76,6 +76,22 @@ impl PixelRect {
     /// Pixels in the rectangle.
     pub fn pixels(&self) -> u64 {
         u64::from(self.width()) * u64::from(self.height())
+    }
+}
+
+/// The pixels a frame of `params` renders: with culling, those whose rays
+/// can reach an occupied brick of `grid` (`occupied_rect`; without skipping,
+/// no grid: the volume box's, `box_rect`), else the whole image.
+pub fn rendered_rect(
+    params: &RaycastParams,
+    perspective: bool,
+    cull: bool,
+    grid: Option<&EmptySpace>,
+) -> PixelRect {
+    match (cull, grid) {
+        (false, _) => PixelRect::full(params.image_size),
+        (true, Some(grid)) => occupied_rect(params, grid, perspective),
+        (true, None) => box_rect(params, perspective),
     }
 }
 
@@ -237,8 +253,8 @@ fn dvec(v: [f32; 3]) -> DVec3 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::bricks::{BrickRanges, BRICK_SIZE};
     use crate::camera::{Camera, Projection};
+    use crate::skip::bricks::{BrickRanges, BRICK_SIZE};
     use crate::transfer::TransferFunction;
     use crate::volume::{Volume, Voxels};
     use crate::{cpu, Correction, Sampling, Scene};

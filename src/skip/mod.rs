@@ -1,0 +1,78 @@
+//! Empty-space skipping and screen-space culling, built once per scene for
+//! both renderers:
+//!
+//! - `bricks`: per-brick value ranges over the volume (once per volume) and,
+//!   under a transfer function, the empty-space grid the ray caster leaps
+//!   over whole empty bricks with;
+//! - `clear_cells`: one bit per cell, set where a segment whose unit sample
+//!   lies in it composites nothing (single segments inside occupied bricks);
+//! - `screen_rect`: the rectangle of pixels whose rays can reach an occupied
+//!   brick (the GPU clears the others instead of ray casting them).
+//!
+//! The image is bit for bit the one without skipping: only the sample counts
+//! change.
+
+pub mod bricks;
+pub mod clear_cells;
+pub mod screen_rect;
+
+pub use bricks::{BrickRanges, EmptySpace, BRICK_SIZE};
+pub use clear_cells::{ClearCells, Reach};
+pub use screen_rect::PixelRect;
+
+use crate::params::RaycastParams;
+use crate::scene::Scene;
+use crate::volume::Volume;
+use crate::Result;
+
+/// How far a leap past an empty brick stays inside it, in voxels: a bound on
+/// the rounding of sample positions (about 1e-3 voxels at 8192 voxels).
+pub const LEAP_MARGIN: f32 = 0.0625;
+
+/// What skipping keeps of a volume for a correction: its bricks' value
+/// ranges and the reach of its clear cells. Built once per volume; `build`
+/// makes the structures for each transfer function.
+#[derive(Debug, Clone)]
+pub struct Skipping {
+    ranges: BrickRanges,
+    reach: Reach,
+}
+
+/// The structures the ray caster skips with under one transfer function.
+#[derive(Debug, Clone)]
+pub struct SkipMaps {
+    /// The empty-space grid (binding 5).
+    pub empty_space: EmptySpace,
+    /// The clear-cell bits (binding 6).
+    pub clear_cells: ClearCells,
+}
+
+impl Skipping {
+    /// The brick ranges (bricks of `brick_size` cells per axis) and the reach
+    /// that `scene`'s volume and correction need.
+    pub fn new(scene: &Scene, brick_size: u32) -> Result<Self> {
+        let correction = scene.sampling.correction;
+        Ok(Skipping {
+            ranges: BrickRanges::for_correction(&scene.volume, brick_size, correction)?,
+            reach: Reach::for_correction(correction),
+        })
+    }
+
+    /// The empty-space grid and the clear-cell bits of `volume` (the one
+    /// `new` saw) under a transfer-function `table`; writes the grid's shape
+    /// into `params`.
+    pub fn build(
+        &self,
+        volume: &Volume,
+        table: &[[f32; 4]],
+        params: &mut RaycastParams,
+    ) -> SkipMaps {
+        let empty_space = self.ranges.empty_space(table, params);
+        let clear_cells = ClearCells::new(volume, table, params, self.reach);
+        self.ranges.describe(params);
+        SkipMaps {
+            empty_space,
+            clear_cells,
+        }
+    }
+}
