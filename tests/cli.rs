@@ -292,15 +292,7 @@ fn study_writes_every_output() {
     ] {
         assert!(out.join(file).exists(), "{file} missing");
     }
-    for method in [
-        "none",
-        "pow",
-        "table",
-        "polyfit",
-        "exact",
-        "polyfit-refined",
-        "pow-target",
-    ] {
+    for method in voxcast::Correction::ALL {
         assert!(out.join(format!("images/{method}-x2.png")).exists());
         assert!(out
             .join(format!("images/{method}-x2-difference.png"))
@@ -308,8 +300,9 @@ fn study_writes_every_output() {
     }
     let json: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("study.json")).unwrap()).unwrap();
-    assert_eq!(json["timings"].as_array().unwrap().len(), 7 * 3);
-    assert_eq!(json["errors"].as_array().unwrap().len(), 7 * 3);
+    let methods = voxcast::Correction::ALL.len();
+    assert_eq!(json["timings"].as_array().unwrap().len(), methods * 3);
+    assert_eq!(json["errors"].as_array().unwrap().len(), methods * 3);
     assert_eq!(json["reference_converged"], true);
     assert!(json["timings"][0]["median_ms"].as_f64().unwrap() > 0.0);
     let md = std::fs::read_to_string(out.join("study.md")).unwrap();

@@ -181,7 +181,7 @@ fn named_segments_through_the_shader_functions() {
                     panic!("{label}: {} opacities", r.opacity.len());
                 };
                 if a.iter().all(|&x| x == 0.0) {
-                    assert_eq!(r.opacity, [0.0; 6], "{label}");
+                    assert!(r.opacity.iter().all(|&o| o == 0.0), "{label}: {:?}", r.opacity);
                 }
                 if a[0] == 0.0 {
                     assert_eq!(
