@@ -181,7 +181,11 @@ fn named_segments_through_the_shader_functions() {
                     panic!("{label}: {} opacities", r.opacity.len());
                 };
                 if a.iter().all(|&x| x == 0.0) {
-                    assert!(r.opacity.iter().all(|&o| o == 0.0), "{label}: {:?}", r.opacity);
+                    assert!(
+                        r.opacity.iter().all(|&o| o == 0.0),
+                        "{label}: {:?}",
+                        r.opacity
+                    );
                 }
                 if a[0] == 0.0 {
                     assert_eq!(
