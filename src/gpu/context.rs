@@ -7,11 +7,32 @@ use std::sync::{Arc, Mutex};
 
 use ash::vk;
 
-use super::{DeviceInfo, DeviceSelector, GpuOptions, Validation};
+use super::options::{DeviceSelector, GpuOptions, Validation};
 use crate::error::VkContext;
 use crate::{Error, Result};
 
 const VALIDATION_LAYER: &CStr = c"VK_LAYER_KHRONOS_validation";
+
+/// A Vulkan physical device, as reported by the driver.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct DeviceInfo {
+    /// Position in the loader's device list (what `DeviceSelector::Index` means).
+    pub index: usize,
+    /// deviceName, e.g. "llvmpipe (LLVM 15.0.6, 256 bits)".
+    pub name: String,
+    /// "discrete", "integrated", "virtual", "cpu" or "other".
+    pub device_type: String,
+    /// VkPhysicalDeviceDriverProperties::driverName; empty when unavailable.
+    pub driver_name: String,
+    /// VkPhysicalDeviceDriverProperties::driverInfo; empty when unavailable.
+    pub driver_info: String,
+    /// The device's Vulkan version, e.g. "1.3.230".
+    pub api_version: String,
+    /// PCI vendor id (0x10de NVIDIA, 0x10005 Mesa).
+    pub vendor_id: u32,
+    /// Vendor-specific device id.
+    pub device_id: u32,
+}
 
 /// Owns the loader, instance and messenger; `Drop` destroys messenger, then instance.
 pub(crate) struct Instance {

@@ -7,15 +7,11 @@ use std::sync::Arc;
 use ash::vk;
 use vk::{AccessFlags as A, BufferUsageFlags as U, PipelineStageFlags as S};
 
+use super::commands::{barrier, read_timestamps, Commands};
 use super::context::Context;
-use super::dispatch::read_timestamps;
-use super::pipeline::{check as check_shader, descriptor_write, Handles};
-use super::resources::{barrier, Buffer, DEVICE, READBACK, UPLOAD};
-use super::Gpu;
+use super::pipeline::{check as check_shader, descriptor_write, Handles, KERNEL_BINDINGS};
+use super::resources::{Buffer, DEVICE, READBACK, UPLOAD};
 use crate::{Error, Result};
-
-/// The kernel interface, set 0, compute stage: 0 input (readonly), 1 output; std430.
-pub(crate) const BINDINGS: [vk::DescriptorType; 2] = [vk::DescriptorType::STORAGE_BUFFER; 2];
 
 /// A compute pipeline over two storage buffers: binding 0 = input (readonly in
 /// GLSL), binding 1 = output, both std430, descriptor set 0; plus an optional
@@ -48,20 +44,16 @@ pub struct KernelOutput {
     pub gpu_ms: Option<f64>,
 }
 
-impl Gpu {
-    /// Creates a kernel (see `Kernel`). `spec`: (constant_id, u32) pairs; the shader
-    /// declares `layout(local_size_x_id = 0) in;` (1-D) and id 0 is filled from
-    /// `workgroup` when missing (if given, it must equal `workgroup`). Ids other
-    /// than 0 are the shader's own. `push_constant_bytes` (a multiple of 4, 0 for
-    /// none) is the size of the shader's push-constant block.
-    pub fn kernel(
-        &self,
+impl Kernel {
+    /// Checks the shader header, workgroup and push-constant size against the
+    /// device and builds the pipeline (see `Gpu::kernel`).
+    pub(crate) fn new(
+        ctx: &Arc<Context>,
         spirv: &[u32],
         spec: &[(u32, u32)],
         workgroup: u32,
         push_constant_bytes: u32,
     ) -> Result<Kernel> {
-        let ctx = &self.ctx;
         let spec = check_shader(ctx, spirv, spec, &[workgroup])?;
         let max = ctx.limits.max_push_constants_size;
         if push_constant_bytes % 4 != 0 {
@@ -74,7 +66,7 @@ impl Gpu {
                 "push constants of {push_constant_bytes} bytes exceed maxPushConstantsSize {max}"
             )));
         }
-        let handles = Handles::build(ctx, spirv, &spec, &BINDINGS, push_constant_bytes)?;
+        let handles = Handles::build(ctx, spirv, &spec, &KERNEL_BINDINGS, push_constant_bytes)?;
         Ok(Kernel {
             handles,
             workgroup,
@@ -82,33 +74,36 @@ impl Gpu {
         })
     }
 
-    /// Uploads `input` (non-empty) to binding 0, zero-fills binding 1 (`output_len`
-    /// bytes, non-zero), dispatches enough workgroups for `invocations` (at least 1),
-    /// and reads binding 1 back. Lengths are multiples of 4; `push_constants` is
-    /// exactly `kernel.push_constant_bytes()` long. Everything is checked against the
-    /// device limits before anything is allocated; the four buffers (staging, input,
-    /// output, readback) live for this call only.
-    ///
-    /// The grid: ceil(invocations / workgroup) groups in one row while that fits
-    /// `maxComputeWorkGroupCount[0]`, else in as few rows (y) as needed (more than
-    /// `maxComputeWorkGroupCount[1]` rows: `Error::Unsupported`). So the shader's
-    /// flat index is `gl_GlobalInvocationID.y * gl_NumWorkGroups.x * gl_WorkGroupSize.x
-    /// + gl_GlobalInvocationID.x` (just `.x` for small runs), and since the grid is
-    /// rounded up, the shader must skip indices past its own count (from a push
-    /// constant or `.length()` of a buffer).
-    pub fn run_kernel(
-        &self,
-        kernel: &Kernel,
+    pub(crate) fn ctx(&self) -> &Arc<Context> {
+        &self.handles.ctx
+    }
+}
+
+/// One run of a kernel, checked and with its buffers allocated and the input
+/// staged, ready to submit (see `Gpu::run_kernel`). The buffers live for this
+/// run only.
+pub(crate) struct Run<'a> {
+    kernel: &'a Kernel,
+    push_constants: &'a [u8],
+    grid: [u32; 2],
+    staging: Buffer,
+    src: Buffer,
+    dst: Buffer,
+    readback: Buffer,
+}
+
+impl<'a> Run<'a> {
+    /// Checks everything against the kernel and the device limits before
+    /// anything is allocated, then allocates the four buffers and stages `input`.
+    pub(crate) fn new(
+        ctx: &Arc<Context>,
+        kernel: &'a Kernel,
         input: &[u8],
         output_len: usize,
-        push_constants: &[u8],
+        push_constants: &'a [u8],
         invocations: u32,
-    ) -> Result<KernelOutput> {
-        if !Arc::ptr_eq(&kernel.handles.ctx, &self.ctx) {
-            return Err(Error::input("the kernel must come from this Gpu"));
-        }
-        let ctx = &self.ctx;
-        let [gx, gy] = check(
+    ) -> Result<Run<'a>> {
+        let grid = check(
             ctx,
             kernel,
             (input.len(), output_len),
@@ -134,18 +129,39 @@ impl Gpu {
             "kernel output",
         )?;
         let readback = Buffer::new(ctx, out_len, U::TRANSFER_DST, READBACK, "kernel readback")?;
+        Ok(Run {
+            kernel,
+            push_constants,
+            grid,
+            staging,
+            src,
+            dst,
+            readback,
+        })
+    }
 
-        let mut state = self.state();
-        let commands = &mut state.0;
+    /// Binds the buffers, uploads, dispatches, and reads binding 1 back.
+    pub(crate) fn submit(self, commands: &mut Commands) -> Result<KernelOutput> {
+        let Run {
+            kernel,
+            push_constants,
+            grid: [gx, gy],
+            staging,
+            src,
+            dst,
+            readback,
+        } = self;
+        let ctx = commands.ctx().clone();
         let set = commands.fresh_set(kernel.handles.set_layout)?;
         let (src_info, dst_info) = (src.descriptor(), dst.descriptor());
-        let write = |binding| descriptor_write(set, &BINDINGS, binding);
+        let write = |binding| descriptor_write(set, &KERNEL_BINDINGS, binding);
         let writes = [
             write(0).buffer_info(&src_info),
             write(1).buffer_info(&dst_info),
         ];
         unsafe { ctx.device.update_descriptor_sets(&writes, &[]) };
 
+        let (in_len, out_len) = (src.size, dst.size);
         let timestamps = commands.timestamps;
         let timed = timestamps != vk::QueryPool::null();
         commands.submit(|d, cb| unsafe {
@@ -198,8 +214,8 @@ impl Gpu {
             );
         })?;
         Ok(KernelOutput {
-            bytes: readback.read(0, output_len)?,
-            gpu_ms: read_timestamps(ctx, timestamps)?,
+            bytes: readback.read(0, out_len as usize)?,
+            gpu_ms: read_timestamps(&ctx, timestamps)?,
         })
     }
 }

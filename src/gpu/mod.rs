@@ -6,12 +6,23 @@
 //! Ownership: every handle holds an `Arc` to the device owner (`context::Context`),
 //! so nothing outlives the device; the owner waits for the device to go idle and
 //! then destroys device, messenger and instance, in that order.
+//!
+//! Modules, each using only those after it (`module_graph` checks that there
+//! is no cycle): `raycast` (scenes, on top of `Gpu`); this one (`Gpu`);
+//! `frame` (the frame types and a frame's recording) and `kernel`;
+//! `resources` (buffers, images, uploads); `commands` (submission, barriers,
+//! timestamps); `pipeline` (the shader interfaces and pipelines); `context`
+//! (instance and device); `options`.
 
 pub mod raycast;
 
+mod commands;
 mod context;
-mod dispatch;
+mod frame;
 mod kernel;
+#[cfg(test)]
+mod module_graph;
+mod options;
 mod pipeline;
 mod resources;
 #[cfg(test)]
@@ -21,246 +32,24 @@ use std::sync::{Arc, Mutex};
 
 use ash::vk;
 
-use crate::screen_rect::PixelRect;
 use crate::volume::VoxelType;
 use crate::{Error, Result};
+use commands::Commands;
 use context::Context;
-use dispatch::{Commands, Targets};
+pub use context::DeviceInfo;
+use frame::Targets;
+pub use frame::{
+    ClearCellsImage, EmptySpaceImage, Frame, FrameInputs, FramePlan, TableImage, VolumeImage,
+};
 pub use kernel::{Kernel, KernelOutput};
+pub use options::{DeviceSelector, GpuOptions, Validation};
 pub use pipeline::Pipeline;
 use resources::Image;
-
-/// Whether to enable the Khronos validation layer.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum Validation {
-    /// Enable VK_LAYER_KHRONOS_validation when the layer is installed.
-    #[default]
-    Auto,
-    /// Enable it, or fail with `Error::Unsupported` if it is not installed.
-    Required,
-    /// Never enable it.
-    Off,
-}
-
-/// Picks a device instead of the automatic choice.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub enum DeviceSelector {
-    /// The device's index in `list_devices()`.
-    Index(usize),
-    /// The first device whose name contains this, ignoring case.
-    Name(String),
-}
-
-/// How to set up the GPU.
-#[derive(Debug, Clone, Default, PartialEq, Eq)]
-pub struct GpuOptions {
-    /// The device to use; `None` prefers discrete, integrated, virtual, CPU, other.
-    pub device: Option<DeviceSelector>,
-    /// Validation layer use.
-    pub validation: Validation,
-}
-
-impl GpuOptions {
-    /// Automatic device choice; validation from `VOXCAST_VALIDATION`
-    /// (1: required, 0: off, unset: auto; anything else: auto, with a warning).
-    pub fn from_env() -> Self {
-        GpuOptions {
-            device: None,
-            validation: Validation::from_var(std::env::var("VOXCAST_VALIDATION")),
-        }
-    }
-}
-
-impl Validation {
-    /// Parses the value of `VOXCAST_VALIDATION` (see `GpuOptions::from_env`).
-    fn from_var(value: std::result::Result<String, std::env::VarError>) -> Self {
-        match value.as_deref() {
-            Ok("1") => Validation::Required,
-            Ok("0") => Validation::Off,
-            Err(std::env::VarError::NotPresent) => Validation::Auto,
-            Ok(other) => {
-                eprintln!(
-                    "voxcast: warning: VOXCAST_VALIDATION={other:?} is not 0 or 1; using auto"
-                );
-                Validation::Auto
-            }
-            Err(_) => {
-                eprintln!("voxcast: warning: VOXCAST_VALIDATION is not valid UTF-8; using auto");
-                Validation::Auto
-            }
-        }
-    }
-}
-
-/// A Vulkan physical device, as reported by the driver.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct DeviceInfo {
-    /// Position in the loader's device list (what `DeviceSelector::Index` means).
-    pub index: usize,
-    /// deviceName, e.g. "llvmpipe (LLVM 15.0.6, 256 bits)".
-    pub name: String,
-    /// "discrete", "integrated", "virtual", "cpu" or "other".
-    pub device_type: String,
-    /// VkPhysicalDeviceDriverProperties::driverName; empty when unavailable.
-    pub driver_name: String,
-    /// VkPhysicalDeviceDriverProperties::driverInfo; empty when unavailable.
-    pub driver_info: String,
-    /// The device's Vulkan version, e.g. "1.3.230".
-    pub api_version: String,
-    /// PCI vendor id (0x10de NVIDIA, 0x10005 Mesa).
-    pub vendor_id: u32,
-    /// Vendor-specific device id.
-    pub device_id: u32,
-}
 
 /// All Vulkan devices, in loader order. Creates only an instance (no validation).
 pub fn list_devices() -> Result<Vec<DeviceInfo>> {
     let instance = context::Instance::new(&Validation::Off)?;
     Ok(instance.candidates()?.into_iter().map(|c| c.info).collect())
-}
-
-/// A 3D volume on the device (binding 0), ready for `Gpu::dispatch`.
-pub struct VolumeImage {
-    image: Image,
-    voxel_type: VoxelType,
-}
-
-impl VolumeImage {
-    /// Device memory the image occupies.
-    pub fn device_bytes(&self) -> u64 {
-        self.image.device_bytes
-    }
-    /// Voxels along x, y, z.
-    pub fn dims(&self) -> [u32; 3] {
-        let e = self.image.extent;
-        [e.width, e.height, e.depth]
-    }
-    /// The voxel type it was uploaded as.
-    pub fn voxel_type(&self) -> VoxelType {
-        self.voxel_type
-    }
-}
-
-/// A transfer-function table on the device (binding 1).
-pub struct TableImage {
-    image: Image,
-}
-
-impl TableImage {
-    /// Device memory the image occupies.
-    pub fn device_bytes(&self) -> u64 {
-        self.image.device_bytes
-    }
-    /// Number of entries.
-    pub fn len(&self) -> usize {
-        self.image.extent.width as usize
-    }
-    /// Always false (tables have at least two entries); for clippy's `len_without_is_empty`.
-    pub fn is_empty(&self) -> bool {
-        self.len() == 0
-    }
-}
-
-/// The empty-space grid on the device (binding 5), for empty-space
-/// skipping: a 3D R8_UINT image, one texel per brick holding its distance to
-/// the nearest occupied brick (`crate::bricks::EmptySpace::distances`). An
-/// image rather than a storage buffer: lavapipe's image loads are much
-/// cheaper than its indexed buffer loads.
-pub struct EmptySpaceImage {
-    image: Image,
-}
-
-impl EmptySpaceImage {
-    /// Device memory the image occupies.
-    pub fn device_bytes(&self) -> u64 {
-        self.image.device_bytes
-    }
-    /// Bricks along x, y, z.
-    pub fn dims(&self) -> [u32; 3] {
-        let e = self.image.extent;
-        [e.width, e.height, e.depth]
-    }
-}
-
-/// The clear-cell bits on the device (binding 6), for empty-space skipping:
-/// a 3D R32_UINT image of 4x4x2 cells per texel
-/// (`crate::clear_cells::ClearCells::words`).
-pub struct ClearCellsImage {
-    image: Image,
-}
-
-impl ClearCellsImage {
-    /// Device memory the image occupies.
-    pub fn device_bytes(&self) -> u64 {
-        self.image.device_bytes
-    }
-    /// Words along x, y, z.
-    pub fn dims(&self) -> [u32; 3] {
-        let e = self.image.extent;
-        [e.width, e.height, e.depth]
-    }
-}
-
-/// What a ray-caster frame binds besides its targets.
-#[derive(Clone, Copy)]
-pub struct FrameInputs<'a> {
-    /// Binding 0.
-    pub volume: &'a VolumeImage,
-    /// Binding 1.
-    pub table: &'a TableImage,
-    /// Binding 5, which pipelines with SKIP_EMPTY read; `None` leaves it
-    /// unwritten (for pipelines without, which do not declare it).
-    pub empty_space: Option<&'a EmptySpaceImage>,
-    /// Binding 6, which pipelines with SKIP_EMPTY read; `None` leaves it
-    /// unwritten.
-    pub clear_cells: Option<&'a ClearCellsImage>,
-}
-
-/// How `Gpu::dispatch_tiled` renders a frame. The image is the same for any
-/// `tile_rows` and `permute_rows`, and for any `rect` that holds every pixel
-/// whose value differs from `fill` or whose sample count is not 0.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct FramePlan {
-    /// Rows per submission, rounded up to a multiple of the workgroup height.
-    pub tile_rows: u32,
-    /// Spread each run of workgroup ids over its band (see
-    /// `shaders/raycast.comp`, `main`): only the order in which the device
-    /// renders the workgroups changes.
-    pub permute_rows: bool,
-    /// The pixels the shader renders (`screen_rect::occupied_rect`).
-    pub rect: PixelRect,
-    /// The value of every other pixel (their sample counts are 0); used only
-    /// where `rect` is not the whole image.
-    pub fill: [f32; 4],
-}
-
-impl FramePlan {
-    /// The whole image of `size` pixels in one submission, rows permuted.
-    pub fn whole(size: [u32; 2]) -> Self {
-        FramePlan {
-            tile_rows: size[1],
-            permute_rows: true,
-            rect: PixelRect::full(size),
-            fill: [0.0; 4],
-        }
-    }
-}
-
-/// One rendered frame, read back to the host.
-#[derive(Debug, Clone)]
-pub struct Frame {
-    /// RGBA, row-major, y down, width * height.
-    pub pixels: Vec<[f32; 4]>,
-    /// Samples taken per pixel, width * height.
-    pub sample_counts: Vec<u32>,
-    /// Dispatch time from GPU timestamps, summed over the tiles; None if the
-    /// queue has none.
-    pub gpu_ms: Option<f64>,
-    /// Device memory of everything the frame used: volume, table, empty space,
-    /// output image, sample-count, uniform and readback buffers.
-    pub device_bytes: u64,
-    /// Submissions (tiles) the frame took.
-    pub tiles: u32,
 }
 
 /// A Vulkan device with a compute queue, ready to upload and render.
@@ -538,6 +327,58 @@ impl Gpu {
             ));
         }
         let (commands, targets) = &mut *self.state();
-        dispatch::frame(commands, targets, pipeline, inputs, uniforms, size, plan)
+        frame::render(commands, targets, pipeline, inputs, uniforms, size, plan)
+    }
+
+    /// Creates a kernel (see `Kernel`). `spec`: (constant_id, u32) pairs; the shader
+    /// declares `layout(local_size_x_id = 0) in;` (1-D) and id 0 is filled from
+    /// `workgroup` when missing (if given, it must equal `workgroup`). Ids other
+    /// than 0 are the shader's own. `push_constant_bytes` (a multiple of 4, 0 for
+    /// none) is the size of the shader's push-constant block.
+    pub fn kernel(
+        &self,
+        spirv: &[u32],
+        spec: &[(u32, u32)],
+        workgroup: u32,
+        push_constant_bytes: u32,
+    ) -> Result<Kernel> {
+        Kernel::new(&self.ctx, spirv, spec, workgroup, push_constant_bytes)
+    }
+
+    /// Uploads `input` (non-empty) to binding 0, zero-fills binding 1 (`output_len`
+    /// bytes, non-zero), dispatches enough workgroups for `invocations` (at least 1),
+    /// and reads binding 1 back. Lengths are multiples of 4; `push_constants` is
+    /// exactly `kernel.push_constant_bytes()` long. Everything is checked against the
+    /// device limits before anything is allocated; the four buffers (staging, input,
+    /// output, readback) live for this call only.
+    ///
+    /// The grid: ceil(invocations / workgroup) groups in one row while that fits
+    /// `maxComputeWorkGroupCount[0]`, else in as few rows (y) as needed (more than
+    /// `maxComputeWorkGroupCount[1]` rows: `Error::Unsupported`). So the shader's
+    /// flat index is `gl_GlobalInvocationID.y * gl_NumWorkGroups.x * gl_WorkGroupSize.x
+    /// + gl_GlobalInvocationID.x` (just `.x` for small runs), and since the grid is
+    /// rounded up, the shader must skip indices past its own count (from a push
+    /// constant or `.length()` of a buffer).
+    pub fn run_kernel(
+        &self,
+        kernel: &Kernel,
+        input: &[u8],
+        output_len: usize,
+        push_constants: &[u8],
+        invocations: u32,
+    ) -> Result<KernelOutput> {
+        if !Arc::ptr_eq(kernel.ctx(), &self.ctx) {
+            return Err(Error::input("the kernel must come from this Gpu"));
+        }
+        // Allocated and staged before the lock is taken.
+        let run = kernel::Run::new(
+            &self.ctx,
+            kernel,
+            input,
+            output_len,
+            push_constants,
+            invocations,
+        )?;
+        run.submit(&mut self.state().0)
     }
 }

@@ -1,5 +1,6 @@
-//! The compute pipeline: descriptor set layout of the fixed shader interface,
-//! shader module and specialisation constants.
+//! The shader interfaces (the ray caster's and the kernels') and the compute
+//! pipelines built for them: descriptor set layout, shader module and
+//! specialisation constants.
 
 use std::sync::Arc;
 
@@ -11,7 +12,7 @@ use crate::{Error, Result};
 
 /// The shader interface, set 0, compute stage. Keep in sync with shaders/raycast.comp
 /// (and src/gpu/testdata/probe.comp, which uses bindings 0 to 4).
-pub(crate) const BINDINGS: [vk::DescriptorType; 7] = [
+pub(crate) const RAYCAST_BINDINGS: [vk::DescriptorType; 7] = [
     vk::DescriptorType::STORAGE_IMAGE, // 0: volume, 3D, R8_UNORM / R16_UNORM / R32_SFLOAT
     vk::DescriptorType::STORAGE_IMAGE, // 1: transfer function table, 1D, RGBA32F
     vk::DescriptorType::STORAGE_IMAGE, // 2: output, 2D, RGBA32F, written by the shader
@@ -20,6 +21,9 @@ pub(crate) const BINDINGS: [vk::DescriptorType; 7] = [
     vk::DescriptorType::STORAGE_IMAGE, // 5: empty-space grid, 3D, R8_UINT, read (SKIP_EMPTY)
     vk::DescriptorType::STORAGE_IMAGE, // 6: clear-cell bits, 3D, R32_UINT, read (SKIP_EMPTY)
 ];
+
+/// The kernel interface, set 0, compute stage: 0 input (readonly), 1 output; std430.
+pub(crate) const KERNEL_BINDINGS: [vk::DescriptorType; 2] = [vk::DescriptorType::STORAGE_BUFFER; 2];
 
 /// The ray caster's push constants: the first pixel of the tile a dispatch
 /// renders (`Tile` in shaders/raycast.comp).
@@ -121,7 +125,7 @@ impl Pipeline {
         workgroup: [u32; 2],
     ) -> Result<Pipeline> {
         let spec = check(ctx, spirv, spec, &workgroup)?;
-        let handles = Handles::build(ctx, spirv, &spec, &BINDINGS, TILE_PUSH_BYTES)?;
+        let handles = Handles::build(ctx, spirv, &spec, &RAYCAST_BINDINGS, TILE_PUSH_BYTES)?;
         Ok(Pipeline { handles, workgroup })
     }
 

@@ -6,8 +6,8 @@ use std::sync::Arc;
 
 use ash::vk;
 
+use super::commands::{barrier, Commands};
 use super::context::Context;
-use super::dispatch::Commands;
 use crate::error::VkContext;
 use crate::{Error, Result};
 
@@ -305,22 +305,6 @@ const LAYERS: vk::ImageSubresourceLayers = vk::ImageSubresourceLayers {
     base_array_layer: 0,
     layer_count: 1,
 };
-
-/// Records one pipeline barrier: a global memory barrier for `access` (buffers need
-/// nothing finer) plus `images` for layout transitions.
-pub(crate) fn barrier(
-    d: &ash::Device,
-    cb: vk::CommandBuffer,
-    (src, dst): (vk::PipelineStageFlags, vk::PipelineStageFlags),
-    (src_access, dst_access): (vk::AccessFlags, vk::AccessFlags),
-    images: &[vk::ImageMemoryBarrier],
-) {
-    let memory = [vk::MemoryBarrier::default()
-        .src_access_mask(src_access)
-        .dst_access_mask(dst_access)];
-    let flags = vk::DependencyFlags::empty();
-    unsafe { d.cmd_pipeline_barrier(cb, src, dst, flags, &memory, &[], images) };
-}
 
 /// Fills `image` from `bytes` through a staging buffer and leaves it in GENERAL,
 /// visible to compute shaders. Waits for completion.

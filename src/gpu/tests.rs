@@ -2,6 +2,7 @@
 //! required; every test ends by asserting the layer reported no errors.
 
 use super::*;
+use crate::screen_rect::PixelRect;
 
 const PROBE_R8: &[u8] = include_bytes!("testdata/probe.spv");
 const PROBE_R16: &[u8] = include_bytes!("testdata/probe_r16.spv");

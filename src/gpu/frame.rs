@@ -1,5 +1,5 @@
-//! Command recording and submission: one reusable command buffer, fence,
-//! descriptor pool and timestamp pool; the per-size frame targets; one frame,
+//! Ray-caster frames: what a frame binds (the device images and the frame's
+//! inputs and plan), the per-size frame targets, and one frame's recording,
 //! as one submission per tile of rows and one readback.
 
 use std::sync::Arc;
@@ -7,124 +7,156 @@ use std::sync::Arc;
 use ash::vk;
 use vk::{AccessFlags as A, ImageLayout as L, PipelineStageFlags as S};
 
+use super::commands::{barrier, read_timestamps, Commands};
 use super::context::Context;
-use super::pipeline::{descriptor_write, Pipeline, BINDINGS, TILE_PUSH_BYTES};
-use super::resources::{barrier, Buffer, Image, DEVICE, READBACK, UNIFORM};
-use super::{Frame, FrameInputs, FramePlan};
-use crate::error::VkContext;
+use super::pipeline::{descriptor_write, Pipeline, RAYCAST_BINDINGS, TILE_PUSH_BYTES};
+use super::resources::{Buffer, Image, DEVICE, READBACK, UNIFORM};
 use crate::screen_rect::PixelRect;
+use crate::volume::VoxelType;
 use crate::{Error, Result};
 
-/// What a submission needs, reused (one submission at a time, host waits for each).
-pub(crate) struct Commands {
-    ctx: Arc<Context>,
-    pool: vk::CommandPool,
-    cb: vk::CommandBuffer,
-    fence: vk::Fence,
-    descriptors: vk::DescriptorPool,
-    /// Two timestamps around the dispatch; null when the queue has no timestamps.
-    pub(crate) timestamps: vk::QueryPool,
+/// A 3D volume on the device (binding 0), ready for `Gpu::dispatch`.
+pub struct VolumeImage {
+    pub(super) image: Image,
+    pub(super) voxel_type: VoxelType,
 }
 
-impl Commands {
-    pub fn new(ctx: &Arc<Context>) -> Result<Commands> {
-        let d = &ctx.device;
-        let mut c = Commands {
-            ctx: ctx.clone(),
-            pool: vk::CommandPool::null(),
-            cb: vk::CommandBuffer::null(),
-            fence: vk::Fence::null(),
-            descriptors: vk::DescriptorPool::null(),
-            timestamps: vk::QueryPool::null(),
-        };
-        let info = vk::CommandPoolCreateInfo::default().queue_family_index(ctx.queue_family);
-        c.pool = unsafe { d.create_command_pool(&info, None) }.vk_context("vkCreateCommandPool")?;
-        let info = vk::CommandBufferAllocateInfo::default()
-            .command_pool(c.pool)
-            .level(vk::CommandBufferLevel::PRIMARY)
-            .command_buffer_count(1);
-        c.cb =
-            unsafe { d.allocate_command_buffers(&info) }.vk_context("vkAllocateCommandBuffers")?[0];
-        c.fence = unsafe { d.create_fence(&vk::FenceCreateInfo::default(), None) }
-            .vk_context("vkCreateFence")?;
-        // One set at a time, of either interface: the ray caster's or a kernel's.
-        let sizes: Vec<_> = BINDINGS
-            .iter()
-            .chain(&super::kernel::BINDINGS)
-            .map(|&ty| vk::DescriptorPoolSize {
-                ty,
-                descriptor_count: 1,
-            })
-            .collect();
-        let info = vk::DescriptorPoolCreateInfo::default()
-            .max_sets(1)
-            .pool_sizes(&sizes);
-        c.descriptors = unsafe { d.create_descriptor_pool(&info, None) }
-            .vk_context("vkCreateDescriptorPool")?;
-        if ctx.timestamp_bits > 0 {
-            let info = vk::QueryPoolCreateInfo::default()
-                .query_type(vk::QueryType::TIMESTAMP)
-                .query_count(2);
-            c.timestamps =
-                unsafe { d.create_query_pool(&info, None) }.vk_context("vkCreateQueryPool")?;
-        }
-        Ok(c)
+impl VolumeImage {
+    /// Device memory the image occupies.
+    pub fn device_bytes(&self) -> u64 {
+        self.image.device_bytes
     }
-
-    /// A fresh descriptor set of `layout`; frees the previous one (whose submission
-    /// has finished: the host waits for each).
-    pub(crate) fn fresh_set(&self, layout: vk::DescriptorSetLayout) -> Result<vk::DescriptorSet> {
-        let d = &self.ctx.device;
-        let pool = self.descriptors;
-        unsafe { d.reset_descriptor_pool(pool, vk::DescriptorPoolResetFlags::empty()) }
-            .vk_context("vkResetDescriptorPool")?;
-        let layouts = [layout];
-        let info = vk::DescriptorSetAllocateInfo::default()
-            .descriptor_pool(pool)
-            .set_layouts(&layouts);
-        Ok(unsafe { d.allocate_descriptor_sets(&info) }.vk_context("vkAllocateDescriptorSets")?[0])
+    /// Voxels along x, y, z.
+    pub fn dims(&self) -> [u32; 3] {
+        let e = self.image.extent;
+        [e.width, e.height, e.depth]
     }
-
-    /// Records with `record`, submits, and waits until the device is done.
-    pub fn submit(&mut self, record: impl FnOnce(&ash::Device, vk::CommandBuffer)) -> Result<()> {
-        let d = &self.ctx.device;
-        let cb = self.cb;
-        unsafe {
-            d.reset_fences(&[self.fence]).vk_context("vkResetFences")?;
-            // One buffer per pool: resetting the pool is the cheap way to reset it.
-            d.reset_command_pool(self.pool, vk::CommandPoolResetFlags::empty())
-                .vk_context("vkResetCommandPool")?;
-            let begin = vk::CommandBufferBeginInfo::default()
-                .flags(vk::CommandBufferUsageFlags::ONE_TIME_SUBMIT);
-            d.begin_command_buffer(cb, &begin)
-                .vk_context("vkBeginCommandBuffer")?;
-            record(d, cb);
-            d.end_command_buffer(cb).vk_context("vkEndCommandBuffer")?;
-            let cbs = [cb];
-            let submit = [vk::SubmitInfo::default().command_buffers(&cbs)];
-            d.queue_submit(self.ctx.queue, &submit, self.fence)
-                .vk_context("vkQueueSubmit")?;
-            if let Err(e) = d.wait_for_fences(&[self.fence], true, u64::MAX) {
-                // Resources are freed when we return: make sure nothing still uses them.
-                let _ = d.device_wait_idle();
-                return Err(e).vk_context("waiting for the GPU");
-            }
-        }
-        Ok(())
+    /// The voxel type it was uploaded as.
+    pub fn voxel_type(&self) -> VoxelType {
+        self.voxel_type
     }
 }
 
-impl Drop for Commands {
-    fn drop(&mut self) {
-        unsafe {
-            let d = &self.ctx.device;
-            let _ = d.device_wait_idle();
-            d.destroy_query_pool(self.timestamps, None);
-            d.destroy_descriptor_pool(self.descriptors, None);
-            d.destroy_fence(self.fence, None);
-            d.destroy_command_pool(self.pool, None); // frees the command buffer
+/// A transfer-function table on the device (binding 1).
+pub struct TableImage {
+    pub(super) image: Image,
+}
+
+impl TableImage {
+    /// Device memory the image occupies.
+    pub fn device_bytes(&self) -> u64 {
+        self.image.device_bytes
+    }
+    /// Number of entries.
+    pub fn len(&self) -> usize {
+        self.image.extent.width as usize
+    }
+    /// Always false (tables have at least two entries); for clippy's `len_without_is_empty`.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}
+
+/// The empty-space grid on the device (binding 5), for empty-space
+/// skipping: a 3D R8_UINT image, one texel per brick holding its distance to
+/// the nearest occupied brick (`crate::bricks::EmptySpace::distances`). An
+/// image rather than a storage buffer: lavapipe's image loads are much
+/// cheaper than its indexed buffer loads.
+pub struct EmptySpaceImage {
+    pub(super) image: Image,
+}
+
+impl EmptySpaceImage {
+    /// Device memory the image occupies.
+    pub fn device_bytes(&self) -> u64 {
+        self.image.device_bytes
+    }
+    /// Bricks along x, y, z.
+    pub fn dims(&self) -> [u32; 3] {
+        let e = self.image.extent;
+        [e.width, e.height, e.depth]
+    }
+}
+
+/// The clear-cell bits on the device (binding 6), for empty-space skipping:
+/// a 3D R32_UINT image of 4x4x2 cells per texel
+/// (`crate::clear_cells::ClearCells::words`).
+pub struct ClearCellsImage {
+    pub(super) image: Image,
+}
+
+impl ClearCellsImage {
+    /// Device memory the image occupies.
+    pub fn device_bytes(&self) -> u64 {
+        self.image.device_bytes
+    }
+    /// Words along x, y, z.
+    pub fn dims(&self) -> [u32; 3] {
+        let e = self.image.extent;
+        [e.width, e.height, e.depth]
+    }
+}
+
+/// What a ray-caster frame binds besides its targets.
+#[derive(Clone, Copy)]
+pub struct FrameInputs<'a> {
+    /// Binding 0.
+    pub volume: &'a VolumeImage,
+    /// Binding 1.
+    pub table: &'a TableImage,
+    /// Binding 5, which pipelines with SKIP_EMPTY read; `None` leaves it
+    /// unwritten (for pipelines without, which do not declare it).
+    pub empty_space: Option<&'a EmptySpaceImage>,
+    /// Binding 6, which pipelines with SKIP_EMPTY read; `None` leaves it
+    /// unwritten.
+    pub clear_cells: Option<&'a ClearCellsImage>,
+}
+
+/// How `Gpu::dispatch_tiled` renders a frame. The image is the same for any
+/// `tile_rows` and `permute_rows`, and for any `rect` that holds every pixel
+/// whose value differs from `fill` or whose sample count is not 0.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FramePlan {
+    /// Rows per submission, rounded up to a multiple of the workgroup height.
+    pub tile_rows: u32,
+    /// Spread each run of workgroup ids over its band (see
+    /// `shaders/raycast.comp`, `main`): only the order in which the device
+    /// renders the workgroups changes.
+    pub permute_rows: bool,
+    /// The pixels the shader renders (`screen_rect::occupied_rect`).
+    pub rect: PixelRect,
+    /// The value of every other pixel (their sample counts are 0); used only
+    /// where `rect` is not the whole image.
+    pub fill: [f32; 4],
+}
+
+impl FramePlan {
+    /// The whole image of `size` pixels in one submission, rows permuted.
+    pub fn whole(size: [u32; 2]) -> Self {
+        FramePlan {
+            tile_rows: size[1],
+            permute_rows: true,
+            rect: PixelRect::full(size),
+            fill: [0.0; 4],
         }
     }
+}
+
+/// One rendered frame, read back to the host.
+#[derive(Debug, Clone)]
+pub struct Frame {
+    /// RGBA, row-major, y down, width * height.
+    pub pixels: Vec<[f32; 4]>,
+    /// Samples taken per pixel, width * height.
+    pub sample_counts: Vec<u32>,
+    /// Dispatch time from GPU timestamps, summed over the tiles; None if the
+    /// queue has none.
+    pub gpu_ms: Option<f64>,
+    /// Device memory of everything the frame used: volume, table, empty space,
+    /// output image, sample-count, uniform and readback buffers.
+    pub device_bytes: u64,
+    /// Submissions (tiles) the frame took.
+    pub tiles: u32,
 }
 
 /// Per-size outputs, kept between frames of the same size and uniform length.
@@ -286,7 +318,7 @@ pub(crate) fn tile_rows(rows: u32, workgroup: [u32; 2], height: u32) -> u32 {
 /// Binds everything, dispatches `plan.rect` of the image in tiles of
 /// `plan.tile_rows` rows (one submission each; the rest of the image is
 /// cleared), copies the results back after the last and reads them.
-pub(crate) fn frame(
+pub(crate) fn render(
     commands: &mut Commands,
     targets: &mut Option<Targets>,
     pipeline: &Pipeline,
@@ -314,7 +346,7 @@ pub(crate) fn frame(
     } else {
         rect
     };
-    let ctx = commands.ctx.clone();
+    let ctx = commands.ctx().clone();
     let rows = self::tile_rows(tile_rows, pipeline.workgroup, size[1]);
     let padded = check(&ctx, pipeline, uniforms.len(), size, rows)?;
     let reuse = matches!(targets, Some(t) if t.size == size && t.uniforms.size == padded);
@@ -481,7 +513,7 @@ fn bind(
             .image_layout(L::GENERAL)]
     });
     let (uniforms, samples) = (t.uniforms.descriptor(), t.samples.descriptor());
-    let write = |binding| descriptor_write(set, &BINDINGS, binding);
+    let write = |binding| descriptor_write(set, &RAYCAST_BINDINGS, binding);
     let mut writes = vec![
         write(0).image_info(&images[0]),
         write(1).image_info(&images[1]),
@@ -499,28 +531,6 @@ fn bind(
     }
     unsafe { d.update_descriptor_sets(&writes, &[]) };
     Ok(set)
-}
-
-/// Milliseconds between the two timestamps, or None without timestamp support.
-pub(crate) fn read_timestamps(ctx: &Context, pool: vk::QueryPool) -> Result<Option<f64>> {
-    if pool == vk::QueryPool::null() {
-        return Ok(None);
-    }
-    let mut ticks = [0u64; 2];
-    let flags = vk::QueryResultFlags::TYPE_64 | vk::QueryResultFlags::WAIT;
-    unsafe {
-        ctx.device
-            .get_query_pool_results(pool, 0, &mut ticks, flags)
-    }
-    .vk_context("vkGetQueryPoolResults")?;
-    let mask = match ctx.timestamp_bits {
-        64.. => u64::MAX,
-        bits => (1u64 << bits) - 1,
-    };
-    let delta = ticks[1].wrapping_sub(ticks[0]) & mask;
-    Ok(Some(
-        delta as f64 * ctx.limits.timestamp_period as f64 / 1e6,
-    ))
 }
 
 #[cfg(test)]

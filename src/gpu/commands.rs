@@ -1,0 +1,167 @@
+//! Command submission: one reusable command buffer, fence, descriptor pool and
+//! timestamp pool, for one submission at a time (the host waits for each);
+//! the pipeline-barrier helper and the timestamps' reading.
+
+use std::sync::Arc;
+
+use ash::vk;
+
+use super::context::Context;
+use super::pipeline::{KERNEL_BINDINGS, RAYCAST_BINDINGS};
+use crate::error::VkContext;
+use crate::Result;
+
+/// What a submission needs, reused (one submission at a time, host waits for each).
+pub(crate) struct Commands {
+    ctx: Arc<Context>,
+    pool: vk::CommandPool,
+    cb: vk::CommandBuffer,
+    fence: vk::Fence,
+    descriptors: vk::DescriptorPool,
+    /// Two timestamps around the dispatch; null when the queue has no timestamps.
+    pub(crate) timestamps: vk::QueryPool,
+}
+
+impl Commands {
+    pub fn new(ctx: &Arc<Context>) -> Result<Commands> {
+        let d = &ctx.device;
+        let mut c = Commands {
+            ctx: ctx.clone(),
+            pool: vk::CommandPool::null(),
+            cb: vk::CommandBuffer::null(),
+            fence: vk::Fence::null(),
+            descriptors: vk::DescriptorPool::null(),
+            timestamps: vk::QueryPool::null(),
+        };
+        let info = vk::CommandPoolCreateInfo::default().queue_family_index(ctx.queue_family);
+        c.pool = unsafe { d.create_command_pool(&info, None) }.vk_context("vkCreateCommandPool")?;
+        let info = vk::CommandBufferAllocateInfo::default()
+            .command_pool(c.pool)
+            .level(vk::CommandBufferLevel::PRIMARY)
+            .command_buffer_count(1);
+        c.cb =
+            unsafe { d.allocate_command_buffers(&info) }.vk_context("vkAllocateCommandBuffers")?[0];
+        c.fence = unsafe { d.create_fence(&vk::FenceCreateInfo::default(), None) }
+            .vk_context("vkCreateFence")?;
+        // One set at a time, of either interface: the ray caster's or a kernel's.
+        let sizes: Vec<_> = RAYCAST_BINDINGS
+            .iter()
+            .chain(&KERNEL_BINDINGS)
+            .map(|&ty| vk::DescriptorPoolSize {
+                ty,
+                descriptor_count: 1,
+            })
+            .collect();
+        let info = vk::DescriptorPoolCreateInfo::default()
+            .max_sets(1)
+            .pool_sizes(&sizes);
+        c.descriptors = unsafe { d.create_descriptor_pool(&info, None) }
+            .vk_context("vkCreateDescriptorPool")?;
+        if ctx.timestamp_bits > 0 {
+            let info = vk::QueryPoolCreateInfo::default()
+                .query_type(vk::QueryType::TIMESTAMP)
+                .query_count(2);
+            c.timestamps =
+                unsafe { d.create_query_pool(&info, None) }.vk_context("vkCreateQueryPool")?;
+        }
+        Ok(c)
+    }
+
+    /// The device owner.
+    pub fn ctx(&self) -> &Arc<Context> {
+        &self.ctx
+    }
+
+    /// A fresh descriptor set of `layout`; frees the previous one (whose submission
+    /// has finished: the host waits for each).
+    pub(crate) fn fresh_set(&self, layout: vk::DescriptorSetLayout) -> Result<vk::DescriptorSet> {
+        let d = &self.ctx.device;
+        let pool = self.descriptors;
+        unsafe { d.reset_descriptor_pool(pool, vk::DescriptorPoolResetFlags::empty()) }
+            .vk_context("vkResetDescriptorPool")?;
+        let layouts = [layout];
+        let info = vk::DescriptorSetAllocateInfo::default()
+            .descriptor_pool(pool)
+            .set_layouts(&layouts);
+        Ok(unsafe { d.allocate_descriptor_sets(&info) }.vk_context("vkAllocateDescriptorSets")?[0])
+    }
+
+    /// Records with `record`, submits, and waits until the device is done.
+    pub fn submit(&mut self, record: impl FnOnce(&ash::Device, vk::CommandBuffer)) -> Result<()> {
+        let d = &self.ctx.device;
+        let cb = self.cb;
+        unsafe {
+            d.reset_fences(&[self.fence]).vk_context("vkResetFences")?;
+            // One buffer per pool: resetting the pool is the cheap way to reset it.
+            d.reset_command_pool(self.pool, vk::CommandPoolResetFlags::empty())
+                .vk_context("vkResetCommandPool")?;
+            let begin = vk::CommandBufferBeginInfo::default()
+                .flags(vk::CommandBufferUsageFlags::ONE_TIME_SUBMIT);
+            d.begin_command_buffer(cb, &begin)
+                .vk_context("vkBeginCommandBuffer")?;
+            record(d, cb);
+            d.end_command_buffer(cb).vk_context("vkEndCommandBuffer")?;
+            let cbs = [cb];
+            let submit = [vk::SubmitInfo::default().command_buffers(&cbs)];
+            d.queue_submit(self.ctx.queue, &submit, self.fence)
+                .vk_context("vkQueueSubmit")?;
+            if let Err(e) = d.wait_for_fences(&[self.fence], true, u64::MAX) {
+                // Resources are freed when we return: make sure nothing still uses them.
+                let _ = d.device_wait_idle();
+                return Err(e).vk_context("waiting for the GPU");
+            }
+        }
+        Ok(())
+    }
+}
+
+impl Drop for Commands {
+    fn drop(&mut self) {
+        unsafe {
+            let d = &self.ctx.device;
+            let _ = d.device_wait_idle();
+            d.destroy_query_pool(self.timestamps, None);
+            d.destroy_descriptor_pool(self.descriptors, None);
+            d.destroy_fence(self.fence, None);
+            d.destroy_command_pool(self.pool, None); // frees the command buffer
+        }
+    }
+}
+
+/// Records one pipeline barrier: a global memory barrier for `access` (buffers need
+/// nothing finer) plus `images` for layout transitions.
+pub(crate) fn barrier(
+    d: &ash::Device,
+    cb: vk::CommandBuffer,
+    (src, dst): (vk::PipelineStageFlags, vk::PipelineStageFlags),
+    (src_access, dst_access): (vk::AccessFlags, vk::AccessFlags),
+    images: &[vk::ImageMemoryBarrier],
+) {
+    let memory = [vk::MemoryBarrier::default()
+        .src_access_mask(src_access)
+        .dst_access_mask(dst_access)];
+    let flags = vk::DependencyFlags::empty();
+    unsafe { d.cmd_pipeline_barrier(cb, src, dst, flags, &memory, &[], images) };
+}
+
+/// Milliseconds between the two timestamps, or None without timestamp support.
+pub(crate) fn read_timestamps(ctx: &Context, pool: vk::QueryPool) -> Result<Option<f64>> {
+    if pool == vk::QueryPool::null() {
+        return Ok(None);
+    }
+    let mut ticks = [0u64; 2];
+    let flags = vk::QueryResultFlags::TYPE_64 | vk::QueryResultFlags::WAIT;
+    unsafe {
+        ctx.device
+            .get_query_pool_results(pool, 0, &mut ticks, flags)
+    }
+    .vk_context("vkGetQueryPoolResults")?;
+    let mask = match ctx.timestamp_bits {
+        64.. => u64::MAX,
+        bits => (1u64 << bits) - 1,
+    };
+    let delta = ticks[1].wrapping_sub(ticks[0]) & mask;
+    Ok(Some(
+        delta as f64 * ctx.limits.timestamp_period as f64 / 1e6,
+    ))
+}
