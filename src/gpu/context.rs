@@ -38,10 +38,16 @@ pub struct DeviceInfo {
 pub(crate) struct Instance {
     pub entry: ash::Entry,
     pub instance: ash::Instance,
-    debug: Option<(ash::ext::debug_utils::Instance, vk::DebugUtilsMessengerEXT)>,
+    debug: Option<Messenger>,
     /// ERROR messages from the layer; on the heap so its address stays fixed for the
     /// callback, shared so tests can still read it after the instance is gone.
     pub errors: Arc<Mutex<Vec<String>>>,
+}
+
+/// The validation layer's messenger and the extension functions that destroy it.
+struct Messenger {
+    loader: ash::ext::debug_utils::Instance,
+    messenger: vk::DebugUtilsMessengerEXT,
 }
 
 /// One enumerated physical device, with what device creation needs.
@@ -133,7 +139,7 @@ impl Instance {
             let loader = ash::ext::debug_utils::Instance::new(&owner.entry, &owner.instance);
             let messenger = unsafe { loader.create_debug_utils_messenger(&messenger_info, None) }
                 .vk_context("vkCreateDebugUtilsMessengerEXT")?;
-            owner.debug = Some((loader, messenger));
+            owner.debug = Some(Messenger { loader, messenger });
         }
         Ok(owner)
     }
@@ -230,7 +236,7 @@ impl Instance {
 impl Drop for Instance {
     fn drop(&mut self) {
         unsafe {
-            if let Some((loader, messenger)) = self.debug.take() {
+            if let Some(Messenger { loader, messenger }) = self.debug.take() {
                 loader.destroy_debug_utils_messenger(messenger, None);
             }
             self.instance.destroy_instance(None);

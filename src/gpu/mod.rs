@@ -54,9 +54,17 @@ pub fn list_devices() -> Result<Vec<DeviceInfo>> {
 
 /// A Vulkan device with a compute queue, ready to upload and render.
 pub struct Gpu {
-    /// Submission state and the cached frame targets; one frame at a time.
-    state: Mutex<(Commands, Option<Targets>)>,
+    /// One submission (upload, frame or kernel run) at a time.
+    state: Mutex<QueueState>,
     ctx: Arc<Context>,
+}
+
+/// What the submissions share, behind `Gpu`'s lock.
+struct QueueState {
+    commands: Commands,
+    /// The last frame's output image and buffers, kept for the next frame
+    /// of the same size.
+    targets: Option<Targets>,
 }
 
 impl Gpu {
@@ -66,7 +74,10 @@ impl Gpu {
         let ctx = Arc::new(Context::new(options)?);
         let commands = Commands::new(&ctx)?;
         Ok(Gpu {
-            state: Mutex::new((commands, None)),
+            state: Mutex::new(QueueState {
+                commands,
+                targets: None,
+            }),
             ctx,
         })
     }
@@ -86,7 +97,7 @@ impl Gpu {
         self.ctx.instance.take_errors()
     }
 
-    fn state(&self) -> std::sync::MutexGuard<'_, (Commands, Option<Targets>)> {
+    fn state(&self) -> std::sync::MutexGuard<'_, QueueState> {
         // A panic while holding the lock leaves nothing half-done on the device side.
         self.state.lock().unwrap_or_else(|e| e.into_inner())
     }
@@ -219,7 +230,7 @@ impl Gpu {
                 "{texels} texels for a {what} of {count}"
             )));
         }
-        resources::upload(&self.ctx, &mut self.state().0, image, bytes, what)
+        resources::upload(&self.ctx, &mut self.state().commands, image, bytes, what)
     }
 
     /// Uploads a transfer-function table (at least 2 RGBA entries) as a 1D RGBA32F image.
@@ -261,7 +272,7 @@ impl Gpu {
         self.ctx.check_format(format, features, what)?;
         let usage = vk::ImageUsageFlags::STORAGE | vk::ImageUsageFlags::TRANSFER_DST;
         let image = Image::new(&self.ctx, ty, format, extent, usage, what)?;
-        resources::upload(&self.ctx, &mut self.state().0, &image, bytes, what)?;
+        resources::upload(&self.ctx, &mut self.state().commands, &image, bytes, what)?;
         Ok(image)
     }
 
@@ -326,7 +337,7 @@ impl Gpu {
                 "pipeline, volume, table, empty-space grid and clear-cell bits must come from this Gpu",
             ));
         }
-        let (commands, targets) = &mut *self.state();
+        let QueueState { commands, targets } = &mut *self.state();
         frame::render(commands, targets, pipeline, inputs, uniforms, size, plan)
     }
 
@@ -379,6 +390,6 @@ impl Gpu {
             push_constants,
             invocations,
         )?;
-        run.submit(&mut self.state().0)
+        run.submit(&mut self.state().commands)
     }
 }

@@ -13,30 +13,54 @@ use crate::{Error, Result};
 
 type Flags = vk::MemoryPropertyFlags;
 
-/// Where a resource lives: (required, preferred) memory properties.
+/// Where a resource lives: the memory properties it needs, and those it
+/// would rather have as well (used where a memory type has them all).
 #[derive(Clone, Copy)]
-pub(crate) struct Placement(Flags, Flags);
+pub(crate) struct Placement {
+    required: Flags,
+    preferred: Flags,
+}
 
 /// Device-only data (images, the sample-count buffer).
-pub(crate) const DEVICE: Placement = Placement(Flags::DEVICE_LOCAL, Flags::empty());
+pub(crate) const DEVICE: Placement = Placement {
+    required: Flags::DEVICE_LOCAL,
+    preferred: Flags::empty(),
+};
 /// Host writes once, device reads (staging).
-pub(crate) const UPLOAD: Placement = Placement(Flags::HOST_VISIBLE, Flags::HOST_COHERENT);
+pub(crate) const UPLOAD: Placement = Placement {
+    required: Flags::HOST_VISIBLE,
+    preferred: Flags::HOST_COHERENT,
+};
 /// Host writes, shader reads every invocation: device-local if the host can map it.
-pub(crate) const UNIFORM: Placement = Placement(
-    Flags::HOST_VISIBLE,
-    Flags::from_raw(Flags::HOST_COHERENT.as_raw() | Flags::DEVICE_LOCAL.as_raw()),
-);
+pub(crate) const UNIFORM: Placement = Placement {
+    required: Flags::HOST_VISIBLE,
+    preferred: Flags::from_raw(Flags::HOST_COHERENT.as_raw() | Flags::DEVICE_LOCAL.as_raw()),
+};
 /// Device writes, host reads: cached memory reads much faster on the host.
-pub(crate) const READBACK: Placement = Placement(Flags::HOST_VISIBLE, Flags::HOST_CACHED);
+pub(crate) const READBACK: Placement = Placement {
+    required: Flags::HOST_VISIBLE,
+    preferred: Flags::HOST_CACHED,
+};
+
+/// Device memory as `allocate` made it.
+struct Allocation {
+    memory: vk::DeviceMemory,
+    /// Host writes and device writes are visible to each other without
+    /// flushing or invalidating the mapped range.
+    coherent: bool,
+}
 
 /// Allocates memory for `req`, checking heap size and maxMemoryAllocationSize first.
-/// Returns the memory and whether it is host-coherent.
 fn allocate(
     ctx: &Context,
     req: vk::MemoryRequirements,
-    Placement(required, preferred): Placement,
+    placement: Placement,
     what: &str,
-) -> Result<(vk::DeviceMemory, bool)> {
+) -> Result<Allocation> {
+    let Placement {
+        required,
+        preferred,
+    } = placement;
     let mem = &ctx.memory;
     let types = &mem.memory_types[..mem.memory_type_count as usize];
     let heap_of = |i: usize| mem.memory_heaps[types[i].heap_index as usize].size;
@@ -69,7 +93,7 @@ fn allocate(
     let memory = unsafe { ctx.device.allocate_memory(&info, None) }
         .vk_context(&format!("allocating {} bytes for {what}", req.size))?;
     let coherent = types[index].property_flags.contains(Flags::HOST_COHERENT);
-    Ok((memory, coherent))
+    Ok(Allocation { memory, coherent })
 }
 
 /// A buffer bound to its own allocation.
@@ -115,7 +139,8 @@ impl Buffer {
         b.buffer = unsafe { d.create_buffer(&info, None) }
             .vk_context(&format!("creating {what} ({size} bytes)"))?;
         let req = unsafe { d.get_buffer_memory_requirements(b.buffer) };
-        (b.memory, b.coherent) = allocate(ctx, req, placement, what)?;
+        let Allocation { memory, coherent } = allocate(ctx, req, placement, what)?;
+        (b.memory, b.coherent) = (memory, coherent);
         b.device_bytes = req.size;
         unsafe { d.bind_buffer_memory(b.buffer, b.memory, 0) }
             .vk_context(&format!("binding {what}"))?;
@@ -227,8 +252,7 @@ impl Image {
         img.image = unsafe { d.create_image(&info, None) }
             .vk_context(&format!("creating {what} ({extent:?}, {format:?})"))?;
         let req = unsafe { d.get_image_memory_requirements(img.image) };
-        let (memory, _) = allocate(ctx, req, DEVICE, what)?;
-        img.memory = memory;
+        img.memory = allocate(ctx, req, DEVICE, what)?.memory;
         img.device_bytes = req.size;
         unsafe { d.bind_image_memory(img.image, img.memory, 0) }
             .vk_context(&format!("binding {what}"))?;
