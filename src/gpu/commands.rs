@@ -1,6 +1,6 @@
 //! Command submission: one reusable command buffer, fence, descriptor pool and
 //! timestamp pool, for one submission at a time (the host waits for each);
-//! the pipeline-barrier helper and the timestamps' reading.
+//! the pipeline-barrier helper and the timestamps.
 
 use std::sync::Arc;
 
@@ -19,7 +19,7 @@ pub(crate) struct Commands {
     fence: vk::Fence,
     descriptors: vk::DescriptorPool,
     /// Two timestamps around the dispatch; null when the queue has no timestamps.
-    pub(crate) timestamps: vk::QueryPool,
+    timestamps: vk::QueryPool,
 }
 
 impl Commands {
@@ -72,6 +72,37 @@ impl Commands {
         &self.ctx
     }
 
+    /// The timestamp queries, for recording.
+    pub fn timestamps(&self) -> Timestamps {
+        Timestamps {
+            pool: self.timestamps,
+        }
+    }
+
+    /// Milliseconds between the two timestamps of the last submission, or
+    /// None without timestamp support.
+    pub fn elapsed_ms(&self) -> Result<Option<f64>> {
+        if self.timestamps == vk::QueryPool::null() {
+            return Ok(None);
+        }
+        let ctx = &self.ctx;
+        let mut ticks = [0u64; 2];
+        let flags = vk::QueryResultFlags::TYPE_64 | vk::QueryResultFlags::WAIT;
+        unsafe {
+            ctx.device
+                .get_query_pool_results(self.timestamps, 0, &mut ticks, flags)
+        }
+        .vk_context("vkGetQueryPoolResults")?;
+        let mask = match ctx.timestamp_bits {
+            64.. => u64::MAX,
+            bits => (1u64 << bits) - 1,
+        };
+        let delta = ticks[1].wrapping_sub(ticks[0]) & mask;
+        Ok(Some(
+            delta as f64 * ctx.limits.timestamp_period as f64 / 1e6,
+        ))
+    }
+
     /// A fresh descriptor set of `layout`; frees the previous one (whose submission
     /// has finished: the host waits for each).
     pub(crate) fn fresh_set(&self, layout: vk::DescriptorSetLayout) -> Result<vk::DescriptorSet> {
@@ -90,26 +121,23 @@ impl Commands {
     pub fn submit(&mut self, record: impl FnOnce(&ash::Device, vk::CommandBuffer)) -> Result<()> {
         let d = &self.ctx.device;
         let cb = self.cb;
-        unsafe {
-            d.reset_fences(&[self.fence]).vk_context("vkResetFences")?;
-            // One buffer per pool: resetting the pool is the cheap way to reset it.
-            d.reset_command_pool(self.pool, vk::CommandPoolResetFlags::empty())
-                .vk_context("vkResetCommandPool")?;
-            let begin = vk::CommandBufferBeginInfo::default()
-                .flags(vk::CommandBufferUsageFlags::ONE_TIME_SUBMIT);
-            d.begin_command_buffer(cb, &begin)
-                .vk_context("vkBeginCommandBuffer")?;
-            record(d, cb);
-            d.end_command_buffer(cb).vk_context("vkEndCommandBuffer")?;
-            let cbs = [cb];
-            let submit = [vk::SubmitInfo::default().command_buffers(&cbs)];
-            d.queue_submit(self.ctx.queue, &submit, self.fence)
-                .vk_context("vkQueueSubmit")?;
-            if let Err(e) = d.wait_for_fences(&[self.fence], true, u64::MAX) {
-                // Resources are freed when we return: make sure nothing still uses them.
-                let _ = d.device_wait_idle();
-                return Err(e).vk_context("waiting for the GPU");
-            }
+        unsafe { d.reset_fences(&[self.fence]) }.vk_context("vkResetFences")?;
+        // One buffer per pool: resetting the pool is the cheap way to reset it.
+        unsafe { d.reset_command_pool(self.pool, vk::CommandPoolResetFlags::empty()) }
+            .vk_context("vkResetCommandPool")?;
+        let begin = vk::CommandBufferBeginInfo::default()
+            .flags(vk::CommandBufferUsageFlags::ONE_TIME_SUBMIT);
+        unsafe { d.begin_command_buffer(cb, &begin) }.vk_context("vkBeginCommandBuffer")?;
+        record(d, cb);
+        unsafe { d.end_command_buffer(cb) }.vk_context("vkEndCommandBuffer")?;
+        let cbs = [cb];
+        let submit = [vk::SubmitInfo::default().command_buffers(&cbs)];
+        unsafe { d.queue_submit(self.ctx.queue, &submit, self.fence) }
+            .vk_context("vkQueueSubmit")?;
+        if let Err(e) = unsafe { d.wait_for_fences(&[self.fence], true, u64::MAX) } {
+            // Resources are freed when we return: make sure nothing still uses them.
+            let _ = unsafe { d.device_wait_idle() };
+            return Err(e).vk_context("waiting for the GPU");
         }
         Ok(())
     }
@@ -144,24 +172,41 @@ pub(crate) fn barrier(
     unsafe { d.cmd_pipeline_barrier(cb, src, dst, flags, &memory, &[], images) };
 }
 
-/// Milliseconds between the two timestamps, or None without timestamp support.
-pub(crate) fn read_timestamps(ctx: &Context, pool: vk::QueryPool) -> Result<Option<f64>> {
-    if pool == vk::QueryPool::null() {
-        return Ok(None);
+/// The two timestamp queries around a submission's work, recorded where the
+/// queue has timestamps (and nothing where it has none).
+#[derive(Clone, Copy)]
+pub(crate) struct Timestamps {
+    /// Null without timestamps.
+    pool: vk::QueryPool,
+}
+
+impl Timestamps {
+    /// Resets both queries; before either is written in a submission.
+    pub fn reset(self, d: &ash::Device, cb: vk::CommandBuffer) {
+        if self.pool != vk::QueryPool::null() {
+            unsafe { d.cmd_reset_query_pool(cb, self.pool, 0, 2) };
+        }
     }
-    let mut ticks = [0u64; 2];
-    let flags = vk::QueryResultFlags::TYPE_64 | vk::QueryResultFlags::WAIT;
-    unsafe {
-        ctx.device
-            .get_query_pool_results(pool, 0, &mut ticks, flags)
+
+    /// The first timestamp, once the commands before it have passed `stage`.
+    pub fn start(self, d: &ash::Device, cb: vk::CommandBuffer, stage: vk::PipelineStageFlags) {
+        self.write(d, cb, stage, 0);
     }
-    .vk_context("vkGetQueryPoolResults")?;
-    let mask = match ctx.timestamp_bits {
-        64.. => u64::MAX,
-        bits => (1u64 << bits) - 1,
-    };
-    let delta = ticks[1].wrapping_sub(ticks[0]) & mask;
-    Ok(Some(
-        delta as f64 * ctx.limits.timestamp_period as f64 / 1e6,
-    ))
+
+    /// The second timestamp, once the commands before it have passed `stage`.
+    pub fn end(self, d: &ash::Device, cb: vk::CommandBuffer, stage: vk::PipelineStageFlags) {
+        self.write(d, cb, stage, 1);
+    }
+
+    fn write(
+        self,
+        d: &ash::Device,
+        cb: vk::CommandBuffer,
+        stage: vk::PipelineStageFlags,
+        query: u32,
+    ) {
+        if self.pool != vk::QueryPool::null() {
+            unsafe { d.cmd_write_timestamp(cb, stage, self.pool, query) };
+        }
+    }
 }

@@ -245,15 +245,17 @@ impl Drop for Instance {
 }
 
 /// Validation layer callback: errors are recorded and printed, warnings printed.
+#[deny(unsafe_op_in_unsafe_fn)]
 unsafe extern "system" fn on_message(
     severity: vk::DebugUtilsMessageSeverityFlagsEXT,
     _types: vk::DebugUtilsMessageTypeFlagsEXT,
     data: *const vk::DebugUtilsMessengerCallbackDataEXT<'_>,
     user: *mut c_void,
 ) -> vk::Bool32 {
-    let text = data
-        .as_ref()
-        .and_then(|d| d.message_as_c_str())
+    // SAFETY: the layer passes null or callback data valid for this call,
+    // whose message is null or a NUL-terminated string.
+    let message = unsafe { data.as_ref().and_then(|d| d.message_as_c_str()) };
+    let text = message
         .map(|m| m.to_string_lossy().into_owned())
         .unwrap_or_default();
     let error = severity.contains(vk::DebugUtilsMessageSeverityFlagsEXT::ERROR);
@@ -263,7 +265,10 @@ unsafe extern "system" fn on_message(
         std::io::stderr(),
         "voxcast: Vulkan validation {kind}: {text}"
     );
-    if let (true, Some(errors)) = (error, (user as *const Mutex<Vec<String>>).as_ref()) {
+    // SAFETY: `user` is null or the `Mutex` of `Instance::errors`, which the
+    // instance keeps alive until it has destroyed the messenger and itself.
+    let errors = unsafe { (user as *const Mutex<Vec<String>>).as_ref() };
+    if let (true, Some(errors)) = (error, errors) {
         if let Ok(mut errors) = errors.lock() {
             errors.push(text);
         }

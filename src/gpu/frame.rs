@@ -7,7 +7,7 @@ use std::sync::Arc;
 use ash::vk;
 use vk::{AccessFlags as A, ImageLayout as L, PipelineStageFlags as S};
 
-use super::commands::{barrier, read_timestamps, Commands};
+use super::commands::{barrier, Commands, Timestamps};
 use super::context::Context;
 use super::pipeline::{descriptor_write, Pipeline, RAYCAST_BINDINGS, TILE_PUSH_BYTES};
 use super::resources::{Buffer, Image, DEVICE, READBACK, UNIFORM};
@@ -220,6 +220,17 @@ impl Targets {
         })
     }
 
+    /// Pixels in the image.
+    fn pixels(&self) -> usize {
+        self.size[0] as usize * self.size[1] as usize
+    }
+
+    /// Where the sample counts start in the readback buffer, after the pixels
+    /// (RGBA32F).
+    fn counts_offset(&self) -> u64 {
+        self.pixels() as u64 * 16
+    }
+
     fn device_bytes(&self) -> u64 {
         let buffers = [&self.samples, &self.uniforms, &self.readback];
         self.output.device_bytes + buffers.iter().map(|b| b.device_bytes).sum::<u64>()
@@ -354,7 +365,7 @@ pub(crate) fn render(
         *targets = None; // free the old ones before allocating new ones
         *targets = Some(Targets::new(&ctx, size, padded)?);
     }
-    let Some(t) = targets.as_ref() else {
+    let Some(t) = targets.as_mut() else {
         return Err(Error::input("frame targets missing"));
     };
     let mut bytes = uniforms.to_vec();
@@ -374,9 +385,12 @@ pub(crate) fn render(
     ];
     let set = bind(&ctx, commands, pipeline, views, t)?;
 
-    let pixels = size[0] as usize * size[1] as usize;
-    let pixel_bytes = pixels as u64 * 16;
-    let timestamps = commands.timestamps;
+    let recording = Recording {
+        targets: t,
+        pipeline,
+        set,
+        timestamps: commands.timestamps(),
+    };
     let tiles = rect.height().div_ceil(rows);
     let mut gpu_ms = Some(0.0);
     // A frame with nothing to render still clears and reads back, in one submission.
@@ -384,101 +398,36 @@ pub(crate) fn render(
         let (first, last) = (tile == 0, tile + 1 >= tiles);
         let offset = [rect.x[0], rect.y[0] + tile * rows];
         let height = rows.min(rect.y[1].saturating_sub(offset[1]));
-        let [gx, gy] = groups([rect.width(), height], pipeline.workgroup);
-        let stride = if permute_rows { row_stride(gy) } else { 1 };
-        let push_words = [offset[0], offset[1], stride, 0];
-        let dispatches = tiles > 0;
+        let groups = groups([rect.width(), height], pipeline.workgroup);
+        let stride = if permute_rows {
+            row_stride(groups[1])
+        } else {
+            1
+        };
+        let dispatch = (tiles > 0).then_some(TileDispatch {
+            push: [offset[0], offset[1], stride, 0],
+            groups,
+        });
         // The clear, where there is one, counts in the GPU time too.
         let clears = first && clear;
-        commands.submit(|d, cb| unsafe {
-            let out = &t.output;
-            let stamp = |stage, query| {
-                if timestamps != vk::QueryPool::null() {
-                    d.cmd_write_timestamp(cb, stage, timestamps, query);
-                }
-            };
-            if timestamps != vk::QueryPool::null() {
-                d.cmd_reset_query_pool(cb, timestamps, 0, 2);
-            }
+        commands.submit(|d, cb| {
+            recording.timestamps.reset(d, cb);
             if first {
-                // Previous contents are discarded; TRANSFER in the first scope orders
-                // the shader's (and the clear's) writes after the previous frame's
-                // copies (write-after-read).
-                let (dst_stages, dst_access) = match clears {
-                    true => (
-                        S::COMPUTE_SHADER | S::TRANSFER,
-                        A::SHADER_WRITE | A::TRANSFER_WRITE,
-                    ),
-                    false => (S::COMPUTE_SHADER, A::SHADER_WRITE),
-                };
-                let to_general = out.barrier((A::empty(), dst_access), (L::UNDEFINED, L::GENERAL));
-                let stages = (S::HOST | S::TRANSFER, dst_stages);
-                barrier(
-                    d,
-                    cb,
-                    stages,
-                    (A::HOST_WRITE, A::UNIFORM_READ),
-                    &[to_general],
-                );
+                recording.begin_output(d, cb, clears);
             }
             if clears {
-                // What a ray without samples leaves: the background, opacity 0.
-                stamp(S::TRANSFER, 0);
-                let color = vk::ClearColorValue { float32: fill };
-                d.cmd_clear_color_image(cb, out.image, L::GENERAL, &color, &[out.range()]);
-                d.cmd_fill_buffer(cb, t.samples.buffer, 0, vk::WHOLE_SIZE, 0);
-                let written = (A::TRANSFER_WRITE, A::SHADER_WRITE | A::TRANSFER_READ);
-                barrier(
-                    d,
-                    cb,
-                    (S::TRANSFER, S::COMPUTE_SHADER | S::TRANSFER),
-                    written,
-                    &[],
-                );
-                if !dispatches {
-                    stamp(S::TRANSFER, 1);
-                }
+                recording.clear(d, cb, fill, dispatch.is_none());
             }
             // Later tiles write other pixels than the earlier ones, and each
             // submission finishes before the next starts (the host waits).
-
-            if dispatches {
-                let bind = vk::PipelineBindPoint::COMPUTE;
-                let layout = pipeline.handles.layout;
-                d.cmd_bind_pipeline(cb, bind, pipeline.handles.pipeline);
-                d.cmd_bind_descriptor_sets(cb, bind, layout, 0, &[set], &[]);
-                let push: &[u8] = bytemuck::cast_slice(&push_words);
-                debug_assert_eq!(push.len() as u32, TILE_PUSH_BYTES);
-                d.cmd_push_constants(cb, layout, vk::ShaderStageFlags::COMPUTE, 0, push);
-                // COMPUTE_SHADER: the first stamp waits for the barrier's first scope too.
-                if !clears {
-                    stamp(S::COMPUTE_SHADER, 0);
-                }
-                d.cmd_dispatch(cb, gx, gy, 1);
-                stamp(S::COMPUTE_SHADER, 1);
+            if let Some(tile) = &dispatch {
+                recording.dispatch(d, cb, tile, !clears);
             }
-            if !last {
-                return;
+            if last {
+                recording.read_back(d, cb);
             }
-
-            // The shader's writes, and the clear's where nothing was dispatched.
-            let written = A::SHADER_WRITE | A::TRANSFER_WRITE;
-            let (read, src) = ((written, A::TRANSFER_READ), L::TRANSFER_SRC_OPTIMAL);
-            let to_src = out.barrier(read, (L::GENERAL, src));
-            let stages = (S::COMPUTE_SHADER | S::TRANSFER, S::TRANSFER);
-            barrier(d, cb, stages, read, &[to_src]);
-            let readback = t.readback.buffer;
-            d.cmd_copy_image_to_buffer(cb, out.image, src, readback, &[out.region(0)]);
-            let copy = vk::BufferCopy {
-                src_offset: 0,
-                dst_offset: pixel_bytes,
-                size: pixels as u64 * 4,
-            };
-            d.cmd_copy_buffer(cb, t.samples.buffer, readback, &[copy]);
-            let host = (A::TRANSFER_WRITE, A::HOST_READ);
-            barrier(d, cb, (S::TRANSFER, S::HOST), host, &[]);
         })?;
-        gpu_ms = match (gpu_ms, read_timestamps(&ctx, timestamps)?) {
+        gpu_ms = match (gpu_ms, commands.elapsed_ms()?) {
             (Some(sum), Some(ms)) => Some(sum + ms),
             _ => None,
         };
@@ -488,13 +437,129 @@ pub(crate) fn render(
         + table.image.device_bytes
         + inputs.empty_space.map_or(0, |e| e.device_bytes())
         + inputs.clear_cells.map_or(0, |c| c.device_bytes());
+    let (pixels, counts_offset) = (t.pixels(), t.counts_offset());
     Ok(Frame {
         pixels: t.readback.read(0, pixels)?,
-        sample_counts: t.readback.read(pixel_bytes, pixels)?,
+        sample_counts: t.readback.read(counts_offset, pixels)?,
         gpu_ms,
         device_bytes: inputs_bytes + t.device_bytes(),
         tiles,
     })
+}
+
+/// What each submission of a frame records with.
+struct Recording<'a> {
+    targets: &'a Targets,
+    pipeline: &'a Pipeline,
+    set: vk::DescriptorSet,
+    timestamps: Timestamps,
+}
+
+/// One tile's dispatch.
+struct TileDispatch {
+    /// `Tile` in shaders/raycast.comp: the tile's first pixel, the row stride, padding.
+    push: [u32; 4],
+    /// Workgroups along x and y.
+    groups: [u32; 2],
+}
+
+impl Recording<'_> {
+    /// The first submission's barrier: the output image's previous contents
+    /// are discarded, and it becomes GENERAL for the shader's (and the
+    /// clear's, where `clears`) writes.
+    fn begin_output(&self, d: &ash::Device, cb: vk::CommandBuffer, clears: bool) {
+        // TRANSFER in the first scope orders the shader's (and the clear's)
+        // writes after the previous frame's copies (write-after-read).
+        let (dst_stages, dst_access) = match clears {
+            true => (
+                S::COMPUTE_SHADER | S::TRANSFER,
+                A::SHADER_WRITE | A::TRANSFER_WRITE,
+            ),
+            false => (S::COMPUTE_SHADER, A::SHADER_WRITE),
+        };
+        let out = &self.targets.output;
+        let to_general = out.barrier((A::empty(), dst_access), (L::UNDEFINED, L::GENERAL));
+        let stages = (S::HOST | S::TRANSFER, dst_stages);
+        barrier(
+            d,
+            cb,
+            stages,
+            (A::HOST_WRITE, A::UNIFORM_READ),
+            &[to_general],
+        );
+    }
+
+    /// Clears the image to `fill` and the sample counts to 0: what a ray
+    /// without samples leaves (the background, opacity 0). Starts the GPU
+    /// time, and ends it too where `ends_timing` (nothing is dispatched).
+    fn clear(&self, d: &ash::Device, cb: vk::CommandBuffer, fill: [f32; 4], ends_timing: bool) {
+        let (out, samples) = (&self.targets.output, self.targets.samples.buffer);
+        self.timestamps.start(d, cb, S::TRANSFER);
+        let color = vk::ClearColorValue { float32: fill };
+        unsafe { d.cmd_clear_color_image(cb, out.image, L::GENERAL, &color, &[out.range()]) };
+        unsafe { d.cmd_fill_buffer(cb, samples, 0, vk::WHOLE_SIZE, 0) };
+        let written = (A::TRANSFER_WRITE, A::SHADER_WRITE | A::TRANSFER_READ);
+        barrier(
+            d,
+            cb,
+            (S::TRANSFER, S::COMPUTE_SHADER | S::TRANSFER),
+            written,
+            &[],
+        );
+        if ends_timing {
+            self.timestamps.end(d, cb, S::TRANSFER);
+        }
+    }
+
+    /// Binds everything and dispatches one tile; starts the GPU time where
+    /// `starts_timing` (no clear started it).
+    fn dispatch(
+        &self,
+        d: &ash::Device,
+        cb: vk::CommandBuffer,
+        tile: &TileDispatch,
+        starts_timing: bool,
+    ) {
+        let bind = vk::PipelineBindPoint::COMPUTE;
+        let handles = &self.pipeline.handles;
+        unsafe { d.cmd_bind_pipeline(cb, bind, handles.pipeline) };
+        unsafe { d.cmd_bind_descriptor_sets(cb, bind, handles.layout, 0, &[self.set], &[]) };
+        let push: &[u8] = bytemuck::cast_slice(&tile.push);
+        debug_assert_eq!(push.len() as u32, TILE_PUSH_BYTES);
+        let stage = vk::ShaderStageFlags::COMPUTE;
+        unsafe { d.cmd_push_constants(cb, handles.layout, stage, 0, push) };
+        // COMPUTE_SHADER: the first stamp waits for the barrier's first scope too.
+        if starts_timing {
+            self.timestamps.start(d, cb, S::COMPUTE_SHADER);
+        }
+        let [gx, gy] = tile.groups;
+        unsafe { d.cmd_dispatch(cb, gx, gy, 1) };
+        self.timestamps.end(d, cb, S::COMPUTE_SHADER);
+    }
+
+    /// The last submission's copies of the image and the sample counts into
+    /// the readback buffer, made visible to the host.
+    fn read_back(&self, d: &ash::Device, cb: vk::CommandBuffer) {
+        let t = self.targets;
+        let out = &t.output;
+        // The shader's writes, and the clear's where nothing was dispatched.
+        let written = A::SHADER_WRITE | A::TRANSFER_WRITE;
+        let (read, src) = ((written, A::TRANSFER_READ), L::TRANSFER_SRC_OPTIMAL);
+        let to_src = out.barrier(read, (L::GENERAL, src));
+        let stages = (S::COMPUTE_SHADER | S::TRANSFER, S::TRANSFER);
+        barrier(d, cb, stages, read, &[to_src]);
+        let readback = t.readback.buffer;
+        let region = [out.region(0)];
+        unsafe { d.cmd_copy_image_to_buffer(cb, out.image, src, readback, &region) };
+        let copy = vk::BufferCopy {
+            src_offset: 0,
+            dst_offset: t.counts_offset(),
+            size: t.pixels() as u64 * 4,
+        };
+        unsafe { d.cmd_copy_buffer(cb, t.samples.buffer, readback, &[copy]) };
+        let host = (A::TRANSFER_WRITE, A::HOST_READ);
+        barrier(d, cb, (S::TRANSFER, S::HOST), host, &[]);
+    }
 }
 
 /// Writes a fresh descriptor set (the previous frame has finished, so the pool can be reset).

@@ -7,7 +7,7 @@ use std::sync::Arc;
 use ash::vk;
 use vk::{AccessFlags as A, BufferUsageFlags as U, PipelineStageFlags as S};
 
-use super::commands::{barrier, read_timestamps, Commands};
+use super::commands::{barrier, Commands};
 use super::context::Context;
 use super::pipeline::{check as check_shader, descriptor_write, Handles, KERNEL_BINDINGS};
 use super::resources::{Buffer, DEVICE, READBACK, UPLOAD};
@@ -112,7 +112,7 @@ impl<'a> Run<'a> {
         )?;
         let (in_len, out_len) = (input.len() as u64, output_len as u64);
         let storage = U::STORAGE_BUFFER | U::TRANSFER_DST;
-        let staging = Buffer::new(
+        let mut staging = Buffer::new(
             ctx,
             in_len,
             U::TRANSFER_SRC,
@@ -149,9 +149,8 @@ impl<'a> Run<'a> {
             staging,
             src,
             dst,
-            readback,
+            mut readback,
         } = self;
-        let ctx = commands.ctx().clone();
         let set = commands.fresh_set(kernel.handles.set_layout)?;
         let (src_info, dst_info) = (src.descriptor(), dst.descriptor());
         let write = |binding| descriptor_write(set, &KERNEL_BINDINGS, binding);
@@ -159,15 +158,13 @@ impl<'a> Run<'a> {
             write(0).buffer_info(&src_info),
             write(1).buffer_info(&dst_info),
         ];
-        unsafe { ctx.device.update_descriptor_sets(&writes, &[]) };
+        unsafe { commands.ctx().device.update_descriptor_sets(&writes, &[]) };
 
         let (in_len, out_len) = (src.size, dst.size);
-        let timestamps = commands.timestamps;
-        let timed = timestamps != vk::QueryPool::null();
-        commands.submit(|d, cb| unsafe {
-            if timed {
-                d.cmd_reset_query_pool(cb, timestamps, 0, 2);
-            }
+        let timestamps = commands.timestamps();
+        let handles = &kernel.handles;
+        commands.submit(|d, cb| {
+            timestamps.reset(d, cb);
             barrier(
                 d,
                 cb,
@@ -176,8 +173,8 @@ impl<'a> Run<'a> {
                 &[],
             );
             let copy = |size| [vk::BufferCopy::default().size(size)];
-            d.cmd_copy_buffer(cb, staging.buffer, src.buffer, &copy(in_len));
-            d.cmd_fill_buffer(cb, dst.buffer, 0, vk::WHOLE_SIZE, 0);
+            unsafe { d.cmd_copy_buffer(cb, staging.buffer, src.buffer, &copy(in_len)) };
+            unsafe { d.cmd_fill_buffer(cb, dst.buffer, 0, vk::WHOLE_SIZE, 0) };
             let shader = A::SHADER_READ | A::SHADER_WRITE;
             barrier(
                 d,
@@ -188,23 +185,19 @@ impl<'a> Run<'a> {
             );
 
             let bind = vk::PipelineBindPoint::COMPUTE;
-            d.cmd_bind_pipeline(cb, bind, kernel.handles.pipeline);
-            d.cmd_bind_descriptor_sets(cb, bind, kernel.handles.layout, 0, &[set], &[]);
+            unsafe { d.cmd_bind_pipeline(cb, bind, handles.pipeline) };
+            unsafe { d.cmd_bind_descriptor_sets(cb, bind, handles.layout, 0, &[set], &[]) };
             if !push_constants.is_empty() {
                 let stage = vk::ShaderStageFlags::COMPUTE;
-                d.cmd_push_constants(cb, kernel.handles.layout, stage, 0, push_constants);
+                unsafe { d.cmd_push_constants(cb, handles.layout, stage, 0, push_constants) };
             }
-            if timed {
-                d.cmd_write_timestamp(cb, S::COMPUTE_SHADER, timestamps, 0);
-            }
-            d.cmd_dispatch(cb, gx, gy, 1);
-            if timed {
-                d.cmd_write_timestamp(cb, S::COMPUTE_SHADER, timestamps, 1);
-            }
+            timestamps.start(d, cb, S::COMPUTE_SHADER);
+            unsafe { d.cmd_dispatch(cb, gx, gy, 1) };
+            timestamps.end(d, cb, S::COMPUTE_SHADER);
 
             let read = (A::SHADER_WRITE, A::TRANSFER_READ);
             barrier(d, cb, (S::COMPUTE_SHADER, S::TRANSFER), read, &[]);
-            d.cmd_copy_buffer(cb, dst.buffer, readback.buffer, &copy(out_len));
+            unsafe { d.cmd_copy_buffer(cb, dst.buffer, readback.buffer, &copy(out_len)) };
             barrier(
                 d,
                 cb,
@@ -215,7 +208,7 @@ impl<'a> Run<'a> {
         })?;
         Ok(KernelOutput {
             bytes: readback.read(0, out_len as usize)?,
-            gpu_ms: read_timestamps(&ctx, timestamps)?,
+            gpu_ms: commands.elapsed_ms()?,
         })
     }
 }

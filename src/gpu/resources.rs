@@ -147,13 +147,16 @@ impl Buffer {
         Ok(b)
     }
 
-    /// Maps the whole allocation for `f` (host-visible buffers only).
-    fn mapped<T>(&self, f: impl FnOnce(*mut u8) -> Result<T>) -> Result<T> {
+    /// Maps the whole allocation for `f` (host-visible buffers only): a
+    /// pointer to at least `self.size` bytes (the allocation is at least as
+    /// large as the buffer), valid until `f` returns. `&mut self`: one mapping
+    /// at a time, as vkMapMemory requires.
+    fn mapped<T>(&mut self, f: impl FnOnce(&ash::Device, *mut u8) -> Result<T>) -> Result<T> {
         let d = &self.ctx.device;
         let ptr =
             unsafe { d.map_memory(self.memory, 0, vk::WHOLE_SIZE, vk::MemoryMapFlags::empty()) }
                 .vk_context("vkMapMemory")?;
-        let result = f(ptr.cast());
+        let result = f(d, ptr.cast());
         unsafe { d.unmap_memory(self.memory) };
         result
     }
@@ -166,15 +169,19 @@ impl Buffer {
     }
 
     /// Copies `data` to the start of the buffer and makes it visible to the device.
-    pub fn write(&self, data: &[u8]) -> Result<()> {
+    pub fn write(&mut self, data: &[u8]) -> Result<()> {
         if data.len() as u64 > self.size {
             return Err(Error::input("buffer write past the end"));
         }
-        self.mapped(|ptr| unsafe {
-            std::ptr::copy_nonoverlapping(data.as_ptr(), ptr, data.len());
-            if !self.coherent {
-                let d = &self.ctx.device;
-                d.flush_mapped_memory_ranges(&self.range())
+        let (coherent, range) = (self.coherent, self.range());
+        self.mapped(|d, ptr| {
+            // SAFETY: the mapping holds `self.size` >= `data.len()` bytes
+            // (checked above); no Rust reference points into it, so it cannot
+            // overlap `data`; no submission is in flight to touch it
+            // (`Commands::submit` waits for each).
+            unsafe { std::ptr::copy_nonoverlapping(data.as_ptr(), ptr, data.len()) };
+            if !coherent {
+                unsafe { d.flush_mapped_memory_ranges(&range) }
                     .vk_context("vkFlushMappedMemoryRanges")?;
             }
             Ok(())
@@ -182,18 +189,26 @@ impl Buffer {
     }
 
     /// Reads `count` values starting at byte `offset`, after the device's writes.
-    pub fn read<T: bytemuck::Pod>(&self, offset: u64, count: usize) -> Result<Vec<T>> {
-        let len = count * size_of::<T>();
-        if offset + len as u64 > self.size {
+    pub fn read<T: bytemuck::Pod>(&mut self, offset: u64, count: usize) -> Result<Vec<T>> {
+        let len = count.checked_mul(size_of::<T>()).filter(|&len| {
+            offset
+                .checked_add(len as u64)
+                .is_some_and(|end| end <= self.size)
+        });
+        let Some(len) = len else {
             return Err(Error::input("buffer read past the end"));
-        }
-        self.mapped(|ptr| unsafe {
-            if !self.coherent {
-                let d = &self.ctx.device;
-                d.invalidate_mapped_memory_ranges(&self.range())
+        };
+        let (coherent, range) = (self.coherent, self.range());
+        self.mapped(|d, ptr| {
+            if !coherent {
+                unsafe { d.invalidate_mapped_memory_ranges(&range) }
                     .vk_context("vkInvalidateMappedMemoryRanges")?;
             }
-            let bytes = std::slice::from_raw_parts(ptr.add(offset as usize), len);
+            // SAFETY: the mapping holds `self.size` >= `offset + len` bytes
+            // (checked above), and they stay unchanged while the slice
+            // lives: no submission is in flight (`Commands::submit` waits for
+            // each) and `&mut self` keeps other host access out.
+            let bytes = unsafe { std::slice::from_raw_parts(ptr.add(offset as usize), len) };
             Ok(bytemuck::pod_collect_to_vec(bytes))
         })
     }
@@ -341,7 +356,7 @@ pub(crate) fn upload(
 ) -> Result<()> {
     let what = format!("staging buffer for {what}");
     let usage = vk::BufferUsageFlags::TRANSFER_SRC;
-    let staging = Buffer::new(ctx, bytes.len() as u64, usage, UPLOAD, &what)?;
+    let mut staging = Buffer::new(ctx, bytes.len() as u64, usage, UPLOAD, &what)?;
     staging.write(bytes)?;
     commands.submit(|d, cb| {
         use vk::{AccessFlags as A, ImageLayout as L, PipelineStageFlags as S};
