@@ -241,7 +241,7 @@ pub(crate) mod tests {
             .unwrap_or_else(|e| panic!("naga cannot read the SPIR-V: {e}"))
     }
 
-    fn validate(words: &[u32]) -> naga::Module {
+    pub(crate) fn validate(words: &[u32]) -> naga::Module {
         let module = naga_module(words);
         naga::valid::Validator::new(
             naga::valid::ValidationFlags::all(),
@@ -255,7 +255,7 @@ pub(crate) mod tests {
     /// naga cannot parse the spec-constant workgroup size that
     /// `local_size_x_id` produces, so it validates a twin built with
     /// NAGA_VALIDATION (a literal size, all else the same).
-    fn twin(file: &str, defines: &[(&'static str, String)]) -> Vec<u32> {
+    pub(crate) fn twin(file: &str, defines: &[(&'static str, String)]) -> Vec<u32> {
         let mut defines = defines.to_vec();
         defines.push(("NAGA_VALIDATION", "1".into()));
         compile(file, &defines).unwrap()

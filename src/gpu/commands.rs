@@ -47,8 +47,8 @@ impl Commands {
         let sizes: Vec<_> = RAYCAST_BINDINGS
             .iter()
             .chain(&KERNEL_BINDINGS)
-            .map(|&ty| vk::DescriptorPoolSize {
-                ty,
+            .map(|binding| vk::DescriptorPoolSize {
+                ty: binding.descriptor_type(),
                 descriptor_count: 1,
             })
             .collect();

@@ -9,7 +9,10 @@ use vk::{AccessFlags as A, ImageLayout as L, PipelineStageFlags as S};
 
 use super::commands::{barrier, Commands, Timestamps};
 use super::context::Context;
-use super::pipeline::{descriptor_write, Pipeline, RAYCAST_BINDINGS, TILE_PUSH_BYTES};
+use super::pipeline::{
+    Binding, Pipeline, CLEAR_CELLS, EMPTY_SPACE, OUTPUT, SAMPLE_COUNTS, TABLE, TILE_PUSH_BYTES,
+    UNIFORMS, VOLUME,
+};
 use super::resources::{Buffer, Image, DEVICE, READBACK, UNIFORM};
 use crate::screen_rect::PixelRect;
 use crate::volume::VoxelType;
@@ -171,7 +174,7 @@ pub(crate) struct Targets {
 
 impl Targets {
     fn new(ctx: &Arc<Context>, size: [u32; 2], uniform_len: u64) -> Result<Targets> {
-        let format = vk::Format::R32G32B32A32_SFLOAT;
+        let format = const { OUTPUT.fixed_format() };
         use vk::FormatFeatureFlags as F;
         let features = F::STORAGE_IMAGE | F::TRANSFER_SRC | F::TRANSFER_DST;
         ctx.check_format(format, features, "output image")?;
@@ -578,18 +581,18 @@ fn bind(
             .image_layout(L::GENERAL)]
     });
     let (uniforms, samples) = (t.uniforms.descriptor(), t.samples.descriptor());
-    let write = |binding| descriptor_write(set, &RAYCAST_BINDINGS, binding);
+    let write = |binding: &Binding| binding.descriptor_write(set);
     let mut writes = vec![
-        write(0).image_info(&images[0]),
-        write(1).image_info(&images[1]),
-        write(2).image_info(&images[2]),
-        write(3).buffer_info(&uniforms),
-        write(4).buffer_info(&samples),
+        write(&VOLUME).image_info(&images[0]),
+        write(&TABLE).image_info(&images[1]),
+        write(&OUTPUT).image_info(&images[2]),
+        write(&UNIFORMS).buffer_info(&uniforms),
+        write(&SAMPLE_COUNTS).buffer_info(&samples),
     ];
     // Bindings 5 and 6 only where there is an empty-space grid and clear-cell
     // bits: pipelines without SKIP_EMPTY do not use them, and need not have
     // them written.
-    for (binding, i) in [(5, 3), (6, 4)] {
+    for (binding, i) in [(&EMPTY_SPACE, 3), (&CLEAR_CELLS, 4)] {
         if views[i] != vk::ImageView::null() {
             writes.push(write(binding).image_info(&images[i]));
         }

@@ -9,7 +9,9 @@ use vk::{AccessFlags as A, BufferUsageFlags as U, PipelineStageFlags as S};
 
 use super::commands::{barrier, Commands};
 use super::context::Context;
-use super::pipeline::{check as check_shader, descriptor_write, Handles, KERNEL_BINDINGS};
+use super::pipeline::{
+    check as check_shader, Handles, KERNEL_BINDINGS, KERNEL_INPUT, KERNEL_OUTPUT,
+};
 use super::resources::{Buffer, DEVICE, READBACK, UPLOAD};
 use crate::{Error, Result};
 
@@ -153,10 +155,9 @@ impl<'a> Run<'a> {
         } = self;
         let set = commands.fresh_set(kernel.handles.set_layout)?;
         let (src_info, dst_info) = (src.descriptor(), dst.descriptor());
-        let write = |binding| descriptor_write(set, &KERNEL_BINDINGS, binding);
         let writes = [
-            write(0).buffer_info(&src_info),
-            write(1).buffer_info(&dst_info),
+            KERNEL_INPUT.descriptor_write(set).buffer_info(&src_info),
+            KERNEL_OUTPUT.descriptor_write(set).buffer_info(&dst_info),
         ];
         unsafe { commands.ctx().device.update_descriptor_sets(&writes, &[]) };
 

@@ -19,6 +19,8 @@ pub mod raycast;
 mod commands;
 mod context;
 mod frame;
+#[cfg(test)]
+mod interface_tests;
 mod kernel;
 #[cfg(test)]
 mod module_graph;
@@ -139,13 +141,7 @@ impl Gpu {
                 bytes.len()
             )));
         }
-        let format = match voxel_type {
-            VoxelType::U8 => vk::Format::R8_UNORM,
-            VoxelType::U16 => vk::Format::R16_UNORM,
-            VoxelType::I8 => vk::Format::R8_SNORM,
-            VoxelType::I16 => vk::Format::R16_SNORM,
-            VoxelType::F32 => vk::Format::R32_SFLOAT,
-        };
+        let format = pipeline::voxel_format(voxel_type);
         if voxel_type != VoxelType::F32 && !self.ctx.extended_formats {
             return Err(Error::Unsupported(format!(
                 "{voxel_type:?} volumes need shaderStorageImageExtendedFormats"
@@ -164,8 +160,8 @@ impl Gpu {
     /// of a grid of `dims` bricks.
     pub fn upload_empty_space(&self, dims: [u32; 3], distances: &[u8]) -> Result<EmptySpaceImage> {
         let what = "empty-space grid";
-        let image =
-            self.upload_grid(dims, vk::Format::R8_UINT, distances.len(), distances, what)?;
+        let format = const { pipeline::EMPTY_SPACE.fixed_format() };
+        let image = self.upload_grid(dims, format, distances.len(), distances, what)?;
         Ok(EmptySpaceImage { image })
     }
 
@@ -176,7 +172,8 @@ impl Gpu {
 
     /// Uploads clear-cell bits: `words` x-fastest, a grid of `dims` words.
     pub fn upload_clear_cells(&self, dims: [u32; 3], words: &[u32]) -> Result<ClearCellsImage> {
-        let (format, bytes) = (vk::Format::R32_UINT, bytemuck::cast_slice(words));
+        let format = const { pipeline::CLEAR_CELLS.fixed_format() };
+        let bytes = bytemuck::cast_slice(words);
         let image = self.upload_grid(dims, format, words.len(), bytes, "clear-cell bits")?;
         Ok(ClearCellsImage { image })
     }
@@ -254,7 +251,7 @@ impl Gpu {
             height: 1,
             depth: 1,
         };
-        let format = vk::Format::R32G32B32A32_SFLOAT;
+        let format = const { pipeline::TABLE.fixed_format() };
         let bytes = bytemuck::cast_slice(table);
         let image = self.upload_image(vk::ImageType::TYPE_1D, format, extent, bytes, "table")?;
         Ok(TableImage { image })

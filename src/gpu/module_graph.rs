@@ -12,6 +12,7 @@ const SOURCES: &[(&str, &str)] = &[
     ("commands", include_str!("commands.rs")),
     ("context", include_str!("context.rs")),
     ("frame", include_str!("frame.rs")),
+    ("interface_tests", include_str!("interface_tests.rs")),
     ("kernel", include_str!("kernel.rs")),
     ("mod", include_str!("mod.rs")),
     ("module_graph", include_str!("module_graph.rs")),

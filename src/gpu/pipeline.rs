@@ -8,39 +8,223 @@ use ash::vk;
 
 use super::context::Context;
 use crate::error::VkContext;
+use crate::volume::VoxelType;
 use crate::{Error, Result};
 
-/// The shader interface, set 0, compute stage. Keep in sync with shaders/raycast.comp
-/// (and src/gpu/testdata/probe.comp, which uses bindings 0 to 4).
-pub(crate) const RAYCAST_BINDINGS: [vk::DescriptorType; 7] = [
-    vk::DescriptorType::STORAGE_IMAGE, // 0: volume, 3D, R8_UNORM / R16_UNORM / R32_SFLOAT
-    vk::DescriptorType::STORAGE_IMAGE, // 1: transfer function table, 1D, RGBA32F
-    vk::DescriptorType::STORAGE_IMAGE, // 2: output, 2D, RGBA32F, written by the shader
-    vk::DescriptorType::UNIFORM_BUFFER, // 3: the caller's uniform bytes
-    vk::DescriptorType::STORAGE_BUFFER, // 4: per-pixel sample counts, u32, written
-    vk::DescriptorType::STORAGE_IMAGE, // 5: empty-space grid, 3D, R8_UINT, read (SKIP_EMPTY)
-    vk::DescriptorType::STORAGE_IMAGE, // 6: clear-cell bits, 3D, R32_UINT, read (SKIP_EMPTY)
+/// How a shader declares its access to a binding.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Access {
+    /// `readonly`.
+    Read,
+    /// `writeonly`.
+    Write,
+    /// Neither qualifier.
+    ReadWrite,
+}
+
+/// A storage image's texels: its GLSL format qualifier and the Vulkan format
+/// of the images bound there.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Texels {
+    /// `VOXEL_FORMAT`, the variant's voxel type (see `voxel_format`).
+    Voxel,
+    /// The same in every variant.
+    Fixed {
+        glsl: &'static str,
+        format: vk::Format,
+    },
+}
+
+/// What a binding is, as the shader declares it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Resource {
+    /// `image1D`, `image2D` or `image3D` (`uimage3D` for unsigned texels).
+    StorageImage {
+        dim: vk::ImageViewType,
+        texels: Texels,
+        access: Access,
+    },
+    /// A `uniform` block (std140).
+    UniformBuffer,
+    /// A `buffer` block (std430).
+    StorageBuffer { access: Access },
+}
+
+/// One binding of a shader interface: set 0, one descriptor, compute stage.
+/// `interface_tests` checks the tables against the compiled shaders.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Binding {
+    pub number: u32,
+    pub resource: Resource,
+    /// The shader declares it only where this define is 1 (`None`: always).
+    #[cfg_attr(not(test), expect(dead_code, reason = "checked by interface_tests"))]
+    pub only_with: Option<&'static str>,
+    /// What it holds.
+    #[cfg_attr(
+        not(test),
+        expect(dead_code, reason = "documentation, shown by interface_tests")
+    )]
+    pub holds: &'static str,
+}
+
+impl Binding {
+    pub const fn descriptor_type(&self) -> vk::DescriptorType {
+        match self.resource {
+            Resource::StorageImage { .. } => vk::DescriptorType::STORAGE_IMAGE,
+            Resource::UniformBuffer => vk::DescriptorType::UNIFORM_BUFFER,
+            Resource::StorageBuffer { .. } => vk::DescriptorType::STORAGE_BUFFER,
+        }
+    }
+
+    /// The format of the images bound here, for bindings whose format every
+    /// variant shares; a panic otherwise (a compile-time error in `const`).
+    pub const fn fixed_format(&self) -> vk::Format {
+        match self.resource {
+            Resource::StorageImage {
+                texels: Texels::Fixed { format, .. },
+                ..
+            } => format,
+            _ => panic!("the binding has no fixed image format"),
+        }
+    }
+
+    /// A descriptor write to this binding of `set` (the caller adds the
+    /// image or buffer info).
+    pub fn descriptor_write<'a>(&self, set: vk::DescriptorSet) -> vk::WriteDescriptorSet<'a> {
+        vk::WriteDescriptorSet::default()
+            .dst_set(set)
+            .dst_binding(self.number)
+            .descriptor_type(self.descriptor_type())
+    }
+}
+
+/// The Vulkan format of a volume of `voxel_type` (binding 0, `Texels::Voxel`):
+/// normalised integers read as floats in [0, 1] or [-1, 1].
+pub(crate) fn voxel_format(voxel_type: VoxelType) -> vk::Format {
+    match voxel_type {
+        VoxelType::U8 => vk::Format::R8_UNORM,
+        VoxelType::U16 => vk::Format::R16_UNORM,
+        VoxelType::I8 => vk::Format::R8_SNORM,
+        VoxelType::I16 => vk::Format::R16_SNORM,
+        VoxelType::F32 => vk::Format::R32_SFLOAT,
+    }
+}
+
+pub(crate) const VOLUME: Binding = Binding {
+    number: 0,
+    resource: Resource::StorageImage {
+        dim: vk::ImageViewType::TYPE_3D,
+        texels: Texels::Voxel,
+        access: Access::Read,
+    },
+    only_with: None,
+    holds: "the volume's voxels",
+};
+pub(crate) const TABLE: Binding = Binding {
+    number: 1,
+    resource: Resource::StorageImage {
+        dim: vk::ImageViewType::TYPE_1D,
+        texels: Texels::Fixed {
+            glsl: "rgba32f",
+            format: vk::Format::R32G32B32A32_SFLOAT,
+        },
+        access: Access::Read,
+    },
+    only_with: None,
+    holds: "the transfer-function table, RGBA per entry",
+};
+pub(crate) const OUTPUT: Binding = Binding {
+    number: 2,
+    resource: Resource::StorageImage {
+        dim: vk::ImageViewType::TYPE_2D,
+        texels: Texels::Fixed {
+            glsl: "rgba32f",
+            format: vk::Format::R32G32B32A32_SFLOAT,
+        },
+        access: Access::Write,
+    },
+    only_with: None,
+    holds: "the rendered image, RGBA per pixel",
+};
+pub(crate) const UNIFORMS: Binding = Binding {
+    number: 3,
+    resource: Resource::UniformBuffer,
+    only_with: None,
+    holds: "the caller's uniform bytes (the ray caster's `RaycastParams`)",
+};
+pub(crate) const SAMPLE_COUNTS: Binding = Binding {
+    number: 4,
+    // Written only, but naga rejects write-only storage buffers.
+    resource: Resource::StorageBuffer {
+        access: Access::ReadWrite,
+    },
+    only_with: None,
+    holds: "the samples each pixel took, a u32 per pixel, row-major",
+};
+pub(crate) const EMPTY_SPACE: Binding = Binding {
+    number: 5,
+    resource: Resource::StorageImage {
+        dim: vk::ImageViewType::TYPE_3D,
+        texels: Texels::Fixed {
+            glsl: "r8ui",
+            format: vk::Format::R8_UINT,
+        },
+        access: Access::Read,
+    },
+    only_with: Some("SKIP_EMPTY"),
+    holds: "the empty-space grid: per brick, its distance to the nearest occupied brick",
+};
+pub(crate) const CLEAR_CELLS: Binding = Binding {
+    number: 6,
+    resource: Resource::StorageImage {
+        dim: vk::ImageViewType::TYPE_3D,
+        texels: Texels::Fixed {
+            glsl: "r32ui",
+            format: vk::Format::R32_UINT,
+        },
+        access: Access::Read,
+    },
+    only_with: Some("SKIP_EMPTY"),
+    holds: "the clear-cell bits, 4x4x2 cells per texel",
+};
+
+/// The ray caster's interface (shaders/raycast.comp; src/gpu/testdata/probe.comp
+/// declares bindings 0 to 4 alike).
+pub(crate) const RAYCAST_BINDINGS: [Binding; 7] = [
+    VOLUME,
+    TABLE,
+    OUTPUT,
+    UNIFORMS,
+    SAMPLE_COUNTS,
+    EMPTY_SPACE,
+    CLEAR_CELLS,
 ];
 
-/// The kernel interface, set 0, compute stage: 0 input (readonly), 1 output; std430.
-pub(crate) const KERNEL_BINDINGS: [vk::DescriptorType; 2] = [vk::DescriptorType::STORAGE_BUFFER; 2];
+pub(crate) const KERNEL_INPUT: Binding = Binding {
+    number: 0,
+    resource: Resource::StorageBuffer {
+        access: Access::Read,
+    },
+    only_with: None,
+    holds: "a kernel's input",
+};
+pub(crate) const KERNEL_OUTPUT: Binding = Binding {
+    number: 1,
+    // As shaders/correction_bench.comp declares it; a kernel may declare it
+    // `writeonly` (src/gpu/testdata/kernel_probe.comp): the descriptor is the same.
+    resource: Resource::StorageBuffer {
+        access: Access::ReadWrite,
+    },
+    only_with: None,
+    holds: "a kernel's output, zero-filled before the run",
+};
+
+/// A kernel's interface (see `Kernel`).
+pub(crate) const KERNEL_BINDINGS: [Binding; 2] = [KERNEL_INPUT, KERNEL_OUTPUT];
 
 /// The ray caster's push constants: the first pixel of the tile a dispatch
-/// renders (`Tile` in shaders/raycast.comp).
+/// renders, the row stride and padding (`Tile` in shaders/raycast.comp).
 pub(crate) const TILE_PUSH_BYTES: u32 = 16;
-
-/// A descriptor write to `binding` of `set`, whose layout has one descriptor
-/// of each of `types` (the caller adds the image or buffer info).
-pub(crate) fn descriptor_write<'a>(
-    set: vk::DescriptorSet,
-    types: &[vk::DescriptorType],
-    binding: u32,
-) -> vk::WriteDescriptorSet<'a> {
-    vk::WriteDescriptorSet::default()
-        .dst_set(set)
-        .dst_binding(binding)
-        .descriptor_type(types[binding as usize])
-}
 
 /// The three handles every compute pipeline owns, destroyed together; null
 /// handles (a creation that failed half-way) are no-ops.
@@ -52,13 +236,13 @@ pub(crate) struct Handles {
 }
 
 impl Handles {
-    /// A set layout with one descriptor of each of `bindings`, a pipeline
+    /// A set layout of `bindings`, a pipeline
     /// layout with `push_constant_bytes` (0: none) and the compiled pipeline.
     pub(crate) fn build(
         ctx: &Arc<Context>,
         spirv: &[u32],
         spec: &[(u32, u32)],
-        bindings: &[vk::DescriptorType],
+        bindings: &[Binding],
         push_constant_bytes: u32,
     ) -> Result<Handles> {
         let d = &ctx.device;
@@ -129,17 +313,17 @@ impl Pipeline {
         Ok(Pipeline { handles, workgroup })
     }
 
-    /// A descriptor set layout with one descriptor of each type at bindings 0, 1, ...
+    /// A descriptor set layout of `bindings`, one descriptor each.
     pub(crate) fn set_layout(
         d: &ash::Device,
-        types: &[vk::DescriptorType],
+        bindings: &[Binding],
     ) -> Result<vk::DescriptorSetLayout> {
-        let bindings: Vec<_> = (0u32..)
-            .zip(types.iter().copied())
-            .map(|(binding, ty)| {
+        let bindings: Vec<_> = bindings
+            .iter()
+            .map(|b| {
                 vk::DescriptorSetLayoutBinding::default()
-                    .binding(binding)
-                    .descriptor_type(ty)
+                    .binding(b.number)
+                    .descriptor_type(b.descriptor_type())
                     .descriptor_count(1)
                     .stage_flags(vk::ShaderStageFlags::COMPUTE)
             })

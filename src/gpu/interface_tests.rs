@@ -1,0 +1,243 @@
+//! The shader interfaces of `pipeline` against the compiled shaders, by naga
+//! reflection: every resource a module declares is the table's binding of
+//! that number, as the table says (type, format qualifier, Vulkan format,
+//! dimension, access), and the module declares every binding its variant
+//! needs and no other.
+
+use std::collections::BTreeMap;
+
+use ash::vk;
+
+use super::pipeline::{
+    voxel_format, Access, Binding, Resource, Texels, KERNEL_BINDINGS, RAYCAST_BINDINGS,
+    TILE_PUSH_BYTES,
+};
+use crate::correction::Correction;
+use crate::shader::tests::{twin, validate};
+use crate::shader::RaycastVariant;
+use crate::volume::VoxelType;
+
+/// A resource of set 0, in the tables' terms.
+#[derive(Debug, PartialEq)]
+enum Declared {
+    StorageImage {
+        dim: vk::ImageViewType,
+        format: vk::Format,
+        glsl: String,
+        access: Access,
+    },
+    UniformBuffer,
+    StorageBuffer {
+        access: Access,
+    },
+}
+
+/// The Vulkan format and the GLSL qualifier of a storage-image format.
+fn storage_format(format: naga::StorageFormat) -> (vk::Format, &'static str) {
+    use naga::StorageFormat as F;
+    match format {
+        F::R8Unorm => (vk::Format::R8_UNORM, "r8"),
+        F::R16Unorm => (vk::Format::R16_UNORM, "r16"),
+        F::R8Snorm => (vk::Format::R8_SNORM, "r8_snorm"),
+        F::R16Snorm => (vk::Format::R16_SNORM, "r16_snorm"),
+        F::R32Float => (vk::Format::R32_SFLOAT, "r32f"),
+        F::Rgba32Float => (vk::Format::R32G32B32A32_SFLOAT, "rgba32f"),
+        F::R8Uint => (vk::Format::R8_UINT, "r8ui"),
+        F::R32Uint => (vk::Format::R32_UINT, "r32ui"),
+        other => panic!("{other:?}: a format no table uses"),
+    }
+}
+
+fn access(access: naga::StorageAccess) -> Access {
+    use naga::StorageAccess as S;
+    match access {
+        a if a == S::LOAD => Access::Read,
+        a if a == S::STORE => Access::Write,
+        a if a == S::LOAD | S::STORE => Access::ReadWrite,
+        other => panic!("{other:?}: an access no table uses"),
+    }
+}
+
+/// The module's descriptors by binding number; each must be in set 0.
+fn reflect(module: &naga::Module, what: &str) -> BTreeMap<u32, Declared> {
+    let mut found = BTreeMap::new();
+    for (_, global) in module.global_variables.iter() {
+        let name = global.name.as_deref().unwrap_or("?");
+        let declared = match (global.space, &module.types[global.ty].inner) {
+            (
+                naga::AddressSpace::Handle,
+                naga::TypeInner::Image {
+                    dim,
+                    arrayed,
+                    class: naga::ImageClass::Storage { format, access: a },
+                },
+            ) => {
+                assert!(!arrayed, "{what}: {name} is an array image");
+                let (format, glsl) = storage_format(*format);
+                let dim = match dim {
+                    naga::ImageDimension::D1 => vk::ImageViewType::TYPE_1D,
+                    naga::ImageDimension::D2 => vk::ImageViewType::TYPE_2D,
+                    naga::ImageDimension::D3 => vk::ImageViewType::TYPE_3D,
+                    naga::ImageDimension::Cube => vk::ImageViewType::CUBE,
+                };
+                Declared::StorageImage {
+                    dim,
+                    format,
+                    glsl: glsl.into(),
+                    access: access(*a),
+                }
+            }
+            (naga::AddressSpace::Handle, other) => {
+                panic!("{what}: {name} is a resource no table has a kind for: {other:?}")
+            }
+            (naga::AddressSpace::Uniform, _) => Declared::UniformBuffer,
+            (naga::AddressSpace::Storage { access: a }, _) => {
+                Declared::StorageBuffer { access: access(a) }
+            }
+            // Private and workgroup variables, push constants: no descriptors.
+            _ => continue,
+        };
+        let binding = global
+            .binding
+            .as_ref()
+            .unwrap_or_else(|| panic!("{what}: {name} has no binding"));
+        assert_eq!(binding.group, 0, "{what}: {name} is not in set 0");
+        let twice = found.insert(binding.binding, declared);
+        assert!(twice.is_none(), "{what}: binding {} twice", binding.binding);
+    }
+    found
+}
+
+/// The size of the module's push-constant block, if it has one.
+fn push_constant_bytes(module: &naga::Module) -> Option<u32> {
+    let global = module
+        .global_variables
+        .iter()
+        .map(|(_, g)| g)
+        .find(|g| g.space == naga::AddressSpace::Immediate)?;
+    Some(module.types[global.ty].inner.size(module.to_ctx()))
+}
+
+/// The value of `name` in `defines`.
+fn define<'a>(defines: &'a [(&str, String)], name: &str) -> &'a str {
+    defines
+        .iter()
+        .find(|(n, _)| *n == name)
+        .map(|(_, v)| v.as_str())
+        .unwrap_or_else(|| panic!("no define {name} in {defines:?}"))
+}
+
+/// What the table says the shader compiled with `defines` declares at `binding`.
+fn expected(binding: &Binding, defines: &[(&str, String)], voxel: Option<VoxelType>) -> Declared {
+    match binding.resource {
+        Resource::StorageImage {
+            dim,
+            texels,
+            access,
+        } => {
+            let (format, glsl) = match texels {
+                Texels::Voxel => {
+                    let voxel = voxel.expect("a voxel format in an interface without volume");
+                    (voxel_format(voxel), define(defines, "VOXEL_FORMAT"))
+                }
+                Texels::Fixed { glsl, format } => (format, glsl),
+            };
+            Declared::StorageImage {
+                dim,
+                format,
+                glsl: glsl.into(),
+                access,
+            }
+        }
+        Resource::UniformBuffer => Declared::UniformBuffer,
+        Resource::StorageBuffer { access } => Declared::StorageBuffer { access },
+    }
+}
+
+/// Checks `module` (compiled with `defines`, for volumes of `voxel`) against `table`.
+fn check_interface(
+    module: &naga::Module,
+    table: &[Binding],
+    defines: &[(&str, String)],
+    voxel: Option<VoxelType>,
+    what: &str,
+) {
+    for (i, binding) in table.iter().enumerate() {
+        let again = table[..i].iter().find(|b| b.number == binding.number);
+        assert!(
+            again.is_none(),
+            "binding {} twice in a table",
+            binding.number
+        );
+    }
+    let declared = reflect(module, what);
+    for (number, found) in &declared {
+        let binding = table
+            .iter()
+            .find(|b| b.number == *number)
+            .unwrap_or_else(|| panic!("{what}: binding {number} ({found:?}) is not in the table"));
+        assert_eq!(
+            found,
+            &expected(binding, defines, voxel),
+            "{what}: binding {number}, {}",
+            binding.holds
+        );
+    }
+    for binding in table {
+        let needed = binding.only_with.is_none_or(|d| define(defines, d) == "1");
+        let is_declared = declared.contains_key(&binding.number);
+        let when = binding
+            .only_with
+            .map_or("always".to_string(), |d| format!("only with {d}"));
+        assert!(
+            is_declared == needed,
+            "{what}: binding {} ({}) is{} declared; the table has it {when}",
+            binding.number,
+            binding.holds,
+            if is_declared { "" } else { " not" },
+        );
+    }
+}
+
+/// Variants whose interfaces can differ: every voxel format, with and
+/// without SKIP_EMPTY. The other features change with them (at no cost in
+/// compilations), so that every correction is covered too.
+fn variants() -> Vec<RaycastVariant> {
+    let mut all = Vec::new();
+    for (i, voxel_type) in VoxelType::ALL.into_iter().enumerate() {
+        for skip_empty in [false, true] {
+            let n = all.len();
+            all.push(RaycastVariant {
+                voxel_type,
+                correction: Correction::ALL[n % Correction::ALL.len()],
+                lighting: i % 2 == 0,
+                jitter: i % 2 == 1,
+                skip_empty,
+            });
+        }
+    }
+    all
+}
+
+#[test]
+fn the_ray_casters_bindings_are_its_table() {
+    for variant in variants() {
+        let defines = variant.defines();
+        let module = validate(&twin("raycast.comp", &defines));
+        let what = format!("shaders/raycast.comp with {defines:?}");
+        let voxel = Some(variant.voxel_type);
+        check_interface(&module, &RAYCAST_BINDINGS, &defines, voxel, &what);
+        assert_eq!(
+            push_constant_bytes(&module),
+            Some(TILE_PUSH_BYTES),
+            "{what}"
+        );
+    }
+}
+
+#[test]
+fn the_benchs_bindings_are_the_kernel_interface() {
+    let module = validate(&twin("correction_bench.comp", &[]));
+    let what = "shaders/correction_bench.comp";
+    check_interface(&module, &KERNEL_BINDINGS, &[], None, what);
+}
