@@ -7,20 +7,47 @@ use std::sync::{Arc, Mutex};
 
 use ash::vk;
 
-use super::{DeviceInfo, DeviceSelector, GpuOptions, Validation};
+use super::options::{DeviceSelector, GpuOptions, Validation};
 use crate::error::VkContext;
 use crate::{Error, Result};
 
 const VALIDATION_LAYER: &CStr = c"VK_LAYER_KHRONOS_validation";
 
+/// A Vulkan physical device, as reported by the driver.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct DeviceInfo {
+    /// Position in the loader's device list (what `DeviceSelector::Index` means).
+    pub index: usize,
+    /// deviceName, e.g. "llvmpipe (LLVM 15.0.6, 256 bits)".
+    pub name: String,
+    /// "discrete", "integrated", "virtual", "cpu" or "other".
+    pub device_type: String,
+    /// VkPhysicalDeviceDriverProperties::driverName; empty when unavailable.
+    pub driver_name: String,
+    /// VkPhysicalDeviceDriverProperties::driverInfo; empty when unavailable.
+    pub driver_info: String,
+    /// The device's Vulkan version, e.g. "1.3.230".
+    pub api_version: String,
+    /// PCI vendor id (0x10de NVIDIA, 0x10005 Mesa).
+    pub vendor_id: u32,
+    /// Vendor-specific device id.
+    pub device_id: u32,
+}
+
 /// Owns the loader, instance and messenger; `Drop` destroys messenger, then instance.
 pub(crate) struct Instance {
     pub entry: ash::Entry,
     pub instance: ash::Instance,
-    debug: Option<(ash::ext::debug_utils::Instance, vk::DebugUtilsMessengerEXT)>,
+    debug: Option<Messenger>,
     /// ERROR messages from the layer; on the heap so its address stays fixed for the
     /// callback, shared so tests can still read it after the instance is gone.
     pub errors: Arc<Mutex<Vec<String>>>,
+}
+
+/// The validation layer's messenger and the extension functions that destroy it.
+struct Messenger {
+    loader: ash::ext::debug_utils::Instance,
+    messenger: vk::DebugUtilsMessengerEXT,
 }
 
 /// One enumerated physical device, with what device creation needs.
@@ -112,7 +139,7 @@ impl Instance {
             let loader = ash::ext::debug_utils::Instance::new(&owner.entry, &owner.instance);
             let messenger = unsafe { loader.create_debug_utils_messenger(&messenger_info, None) }
                 .vk_context("vkCreateDebugUtilsMessengerEXT")?;
-            owner.debug = Some((loader, messenger));
+            owner.debug = Some(Messenger { loader, messenger });
         }
         Ok(owner)
     }
@@ -209,7 +236,7 @@ impl Instance {
 impl Drop for Instance {
     fn drop(&mut self) {
         unsafe {
-            if let Some((loader, messenger)) = self.debug.take() {
+            if let Some(Messenger { loader, messenger }) = self.debug.take() {
                 loader.destroy_debug_utils_messenger(messenger, None);
             }
             self.instance.destroy_instance(None);
@@ -218,15 +245,17 @@ impl Drop for Instance {
 }
 
 /// Validation layer callback: errors are recorded and printed, warnings printed.
+#[deny(unsafe_op_in_unsafe_fn)]
 unsafe extern "system" fn on_message(
     severity: vk::DebugUtilsMessageSeverityFlagsEXT,
     _types: vk::DebugUtilsMessageTypeFlagsEXT,
     data: *const vk::DebugUtilsMessengerCallbackDataEXT<'_>,
     user: *mut c_void,
 ) -> vk::Bool32 {
-    let text = data
-        .as_ref()
-        .and_then(|d| d.message_as_c_str())
+    // SAFETY: the layer passes null or callback data valid for this call,
+    // whose message is null or a NUL-terminated string.
+    let message = unsafe { data.as_ref().and_then(|d| d.message_as_c_str()) };
+    let text = message
         .map(|m| m.to_string_lossy().into_owned())
         .unwrap_or_default();
     let error = severity.contains(vk::DebugUtilsMessageSeverityFlagsEXT::ERROR);
@@ -236,7 +265,10 @@ unsafe extern "system" fn on_message(
         std::io::stderr(),
         "voxcast: Vulkan validation {kind}: {text}"
     );
-    if let (true, Some(errors)) = (error, (user as *const Mutex<Vec<String>>).as_ref()) {
+    // SAFETY: `user` is null or the `Mutex` of `Instance::errors`, which the
+    // instance keeps alive until it has destroyed the messenger and itself.
+    let errors = unsafe { (user as *const Mutex<Vec<String>>).as_ref() };
+    if let (true, Some(errors)) = (error, errors) {
         if let Ok(mut errors) = errors.lock() {
             errors.push(text);
         }

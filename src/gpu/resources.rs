@@ -6,37 +6,61 @@ use std::sync::Arc;
 
 use ash::vk;
 
+use super::commands::{barrier, Commands};
 use super::context::Context;
-use super::dispatch::Commands;
 use crate::error::VkContext;
 use crate::{Error, Result};
 
 type Flags = vk::MemoryPropertyFlags;
 
-/// Where a resource lives: (required, preferred) memory properties.
+/// Where a resource lives: the memory properties it needs, and those it
+/// would rather have as well (used where a memory type has them all).
 #[derive(Clone, Copy)]
-pub(crate) struct Placement(Flags, Flags);
+pub(crate) struct Placement {
+    required: Flags,
+    preferred: Flags,
+}
 
 /// Device-only data (images, the sample-count buffer).
-pub(crate) const DEVICE: Placement = Placement(Flags::DEVICE_LOCAL, Flags::empty());
+pub(crate) const DEVICE: Placement = Placement {
+    required: Flags::DEVICE_LOCAL,
+    preferred: Flags::empty(),
+};
 /// Host writes once, device reads (staging).
-pub(crate) const UPLOAD: Placement = Placement(Flags::HOST_VISIBLE, Flags::HOST_COHERENT);
+pub(crate) const UPLOAD: Placement = Placement {
+    required: Flags::HOST_VISIBLE,
+    preferred: Flags::HOST_COHERENT,
+};
 /// Host writes, shader reads every invocation: device-local if the host can map it.
-pub(crate) const UNIFORM: Placement = Placement(
-    Flags::HOST_VISIBLE,
-    Flags::from_raw(Flags::HOST_COHERENT.as_raw() | Flags::DEVICE_LOCAL.as_raw()),
-);
+pub(crate) const UNIFORM: Placement = Placement {
+    required: Flags::HOST_VISIBLE,
+    preferred: Flags::from_raw(Flags::HOST_COHERENT.as_raw() | Flags::DEVICE_LOCAL.as_raw()),
+};
 /// Device writes, host reads: cached memory reads much faster on the host.
-pub(crate) const READBACK: Placement = Placement(Flags::HOST_VISIBLE, Flags::HOST_CACHED);
+pub(crate) const READBACK: Placement = Placement {
+    required: Flags::HOST_VISIBLE,
+    preferred: Flags::HOST_CACHED,
+};
+
+/// Device memory as `allocate` made it.
+struct Allocation {
+    memory: vk::DeviceMemory,
+    /// Host writes and device writes are visible to each other without
+    /// flushing or invalidating the mapped range.
+    coherent: bool,
+}
 
 /// Allocates memory for `req`, checking heap size and maxMemoryAllocationSize first.
-/// Returns the memory and whether it is host-coherent.
 fn allocate(
     ctx: &Context,
     req: vk::MemoryRequirements,
-    Placement(required, preferred): Placement,
+    placement: Placement,
     what: &str,
-) -> Result<(vk::DeviceMemory, bool)> {
+) -> Result<Allocation> {
+    let Placement {
+        required,
+        preferred,
+    } = placement;
     let mem = &ctx.memory;
     let types = &mem.memory_types[..mem.memory_type_count as usize];
     let heap_of = |i: usize| mem.memory_heaps[types[i].heap_index as usize].size;
@@ -69,7 +93,7 @@ fn allocate(
     let memory = unsafe { ctx.device.allocate_memory(&info, None) }
         .vk_context(&format!("allocating {} bytes for {what}", req.size))?;
     let coherent = types[index].property_flags.contains(Flags::HOST_COHERENT);
-    Ok((memory, coherent))
+    Ok(Allocation { memory, coherent })
 }
 
 /// A buffer bound to its own allocation.
@@ -115,20 +139,24 @@ impl Buffer {
         b.buffer = unsafe { d.create_buffer(&info, None) }
             .vk_context(&format!("creating {what} ({size} bytes)"))?;
         let req = unsafe { d.get_buffer_memory_requirements(b.buffer) };
-        (b.memory, b.coherent) = allocate(ctx, req, placement, what)?;
+        let Allocation { memory, coherent } = allocate(ctx, req, placement, what)?;
+        (b.memory, b.coherent) = (memory, coherent);
         b.device_bytes = req.size;
         unsafe { d.bind_buffer_memory(b.buffer, b.memory, 0) }
             .vk_context(&format!("binding {what}"))?;
         Ok(b)
     }
 
-    /// Maps the whole allocation for `f` (host-visible buffers only).
-    fn mapped<T>(&self, f: impl FnOnce(*mut u8) -> Result<T>) -> Result<T> {
+    /// Maps the whole allocation for `f` (host-visible buffers only): a
+    /// pointer to at least `self.size` bytes (the allocation is at least as
+    /// large as the buffer), valid until `f` returns. `&mut self`: one mapping
+    /// at a time, as vkMapMemory requires.
+    fn mapped<T>(&mut self, f: impl FnOnce(&ash::Device, *mut u8) -> Result<T>) -> Result<T> {
         let d = &self.ctx.device;
         let ptr =
             unsafe { d.map_memory(self.memory, 0, vk::WHOLE_SIZE, vk::MemoryMapFlags::empty()) }
                 .vk_context("vkMapMemory")?;
-        let result = f(ptr.cast());
+        let result = f(d, ptr.cast());
         unsafe { d.unmap_memory(self.memory) };
         result
     }
@@ -141,15 +169,19 @@ impl Buffer {
     }
 
     /// Copies `data` to the start of the buffer and makes it visible to the device.
-    pub fn write(&self, data: &[u8]) -> Result<()> {
+    pub fn write(&mut self, data: &[u8]) -> Result<()> {
         if data.len() as u64 > self.size {
             return Err(Error::input("buffer write past the end"));
         }
-        self.mapped(|ptr| unsafe {
-            std::ptr::copy_nonoverlapping(data.as_ptr(), ptr, data.len());
-            if !self.coherent {
-                let d = &self.ctx.device;
-                d.flush_mapped_memory_ranges(&self.range())
+        let (coherent, range) = (self.coherent, self.range());
+        self.mapped(|d, ptr| {
+            // SAFETY: the mapping holds `self.size` >= `data.len()` bytes
+            // (checked above); no Rust reference points into it, so it cannot
+            // overlap `data`; no submission is in flight to touch it
+            // (`Commands::submit` waits for each).
+            unsafe { std::ptr::copy_nonoverlapping(data.as_ptr(), ptr, data.len()) };
+            if !coherent {
+                unsafe { d.flush_mapped_memory_ranges(&range) }
                     .vk_context("vkFlushMappedMemoryRanges")?;
             }
             Ok(())
@@ -157,18 +189,26 @@ impl Buffer {
     }
 
     /// Reads `count` values starting at byte `offset`, after the device's writes.
-    pub fn read<T: bytemuck::Pod>(&self, offset: u64, count: usize) -> Result<Vec<T>> {
-        let len = count * size_of::<T>();
-        if offset + len as u64 > self.size {
+    pub fn read<T: bytemuck::Pod>(&mut self, offset: u64, count: usize) -> Result<Vec<T>> {
+        let len = count.checked_mul(size_of::<T>()).filter(|&len| {
+            offset
+                .checked_add(len as u64)
+                .is_some_and(|end| end <= self.size)
+        });
+        let Some(len) = len else {
             return Err(Error::input("buffer read past the end"));
-        }
-        self.mapped(|ptr| unsafe {
-            if !self.coherent {
-                let d = &self.ctx.device;
-                d.invalidate_mapped_memory_ranges(&self.range())
+        };
+        let (coherent, range) = (self.coherent, self.range());
+        self.mapped(|d, ptr| {
+            if !coherent {
+                unsafe { d.invalidate_mapped_memory_ranges(&range) }
                     .vk_context("vkInvalidateMappedMemoryRanges")?;
             }
-            let bytes = std::slice::from_raw_parts(ptr.add(offset as usize), len);
+            // SAFETY: the mapping holds `self.size` >= `offset + len` bytes
+            // (checked above), and they stay unchanged while the slice
+            // lives: no submission is in flight (`Commands::submit` waits for
+            // each) and `&mut self` keeps other host access out.
+            let bytes = unsafe { std::slice::from_raw_parts(ptr.add(offset as usize), len) };
             Ok(bytemuck::pod_collect_to_vec(bytes))
         })
     }
@@ -227,8 +267,7 @@ impl Image {
         img.image = unsafe { d.create_image(&info, None) }
             .vk_context(&format!("creating {what} ({extent:?}, {format:?})"))?;
         let req = unsafe { d.get_image_memory_requirements(img.image) };
-        let (memory, _) = allocate(ctx, req, DEVICE, what)?;
-        img.memory = memory;
+        img.memory = allocate(ctx, req, DEVICE, what)?.memory;
         img.device_bytes = req.size;
         unsafe { d.bind_image_memory(img.image, img.memory, 0) }
             .vk_context(&format!("binding {what}"))?;
@@ -306,22 +345,6 @@ const LAYERS: vk::ImageSubresourceLayers = vk::ImageSubresourceLayers {
     layer_count: 1,
 };
 
-/// Records one pipeline barrier: a global memory barrier for `access` (buffers need
-/// nothing finer) plus `images` for layout transitions.
-pub(crate) fn barrier(
-    d: &ash::Device,
-    cb: vk::CommandBuffer,
-    (src, dst): (vk::PipelineStageFlags, vk::PipelineStageFlags),
-    (src_access, dst_access): (vk::AccessFlags, vk::AccessFlags),
-    images: &[vk::ImageMemoryBarrier],
-) {
-    let memory = [vk::MemoryBarrier::default()
-        .src_access_mask(src_access)
-        .dst_access_mask(dst_access)];
-    let flags = vk::DependencyFlags::empty();
-    unsafe { d.cmd_pipeline_barrier(cb, src, dst, flags, &memory, &[], images) };
-}
-
 /// Fills `image` from `bytes` through a staging buffer and leaves it in GENERAL,
 /// visible to compute shaders. Waits for completion.
 pub(crate) fn upload(
@@ -333,7 +356,7 @@ pub(crate) fn upload(
 ) -> Result<()> {
     let what = format!("staging buffer for {what}");
     let usage = vk::BufferUsageFlags::TRANSFER_SRC;
-    let staging = Buffer::new(ctx, bytes.len() as u64, usage, UPLOAD, &what)?;
+    let mut staging = Buffer::new(ctx, bytes.len() as u64, usage, UPLOAD, &what)?;
     staging.write(bytes)?;
     commands.submit(|d, cb| {
         use vk::{AccessFlags as A, ImageLayout as L, PipelineStageFlags as S};

@@ -1,0 +1,640 @@
+//! Ray-caster frames: what a frame binds (the device images and the frame's
+//! inputs and plan), the per-size frame targets, and one frame's recording,
+//! as one submission per tile of rows and one readback.
+
+use std::sync::Arc;
+
+use ash::vk;
+use vk::{AccessFlags as A, ImageLayout as L, PipelineStageFlags as S};
+
+use super::commands::{barrier, Commands, Timestamps};
+use super::context::Context;
+use super::pipeline::{
+    Binding, Pipeline, CLEAR_CELLS, EMPTY_SPACE, OUTPUT, SAMPLE_COUNTS, TABLE, TILE_PUSH_BYTES,
+    UNIFORMS, VOLUME,
+};
+use super::resources::{Buffer, Image, DEVICE, READBACK, UNIFORM};
+use crate::skip::screen_rect::PixelRect;
+use crate::volume::VoxelType;
+use crate::{Error, Result};
+
+/// A 3D volume on the device (binding 0), ready for `Gpu::dispatch`.
+pub struct VolumeImage {
+    pub(super) image: Image,
+    pub(super) voxel_type: VoxelType,
+}
+
+impl VolumeImage {
+    /// Device memory the image occupies.
+    pub fn device_bytes(&self) -> u64 {
+        self.image.device_bytes
+    }
+    /// Voxels along x, y, z.
+    pub fn dims(&self) -> [u32; 3] {
+        let e = self.image.extent;
+        [e.width, e.height, e.depth]
+    }
+    /// The voxel type it was uploaded as.
+    pub fn voxel_type(&self) -> VoxelType {
+        self.voxel_type
+    }
+}
+
+/// A transfer-function table on the device (binding 1).
+pub struct TableImage {
+    pub(super) image: Image,
+}
+
+impl TableImage {
+    /// Device memory the image occupies.
+    pub fn device_bytes(&self) -> u64 {
+        self.image.device_bytes
+    }
+    /// Number of entries.
+    pub fn len(&self) -> usize {
+        self.image.extent.width as usize
+    }
+    /// Always false (tables have at least two entries); for clippy's `len_without_is_empty`.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}
+
+/// The empty-space grid on the device (binding 5), for empty-space
+/// skipping: a 3D R8_UINT image, one texel per brick holding its distance to
+/// the nearest occupied brick (`crate::skip::bricks::EmptySpace::distances`). An
+/// image rather than a storage buffer: lavapipe's image loads are much
+/// cheaper than its indexed buffer loads.
+pub struct EmptySpaceImage {
+    pub(super) image: Image,
+}
+
+impl EmptySpaceImage {
+    /// Device memory the image occupies.
+    pub fn device_bytes(&self) -> u64 {
+        self.image.device_bytes
+    }
+    /// Bricks along x, y, z.
+    pub fn dims(&self) -> [u32; 3] {
+        let e = self.image.extent;
+        [e.width, e.height, e.depth]
+    }
+}
+
+/// The clear-cell bits on the device (binding 6), for empty-space skipping:
+/// a 3D R32_UINT image of 4x4x2 cells per texel
+/// (`crate::skip::clear_cells::ClearCells::words`).
+pub struct ClearCellsImage {
+    pub(super) image: Image,
+}
+
+impl ClearCellsImage {
+    /// Device memory the image occupies.
+    pub fn device_bytes(&self) -> u64 {
+        self.image.device_bytes
+    }
+    /// Words along x, y, z.
+    pub fn dims(&self) -> [u32; 3] {
+        let e = self.image.extent;
+        [e.width, e.height, e.depth]
+    }
+}
+
+/// What a ray-caster frame binds besides its targets.
+#[derive(Clone, Copy)]
+pub struct FrameInputs<'a> {
+    /// Binding 0.
+    pub volume: &'a VolumeImage,
+    /// Binding 1.
+    pub table: &'a TableImage,
+    /// Binding 5, which pipelines with SKIP_EMPTY read; `None` leaves it
+    /// unwritten (for pipelines without, which do not declare it).
+    pub empty_space: Option<&'a EmptySpaceImage>,
+    /// Binding 6, which pipelines with SKIP_EMPTY read; `None` leaves it
+    /// unwritten.
+    pub clear_cells: Option<&'a ClearCellsImage>,
+}
+
+/// How `Gpu::dispatch_tiled` renders a frame. The image is the same for any
+/// `tile_rows` and `permute_rows`, and for any `rect` that holds every pixel
+/// whose value differs from `fill` or whose sample count is not 0.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FramePlan {
+    /// Rows per submission, rounded up to a multiple of the workgroup height.
+    pub tile_rows: u32,
+    /// Spread each run of workgroup ids over its band (see
+    /// `shaders/raycast.comp`, `main`): only the order in which the device
+    /// renders the workgroups changes.
+    pub permute_rows: bool,
+    /// The pixels the shader renders (`skip::screen_rect::rendered_rect`).
+    pub rect: PixelRect,
+    /// The value of every other pixel (their sample counts are 0); used only
+    /// where `rect` is not the whole image.
+    pub fill: [f32; 4],
+}
+
+impl FramePlan {
+    /// The whole image of `size` pixels in one submission, rows permuted.
+    pub fn whole(size: [u32; 2]) -> Self {
+        FramePlan {
+            tile_rows: size[1],
+            permute_rows: true,
+            rect: PixelRect::full(size),
+            fill: [0.0; 4],
+        }
+    }
+}
+
+/// One rendered frame, read back to the host.
+#[derive(Debug, Clone)]
+pub struct Frame {
+    /// RGBA, row-major, y down, width * height.
+    pub pixels: Vec<[f32; 4]>,
+    /// Samples taken per pixel, width * height.
+    pub sample_counts: Vec<u32>,
+    /// Dispatch time from GPU timestamps, summed over the tiles; None if the
+    /// queue has none.
+    pub gpu_ms: Option<f64>,
+    /// Device memory of everything the frame used: volume, table, empty space,
+    /// output image, sample-count, uniform and readback buffers.
+    pub device_bytes: u64,
+    /// Submissions (tiles) the frame took.
+    pub tiles: u32,
+}
+
+/// Per-size outputs, kept between frames of the same size and uniform length.
+pub(crate) struct Targets {
+    size: [u32; 2],
+    output: Image,
+    samples: Buffer,
+    uniforms: Buffer,
+    /// Output pixels, then sample counts.
+    readback: Buffer,
+}
+
+impl Targets {
+    fn new(ctx: &Arc<Context>, size: [u32; 2], uniform_len: u64) -> Result<Targets> {
+        let format = const { OUTPUT.fixed_format() };
+        use vk::FormatFeatureFlags as F;
+        let features = F::STORAGE_IMAGE | F::TRANSFER_SRC | F::TRANSFER_DST;
+        ctx.check_format(format, features, "output image")?;
+        let pixels = size[0] as u64 * size[1] as u64;
+        // TRANSFER_DST: the pixels a culled frame does not render are cleared.
+        use vk::ImageUsageFlags as I;
+        let usage = I::STORAGE | I::TRANSFER_SRC | I::TRANSFER_DST;
+        let extent = vk::Extent3D {
+            width: size[0],
+            height: size[1],
+            depth: 1,
+        };
+        let output = Image::new(
+            ctx,
+            vk::ImageType::TYPE_2D,
+            format,
+            extent,
+            usage,
+            "output image",
+        )?;
+        use vk::BufferUsageFlags as U;
+        Ok(Targets {
+            size,
+            output,
+            samples: Buffer::new(
+                ctx,
+                pixels * 4,
+                U::STORAGE_BUFFER | U::TRANSFER_SRC | U::TRANSFER_DST,
+                DEVICE,
+                "sample-count buffer",
+            )?,
+            uniforms: Buffer::new(
+                ctx,
+                uniform_len,
+                U::UNIFORM_BUFFER,
+                UNIFORM,
+                "uniform buffer",
+            )?,
+            readback: Buffer::new(
+                ctx,
+                pixels * 20,
+                U::TRANSFER_DST,
+                READBACK,
+                "readback buffer",
+            )?,
+        })
+    }
+
+    /// Pixels in the image.
+    fn pixels(&self) -> usize {
+        self.size[0] as usize * self.size[1] as usize
+    }
+
+    /// Where the sample counts start in the readback buffer, after the pixels
+    /// (RGBA32F).
+    fn counts_offset(&self) -> u64 {
+        self.pixels() as u64 * 16
+    }
+
+    fn device_bytes(&self) -> u64 {
+        let buffers = [&self.samples, &self.uniforms, &self.readback];
+        self.output.device_bytes + buffers.iter().map(|b| b.device_bytes).sum::<u64>()
+    }
+}
+
+/// Checks the frame (tiles of `tile_rows` rows) against the device limits
+/// before anything is allocated.
+fn check(
+    ctx: &Context,
+    pipeline: &Pipeline,
+    uniform_len: usize,
+    size: [u32; 2],
+    tile_rows: u32,
+) -> Result<u64> {
+    let l = &ctx.limits;
+    let [w, h] = size;
+    if w == 0 || h == 0 {
+        return Err(Error::input(format!("output size {w}x{h} has a zero side")));
+    }
+    if uniform_len == 0 {
+        return Err(Error::input("the uniform buffer is empty"));
+    }
+    let padded = (uniform_len as u64).div_ceil(16) * 16;
+    let unsupported = |what: String| Err(Error::Unsupported(what));
+    if w.max(h) > l.max_image_dimension2_d {
+        return unsupported(format!(
+            "output {w}x{h} exceeds maxImageDimension2D {}",
+            l.max_image_dimension2_d
+        ));
+    }
+    if padded > l.max_uniform_buffer_range as u64 {
+        return unsupported(format!(
+            "{padded} uniform bytes exceed maxUniformBufferRange {}",
+            l.max_uniform_buffer_range
+        ));
+    }
+    let counts = w as u64 * h as u64 * 4;
+    if counts > l.max_storage_buffer_range as u64 {
+        return unsupported(format!(
+            "{counts} bytes of sample counts exceed maxStorageBufferRange {}",
+            l.max_storage_buffer_range
+        ));
+    }
+    let groups = groups([w, tile_rows.min(h)], pipeline.workgroup);
+    let max = l.max_compute_work_group_count;
+    if groups[0] > max[0] || groups[1] > max[1] {
+        return unsupported(format!(
+            "{groups:?} workgroups exceed maxComputeWorkGroupCount {max:?}"
+        ));
+    }
+    Ok(padded)
+}
+
+fn groups([w, h]: [u32; 2], [x, y]: [u32; 2]) -> [u32; 2] {
+    [w.div_ceil(x), h.div_ceil(y)]
+}
+
+/// The stride of the shader's permutation of workgroup rows (`main` in
+/// shaders/raycast.comp): row r of the dispatch renders row r * stride mod
+/// `rows` of its tile. Lavapipe hands each of its threads one contiguous run
+/// of workgroup ids (a half of the dispatch on two cores, in row order), so
+/// without it the thread with the busy half of the image sets the frame
+/// time. The stride is coprime to `rows` (a permutation) and the nearest such
+/// to rows / phi, so any contiguous run of ids covers rows spread evenly over
+/// the tile. Beyond 65535 rows (more than Vulkan guarantees a dispatch) the
+/// shader's product r * stride could overflow 32 bits: the rows stay in order.
+pub(crate) fn row_stride(rows: u32) -> u32 {
+    if rows > 65535 {
+        return 1;
+    }
+    let golden = (f64::from(rows) * 0.618_033_988_75).round() as i64;
+    (0..i64::from(rows))
+        .flat_map(|d| [golden - d, golden + d])
+        .find(|&s| s >= 1 && s < i64::from(rows) && gcd(s as u32, rows) == 1)
+        .map_or(1, |s| s as u32)
+}
+
+fn gcd(mut a: u32, mut b: u32) -> u32 {
+    while b != 0 {
+        (a, b) = (b, a % b);
+    }
+    a
+}
+
+/// The rows per tile: `rows` rounded up to a multiple of the workgroup height
+/// (so tiles meet at workgroup boundaries), at least one workgroup, at most the image.
+pub(crate) fn tile_rows(rows: u32, workgroup: [u32; 2], height: u32) -> u32 {
+    let wy = workgroup[1].max(1);
+    rows.max(1)
+        .div_ceil(wy)
+        .saturating_mul(wy)
+        .min(height.div_ceil(wy) * wy)
+}
+
+/// Binds everything, dispatches `plan.rect` of the image in tiles of
+/// `plan.tile_rows` rows (one submission each; the rest of the image is
+/// cleared), copies the results back after the last and reads them.
+pub(crate) fn render(
+    commands: &mut Commands,
+    targets: &mut Option<Targets>,
+    pipeline: &Pipeline,
+    inputs: FrameInputs,
+    uniforms: &[u8],
+    size: [u32; 2],
+    plan: FramePlan,
+) -> Result<Frame> {
+    let FramePlan {
+        tile_rows,
+        permute_rows,
+        rect,
+        fill,
+    } = plan;
+    let full = PixelRect::full(size);
+    if rect.x[1] > size[0] || rect.y[1] > size[1] {
+        return Err(Error::input(format!(
+            "the pixels to render, {rect:?}, leave the {}x{} image",
+            size[0], size[1]
+        )));
+    }
+    let clear = rect != full;
+    let rect = if rect.is_empty() {
+        PixelRect::EMPTY
+    } else {
+        rect
+    };
+    let ctx = commands.ctx().clone();
+    let rows = self::tile_rows(tile_rows, pipeline.workgroup, size[1]);
+    let padded = check(&ctx, pipeline, uniforms.len(), size, rows)?;
+    let reuse = matches!(targets, Some(t) if t.size == size && t.uniforms.size == padded);
+    if !reuse {
+        *targets = None; // free the old ones before allocating new ones
+        *targets = Some(Targets::new(&ctx, size, padded)?);
+    }
+    let Some(t) = targets.as_mut() else {
+        return Err(Error::input("frame targets missing"));
+    };
+    let mut bytes = uniforms.to_vec();
+    bytes.resize(padded as usize, 0);
+    t.uniforms.write(&bytes)?;
+    let (volume, table) = (inputs.volume, inputs.table);
+    let views = [
+        volume.image.view,
+        table.image.view,
+        t.output.view,
+        inputs
+            .empty_space
+            .map_or(vk::ImageView::null(), |e| e.image.view),
+        inputs
+            .clear_cells
+            .map_or(vk::ImageView::null(), |c| c.image.view),
+    ];
+    let set = bind(&ctx, commands, pipeline, views, t)?;
+
+    let recording = Recording {
+        targets: t,
+        pipeline,
+        set,
+        timestamps: commands.timestamps(),
+    };
+    let tiles = rect.height().div_ceil(rows);
+    let mut gpu_ms = Some(0.0);
+    // A frame with nothing to render still clears and reads back, in one submission.
+    for tile in 0..tiles.max(1) {
+        let (first, last) = (tile == 0, tile + 1 >= tiles);
+        let offset = [rect.x[0], rect.y[0] + tile * rows];
+        let height = rows.min(rect.y[1].saturating_sub(offset[1]));
+        let groups = groups([rect.width(), height], pipeline.workgroup);
+        let stride = if permute_rows {
+            row_stride(groups[1])
+        } else {
+            1
+        };
+        let dispatch = (tiles > 0).then_some(TileDispatch {
+            push: [offset[0], offset[1], stride, 0],
+            groups,
+        });
+        // The clear, where there is one, counts in the GPU time too.
+        let clears = first && clear;
+        commands.submit(|d, cb| {
+            recording.timestamps.reset(d, cb);
+            if first {
+                recording.begin_output(d, cb, clears);
+            }
+            if clears {
+                recording.clear(d, cb, fill, dispatch.is_none());
+            }
+            // Later tiles write other pixels than the earlier ones, and each
+            // submission finishes before the next starts (the host waits).
+            if let Some(tile) = &dispatch {
+                recording.dispatch(d, cb, tile, !clears);
+            }
+            if last {
+                recording.read_back(d, cb);
+            }
+        })?;
+        gpu_ms = match (gpu_ms, commands.elapsed_ms()?) {
+            (Some(sum), Some(ms)) => Some(sum + ms),
+            _ => None,
+        };
+    }
+
+    let inputs_bytes = volume.image.device_bytes
+        + table.image.device_bytes
+        + inputs.empty_space.map_or(0, |e| e.device_bytes())
+        + inputs.clear_cells.map_or(0, |c| c.device_bytes());
+    let (pixels, counts_offset) = (t.pixels(), t.counts_offset());
+    Ok(Frame {
+        pixels: t.readback.read(0, pixels)?,
+        sample_counts: t.readback.read(counts_offset, pixels)?,
+        gpu_ms,
+        device_bytes: inputs_bytes + t.device_bytes(),
+        tiles,
+    })
+}
+
+/// What each submission of a frame records with.
+struct Recording<'a> {
+    targets: &'a Targets,
+    pipeline: &'a Pipeline,
+    set: vk::DescriptorSet,
+    timestamps: Timestamps,
+}
+
+/// One tile's dispatch.
+struct TileDispatch {
+    /// `Tile` in shaders/raycast.comp: the tile's first pixel, the row stride, padding.
+    push: [u32; 4],
+    /// Workgroups along x and y.
+    groups: [u32; 2],
+}
+
+impl Recording<'_> {
+    /// The first submission's barrier: the output image's previous contents
+    /// are discarded, and it becomes GENERAL for the shader's (and the
+    /// clear's, where `clears`) writes.
+    fn begin_output(&self, d: &ash::Device, cb: vk::CommandBuffer, clears: bool) {
+        // TRANSFER in the first scope orders the shader's (and the clear's)
+        // writes after the previous frame's copies (write-after-read).
+        let (dst_stages, dst_access) = match clears {
+            true => (
+                S::COMPUTE_SHADER | S::TRANSFER,
+                A::SHADER_WRITE | A::TRANSFER_WRITE,
+            ),
+            false => (S::COMPUTE_SHADER, A::SHADER_WRITE),
+        };
+        let out = &self.targets.output;
+        let to_general = out.barrier((A::empty(), dst_access), (L::UNDEFINED, L::GENERAL));
+        let stages = (S::HOST | S::TRANSFER, dst_stages);
+        barrier(
+            d,
+            cb,
+            stages,
+            (A::HOST_WRITE, A::UNIFORM_READ),
+            &[to_general],
+        );
+    }
+
+    /// Clears the image to `fill` and the sample counts to 0: what a ray
+    /// without samples leaves (the background, opacity 0). Starts the GPU
+    /// time, and ends it too where `ends_timing` (nothing is dispatched).
+    fn clear(&self, d: &ash::Device, cb: vk::CommandBuffer, fill: [f32; 4], ends_timing: bool) {
+        let (out, samples) = (&self.targets.output, self.targets.samples.buffer);
+        self.timestamps.start(d, cb, S::TRANSFER);
+        let color = vk::ClearColorValue { float32: fill };
+        unsafe { d.cmd_clear_color_image(cb, out.image, L::GENERAL, &color, &[out.range()]) };
+        unsafe { d.cmd_fill_buffer(cb, samples, 0, vk::WHOLE_SIZE, 0) };
+        let written = (A::TRANSFER_WRITE, A::SHADER_WRITE | A::TRANSFER_READ);
+        barrier(
+            d,
+            cb,
+            (S::TRANSFER, S::COMPUTE_SHADER | S::TRANSFER),
+            written,
+            &[],
+        );
+        if ends_timing {
+            self.timestamps.end(d, cb, S::TRANSFER);
+        }
+    }
+
+    /// Binds everything and dispatches one tile; starts the GPU time where
+    /// `starts_timing` (no clear started it).
+    fn dispatch(
+        &self,
+        d: &ash::Device,
+        cb: vk::CommandBuffer,
+        tile: &TileDispatch,
+        starts_timing: bool,
+    ) {
+        let bind = vk::PipelineBindPoint::COMPUTE;
+        let handles = &self.pipeline.handles;
+        unsafe { d.cmd_bind_pipeline(cb, bind, handles.pipeline) };
+        unsafe { d.cmd_bind_descriptor_sets(cb, bind, handles.layout, 0, &[self.set], &[]) };
+        let push: &[u8] = bytemuck::cast_slice(&tile.push);
+        debug_assert_eq!(push.len() as u32, TILE_PUSH_BYTES);
+        let stage = vk::ShaderStageFlags::COMPUTE;
+        unsafe { d.cmd_push_constants(cb, handles.layout, stage, 0, push) };
+        // COMPUTE_SHADER: the first stamp waits for the barrier's first scope too.
+        if starts_timing {
+            self.timestamps.start(d, cb, S::COMPUTE_SHADER);
+        }
+        let [gx, gy] = tile.groups;
+        unsafe { d.cmd_dispatch(cb, gx, gy, 1) };
+        self.timestamps.end(d, cb, S::COMPUTE_SHADER);
+    }
+
+    /// The last submission's copies of the image and the sample counts into
+    /// the readback buffer, made visible to the host.
+    fn read_back(&self, d: &ash::Device, cb: vk::CommandBuffer) {
+        let t = self.targets;
+        let out = &t.output;
+        // The shader's writes, and the clear's where nothing was dispatched.
+        let written = A::SHADER_WRITE | A::TRANSFER_WRITE;
+        let (read, src) = ((written, A::TRANSFER_READ), L::TRANSFER_SRC_OPTIMAL);
+        let to_src = out.barrier(read, (L::GENERAL, src));
+        let stages = (S::COMPUTE_SHADER | S::TRANSFER, S::TRANSFER);
+        barrier(d, cb, stages, read, &[to_src]);
+        let readback = t.readback.buffer;
+        let region = [out.region(0)];
+        unsafe { d.cmd_copy_image_to_buffer(cb, out.image, src, readback, &region) };
+        let copy = vk::BufferCopy {
+            src_offset: 0,
+            dst_offset: t.counts_offset(),
+            size: t.pixels() as u64 * 4,
+        };
+        unsafe { d.cmd_copy_buffer(cb, t.samples.buffer, readback, &[copy]) };
+        let host = (A::TRANSFER_WRITE, A::HOST_READ);
+        barrier(d, cb, (S::TRANSFER, S::HOST), host, &[]);
+    }
+}
+
+/// Writes a fresh descriptor set (the previous frame has finished, so the pool can be reset).
+fn bind(
+    ctx: &Context,
+    commands: &Commands,
+    pipeline: &Pipeline,
+    views: [vk::ImageView; 5],
+    t: &Targets,
+) -> Result<vk::DescriptorSet> {
+    let d = &ctx.device;
+    let set = commands.fresh_set(pipeline.handles.set_layout)?;
+    let images = views.map(|view| {
+        [vk::DescriptorImageInfo::default()
+            .image_view(view)
+            .image_layout(L::GENERAL)]
+    });
+    let (uniforms, samples) = (t.uniforms.descriptor(), t.samples.descriptor());
+    let write = |binding: &Binding| binding.descriptor_write(set);
+    let mut writes = vec![
+        write(&VOLUME).image_info(&images[0]),
+        write(&TABLE).image_info(&images[1]),
+        write(&OUTPUT).image_info(&images[2]),
+        write(&UNIFORMS).buffer_info(&uniforms),
+        write(&SAMPLE_COUNTS).buffer_info(&samples),
+    ];
+    // Bindings 5 and 6 only where there is an empty-space grid and clear-cell
+    // bits: pipelines without SKIP_EMPTY do not use them, and need not have
+    // them written.
+    for (binding, i) in [(&EMPTY_SPACE, 3), (&CLEAR_CELLS, 4)] {
+        if views[i] != vk::ImageView::null() {
+            writes.push(write(binding).image_info(&images[i]));
+        }
+    }
+    unsafe { d.update_descriptor_sets(&writes, &[]) };
+    Ok(set)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::row_stride;
+
+    /// The shader's row permutation is a bijection (checked up to 1100 rows of
+    /// workgroups, 8800 pixels at 8x8), and it spreads the first half of the
+    /// ids (one of lavapipe's two threads) over both halves of the tile.
+    #[test]
+    fn row_stride_permutes_and_spreads() {
+        for rows in 1..=1100u32 {
+            let stride = row_stride(rows);
+            let mut seen = vec![false; rows as usize];
+            for r in 0..rows {
+                let p = (r * stride % rows) as usize;
+                assert!(!seen[p], "rows {rows}: stride {stride} repeats row {p}");
+                seen[p] = true;
+            }
+            // Half of the first half's rows, within 1 row + 10%: a golden-ratio
+            // stride spreads any run of ids evenly, up to a discrepancy that
+            // grows like log(rows), and the nearest coprime stride can sit a
+            // few rows off the golden one (at 198 rows: 59 of 99, 9.5 off).
+            let first_half = rows / 2;
+            let upper = (0..first_half)
+                .filter(|r| r * stride % rows < rows / 2)
+                .count() as f64;
+            let off = (upper - first_half as f64 / 2.0).abs();
+            assert!(
+                off <= 1.0 + 0.1 * first_half as f64,
+                "rows {rows}: stride {stride} puts {upper} of the first {first_half} ids in the upper half"
+            );
+        }
+        // The shader's product stays in 32 bits up to 65535 rows; beyond, no
+        // permutation.
+        assert!(u64::from(row_stride(65535)) * 65535 < 1 << 32);
+        assert_eq!(row_stride(65536), 1);
+    }
+}
