@@ -24,6 +24,8 @@ pub mod scene_file;
 pub mod screen_rect;
 pub mod shader;
 pub mod study;
+#[doc(hidden)]
+pub mod testing;
 pub mod transfer;
 pub mod volume;
 

@@ -2,28 +2,18 @@
 //! required; every test ends by asserting the layer reported no errors.
 
 use super::*;
+use crate::testing::{assert_no_errors_in, assert_no_validation_errors, gpu};
 
 const PROBE_R8: &[u8] = include_bytes!("testdata/probe.spv");
 const PROBE_R16: &[u8] = include_bytes!("testdata/probe_r16.spv");
 const PROBE_R32F: &[u8] = include_bytes!("testdata/probe_r32f.spv");
 
-fn gpu() -> Gpu {
-    let options = GpuOptions {
-        device: None,
-        validation: Validation::Required,
-    };
-    let gpu = Gpu::new(&options).expect("Gpu::new with validation");
-    assert!(gpu.validation_enabled());
-    gpu
-}
+/// A UNORM voxel read as float may differ from v / 255 or v / 65535 in the
+/// last bit (an ulp is at most 1.2e-7 in [0, 1]).
+const UNORM_ROUNDING: f32 = 1e-6;
 
 fn spirv(bytes: &[u8]) -> Vec<u32> {
     ash::util::read_spv(&mut std::io::Cursor::new(bytes)).expect("probe SPIR-V")
-}
-
-fn assert_clean(gpu: &Gpu) {
-    let errors = gpu.take_validation_errors();
-    assert!(errors.is_empty(), "validation errors: {errors:#?}");
 }
 
 /// Uniforms of the probe: output width (indexing) and a bias added to the counts.
@@ -61,8 +51,10 @@ fn check_probe(
         for x in 0..w {
             let i = (y * w + x) as usize;
             let [v, rest @ ..] = frame.pixels[i];
-            // unorm -> float may differ from v / 255 in the last bit.
-            assert!((v - value(x, y)).abs() <= 1e-6, "pixel ({x}, {y}): {v}");
+            assert!(
+                (v - value(x, y)).abs() <= UNORM_ROUNDING,
+                "pixel ({x}, {y}): {v}"
+            );
             assert_eq!(
                 rest,
                 [(x % 5) as f32 / 10.0, x as f32, y as f32],
@@ -93,7 +85,7 @@ fn probe_u8_odd_sizes_and_reuse() {
     check_probe(&gpu, &pipeline, &volume, [1, 1], value);
     let ms = first.gpu_ms.expect("lavapipe has timestamps");
     assert!(ms.is_finite() && ms >= 0.0, "gpu_ms = {ms}");
-    assert_clean(&gpu);
+    assert_no_validation_errors(&gpu);
 }
 
 /// A frame plan's rectangle is dispatched and the rest of the image is the
@@ -155,7 +147,7 @@ fn a_plan_renders_its_rectangle_and_clears_the_rest() {
         y: [0, 7],
     });
     assert!(matches!(outside, Err(Error::Input(_))));
-    assert_clean(&gpu);
+    assert_no_validation_errors(&gpu);
 }
 
 #[test]
@@ -176,7 +168,7 @@ fn probe_u16_and_f32() {
     for (i, (p, &n)) in frame.pixels.iter().zip(&frame.sample_counts).enumerate() {
         let (x, y) = (i as u32 % 5, i as u32 / 5);
         assert!(
-            (p[0] - unorm(x, y)).abs() < 1e-6,
+            (p[0] - unorm(x, y)).abs() < UNORM_ROUNDING,
             "u16 pixel ({x}, {y}) = {p:?}"
         );
         assert_eq!(n, x + 1000 * y + 7, "uniform bias arrives");
@@ -193,7 +185,7 @@ fn probe_u16_and_f32() {
     let volume = gpu.upload_volume(dims, VoxelType::F32, &bytes).unwrap();
     let value = |x, y| floats[voxel(dims, x, y)];
     check_probe(&gpu, &pipeline, &volume, [17, 3], value);
-    assert_clean(&gpu);
+    assert_no_validation_errors(&gpu);
 }
 
 #[test]
@@ -215,7 +207,7 @@ fn lists_devices_and_selects() {
     };
     let gpu = Gpu::new(&by_name).unwrap();
     assert_eq!(gpu.info().name, first.name);
-    assert_clean(&gpu);
+    assert_no_validation_errors(&gpu);
     let by_index = GpuOptions {
         device: Some(DeviceSelector::Index(0)),
         ..by_name
@@ -311,7 +303,7 @@ fn rejects_bad_input_before_allocating() {
     let foreign = other.upload_table(&ramp_table(2)).unwrap();
     let r = gpu.dispatch(&pipeline, &volume, &foreign, &uniforms(1, 0), [1, 1]);
     assert!(matches!(r, Err(Error::Input(_))));
-    assert_clean(&gpu);
+    assert_no_validation_errors(&gpu);
 }
 
 #[test]
@@ -337,7 +329,7 @@ fn validation_errors_are_recorded_and_drained() {
         errors.iter().any(|e| e.contains("anisotropyEnable")),
         "{errors:#?}"
     );
-    assert_clean(&gpu);
+    assert_no_validation_errors(&gpu);
 }
 
 #[test]
@@ -353,8 +345,7 @@ fn teardown_is_clean() {
     drop(gpu); // handles first or last: both orders must be clean
     drop((volume, pipeline));
     drop(table);
-    let errors = log.lock().unwrap().clone();
-    assert!(errors.is_empty(), "{errors:#?}");
+    assert_no_errors_in(&log.lock().unwrap());
 }
 
 #[test]
@@ -422,7 +413,8 @@ fn kernel_odd_counts_and_spec_constants() {
     check_kernel(&gpu, &kernel, 1000, 1000, 2.0); // not a multiple of 64
     check_kernel(&gpu, &kernel, 1, 17, 2.0); // one invocation; the rest stays zero
     check_kernel(&gpu, &kernel, 1000, 1000, 2.0); // again: the descriptor pool is reused
-                                                  // Id 1 is the shader's own (SCALE); id 0 may be given if it matches.
+
+    // Id 1 is the shader's own (SCALE); id 0 may be given if it matches.
     let scaled = gpu.kernel(&code, &[(0, 32), (1, 3f32.to_bits())], 32, 8);
     check_kernel(&gpu, &scaled.unwrap(), 77, 80, 3.0);
 
@@ -433,7 +425,7 @@ fn kernel_odd_counts_and_spec_constants() {
     gpu.dispatch(&pipeline, &volume, &table, &uniforms(1, 0), [1, 1])
         .unwrap();
     check_kernel(&gpu, &kernel, 65, 65, 2.0);
-    assert_clean(&gpu);
+    assert_no_validation_errors(&gpu);
 }
 
 #[test]
@@ -457,7 +449,7 @@ fn kernel_grid_splits_into_rows() {
     let gpu = gpu();
     let kernel = gpu.kernel(&spirv(KERNEL_PROBE), &[], 64, 8).unwrap();
     check_kernel(&gpu, &kernel, 5_000_000, 5_000_000, 2.0);
-    assert_clean(&gpu);
+    assert_no_validation_errors(&gpu);
 }
 
 #[test]
@@ -530,7 +522,7 @@ fn kernel_rejects_bad_runs_before_allocating() {
     let foreign = other.kernel(&code, &[], 64, 8).unwrap();
     let r = gpu.run_kernel(&foreign, &[0; 16], 16, &push, 4);
     assert!(matches!(r, Err(Error::Input(_))));
-    assert_clean(&gpu);
+    assert_no_validation_errors(&gpu);
 }
 
 #[test]
@@ -541,6 +533,5 @@ fn kernel_teardown_is_clean() {
     check_kernel(&gpu, &kernel, 20, 20, 2.0);
     drop(gpu); // the kernel keeps the device alive
     drop(kernel);
-    let errors = log.lock().unwrap().clone();
-    assert!(errors.is_empty(), "{errors:#?}");
+    assert_no_errors_in(&log.lock().unwrap());
 }

@@ -1,31 +1,16 @@
 //! Shared set-up for the integration tests.
 #![allow(dead_code)] // each test binary uses a different part of this module
 
-use voxcast::gpu::{Gpu, GpuOptions, Validation};
+use voxcast::gpu::Gpu;
 use voxcast::transfer::TransferFunction;
 use voxcast::volume::marschner_lobb;
 use voxcast::{Camera, Correction, Projection, Sampling, Scene, VoxelType};
 
+/// The library's test GPU and validation check, shared with its unit tests.
+pub use voxcast::testing::{assert_no_validation_errors, gpu};
+
 /// The oversampling factors the foundation's tests cover.
 pub const FACTORS: [u32; 6] = [1, 2, 3, 5, 8, 16];
-
-/// A GPU with validation required: a missing device or layer fails the test.
-pub fn gpu() -> Gpu {
-    let options = GpuOptions {
-        device: None,
-        validation: Validation::Required,
-    };
-    match Gpu::new(&options) {
-        Ok(gpu) => gpu,
-        Err(e) => panic!("GPU tests need a Vulkan device and the validation layer: {e}"),
-    }
-}
-
-/// Fails the test if validation reported anything since the last call.
-pub fn assert_no_validation_errors(gpu: &Gpu) {
-    let errors = gpu.take_validation_errors();
-    assert!(errors.is_empty(), "Vulkan validation errors: {errors:#?}");
-}
 
 /// True on Mesa's lavapipe, where the shader's arithmetic is IEEE and unfused.
 pub fn is_lavapipe(gpu: &Gpu) -> bool {
