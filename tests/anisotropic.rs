@@ -4,6 +4,7 @@
 
 mod common;
 
+use common::bounds::ANY_DEVICE;
 use voxcast::metrics::difference;
 use voxcast::transfer::TransferFunction;
 use voxcast::volume::{marschner_lobb_value, Volume, Voxels};
@@ -69,7 +70,10 @@ fn anisotropic_spacing_is_honoured() {
     let on_gpu = gpu::raycast::render(&gpu, &aniso).unwrap();
     common::assert_no_validation_errors(&gpu);
     let diff = difference(&on_gpu.image, &honoured.image).unwrap();
-    assert!(diff.max() < 1e-3 && diff.mean() < 1e-5, "{diff:?}");
+    assert!(
+        diff.max() < ANY_DEVICE.max_abs && diff.mean() < ANY_DEVICE.mean_abs,
+        "{diff:?}"
+    );
     assert_eq!(on_gpu.sample_counts, honoured.sample_counts);
     // The unit step is the smallest spacing whichever axis has it: the same
     // box with its fine axis along z takes as many samples per ray.

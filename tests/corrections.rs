@@ -2,8 +2,15 @@
 
 mod common;
 
+use common::bounds::QUADRATIC_FIT_F32;
 use voxcast::metrics::difference;
 use voxcast::{cpu, gpu, Correction, Projection, Sampling, VoxelType};
+
+/// The exact root against the unit image's opacity, both rendered in f64 (the
+/// pixels are f32): the root stops at |dp| < 1e-12; measured on the 32^3
+/// scene: mean 4e-9 and max 4.5e-7 at N = 5 (segments whose root is
+/// ill-conditioned), 0 at N = 2 and 16. The bound leaves 2x over the worst.
+const EXACT_OPACITY: f64 = 1e-6;
 
 /// N = 1: every correction is the identity, so every image is the `none` image,
 /// bit for bit, on the CPU and on the GPU.
@@ -59,8 +66,8 @@ fn at_n2_polyfit_equals_exact() {
             cpu_diff.max(),
             gpu_diff.max()
         );
-        assert!(cpu_diff.max() <= 1e-5, "CPU {cpu_diff:?}");
-        assert!(gpu_diff.max() <= 1e-5, "GPU {gpu_diff:?}");
+        assert!(cpu_diff.max() <= QUADRATIC_FIT_F32, "CPU {cpu_diff:?}");
+        assert!(gpu_diff.max() <= QUADRATIC_FIT_F32, "GPU {gpu_diff:?}");
     }
     common::assert_no_validation_errors(&gpu);
 }
@@ -139,10 +146,7 @@ fn exact_reproduces_the_unit_images_opacity() {
             "N = {n}: mean |alpha - alpha_unit| = {:.1e}, max {:.1e}",
             d.mean_abs[3], d.max_abs[3]
         );
-        // The exact root stops at |dp| < 1e-12 in f64; measured: mean 4e-9 and
-        // max 4.5e-7 at N = 5 (segments whose root is ill-conditioned), 0 at
-        // N = 2 and 16. The bound leaves 2x over the worst.
-        assert!(d.max_abs[3] < 1e-6, "N = {n}: {d:?}");
+        assert!(d.max_abs[3] < EXACT_OPACITY, "N = {n}: {d:?}");
     }
 }
 
@@ -208,7 +212,7 @@ fn on_a_rising_edge_exact_keeps_the_unit_opacity_but_shifts_the_colour() {
         blue_share(converged)
     );
     assert!(
-        (exact[3] - unit[3]).abs() < 1e-6,
+        (exact[3] - unit[3]).abs() < EXACT_OPACITY as f32,
         "exact keeps the unit opacity"
     );
     assert!(blue_share(exact) > blue_share(unit) && blue_share(exact) > blue_share(converged));

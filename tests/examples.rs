@@ -11,6 +11,7 @@ mod common;
 
 use std::path::{Path, PathBuf};
 
+use common::bounds;
 use voxcast::metrics::{difference, image_error};
 use voxcast::scene_file::{Defaults, SceneFile};
 use voxcast::study::heat_map;
@@ -154,11 +155,7 @@ fn examples_match_their_golden_images() {
 #[test]
 fn examples_render_alike_on_gpu_and_cpu() {
     let gpu = common::gpu();
-    let (max_abs, mean_abs) = if common::is_lavapipe(&gpu) {
-        (1e-5, 1e-6) // tests/gpu_matches_cpu.rs: LAVAPIPE_MAX_ABS, LAVAPIPE_MEAN_ABS
-    } else {
-        (1e-3, 1e-5) // MAX_ABS, MEAN_ABS
-    };
+    let bound = bounds::gpu_against_cpu(&gpu);
     let mut failures = Vec::new();
     for &(name, ..) in SCENES {
         let mut scene = example(name);
@@ -170,7 +167,7 @@ fn examples_render_alike_on_gpu_and_cpu() {
         let on_cpu = cpu::render::<f32>(&scene).unwrap();
         let diff = difference(&on_gpu.image, &on_cpu.image).unwrap();
         println!("{name}: max {:.2e}, mean {:.2e}", diff.max(), diff.mean());
-        if diff.max() > max_abs || diff.mean() > mean_abs {
+        if !bound.admits(&diff) {
             failures.push(format!("{name}: {diff:?}"));
         }
         if on_gpu.sample_counts != on_cpu.sample_counts {

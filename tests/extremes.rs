@@ -5,6 +5,7 @@
 
 mod common;
 
+use common::bounds;
 use voxcast::correction::MAX_OVERSAMPLE;
 use voxcast::correction_bench::{run_cpu, run_gpu, BenchResult, SEGMENT_METHODS};
 use voxcast::gpu::Gpu;
@@ -213,10 +214,8 @@ fn named_segments_through_the_shader_functions() {
                 }
                 if n == 2 {
                     // F is quadratic: the fit is exact (to rounding, in opacity).
-                    assert!(
-                        (opacity_f64(a, polyfit) - opacity_f64(a, exact)).abs() <= 1e-5,
-                        "{label}"
-                    );
+                    let d = (opacity_f64(a, polyfit) - opacity_f64(a, exact)).abs();
+                    assert!(d <= bounds::QUADRATIC_FIT_F32, "{label}");
                 }
                 // The per-segment methods reproduce their targets' opacity: the
                 // unit opacity (paper) to within the fit's error.
@@ -326,7 +325,7 @@ fn render_everywhere(
             // Differences beyond the foundation's bounds come only from rays that
             // stop at different segments (early termination); none expected here.
             assert!(
-                d.max() <= 1e-3 && d.mean() <= 1e-5,
+                bounds::ANY_DEVICE.admits(&d),
                 "{label} N={n} {correction}: {d:?}"
             );
             frames.push((scene, g));

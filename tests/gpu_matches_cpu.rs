@@ -7,29 +7,15 @@
 
 mod common;
 
+use common::bounds;
 use voxcast::metrics::difference;
 use voxcast::{cpu, gpu, Correction, Projection, Sampling, VoxelType};
-
-/// The foundation's bar on the float image, per channel, for any device
-/// (real GPUs may fuse multiply-adds and approximate pow, sqrt and division).
-const MAX_ABS: f64 = 1e-3;
-const MEAN_ABS: f64 = 1e-5;
-/// The bar on lavapipe, which rounds like the CPU except in pow, sqrt, division
-/// and UNORM conversion: measured worst cases 1.6e-6 (max, uint16 perspective
-/// N=16 pow) and 5.9e-8 (mean, uint16 orthographic N=16 pow); these bounds
-/// leave 6-17x headroom.
-const LAVAPIPE_MAX_ABS: f64 = 1e-5;
-const LAVAPIPE_MEAN_ABS: f64 = 1e-6;
 
 #[test]
 fn every_correction_factor_projection_and_voxel_type() {
     let gpu = common::gpu();
     let lavapipe = common::is_lavapipe(&gpu);
-    let (max_abs, mean_abs) = if lavapipe {
-        (LAVAPIPE_MAX_ABS, LAVAPIPE_MEAN_ABS)
-    } else {
-        (MAX_ABS, MEAN_ABS)
-    };
+    let bound = bounds::gpu_against_cpu(&gpu);
     let mut failures = Vec::new();
     let mut cases = 0;
     let mut worst = (0.0f64, String::new());
@@ -52,7 +38,7 @@ fn every_correction_factor_projection_and_voxel_type() {
                     if diff.mean() > worst_mean.0 {
                         worst_mean = (diff.mean(), label.clone());
                     }
-                    if diff.max() > max_abs || diff.mean() > mean_abs {
+                    if !bound.admits(&diff) {
                         failures.push(format!("{label}: {diff:?}"));
                     }
                     // On lavapipe the ray geometry is bit-identical, so every pixel
@@ -94,6 +80,7 @@ fn every_correction_factor_projection_and_voxel_type() {
 #[test]
 fn early_termination_differs_only_where_a_ray_straddles_the_threshold() {
     let gpu = common::gpu();
+    let max_abs = bounds::ANY_DEVICE.max_abs;
     let mut straddling = 0;
     let mut pixels = 0;
     for correction in Correction::ALL {
@@ -114,10 +101,10 @@ fn early_termination_differs_only_where_a_ray_straddles_the_threshold() {
                     .fold(0.0, f64::max);
                 pixels += 1;
                 if on_gpu.sample_counts[i] == on_cpu.sample_counts[i] {
-                    assert!(d <= MAX_ABS, "{correction} N={n} pixel {i}: {d}");
+                    assert!(d <= max_abs, "{correction} N={n} pixel {i}: {d}");
                 } else {
                     straddling += 1;
-                    assert!(d <= leftover + MAX_ABS, "{correction} N={n} pixel {i}: {d}");
+                    assert!(d <= leftover + max_abs, "{correction} N={n} pixel {i}: {d}");
                 }
             }
         }
@@ -137,11 +124,7 @@ fn early_termination_differs_only_where_a_ray_straddles_the_threshold() {
 fn signed_voxel_types_cover_their_negative_half() {
     use voxcast::volume::{Volume, Voxels};
     let gpu = common::gpu();
-    let (max_abs, mean_abs) = if common::is_lavapipe(&gpu) {
-        (LAVAPIPE_MAX_ABS, LAVAPIPE_MEAN_ABS)
-    } else {
-        (MAX_ABS, MEAN_ABS)
-    };
+    let bound = bounds::gpu_against_cpu(&gpu);
     let float = common::scene(VoxelType::F32, Projection::Perspective, 1, Correction::None);
     let signal: Vec<f32> = (0..float.volume.voxels().len())
         .map(|i| 2.0 * float.volume.voxels().normalised(i) - 1.0)
@@ -173,10 +156,7 @@ fn signed_voxel_types_cover_their_negative_half() {
             let on_cpu = cpu::render::<f32>(&scene).unwrap();
             let diff = difference(&on_gpu.image, &on_cpu.image).unwrap();
             let label = format!("{} N={n} {correction}", volume.voxel_type().name());
-            assert!(
-                diff.max() <= max_abs && diff.mean() <= mean_abs,
-                "{label}: {diff:?}"
-            );
+            assert!(bound.admits(&diff), "{label}: {diff:?}");
             // The signed window must show the same picture as the float volume.
             let mut reference =
                 common::scene(VoxelType::F32, Projection::Perspective, n, correction);
@@ -187,11 +167,14 @@ fn signed_voxel_types_cover_their_negative_half() {
             // channel differences 1.14e-2 (int8) and 4.6e-5 (int16) on lavapipe;
             // the bounds leave 2-3x headroom, and each is far below the other
             // type's error, so a wrong scale or offset fails.
-            let bound = match volume.voxel_type() {
+            let quantisation = match volume.voxel_type() {
                 VoxelType::I8 => 3e-2,
                 _ => 1.5e-4,
             };
-            assert!(quantised.max() <= bound, "{label} vs float: {quantised:?}");
+            assert!(
+                quantised.max() <= quantisation,
+                "{label} vs float: {quantised:?}"
+            );
         }
     }
 }
@@ -202,11 +185,7 @@ fn signed_voxel_types_cover_their_negative_half() {
 #[test]
 fn lighting_and_jitter_match_the_cpu() {
     let gpu = common::gpu();
-    let (max_abs, mean_abs) = if common::is_lavapipe(&gpu) {
-        (LAVAPIPE_MAX_ABS, LAVAPIPE_MEAN_ABS)
-    } else {
-        (MAX_ABS, MEAN_ABS)
-    };
+    let bound = bounds::gpu_against_cpu(&gpu);
     let mut failures = Vec::new();
     for voxel_type in [VoxelType::U8, VoxelType::F32] {
         for correction in Correction::ALL {
@@ -224,7 +203,7 @@ fn lighting_and_jitter_match_the_cpu() {
                     voxel_type.name()
                 );
                 let diff = difference(&on_gpu.image, &on_cpu.image).unwrap();
-                if diff.max() > max_abs || diff.mean() > mean_abs {
+                if !bound.admits(&diff) {
                     failures.push(format!("{label}: {diff:?}"));
                 }
                 if on_gpu.sample_counts != on_cpu.sample_counts {

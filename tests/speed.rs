@@ -22,12 +22,7 @@ use voxcast::transfer::TransferFunction;
 use voxcast::volume::{marschner_lobb, read_nrrd, Volume};
 use voxcast::{cpu, gpu, Camera, Correction, Lighting, Projection, Sampling, Scene, VoxelType};
 
-/// GPU against the f32 CPU reference on lavapipe (gpu_matches_cpu's bars).
-const LAVAPIPE_MAX_ABS: f64 = 1e-5;
-const LAVAPIPE_MEAN_ABS: f64 = 1e-6;
-/// On other devices (fused multiply-adds, approximate division).
-const MAX_ABS: f64 = 1e-3;
-const MEAN_ABS: f64 = 1e-5;
+use common::bounds;
 
 fn total(counts: &[u32]) -> u64 {
     counts.iter().map(|&c| c as u64).sum()
@@ -139,6 +134,7 @@ fn skipping_changes_no_pixel_and_takes_fewer_samples_on_the_cpu() {
 fn skipping_changes_no_pixel_on_the_gpu_and_skips_as_the_cpu_does() {
     let gpu = common::gpu();
     let lavapipe = common::is_lavapipe(&gpu);
+    let bound = bounds::gpu_against_cpu(&gpu);
     for (label, scene) in skipping_cases() {
         let on = gpu::raycast::render(&gpu, &scene).unwrap();
         let off = gpu::raycast::render(&gpu, &without_skipping(&scene)).unwrap();
@@ -150,15 +146,7 @@ fn skipping_changes_no_pixel_on_the_gpu_and_skips_as_the_cpu_does() {
         );
         let on_cpu = cpu::render::<f32>(&scene).unwrap();
         let diff = difference(&on.image, &on_cpu.image).unwrap();
-        let (max, mean) = if lavapipe {
-            (LAVAPIPE_MAX_ABS, LAVAPIPE_MEAN_ABS)
-        } else {
-            (MAX_ABS, MEAN_ABS)
-        };
-        assert!(
-            diff.max() <= max && diff.mean() <= mean,
-            "{label}: {diff:?}"
-        );
+        assert!(bound.admits(&diff), "{label}: {diff:?}");
         if lavapipe {
             // Bit-identical ray geometry: the same segments skipped, the same samples.
             assert_eq!(on.sample_counts, on_cpu.sample_counts, "{label}");
@@ -185,7 +173,7 @@ fn engine_takes_several_times_fewer_samples_with_skipping() {
         let on_cpu = cpu::render::<f32>(&scene).unwrap();
         assert_eq!(on.sample_counts, on_cpu.sample_counts);
         let diff = difference(&on.image, &on_cpu.image).unwrap();
-        assert!(diff.max() <= LAVAPIPE_MAX_ABS, "{diff:?}");
+        assert!(diff.max() <= bounds::LAVAPIPE.max_abs, "{diff:?}");
     }
 }
 

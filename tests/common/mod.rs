@@ -1,6 +1,8 @@
 //! Shared set-up for the integration tests.
 #![allow(dead_code)] // each test binary uses a different part of this module
 
+pub mod bounds;
+
 use voxcast::gpu::Gpu;
 use voxcast::transfer::TransferFunction;
 use voxcast::volume::marschner_lobb;
