@@ -7,7 +7,7 @@
 //! the correction's cost, in more rounds.
 //! `cargo bench --bench speed`: both, in that order.
 //!
-//! The scenes are the speed tests' (tests/speed.rs), so the
+//! The scenes are the speed tests' (tests/integration/speed.rs), so the
 //! figures are of the frames those tests check.
 
 use std::time::Instant;
@@ -17,7 +17,7 @@ use voxcast::gpu::Gpu;
 use voxcast::{testing, Correction, Sampling, Scene};
 
 #[allow(dead_code)] // the tests' other scenes
-#[path = "../tests/common/scenes.rs"]
+#[path = "../tests/integration/common/scenes.rs"]
 mod scenes;
 
 use scenes::{engine, marschner_lobb_scene, total, without_skipping};

@@ -2,9 +2,8 @@
 //! sampled at spacing (1, 1, 2) shows the same object as one at (1, 1, 1);
 //! the unit step d0 is the smallest spacing.
 
-mod common;
-
-use common::bounds::ANY_DEVICE;
+use crate::common;
+use crate::common::bounds::ANY_DEVICE;
 use voxcast::metrics::difference;
 use voxcast::transfer::TransferFunction;
 use voxcast::volume::{marschner_lobb_value, Volume, Voxels};

@@ -3,9 +3,7 @@
 //! named scenes through the whole ray caster. No case may produce NaN, Inf,
 //! a panic or a validation error, and GPU and CPU must agree.
 
-mod common;
-
-use common::bounds;
+use crate::common::{self, bounds};
 use voxcast::correction::MAX_OVERSAMPLE;
 use voxcast::correction_bench::{run_cpu, run_gpu, BenchResult, SEGMENT_METHODS};
 use voxcast::gpu::Gpu;

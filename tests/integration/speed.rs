@@ -5,10 +5,8 @@
 //! rebuilds the empty-space grid. The measurements of these frames that the
 //! README quotes are a bench: benches/speed.rs.
 
-mod common;
-
-use common::bounds;
-use common::scenes::{engine, marschner_lobb_scene, total, without_skipping};
+use crate::common::scenes::{engine, marschner_lobb_scene, total, without_skipping};
+use crate::common::{self, bounds};
 use voxcast::gpu::raycast::{GpuFrame, PreparedScene, Tuning};
 use voxcast::metrics::difference;
 use voxcast::transfer::TransferFunction;

@@ -4,14 +4,12 @@
 //!
 //! On a golden mismatch the test writes `target/golden/NAME-actual.png` and
 //! `NAME-difference.png` (|difference| x 10). `VOXCAST_BLESS=1 cargo test
-//! --test examples` rewrites the goldens from this machine's renders: look at
+//! --test integration examples::` rewrites the goldens from this machine's renders: look at
 //! them before committing.
-
-mod common;
 
 use std::path::{Path, PathBuf};
 
-use common::bounds;
+use crate::common::{self, bounds};
 use voxcast::metrics::{difference, image_error};
 use voxcast::scene_file::{Defaults, SceneFile};
 use voxcast::study::heat_map;

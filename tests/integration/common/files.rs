@@ -1,6 +1,5 @@
 //! Test files written on the fly: a scratch folder per test, NRRD headers,
-//! gzip streams and incompressible data (shared by tests/nrrd.rs and
-//! tests/bad_input.rs, which include this file as a module of their own).
+//! gzip streams and incompressible data (for nrrd.rs and bad_input.rs).
 
 use std::io::Write;
 use std::path::PathBuf;

@@ -1,8 +1,7 @@
 //! What the corrections must do to whole images, on the CPU and the GPU.
 
-mod common;
-
-use common::bounds::QUADRATIC_FIT_F32;
+use crate::common;
+use crate::common::bounds::QUADRATIC_FIT_F32;
 use voxcast::metrics::difference;
 use voxcast::{cpu, gpu, Correction, Projection, Sampling, VoxelType};
 

@@ -5,7 +5,7 @@
 
 use std::path::Path;
 
-#[path = "../fuzz/src/lib.rs"]
+#[path = "../../fuzz/src/lib.rs"]
 mod targets;
 
 /// Runs `target` on every file of `fuzz/corpus/<name>/`; returns how many.

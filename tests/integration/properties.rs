@@ -3,7 +3,7 @@
 //! near-one opacities, N = 1, 2 and 64).
 
 use proptest::prelude::*;
-use proptest::test_runner::RngSeed;
+use proptest::test_runner::{FileFailurePersistence, RngSeed};
 use voxcast::correction::{
     exact_factor, exact_root, polyfit_factor, polyfit_refined_factor, pow_correct, pow_target,
     pow_target_factor, MAX_OVERSAMPLE,
@@ -13,7 +13,10 @@ use voxcast::transfer::{ControlPoint, TransferFunction};
 use voxcast::{Camera, Correction, Projection, Sampling, Scene, Volume, Voxels};
 
 /// A fixed seed keeps CI repeatable; `VOXCAST_PROPTEST_SEED=N` explores other
-/// inputs (a failure is saved in tests/properties.proptest-regressions).
+/// inputs. A failure is saved beside this file, in
+/// properties.proptest-regressions, and replayed first from then on: named
+/// here, since proptest's default looks for a `main.rs` above the file and
+/// would put it in tests/proptest-regressions/ instead.
 fn config(cases: u32) -> ProptestConfig {
     let seed = std::env::var("VOXCAST_PROPTEST_SEED")
         .ok()
@@ -22,6 +25,9 @@ fn config(cases: u32) -> ProptestConfig {
     ProptestConfig {
         cases,
         rng_seed: RngSeed::Fixed(seed),
+        failure_persistence: Some(Box::new(FileFailurePersistence::WithSource(
+            "proptest-regressions",
+        ))),
         ..ProptestConfig::default()
     }
 }

@@ -2,13 +2,10 @@
 //! (attached and detached, raw and gzip, both byte orders), and bad input,
 //! which must give an error naming the file, never a panic.
 
-#[path = "common/files.rs"]
-mod files;
-
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use files::{gzip, nrrd};
+use crate::common::files::{self, gzip, nrrd};
 use voxcast::volume::read_nrrd;
 use voxcast::{VoxelType, Voxels};
 

@@ -5,11 +5,12 @@
 //! difference in opacity can stop one ray a segment before the other (a
 //! difference of up to 1 - threshold in that pixel). It has its own test below.
 
-mod common;
-
-use common::bounds;
+use crate::common::{self, bounds};
 use voxcast::metrics::difference;
 use voxcast::{cpu, gpu, Correction, Projection, Sampling, VoxelType};
+
+/// The oversampling factors the foundation's tests cover.
+const FACTORS: [u32; 6] = [1, 2, 3, 5, 8, 16];
 
 #[test]
 fn every_correction_factor_projection_and_voxel_type() {
@@ -22,7 +23,7 @@ fn every_correction_factor_projection_and_voxel_type() {
     let mut worst_mean = (0.0f64, String::new());
     for voxel_type in [VoxelType::U8, VoxelType::U16, VoxelType::F32] {
         for projection in [Projection::Orthographic, Projection::Perspective] {
-            for n in common::FACTORS {
+            for n in FACTORS {
                 for correction in Correction::ALL {
                     let mut scene = common::scene(voxel_type, projection, n, correction);
                     scene.sampling.termination = Sampling::NO_TERMINATION;

@@ -1,10 +1,9 @@
 //! Each pipeline carries only the code its scene uses: the SPIR-V module built
 //! for a scene (exactly the words handed to vkCreateShaderModule) is inspected
-//! instruction by instruction. `cargo test --test variants -- --nocapture`
+//! instruction by instruction. `cargo test --test integration variants:: -- --nocapture`
 //! prints the table.
 
-mod common;
-
+use crate::common;
 use voxcast::gpu::raycast::variant;
 use voxcast::shader::{inventory, raycast, Inventory};
 use voxcast::{Correction, Lighting, Projection, Scene, VoxelType};

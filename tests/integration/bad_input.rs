@@ -7,17 +7,14 @@
 //!
 //! The files are written here, into the target's scratch folder, except the
 //! handful of tiny ones committed in tests/data/bad_input/ (each listed in
-//! `committed_files_are_refused`). tests/cli.rs covers bad flags; tests/nrrd.rs
-//! the reader's messages through the library.
-
-#[path = "common/files.rs"]
-mod files;
+//! `committed_files_are_refused`). cli.rs covers bad flags; nrrd.rs the
+//! reader's messages through the library.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use files::{gzip, nrrd};
+use crate::common::files::{self, gzip, nrrd};
 use voxcast::volume::read_nrrd;
 use voxcast::Voxels;
 
