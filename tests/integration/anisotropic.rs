@@ -4,6 +4,7 @@
 
 use crate::common;
 use crate::common::bounds::ANY_DEVICE;
+use crate::common::scenes::total;
 use voxcast::metrics::difference;
 use voxcast::transfer::TransferFunction;
 use voxcast::volume::{marschner_lobb_value, Volume, Voxels};
@@ -76,7 +77,8 @@ fn anisotropic_spacing_is_honoured() {
     assert_eq!(on_gpu.sample_counts, honoured.sample_counts);
     // The unit step is the smallest spacing whichever axis has it: the same
     // box with its fine axis along z takes as many samples per ray.
-    let iso_samples: u64 = reference.sample_counts.iter().map(|&s| s as u64).sum();
-    let aniso_samples: u64 = honoured.sample_counts.iter().map(|&s| s as u64).sum();
-    assert_eq!(iso_samples, aniso_samples);
+    assert_eq!(
+        total(&reference.sample_counts),
+        total(&honoured.sample_counts)
+    );
 }

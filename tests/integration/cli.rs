@@ -5,6 +5,8 @@ use std::path::PathBuf;
 use std::process::{Command, Output};
 use std::time::Instant;
 
+use crate::common::files;
+
 fn voxcast(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_voxcast"))
         .args(args)
@@ -14,9 +16,7 @@ fn voxcast(args: &[&str]) -> Output {
 }
 
 fn scratch(name: &str) -> PathBuf {
-    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("cli");
-    std::fs::create_dir_all(&dir).unwrap();
-    dir.join(name)
+    files::scratch_dir("cli").join(name)
 }
 
 fn stderr(out: &Output) -> String {

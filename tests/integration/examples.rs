@@ -4,8 +4,8 @@
 //!
 //! On a golden mismatch the test writes `target/golden/NAME-actual.png` and
 //! `NAME-difference.png` (|difference| x 10). `VOXCAST_BLESS=1 cargo test
-//! --test integration examples::` rewrites the goldens from this machine's renders: look at
-//! them before committing.
+//! --test integration examples::` rewrites the goldens from this machine's
+//! renders: look at them before committing.
 
 use std::path::{Path, PathBuf};
 

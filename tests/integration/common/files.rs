@@ -1,5 +1,5 @@
-//! Test files written on the fly: a scratch folder per test, NRRD headers,
-//! gzip streams and incompressible data (for nrrd.rs and bad_input.rs).
+//! Test files written on the fly: a scratch folder per test file, NRRD
+//! headers, gzip streams and incompressible data.
 
 use std::io::Write;
 use std::path::PathBuf;
