@@ -22,6 +22,8 @@ pub mod scene_file;
 pub mod shader;
 pub mod skip;
 pub mod study;
+#[doc(hidden)]
+pub mod testing;
 pub mod transfer;
 pub mod volume;
 

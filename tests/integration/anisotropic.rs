@@ -2,8 +2,9 @@
 //! sampled at spacing (1, 1, 2) shows the same object as one at (1, 1, 1);
 //! the unit step d0 is the smallest spacing.
 
-mod common;
-
+use crate::common;
+use crate::common::bounds::ANY_DEVICE;
+use crate::common::scenes::total;
 use voxcast::metrics::difference;
 use voxcast::transfer::TransferFunction;
 use voxcast::volume::{marschner_lobb_value, Volume, Voxels};
@@ -69,11 +70,15 @@ fn anisotropic_spacing_is_honoured() {
     let on_gpu = gpu::raycast::render(&gpu, &aniso).unwrap();
     common::assert_no_validation_errors(&gpu);
     let diff = difference(&on_gpu.image, &honoured.image).unwrap();
-    assert!(diff.max() < 1e-3 && diff.mean() < 1e-5, "{diff:?}");
+    assert!(
+        diff.max() < ANY_DEVICE.max_abs && diff.mean() < ANY_DEVICE.mean_abs,
+        "{diff:?}"
+    );
     assert_eq!(on_gpu.sample_counts, honoured.sample_counts);
     // The unit step is the smallest spacing whichever axis has it: the same
     // box with its fine axis along z takes as many samples per ray.
-    let iso_samples: u64 = reference.sample_counts.iter().map(|&s| s as u64).sum();
-    let aniso_samples: u64 = honoured.sample_counts.iter().map(|&s| s as u64).sum();
-    assert_eq!(iso_samples, aniso_samples);
+    assert_eq!(
+        total(&reference.sample_counts),
+        total(&honoured.sample_counts)
+    );
 }

@@ -4,13 +4,12 @@
 //!
 //! On a golden mismatch the test writes `target/golden/NAME-actual.png` and
 //! `NAME-difference.png` (|difference| x 10). `VOXCAST_BLESS=1 cargo test
-//! --test examples` rewrites the goldens from this machine's renders: look at
-//! them before committing.
-
-mod common;
+//! --test integration examples::` rewrites the goldens from this machine's
+//! renders: look at them before committing.
 
 use std::path::{Path, PathBuf};
 
+use crate::common::{self, bounds};
 use voxcast::metrics::{difference, image_error};
 use voxcast::scene_file::{Defaults, SceneFile};
 use voxcast::study::heat_map;
@@ -154,11 +153,7 @@ fn examples_match_their_golden_images() {
 #[test]
 fn examples_render_alike_on_gpu_and_cpu() {
     let gpu = common::gpu();
-    let (max_abs, mean_abs) = if common::is_lavapipe(&gpu) {
-        (1e-5, 1e-6) // tests/gpu_matches_cpu.rs: LAVAPIPE_MAX_ABS, LAVAPIPE_MEAN_ABS
-    } else {
-        (1e-3, 1e-5) // MAX_ABS, MEAN_ABS
-    };
+    let bound = bounds::gpu_against_cpu(&gpu);
     let mut failures = Vec::new();
     for &(name, ..) in SCENES {
         let mut scene = example(name);
@@ -170,7 +165,7 @@ fn examples_render_alike_on_gpu_and_cpu() {
         let on_cpu = cpu::render::<f32>(&scene).unwrap();
         let diff = difference(&on_gpu.image, &on_cpu.image).unwrap();
         println!("{name}: max {:.2e}, mean {:.2e}", diff.max(), diff.mean());
-        if diff.max() > max_abs || diff.mean() > mean_abs {
+        if !bound.admits(&diff) {
             failures.push(format!("{name}: {diff:?}"));
         }
         if on_gpu.sample_counts != on_cpu.sample_counts {

@@ -2,85 +2,15 @@
 //! it is (bit for bit, on the CPU and on the GPU) and takes fewer samples;
 //! GPU and CPU skip alike; frames split into several submissions and other
 //! workgroup shapes give the very same image; a new transfer function
-//! rebuilds the empty-space grid.
-//!
-//! `cargo test --release --test speed -- --ignored --nocapture` runs the
-//! measurements quoted in the README ("Speed"): skipping, brick sizes,
-//! submissions, workgroup shapes; `polyfit_against_none` the bar
-//! for the correction's cost.
+//! rebuilds the empty-space grid. The measurements of these frames that the
+//! README quotes are a bench: benches/speed.rs.
 
-mod common;
-
-use std::path::Path;
-use std::time::Instant;
-
+use crate::common::scenes::{engine, marschner_lobb_scene, total, without_skipping};
+use crate::common::{self, bounds};
 use voxcast::gpu::raycast::{GpuFrame, PreparedScene, Tuning};
-use voxcast::gpu::Gpu;
 use voxcast::metrics::difference;
-use voxcast::scene::{DEFAULT_AZIMUTH, DEFAULT_ELEVATION};
 use voxcast::transfer::TransferFunction;
-use voxcast::volume::{marschner_lobb, read_nrrd, Volume};
-use voxcast::{cpu, gpu, Camera, Correction, Lighting, Projection, Sampling, Scene, VoxelType};
-
-/// GPU against the f32 CPU reference on lavapipe (gpu_matches_cpu's bars).
-const LAVAPIPE_MAX_ABS: f64 = 1e-5;
-const LAVAPIPE_MEAN_ABS: f64 = 1e-6;
-/// On other devices (fused multiply-adds, approximate division).
-const MAX_ABS: f64 = 1e-3;
-const MEAN_ABS: f64 = 1e-5;
-
-fn total(counts: &[u32]) -> u64 {
-    counts.iter().map(|&c| c as u64).sum()
-}
-
-/// The engine CT (256^3 uint8, empty below slice 73 and above 180) with the
-/// `ramp` transfer function over its range, from the default camera.
-fn engine(size: u32) -> Scene {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/engine.nrrd");
-    let volume = read_nrrd(&path).expect("../shared/data/engine.nrrd");
-    let (lo, hi) = volume.voxels().range();
-    orbit_scene(
-        volume,
-        TransferFunction::preset("ramp", [lo, hi]).unwrap(),
-        size,
-    )
-}
-
-/// The built-in Marschner-Lobb scene on `side`^3 voxels at `size`^2 pixels.
-fn marschner_lobb_scene(side: u32, size: u32) -> Scene {
-    let volume = marschner_lobb(side).unwrap();
-    orbit_scene(
-        volume,
-        TransferFunction::preset("rings", [0.0, 1.0]).unwrap(),
-        size,
-    )
-}
-
-/// `volume` and `transfer` seen from the default orbit, perspective, `size`^2
-/// pixels, default sampling, unlit.
-fn orbit_scene(volume: Volume, transfer: TransferFunction, size: u32) -> Scene {
-    let camera = Camera::orbit(
-        volume.extent(),
-        DEFAULT_AZIMUTH,
-        DEFAULT_ELEVATION,
-        Projection::Perspective,
-        size,
-        size,
-    );
-    Scene {
-        transfer,
-        volume,
-        camera,
-        sampling: Sampling::default(),
-        lighting: None,
-    }
-}
-
-fn without_skipping(scene: &Scene) -> Scene {
-    let mut s = scene.clone();
-    s.sampling.skip_empty = false;
-    s
-}
+use voxcast::{cpu, gpu, Correction, Lighting, Projection, Sampling, Scene, VoxelType};
 
 /// The scenes the skipping tests run: the test scene with each projection and
 /// a few corrections, with lighting, with jitter, with early termination off.
@@ -139,6 +69,7 @@ fn skipping_changes_no_pixel_and_takes_fewer_samples_on_the_cpu() {
 fn skipping_changes_no_pixel_on_the_gpu_and_skips_as_the_cpu_does() {
     let gpu = common::gpu();
     let lavapipe = common::is_lavapipe(&gpu);
+    let bound = bounds::gpu_against_cpu(&gpu);
     for (label, scene) in skipping_cases() {
         let on = gpu::raycast::render(&gpu, &scene).unwrap();
         let off = gpu::raycast::render(&gpu, &without_skipping(&scene)).unwrap();
@@ -150,15 +81,7 @@ fn skipping_changes_no_pixel_on_the_gpu_and_skips_as_the_cpu_does() {
         );
         let on_cpu = cpu::render::<f32>(&scene).unwrap();
         let diff = difference(&on.image, &on_cpu.image).unwrap();
-        let (max, mean) = if lavapipe {
-            (LAVAPIPE_MAX_ABS, LAVAPIPE_MEAN_ABS)
-        } else {
-            (MAX_ABS, MEAN_ABS)
-        };
-        assert!(
-            diff.max() <= max && diff.mean() <= mean,
-            "{label}: {diff:?}"
-        );
+        assert!(bound.admits(&diff), "{label}: {diff:?}");
         if lavapipe {
             // Bit-identical ray geometry: the same segments skipped, the same samples.
             assert_eq!(on.sample_counts, on_cpu.sample_counts, "{label}");
@@ -185,7 +108,7 @@ fn engine_takes_several_times_fewer_samples_with_skipping() {
         let on_cpu = cpu::render::<f32>(&scene).unwrap();
         assert_eq!(on.sample_counts, on_cpu.sample_counts);
         let diff = difference(&on.image, &on_cpu.image).unwrap();
-        assert!(diff.max() <= LAVAPIPE_MAX_ABS, "{diff:?}");
+        assert!(diff.max() <= bounds::LAVAPIPE.max_abs, "{diff:?}");
     }
 }
 
@@ -372,254 +295,4 @@ fn a_new_transfer_function_rebuilds_the_empty_space() {
     lit.lighting = Some(Lighting::default());
     assert!(prepared.set_transfer(&gpu, &lit).is_err());
     common::assert_no_validation_errors(&gpu);
-}
-
-/// CPU time of this process (all threads, lavapipe's workers included) in
-/// ms: on a shared machine less noisy than wall time for the GPU driver
-/// that runs on the CPU.
-fn process_cpu_ms() -> f64 {
-    let mut ns = 0u64;
-    if let Ok(tasks) = std::fs::read_dir("/proc/self/task") {
-        for task in tasks.flatten() {
-            if let Ok(text) = std::fs::read_to_string(task.path().join("schedstat")) {
-                ns += text
-                    .split_whitespace()
-                    .next()
-                    .and_then(|t| t.parse().ok())
-                    .unwrap_or(0);
-            }
-        }
-    }
-    ns as f64 / 1e6
-}
-
-/// Interleaved timing of prepared variants of one scene: a warm-up frame
-/// each, then `rounds` rounds of one frame each. Returns per variant the
-/// median GPU ms, the median CPU ms and the medians of the per-round ratios
-/// of GPU ms and of CPU ms to the first variant's. CPU time measures the
-/// work; GPU (wall) time also counts lavapipe's threads waiting for each other.
-fn interleaved(gpu: &Gpu, variants: &[PreparedScene], rounds: usize) -> Vec<[f64; 4]> {
-    let mut gpu_ms = vec![Vec::new(); variants.len()];
-    let mut cpu_ms = vec![Vec::new(); variants.len()];
-    for round in 0..=rounds {
-        for (i, prepared) in variants.iter().enumerate() {
-            let start = process_cpu_ms();
-            let frame = prepared.frame(gpu).unwrap();
-            let cpu = process_cpu_ms() - start;
-            if round > 0 {
-                gpu_ms[i].push(frame.gpu_ms.unwrap_or(f64::NAN));
-                cpu_ms[i].push(cpu);
-            }
-        }
-    }
-    let median = |v: &[f64]| {
-        let mut v = v.to_vec();
-        v.sort_by(f64::total_cmp);
-        v[v.len() / 2]
-    };
-    let ratio = |times: &[Vec<f64>], i: usize| {
-        let ratios: Vec<f64> = times[i].iter().zip(&times[0]).map(|(a, b)| a / b).collect();
-        median(&ratios)
-    };
-    (0..variants.len())
-        .map(|i| {
-            [
-                median(&gpu_ms[i]),
-                median(&cpu_ms[i]),
-                ratio(&gpu_ms, i),
-                ratio(&cpu_ms, i),
-            ]
-        })
-        .collect()
-}
-
-/// The scenes the README's measurements time, 512x512 (the device printed).
-fn measured_scenes(gpu: &Gpu) -> [(&'static str, Scene); 2] {
-    println!("device: {}", gpu.info().name);
-    [
-        ("engine", engine(512)),
-        ("Marschner-Lobb 128^3", marschner_lobb_scene(128, 512)),
-    ]
-}
-
-/// The README's measurements (not a check: run with --ignored --nocapture,
-/// in release, on an otherwise idle machine if there is one).
-#[test]
-#[ignore]
-fn measure() {
-    let gpu = common::gpu();
-    let rounds = 5;
-    let scenes = measured_scenes(&gpu);
-    for (name, scene) in &scenes {
-        println!("\n{name}, 512x512, x5 polyfit (GPU ms: timestamps, wall; CPU ms: process CPU time per frame; ratios: medians of per-round ratios to the first row)");
-        let start = Instant::now();
-        drop(PreparedScene::new(&gpu, scene).unwrap());
-        println!(
-            "prepare (upload, bricks, pipeline): {:.0} ms",
-            start.elapsed().as_secs_f64() * 1e3
-        );
-
-        let mut table = scene.clone();
-        table.sampling.correction = Correction::Table;
-        let one_submission = Tuning {
-            max_samples_per_submission: u64::MAX,
-            ..Tuning::default()
-        };
-        let configs: Vec<(String, Scene, Tuning)> = vec![
-            (
-                "polyfit, skipping (default)".into(),
-                scene.clone(),
-                Tuning::default(),
-            ),
-            (
-                "polyfit, no skipping".into(),
-                without_skipping(scene),
-                Tuning::default(),
-            ),
-            (
-                "polyfit, skipping, one submission".into(),
-                scene.clone(),
-                one_submission,
-            ),
-            ("table, skipping".into(), table.clone(), Tuning::default()),
-            (
-                "table, no skipping".into(),
-                without_skipping(&table),
-                Tuning::default(),
-            ),
-        ];
-        report(&gpu, configs, rounds);
-
-        let bricks = [4, 2, 8, 16].map(|b| {
-            (
-                format!("bricks of {b}"),
-                scene.clone(),
-                Tuning {
-                    brick_size: b,
-                    ..Tuning::default()
-                },
-            )
-        });
-        report(&gpu, bricks.to_vec(), rounds);
-
-        let shapes = [
-            [8, 8],
-            [16, 16],
-            [8, 4],
-            [4, 8],
-            [16, 4],
-            [32, 1],
-            [8, 16],
-            [16, 8],
-            [32, 4],
-            [8, 32],
-        ];
-        let configs = shapes
-            .map(|w| {
-                (
-                    format!("workgroup {}x{}", w[0], w[1]),
-                    scene.clone(),
-                    Tuning {
-                        workgroup: w,
-                        ..Tuning::default()
-                    },
-                )
-            })
-            .to_vec();
-        report(&gpu, configs, rounds);
-
-        let unpermuted = Tuning {
-            permute_rows: false,
-            ..Tuning::default()
-        };
-        let configs = vec![
-            (
-                "rows permuted (default)".into(),
-                scene.clone(),
-                Tuning::default(),
-            ),
-            ("rows in order".into(), scene.clone(), unpermuted),
-        ];
-        report(&gpu, configs, rounds);
-
-        let unculled = Tuning {
-            cull: false,
-            ..Tuning::default()
-        };
-        let culled = PreparedScene::new(&gpu, scene).unwrap().rect();
-        println!(
-            "rendered pixels: {:?}, {} of {}",
-            culled,
-            culled.pixels(),
-            512 * 512
-        );
-        let configs = vec![
-            ("culled (default)".into(), scene.clone(), Tuning::default()),
-            ("every pixel".into(), scene.clone(), unculled),
-        ];
-        report(&gpu, configs, rounds);
-    }
-}
-
-/// The bar for the correction's cost, polyfit against none at x5 on
-/// both scenes, with and without early termination, in more rounds than
-/// `measure` (the machine is shared and the ratio is close to the bar):
-/// `cargo test --release --test speed polyfit_against_none -- --ignored --nocapture`.
-#[test]
-#[ignore]
-fn polyfit_against_none() {
-    let gpu = common::gpu();
-    let rounds = 11;
-    let scenes = measured_scenes(&gpu);
-    for (name, scene) in &scenes {
-        println!("\n{name}, 512x512, x5 ({rounds} interleaved rounds; ratios: medians of per-round ratios to the first row)");
-        // polyfit against none with early termination (the default) and
-        // without it (then both stop at the box's far side, so the ratio is
-        // the correction's cost, not how soon each method's opacity saturates).
-        let mut none = scene.clone();
-        none.sampling.correction = Correction::None;
-        let endless = |s: &Scene| {
-            let mut s = s.clone();
-            s.sampling.termination = Sampling::NO_TERMINATION;
-            s
-        };
-        let configs = vec![
-            ("none".into(), none.clone(), Tuning::default()),
-            ("polyfit".into(), scene.clone(), Tuning::default()),
-        ];
-        report(&gpu, configs, rounds);
-        let configs = vec![
-            (
-                "none, no termination".into(),
-                endless(&none),
-                Tuning::default(),
-            ),
-            (
-                "polyfit, no termination".into(),
-                endless(scene),
-                Tuning::default(),
-            ),
-        ];
-        report(&gpu, configs, rounds);
-    }
-}
-
-fn report(gpu: &Gpu, configs: Vec<(String, Scene, Tuning)>, rounds: usize) {
-    let prepared: Vec<PreparedScene> = configs
-        .iter()
-        .map(|(_, scene, tuning)| PreparedScene::with_tuning(gpu, scene, *tuning).unwrap())
-        .collect();
-    let samples: Vec<u64> = prepared
-        .iter()
-        .map(|p| total(&p.frame(gpu).unwrap().sample_counts))
-        .collect();
-    let timings = interleaved(gpu, &prepared, rounds);
-    println!("| variant | samples | GPU ms | CPU ms | GPU ratio | CPU ratio |\n|---|---|---|---|---|---|");
-    for (((label, _, _), samples), [gpu_ms, cpu_ms, gpu_ratio, cpu_ratio]) in
-        configs.iter().zip(samples).zip(timings)
-    {
-        println!(
-            "| {label} | {samples} | {gpu_ms:.1} | {cpu_ms:.1} | {gpu_ratio:.2} | {cpu_ratio:.2} |"
-        );
-    }
 }
