@@ -1,4 +1,4 @@
-//! The measurements quoted in the README ("Speed"), not checks: in release
+//! The measurements quoted in the README (docs/speed.md), not checks: in release
 //! (`cargo bench`'s profile), on an otherwise idle machine if there is one.
 //!
 //! `cargo bench --bench speed -- measure`: skipping, brick sizes, submissions,

@@ -43,7 +43,7 @@ pub const WORKGROUP: [u32; 2] = [8, 8];
 /// skipping, so real frames take far fewer): 2^27, under 70 ms at 2 billion
 /// samples per second. Larger frames are split into bands of rows; on
 /// lavapipe the 2-3 submissions of a culled 512x512 frame of a 128^3 or
-/// 256^3 volume at x5 cost 0-9% over one (README, "Speed").
+/// 256^3 volume at x5 cost 0-9% over one (docs/speed.md).
 pub const MAX_SAMPLES_PER_SUBMISSION: u64 = 1 << 27;
 
 /// The module a scene needs: only the features it uses are compiled in.

@@ -9,7 +9,7 @@
 //! body of the shader runs at least once per SIMD vector, whatever its lanes
 //! decide: a vector of rays that all miss the volume costs a whole pass of the
 //! ray loop (the leap's tests and a segment's samples), about a fifth of the
-//! Marschner-Lobb frame before culling (README, "Speed").
+//! Marschner-Lobb frame before culling (docs/speed.md).
 //!
 //! The rectangle is conservative: it is the projection of the box of all
 //! occupied bricks (widened for rounding, clipped to the volume box), and a

@@ -102,7 +102,7 @@ fn engine_takes_several_times_fewer_samples_with_skipping() {
         "engine, 96x96, x5 polyfit: {a} samples skipping, {b} not ({:.1}x fewer)",
         b as f64 / a as f64
     );
-    // Measured 12-16x (README, "Speed"); the bar leaves headroom.
+    // Measured 12-16x (docs/speed.md); the bar leaves headroom.
     assert!(a * 8 < b, "{a} samples skipping, {b} not");
     if common::is_lavapipe(&gpu) {
         let on_cpu = cpu::render::<f32>(&scene).unwrap();
