@@ -14,7 +14,7 @@ const CASE_WORDS: usize = 1 + MAX_OVERSAMPLE as usize;
 /// Floats per result. Keep in sync with shaders/correction_bench.comp (RESULT_FLOATS).
 const RESULT_FLOATS: usize = 10;
 /// Specialization constant of N in the bench shader.
-const SPEC_OVERSAMPLE: u32 = 1;
+pub(crate) const SPEC_OVERSAMPLE: u32 = 1;
 const WORKGROUP: u32 = 64;
 
 /// The per-segment methods the bench evaluates, in result order.

@@ -2,19 +2,21 @@
 //! reflection: every resource a module declares is the table's binding of
 //! that number, as the table says (type, format qualifier, Vulkan format,
 //! dimension, access), and the module declares every binding its variant
-//! needs and no other.
+//! needs and no other; its specialization constants have the ids of
+//! `SpecId` (the bench's, of `SPEC_OVERSAMPLE`), each by name.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 
 use ash::vk;
 
 use super::pipeline::{
-    voxel_format, Access, Binding, Resource, Texels, KERNEL_BINDINGS, RAYCAST_BINDINGS,
+    voxel_format, Access, Binding, Resource, SpecId, Texels, KERNEL_BINDINGS, RAYCAST_BINDINGS,
     TILE_PUSH_BYTES,
 };
 use crate::correction::Correction;
+use crate::correction_bench::SPEC_OVERSAMPLE;
 use crate::shader::tests::{twin, validate};
-use crate::shader::RaycastVariant;
+use crate::shader::{self, RaycastVariant};
 use crate::volume::VoxelType;
 
 /// A resource of set 0, in the tables' terms.
@@ -240,4 +242,103 @@ fn the_benchs_bindings_are_the_kernel_interface() {
     let module = validate(&twin("correction_bench.comp", &[]));
     let what = "shaders/correction_bench.comp";
     check_interface(&module, &KERNEL_BINDINGS, &[], None, what);
+}
+
+/// The specialization constants' ids by the shader's names for them: the
+/// named constants' from `twin` (reflected), and the workgroup size's
+/// (`local_size_x_id`, `local_size_y_id`) from `words`, the module itself,
+/// by its instructions (the twin has a literal workgroup size, and naga
+/// cannot read the module). No other constant of `words` has an id.
+fn spec_ids(twin: &naga::Module, words: &[u32], what: &str) -> BTreeMap<String, u32> {
+    let mut found = BTreeMap::new();
+    for (_, constant) in twin.overrides.iter() {
+        let name = constant.name.clone();
+        let name = name.unwrap_or_else(|| panic!("{what}: a constant without a name"));
+        let id = constant
+            .id
+            .unwrap_or_else(|| panic!("{what}: {name} has no id"));
+        found.insert(name, u32::from(id));
+    }
+    let (ids, workgroup) = spirv_spec_ids(words, what);
+    for (name, component) in ["local_size_x_id", "local_size_y_id"].iter().zip(workgroup) {
+        if let Some(&id) = ids.get(&component) {
+            found.insert(name.to_string(), id);
+        }
+    }
+    let all: BTreeSet<u32> = ids.values().copied().collect();
+    let named: BTreeSet<u32> = found.values().copied().collect();
+    assert_eq!(all, named, "{what}: ids of the module and of its names");
+    found
+}
+
+/// The SpecId decorations of a SPIR-V module (result id -> constant id), and
+/// the result ids of its workgroup size's x, y, z.
+fn spirv_spec_ids(words: &[u32], what: &str) -> (BTreeMap<u32, u32>, [u32; 3]) {
+    const OP_SPEC_CONSTANT_COMPOSITE: u32 = 51;
+    const OP_DECORATE: u32 = 71;
+    const OP_EXECUTION_MODE_ID: u32 = 331;
+    const DECORATION_SPEC_ID: u32 = 1;
+    const DECORATION_BUILT_IN: u32 = 11;
+    const BUILT_IN_WORKGROUP_SIZE: u32 = 25;
+    const EXECUTION_MODE_LOCAL_SIZE_ID: u32 = 38;
+    let mut ids = BTreeMap::new();
+    let mut composites = BTreeMap::new();
+    let (mut built_in, mut local_size_id) = (None, None);
+    let mut at = 5; // the header's five words
+    while at < words.len() {
+        let (count, opcode) = ((words[at] >> 16) as usize, words[at] & 0xffff);
+        assert!(count > 0 && at + count <= words.len(), "{what}: bad SPIR-V");
+        match (opcode, &words[at + 1..at + count]) {
+            (OP_DECORATE, &[target, DECORATION_SPEC_ID, id]) => {
+                ids.insert(target, id);
+            }
+            (OP_DECORATE, &[target, DECORATION_BUILT_IN, BUILT_IN_WORKGROUP_SIZE]) => {
+                built_in = Some(target)
+            }
+            (OP_SPEC_CONSTANT_COMPOSITE, &[_, result, x, y, z]) => {
+                composites.insert(result, [x, y, z]);
+            }
+            (OP_EXECUTION_MODE_ID, &[_, EXECUTION_MODE_LOCAL_SIZE_ID, x, y, z]) => {
+                local_size_id = Some([x, y, z])
+            }
+            _ => {}
+        }
+        at += count;
+    }
+    let from_built_in = built_in.and_then(|id| composites.get(&id).copied());
+    let workgroup = local_size_id.or(from_built_in);
+    (
+        ids,
+        workgroup.unwrap_or_else(|| panic!("{what}: no specialised workgroup size")),
+    )
+}
+
+#[test]
+fn the_ray_casters_spec_ids_are_spec_id() {
+    let expected: BTreeMap<String, u32> = SpecId::ALL
+        .iter()
+        .map(|&id| (id.glsl_name().to_string(), id as u32))
+        .collect();
+    assert_eq!(expected.len(), SpecId::ALL.len(), "a name twice");
+    for variant in variants() {
+        let defines = variant.defines();
+        let what = format!("shaders/raycast.comp with {defines:?}");
+        let module = validate(&twin("raycast.comp", &defines));
+        let words = shader::raycast(variant).unwrap();
+        assert_eq!(spec_ids(&module, &words, &what), expected, "{what}");
+    }
+}
+
+#[test]
+fn the_benchs_spec_ids_are_its_own() {
+    let what = "shaders/correction_bench.comp";
+    let module = validate(&twin("correction_bench.comp", &[]));
+    let words = shader::correction_bench().unwrap();
+    // A kernel's workgroup size is `SpecId::WorkgroupX`, as `pipeline::check` fills it.
+    let x = SpecId::WorkgroupX;
+    let expected = BTreeMap::from([
+        (x.glsl_name().to_string(), x as u32),
+        ("OVERSAMPLE".to_string(), SPEC_OVERSAMPLE),
+    ]);
+    assert_eq!(spec_ids(&module, &words, what), expected, "{what}");
 }

@@ -222,6 +222,46 @@ pub(crate) const KERNEL_OUTPUT: Binding = Binding {
 /// A kernel's interface (see `Kernel`).
 pub(crate) const KERNEL_BINDINGS: [Binding; 2] = [KERNEL_INPUT, KERNEL_OUTPUT];
 
+/// The ray caster's specialization-constant ids (`interface_tests` checks
+/// them against shaders/raycast.comp, by name). The workgroup's two are
+/// every pipeline's and kernel's (`check`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u32)]
+pub enum SpecId {
+    /// local_size_x_id.
+    WorkgroupX = 0,
+    /// local_size_y_id.
+    WorkgroupY = 1,
+    /// OVERSAMPLE: N.
+    Oversample = 2,
+    /// PERSPECTIVE: 0 orthographic, 1 perspective.
+    Perspective = 4,
+}
+
+impl SpecId {
+    /// Every id.
+    pub const ALL: [SpecId; 4] = [
+        SpecId::WorkgroupX,
+        SpecId::WorkgroupY,
+        SpecId::Oversample,
+        SpecId::Perspective,
+    ];
+
+    /// The workgroup's ids, x then y.
+    pub const WORKGROUP: [SpecId; 2] = [SpecId::WorkgroupX, SpecId::WorkgroupY];
+
+    /// The shader's name for it: the layout qualifier for the workgroup's,
+    /// the constant's name for the others.
+    pub fn glsl_name(self) -> &'static str {
+        match self {
+            SpecId::WorkgroupX => "local_size_x_id",
+            SpecId::WorkgroupY => "local_size_y_id",
+            SpecId::Oversample => "OVERSAMPLE",
+            SpecId::Perspective => "PERSPECTIVE",
+        }
+    }
+}
+
 /// The ray caster's push constants: the first pixel of the tile a dispatch
 /// renders, the row stride and padding (`Tile` in shaders/raycast.comp).
 pub(crate) const TILE_PUSH_BYTES: u32 = 16;
@@ -380,7 +420,7 @@ impl Pipeline {
 
 /// Checks the SPIR-V header and the workgroup against the device limits; returns
 /// `spec` with the workgroup size added where the caller left it out. `workgroup`
-/// is [x, y] or [x] (y = 1); `workgroup[i]` is specialisation constant id `i`.
+/// is [x, y] or [x] (y = 1), specialisation constants `SpecId::WORKGROUP`.
 pub(crate) fn check(
     ctx: &Context,
     spirv: &[u32],
@@ -406,7 +446,11 @@ pub(crate) fn check(
         )));
     }
     let mut spec = spec.to_vec();
-    for (id, &value) in (0u32..).zip(workgroup) {
+    for (id, &value) in SpecId::WORKGROUP
+        .map(|id| id as u32)
+        .into_iter()
+        .zip(workgroup)
+    {
         match spec.iter().find(|&&(i, _)| i == id) {
             None => spec.push((id, value)),
             Some(&(_, v)) if v == value => {}

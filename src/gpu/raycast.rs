@@ -4,6 +4,7 @@
 //! its resources (volume, table, empty-space grid), and frames, split into
 //! submissions of bounded work.
 
+pub use super::pipeline::SpecId;
 use super::{
     ClearCellsImage, EmptySpaceImage, FrameInputs, FramePlan, Gpu, Pipeline, TableImage,
     VolumeImage,
@@ -19,20 +20,6 @@ use crate::screen_rect::{box_rect, occupied_rect, PixelRect};
 use crate::shader::{self, RaycastVariant};
 use crate::volume::Volume;
 use crate::{Error, Result};
-
-/// Specialization-constant ids. Keep in sync with shaders/raycast.comp.
-#[derive(Debug, Clone, Copy)]
-#[repr(u32)]
-pub enum SpecId {
-    /// local_size_x_id.
-    WorkgroupX = 0,
-    /// local_size_y_id.
-    WorkgroupY = 1,
-    /// OVERSAMPLE: N.
-    Oversample = 2,
-    /// PERSPECTIVE: 0 orthographic, 1 perspective.
-    Perspective = 4,
-}
 
 /// Workgroup shape (pixels), chosen by measurement on lavapipe (README,
 /// "Speed"): lavapipe runs 8 consecutive invocations along x as one SIMD
