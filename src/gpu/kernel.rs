@@ -35,18 +35,7 @@ impl Kernel {
     pub fn push_constant_bytes(&self) -> u32 {
         self.push_bytes
     }
-}
 
-/// What `Gpu::run_kernel` read back.
-#[derive(Debug, Clone, PartialEq)]
-pub struct KernelOutput {
-    /// Binding 1, `output_len` bytes; zero wherever the shader wrote nothing.
-    pub bytes: Vec<u8>,
-    /// The dispatch's time from GPU timestamps; None if the queue has none.
-    pub gpu_ms: Option<f64>,
-}
-
-impl Kernel {
     /// Checks the shader header, workgroup and push-constant size against the
     /// device and builds the pipeline (see `Gpu::kernel`).
     pub(crate) fn new(
@@ -79,6 +68,15 @@ impl Kernel {
     pub(crate) fn ctx(&self) -> &Arc<Context> {
         &self.handles.ctx
     }
+}
+
+/// What `Gpu::run_kernel` read back.
+#[derive(Debug, Clone, PartialEq)]
+pub struct KernelOutput {
+    /// Binding 1, `output_len` bytes; zero wherever the shader wrote nothing.
+    pub bytes: Vec<u8>,
+    /// The dispatch's time from GPU timestamps; None if the queue has none.
+    pub gpu_ms: Option<f64>,
 }
 
 /// One run of a kernel, checked and with its buffers allocated and the input

@@ -111,7 +111,8 @@ impl Gpu {
     }
 
     /// Uploads a volume: `bytes` x-fastest, tightly packed, little-endian,
-    /// dims product * voxel size long. Becomes R8_UNORM / R16_UNORM / R32_SFLOAT.
+    /// dims product * voxel size long. Becomes an image of R8_UNORM, R16_UNORM,
+    /// R8_SNORM, R16_SNORM or R32_SFLOAT texels, by `voxel_type`.
     pub fn upload_volume(
         &self,
         dims: [u32; 3],
