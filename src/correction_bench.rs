@@ -12,7 +12,7 @@ use crate::{Error, Result};
 /// shader's CASE_WORDS).
 const CASE_WORDS: usize = 1 + MAX_OVERSAMPLE as usize;
 /// Specialization constant of N in the bench shader.
-const SPEC_OVERSAMPLE: u32 = 1;
+pub(crate) const SPEC_OVERSAMPLE: u32 = 1;
 const WORKGROUP: u32 = 64;
 
 /// The per-segment methods the bench evaluates, in result order (the
