@@ -1,7 +1,7 @@
 //! Measures how far the fast roots can lie from the exact ones: the largest
 //! |p_fast - p_exact| per N over random segments weighted to the hard cases
 //! (near-opaque, mixed 0/1, extremes), in f64. The property tests' bound
-//! (tests/properties.rs, FAST_ROOT_BOUND) comes from this run:
+//! (tests/integration/properties.rs, FAST_ROOT_BOUND) comes from this run:
 //!
 //!     cargo run --release --example root_bounds
 

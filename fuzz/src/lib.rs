@@ -1,5 +1,5 @@
 //! What each fuzz target does with one input, shared with the stable test
-//! that replays the committed corpus (tests/fuzz_corpus.rs includes this file
+//! that replays the committed corpus (tests/integration/fuzz_corpus.rs includes this file
 //! by path), so both run exactly the same code. Only `voxcast` is used here.
 
 use voxcast::scene_file::{Defaults, SceneFile};
