@@ -20,6 +20,10 @@ pub enum Error {
     /// The device was lost (driver crash, timeout).
     #[error("Vulkan device lost during {0}")]
     DeviceLost(String),
+    /// A submission did not finish within `GpuOptions::fence_timeout`: the
+    /// device hangs, or the limit is too short for the work.
+    #[error("{0}")]
+    Timeout(String),
     /// Any other Vulkan call that failed.
     #[error("Vulkan call failed: {context}: {result}")]
     Vulkan {

@@ -39,8 +39,8 @@ enum Command {
     Render(RenderArgs),
     /// Render on the GPU and on the CPU and report the difference per channel.
     Compare(CompareArgs),
-    /// List the Vulkan devices.
-    Devices,
+    /// List the Vulkan devices (the automatic choice marked).
+    Devices(DevicesArgs),
     /// The fit error of the fast corrections over every voxel segment the rays traverse.
     FitError(FitErrorArgs),
     /// Time and error of every method at every N, side by side; writes a report folder.
@@ -65,6 +65,10 @@ pub(crate) struct DeviceArgs {
     /// Vulkan device: an index from `voxcast devices`, or part of its name.
     #[arg(long, value_name = "NAME|INDEX")]
     device: Option<String>,
+    /// The longest wait for one GPU submission, in seconds; past it the run
+    /// ends with an error naming the device [default: VOXCAST_FENCE_TIMEOUT, else two minutes].
+    #[arg(long, value_name = "SECONDS", value_parser = gpu::parse_timeout)]
+    fence_timeout: Option<std::time::Duration>,
 }
 
 impl DeviceArgs {
@@ -74,6 +78,9 @@ impl DeviceArgs {
             Ok(i) => DeviceSelector::Index(i),
             Err(_) => DeviceSelector::Name(d.clone()),
         });
+        if let Some(timeout) = self.fence_timeout {
+            options.fence_timeout = timeout;
+        }
         let gpu = Gpu::new(&options)?;
         let info = gpu.info();
         eprintln!(
@@ -154,7 +161,7 @@ pub fn run() -> ExitCode {
     let result = match cli.command {
         Command::Render(args) => render(args),
         Command::Compare(args) => compare(args),
-        Command::Devices => devices(),
+        Command::Devices(args) => devices(args),
         Command::FitError(args) => fit_error(args),
         Command::Study(args) => study::run(args),
         Command::Scaling(args) => scaling::run(args),
@@ -470,14 +477,35 @@ fn fit_error(args: FitErrorArgs) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-fn devices() -> Result<ExitCode> {
+#[derive(clap::Args)]
+struct DevicesArgs {
+    /// Print one line of JSON: every device with its type, driver, API
+    /// version and the limits voxcast depends on, and the automatic choice.
+    #[arg(long)]
+    json: bool,
+}
+
+fn devices(args: DevicesArgs) -> Result<ExitCode> {
     let devices = gpu::list_devices().context("listing Vulkan devices")?;
     if devices.is_empty() {
         bail!("the Vulkan loader reports no devices; install a driver (scripts/setup.sh installs lavapipe)");
     }
-    for d in devices {
+    let chosen = gpu::automatic_choice(&devices);
+    if args.json {
         out!(
-            "{}: {} ({}; {} {}; Vulkan {}; vendor 0x{:04x} device 0x{:04x})",
+            "{}",
+            json!({ "devices": devices, "automatic_choice": chosen })
+        );
+        return Ok(ExitCode::SUCCESS);
+    }
+    for d in &devices {
+        let mark = if Some(d.index) == chosen {
+            " [chosen]"
+        } else {
+            ""
+        };
+        out!(
+            "{}: {} ({}; {} {}; Vulkan {}; vendor 0x{:04x} device 0x{:04x}){mark}",
             d.index,
             d.name,
             d.device_type,

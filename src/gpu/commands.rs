@@ -9,7 +9,7 @@ use ash::vk;
 use super::context::Context;
 use super::pipeline::{KERNEL_BINDINGS, RAYCAST_BINDINGS};
 use crate::error::VkContext;
-use crate::Result;
+use crate::{Error, Result};
 
 /// What a submission needs, reused (one submission at a time, host waits for each).
 pub(crate) struct Commands {
@@ -134,17 +134,33 @@ impl Commands {
         let submit = [vk::SubmitInfo::default().command_buffers(&cbs)];
         unsafe { d.queue_submit(self.ctx.queue, &submit, self.fence) }
             .vk_context("vkQueueSubmit")?;
-        if let Err(e) = unsafe { d.wait_for_fences(&[self.fence], true, u64::MAX) } {
-            // Resources are freed when we return: make sure nothing still uses them.
-            let _ = unsafe { d.device_wait_idle() };
-            return Err(e).vk_context("waiting for the GPU");
+        let timeout = self.ctx.fence_timeout;
+        let nanos = u64::try_from(timeout.as_nanos()).unwrap_or(u64::MAX);
+        match unsafe { d.wait_for_fences(&[self.fence], true, nanos) } {
+            Ok(()) => Ok(()),
+            Err(vk::Result::TIMEOUT) => {
+                // The device may still run the work: nothing it uses may be freed.
+                self.ctx.abandon();
+                Err(Error::Timeout(format!(
+                    "the GPU {} did not finish a submission within {timeout:?}: it hangs, or the \
+                     limit is too short (--fence-timeout, VOXCAST_FENCE_TIMEOUT)",
+                    self.ctx.info.name
+                )))
+            }
+            Err(e) => {
+                // Resources are freed when we return: make sure nothing still uses them.
+                let _ = unsafe { d.device_wait_idle() };
+                Err(e).vk_context(&format!("waiting for the GPU {}", self.ctx.info.name))
+            }
         }
-        Ok(())
     }
 }
 
 impl Drop for Commands {
     fn drop(&mut self) {
+        if !self.ctx.may_destroy() {
+            return; // the device may still use it (Context::abandon)
+        }
         unsafe {
             let d = &self.ctx.device;
             let _ = d.device_wait_idle();

@@ -3,7 +3,9 @@
 
 use std::ffi::{c_void, CStr};
 use std::io::Write;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
+use std::time::Duration;
 
 use ash::vk;
 
@@ -14,7 +16,7 @@ use crate::{Error, Result};
 const VALIDATION_LAYER: &CStr = c"VK_LAYER_KHRONOS_validation";
 
 /// A Vulkan physical device, as reported by the driver.
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct DeviceInfo {
     /// Position in the loader's device list (what `DeviceSelector::Index` means).
     pub index: usize,
@@ -32,6 +34,43 @@ pub struct DeviceInfo {
     pub vendor_id: u32,
     /// Vendor-specific device id.
     pub device_id: u32,
+    /// Whether a queue family has COMPUTE (voxcast needs nothing else).
+    pub has_compute_queue: bool,
+    /// The limits voxcast sizes its work by.
+    pub limits: DeviceLimits,
+}
+
+/// The device limits and features voxcast depends on (what `voxcast devices
+/// --json` lists): volume and image sides, buffer ranges, allocation size,
+/// dispatch size, timestamps.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct DeviceLimits {
+    /// maxImageDimension3D: the longest volume axis.
+    pub max_image_dimension_3d: u32,
+    /// maxImageDimension2D: the longest image side.
+    pub max_image_dimension_2d: u32,
+    /// maxImageDimension1D: the longest transfer-function table.
+    pub max_image_dimension_1d: u32,
+    /// maxUniformBufferRange.
+    pub max_uniform_buffer_range: u32,
+    /// maxStorageBufferRange: caps one sample-count buffer.
+    pub max_storage_buffer_range: u32,
+    /// maxMemoryAllocationSize (advice: several drivers allow more).
+    pub max_memory_allocation_size: u64,
+    /// The largest DEVICE_LOCAL heap, bytes.
+    pub device_local_heap_bytes: u64,
+    /// maxComputeWorkGroupCount.
+    pub max_compute_work_group_count: [u32; 3],
+    /// maxComputeWorkGroupInvocations.
+    pub max_compute_work_group_invocations: u32,
+    /// timestampPeriod, nanoseconds a tick.
+    pub timestamp_period_ns: f32,
+    /// The compute queue family's timestampValidBits (0: no GPU timing).
+    pub timestamp_valid_bits: u32,
+    /// shaderStorageImageExtendedFormats: 8- and 16-bit volumes.
+    pub storage_image_extended_formats: bool,
+    /// VK_KHR_portability_subset: a layered implementation (MoltenVK).
+    pub portability_subset: bool,
 }
 
 /// Owns the loader, instance and messenger; `Drop` destroys messenger, then instance.
@@ -42,6 +81,9 @@ pub(crate) struct Instance {
     /// ERROR messages from the layer; on the heap so its address stays fixed for the
     /// callback, shared so tests can still read it after the instance is gone.
     pub errors: Arc<Mutex<Vec<String>>>,
+    /// Set where the device is abandoned (`Context::abandon`): the instance
+    /// must outlive it, so it is not destroyed either.
+    leak: bool,
 }
 
 /// The validation layer's messenger and the extension functions that destroy it.
@@ -54,7 +96,6 @@ struct Messenger {
 pub(crate) struct Candidate {
     pub physical: vk::PhysicalDevice,
     pub info: DeviceInfo,
-    pub rank: u32,
     /// A queue family with COMPUTE (graphics+compute preferred: its image
     /// transfer granularity is always 1x1x1).
     pub family: Option<u32>,
@@ -110,13 +151,31 @@ impl Instance {
             .engine_name(c"voxcast")
             .api_version(api);
         let layer_names = [VALIDATION_LAYER.as_ptr()];
-        let extension_names = [ash::ext::debug_utils::NAME.as_ptr()];
-        let mut create = vk::InstanceCreateInfo::default().application_info(&app);
+        let available = unsafe { entry.enumerate_instance_extension_properties(None) }
+            .vk_context("listing instance extensions")?;
+        let has = |name: &CStr| {
+            available
+                .iter()
+                .any(|e| e.extension_name_as_c_str() == Ok(name))
+        };
+        let mut extension_names = Vec::new();
+        let mut flags = vk::InstanceCreateFlags::empty();
+        // Without it the loader hides portability drivers (MoltenVK on macOS).
+        if has(ash::khr::portability_enumeration::NAME) {
+            extension_names.push(ash::khr::portability_enumeration::NAME.as_ptr());
+            flags |= vk::InstanceCreateFlags::ENUMERATE_PORTABILITY_KHR;
+        }
+        if enable {
+            extension_names.push(ash::ext::debug_utils::NAME.as_ptr());
+        }
+        let mut create = vk::InstanceCreateInfo::default()
+            .application_info(&app)
+            .flags(flags)
+            .enabled_extension_names(&extension_names);
         if enable {
             // Chained messenger: instance creation and destruction are validated too.
             create = create
                 .enabled_layer_names(&layer_names)
-                .enabled_extension_names(&extension_names)
                 .push_next(&mut messenger_info);
         }
         let instance =
@@ -134,6 +193,7 @@ impl Instance {
             instance,
             debug: None,
             errors,
+            leak: false,
         };
         if enable {
             let loader = ash::ext::debug_utils::Instance::new(&owner.entry, &owner.instance);
@@ -185,12 +245,12 @@ impl Instance {
         unsafe { i.get_physical_device_properties2(physical, &mut props2) };
         let props = props2.properties;
 
-        let (device_type, rank) = match props.device_type {
-            vk::PhysicalDeviceType::DISCRETE_GPU => ("discrete", 0),
-            vk::PhysicalDeviceType::INTEGRATED_GPU => ("integrated", 1),
-            vk::PhysicalDeviceType::VIRTUAL_GPU => ("virtual", 2),
-            vk::PhysicalDeviceType::CPU => ("cpu", 3),
-            _ => ("other", 4),
+        let device_type = match props.device_type {
+            vk::PhysicalDeviceType::DISCRETE_GPU => "discrete",
+            vk::PhysicalDeviceType::INTEGRATED_GPU => "integrated",
+            vk::PhysicalDeviceType::VIRTUAL_GPU => "virtual",
+            vk::PhysicalDeviceType::CPU => "cpu",
+            _ => "other",
         };
         let text = |s: std::result::Result<&CStr, _>| {
             s.map(|c: &CStr| c.to_string_lossy().into_owned())
@@ -214,6 +274,34 @@ impl Instance {
             0 => u64::MAX,
             n => n,
         };
+        let memory = unsafe { i.get_physical_device_memory_properties(physical) };
+        let device_local_heap_bytes = memory.memory_heaps[..memory.memory_heap_count as usize]
+            .iter()
+            .filter(|h| h.flags.contains(vk::MemoryHeapFlags::DEVICE_LOCAL))
+            .map(|h| h.size)
+            .max()
+            .unwrap_or(0);
+        let features = unsafe { i.get_physical_device_features(physical) };
+        let portability_subset = extensions
+            .iter()
+            .any(|e| e.extension_name_as_c_str() == Ok(ash::khr::portability_subset::NAME));
+        let l = &props.limits;
+        let limits = DeviceLimits {
+            max_image_dimension_3d: l.max_image_dimension3_d,
+            max_image_dimension_2d: l.max_image_dimension2_d,
+            max_image_dimension_1d: l.max_image_dimension1_d,
+            max_uniform_buffer_range: l.max_uniform_buffer_range,
+            max_storage_buffer_range: l.max_storage_buffer_range,
+            max_memory_allocation_size: max_allocation,
+            device_local_heap_bytes,
+            max_compute_work_group_count: l.max_compute_work_group_count,
+            max_compute_work_group_invocations: l.max_compute_work_group_invocations,
+            timestamp_period_ns: l.timestamp_period,
+            timestamp_valid_bits: family.map_or(0, |f| families[f as usize].timestamp_valid_bits),
+            storage_image_extended_formats: features.shader_storage_image_extended_formats
+                == vk::TRUE,
+            portability_subset,
+        };
         Ok(Candidate {
             physical,
             info: DeviceInfo {
@@ -225,8 +313,9 @@ impl Instance {
                 api_version: version_string(props.api_version),
                 vendor_id: props.vendor_id,
                 device_id: props.device_id,
+                has_compute_queue: family.is_some(),
+                limits,
             },
-            rank,
             family,
             max_allocation,
         })
@@ -235,6 +324,9 @@ impl Instance {
 
 impl Drop for Instance {
     fn drop(&mut self) {
+        if self.leak {
+            return;
+        }
         unsafe {
             if let Some(Messenger { loader, messenger }) = self.debug.take() {
                 loader.destroy_debug_utils_messenger(messenger, None);
@@ -286,9 +378,30 @@ fn version_string(v: u32) -> String {
     format!("{major}.{minor}.{patch}")
 }
 
+/// The order of preference of device types, best first: a discrete GPU
+/// before an integrated one, and both before a CPU driver such as lavapipe.
+pub const DEVICE_TYPE_PREFERENCE: [&str; 5] = ["discrete", "integrated", "virtual", "cpu", "other"];
+
+/// The device voxcast picks without a selector: the first of the most
+/// preferred type (DEVICE_TYPE_PREFERENCE) with a compute queue.
+pub fn automatic_choice(devices: &[DeviceInfo]) -> Option<usize> {
+    let rank = |d: &DeviceInfo| {
+        DEVICE_TYPE_PREFERENCE
+            .iter()
+            .position(|t| *t == d.device_type)
+            .unwrap_or(DEVICE_TYPE_PREFERENCE.len())
+    };
+    devices
+        .iter()
+        .enumerate()
+        .filter(|(_, d)| d.has_compute_queue)
+        .min_by_key(|(_, d)| rank(d))
+        .map(|(i, _)| i)
+}
+
 /// Applies the selector, or the type preference (discrete first) without one.
-pub(crate) fn choose(candidates: &[Candidate], selector: Option<&DeviceSelector>) -> Result<usize> {
-    if candidates.is_empty() {
+pub(crate) fn choose(devices: &[DeviceInfo], selector: Option<&DeviceSelector>) -> Result<usize> {
+    if devices.is_empty() {
         return Err(Error::NoDevice(
             "the loader found no Vulkan devices (install a driver, e.g. mesa-vulkan-drivers)"
                 .into(),
@@ -296,34 +409,29 @@ pub(crate) fn choose(candidates: &[Candidate], selector: Option<&DeviceSelector>
     }
     let found = match selector {
         None => {
-            return candidates
-                .iter()
-                .enumerate()
-                .filter(|(_, c)| c.family.is_some())
-                .min_by_key(|(_, c)| c.rank)
-                .map(|(i, _)| i)
+            return automatic_choice(devices)
                 .ok_or_else(|| Error::NoDevice("no device has a compute queue".into()));
         }
-        Some(DeviceSelector::Index(i)) => candidates.get(*i).map(|_| *i),
+        Some(DeviceSelector::Index(i)) => devices.get(*i).map(|_| *i),
         Some(DeviceSelector::Name(name)) => {
             let name = name.to_lowercase();
-            candidates
+            devices
                 .iter()
-                .position(|c| c.info.name.to_lowercase().contains(&name))
+                .position(|c| c.name.to_lowercase().contains(&name))
         }
     };
     let list = || {
-        let rows: Vec<String> = candidates
+        let rows: Vec<String> = devices
             .iter()
-            .map(|c| format!("{}: {} ({})", c.info.index, c.info.name, c.info.device_type))
+            .map(|c| format!("{}: {} ({})", c.index, c.name, c.device_type))
             .collect();
         rows.join(", ")
     };
     match found {
-        Some(i) if candidates[i].family.is_some() => Ok(i),
+        Some(i) if devices[i].has_compute_queue => Ok(i),
         Some(i) => Err(Error::NoDevice(format!(
             "device {i} ({}) has no compute queue",
-            candidates[i].info.name
+            devices[i].name
         ))),
         None => Err(Error::NoDevice(format!(
             "no device matches {}; available: {}",
@@ -334,6 +442,33 @@ pub(crate) fn choose(candidates: &[Candidate], selector: Option<&DeviceSelector>
             },
             list()
         ))),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn device(index: usize, device_type: &str, has_compute_queue: bool) -> DeviceInfo {
+        let mut info = crate::testing::gpu().info().clone();
+        info.index = index;
+        info.device_type = device_type.into();
+        info.has_compute_queue = has_compute_queue;
+        info
+    }
+
+    /// A discrete GPU wins over lavapipe listed first; a device without a
+    /// compute queue is never chosen.
+    #[test]
+    fn automatic_choice_prefers_gpus_with_compute() {
+        let cpu_first = [device(0, "cpu", true), device(1, "discrete", true)];
+        assert_eq!(automatic_choice(&cpu_first), Some(1));
+        let no_compute = [device(0, "discrete", false), device(1, "cpu", true)];
+        assert_eq!(automatic_choice(&no_compute), Some(1));
+        assert_eq!(choose(&no_compute, None).unwrap(), 1);
+        let by_index = choose(&no_compute, Some(&DeviceSelector::Index(0)));
+        assert!(matches!(by_index, Err(Error::NoDevice(m)) if m.contains("no compute queue")));
+        assert_eq!(automatic_choice(&[device(0, "discrete", false)]), None);
     }
 }
 
@@ -352,6 +487,11 @@ pub(crate) struct Context {
     /// shaderStorageImageExtendedFormats: needed for r8 / r16 storage images.
     pub extended_formats: bool,
     pub info: DeviceInfo,
+    /// The longest wait for one submission (`GpuOptions::fence_timeout`).
+    pub fence_timeout: Duration,
+    /// Set when a submission timed out: the device may still be using any
+    /// handle, so none is destroyed (they are left to the process's end).
+    abandoned: AtomicBool,
     pub instance: Instance,
 }
 
@@ -359,7 +499,8 @@ impl Context {
     pub fn new(options: &GpuOptions) -> Result<Context> {
         let instance = Instance::new(&options.validation)?;
         let mut candidates = instance.candidates()?;
-        let chosen = candidates.swap_remove(choose(&candidates, options.device.as_ref())?);
+        let infos: Vec<DeviceInfo> = candidates.iter().map(|c| c.info.clone()).collect();
+        let chosen = candidates.swap_remove(choose(&infos, options.device.as_ref())?);
         let family = chosen.family.unwrap_or_default(); // choose() checked it is Some
         let i = &instance.instance;
         let supported = unsafe { i.get_physical_device_features(chosen.physical) };
@@ -376,8 +517,12 @@ impl Context {
         let queues = [vk::DeviceQueueCreateInfo::default()
             .queue_family_index(family)
             .queue_priorities(&priorities)];
+        // A portability-subset device must be created with the extension enabled.
+        let extensions = [ash::khr::portability_subset::NAME.as_ptr()];
+        let extensions = &extensions[..usize::from(chosen.info.limits.portability_subset)];
         let create = vk::DeviceCreateInfo::default()
             .queue_create_infos(&queues)
+            .enabled_extension_names(extensions)
             .enabled_features(&features);
         let device = unsafe { i.create_device(chosen.physical, &create, None) }
             .vk_context("vkCreateDevice")?;
@@ -394,8 +539,20 @@ impl Context {
             timestamp_bits: families[family as usize].timestamp_valid_bits,
             extended_formats: features.shader_storage_image_extended_formats == vk::TRUE,
             info: chosen.info,
+            fence_timeout: options.fence_timeout,
+            abandoned: AtomicBool::new(false),
             instance,
         })
+    }
+
+    /// Gives the device up after a timed-out submission (see `abandoned`).
+    pub fn abandon(&self) {
+        self.abandoned.store(true, Ordering::SeqCst);
+    }
+
+    /// Whether handles may be destroyed: no submission was abandoned.
+    pub fn may_destroy(&self) -> bool {
+        !self.abandoned.load(Ordering::SeqCst)
     }
 
     /// Fails with Unsupported unless `format` has `features` with optimal tiling.
@@ -423,6 +580,12 @@ impl Context {
 
 impl Drop for Context {
     fn drop(&mut self) {
+        if !self.may_destroy() {
+            // Waiting could hang, destroying under a running device is
+            // undefined: leak device and instance alike.
+            self.instance.leak = true;
+            return;
+        }
         unsafe {
             // Nothing may be in flight when the device goes; errors here have no one to go to.
             let _ = self.device.device_wait_idle();

@@ -38,13 +38,13 @@ use crate::volume::VoxelType;
 use crate::{Error, Result};
 use commands::Commands;
 use context::Context;
-pub use context::DeviceInfo;
+pub use context::{automatic_choice, DeviceInfo, DeviceLimits, DEVICE_TYPE_PREFERENCE};
 use frame::Targets;
 pub use frame::{
     ClearCellsImage, EmptySpaceImage, Frame, FrameInputs, FramePlan, TableImage, VolumeImage,
 };
 pub use kernel::{Kernel, KernelOutput};
-pub use options::{DeviceSelector, GpuOptions, Validation};
+pub use options::{parse_timeout, DeviceSelector, GpuOptions, Validation, DEFAULT_FENCE_TIMEOUT};
 pub use pipeline::Pipeline;
 use resources::Image;
 

@@ -312,6 +312,9 @@ impl Handles {
 
 impl Drop for Handles {
     fn drop(&mut self) {
+        if !self.ctx.may_destroy() {
+            return; // the device may still use it (Context::abandon)
+        }
         unsafe {
             let d = &self.ctx.device;
             d.destroy_pipeline(self.pipeline, None);

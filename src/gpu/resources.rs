@@ -216,6 +216,9 @@ impl Buffer {
 
 impl Drop for Buffer {
     fn drop(&mut self) {
+        if !self.ctx.may_destroy() {
+            return; // the device may still use it (Context::abandon)
+        }
         // Destroying a null handle is a no-op, so partial construction is fine.
         unsafe {
             self.ctx.device.destroy_buffer(self.buffer, None);
@@ -323,6 +326,9 @@ impl Image {
 
 impl Drop for Image {
     fn drop(&mut self) {
+        if !self.ctx.may_destroy() {
+            return; // the device may still use it (Context::abandon)
+        }
         unsafe {
             self.ctx.device.destroy_image_view(self.view, None);
             self.ctx.device.destroy_image(self.image, None);

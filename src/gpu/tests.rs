@@ -195,16 +195,15 @@ fn lists_devices_and_selects() {
     assert!(!devices.is_empty());
     for (i, d) in devices.iter().enumerate() {
         assert_eq!(d.index, i);
-        assert!(
-            ["discrete", "integrated", "virtual", "cpu", "other"].contains(&d.device_type.as_str())
-        );
+        assert!(super::DEVICE_TYPE_PREFERENCE.contains(&d.device_type.as_str()));
         assert_eq!(d.api_version.split('.').count(), 3, "{}", d.api_version);
     }
     // By index and by a case-changed substring of the name: the same device.
     let first = &devices[0];
     let by_name = GpuOptions {
         device: Some(DeviceSelector::Name(first.name[..3].to_uppercase())),
-        validation: Validation::Required,
+        validation: crate::testing::validation(),
+        ..Default::default()
     };
     let gpu = Gpu::new(&by_name).unwrap();
     assert_eq!(gpu.info().name, first.name);
@@ -218,6 +217,7 @@ fn lists_devices_and_selects() {
     let bad = GpuOptions {
         device: Some(DeviceSelector::Name("no such device xyz".into())),
         validation: Validation::Off,
+        ..Default::default()
     };
     match Gpu::new(&bad) {
         Err(Error::NoDevice(msg)) => assert!(msg.contains(&first.name), "{msg}"),
@@ -229,6 +229,7 @@ fn lists_devices_and_selects() {
     let bad = GpuOptions {
         device: Some(DeviceSelector::Index(devices.len())),
         validation: Validation::Off,
+        ..Default::default()
     };
     assert!(matches!(Gpu::new(&bad), Err(Error::NoDevice(_))));
 }
@@ -299,6 +300,7 @@ fn rejects_bad_input_before_allocating() {
     let other = Gpu::new(&GpuOptions {
         device: None,
         validation: Validation::Off,
+        ..Default::default()
     })
     .unwrap();
     let foreign = other.upload_table(&ramp_table(2)).unwrap();
@@ -518,6 +520,7 @@ fn kernel_rejects_bad_runs_before_allocating() {
     let other = Gpu::new(&GpuOptions {
         device: None,
         validation: Validation::Off,
+        ..Default::default()
     })
     .unwrap();
     let foreign = other.kernel(&code, &[], 64, 8).unwrap();

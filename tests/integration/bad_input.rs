@@ -65,8 +65,7 @@ fn voxcast(args: &[&str], capped: bool) -> Run {
     };
     let started = Instant::now();
     let mut child = command
-        .args(args)
-        .env("VOXCAST_VALIDATION", "1")
+        .args(args) // VOXCAST_VALIDATION is inherited (CI requires the layer)
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
         .spawn()

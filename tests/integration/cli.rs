@@ -7,10 +7,10 @@ use std::time::Instant;
 
 use crate::common::files;
 
+/// Runs the binary; it inherits VOXCAST_VALIDATION (CI requires the layer).
 fn voxcast(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_voxcast"))
         .args(args)
-        .env("VOXCAST_VALIDATION", "1")
         .output()
         .expect("the voxcast binary runs")
 }
@@ -136,6 +136,70 @@ fn devices_lists_at_least_one_device() {
         .next()
         .unwrap()
         .starts_with("0: "));
+}
+
+/// `devices --json` gives every device with its type, driver, API version
+/// and limits, and the automatic choice.
+#[test]
+fn devices_json_lists_types_drivers_and_limits() {
+    let out = voxcast(&["devices", "--json"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let devices = report["devices"].as_array().unwrap();
+    assert!(!devices.is_empty());
+    let chosen = report["automatic_choice"].as_u64().unwrap() as usize;
+    assert!(chosen < devices.len());
+    for d in devices {
+        for key in ["name", "device_type", "driver_name", "api_version"] {
+            assert!(d[key].is_string(), "{key} in {d}");
+        }
+        let limits = &d["limits"];
+        for key in [
+            "max_image_dimension_3d",
+            "max_storage_buffer_range",
+            "max_uniform_buffer_range",
+            "max_memory_allocation_size",
+        ] {
+            assert!(limits[key].as_u64().unwrap() > 0, "{key} in {limits}");
+        }
+    }
+}
+
+/// A fence timeout far below a frame's time ends the run with an error that
+/// names the device and the limit, writes no image, and does not hang.
+#[test]
+fn a_submission_past_the_fence_timeout_is_a_clear_error() {
+    let png = scratch("timeout.png");
+    let _ = std::fs::remove_file(&png);
+    let started = Instant::now();
+    let out = voxcast(&[
+        "render",
+        "--fence-timeout",
+        "0.000001",
+        "--out",
+        png.to_str().unwrap(),
+    ]);
+    let message = stderr(&out);
+    assert!(!out.status.success(), "{message}");
+    assert!(!message.contains("panicked"), "{message}");
+    assert!(
+        message.contains("did not finish a submission within 1µs")
+            && message.contains("--fence-timeout"),
+        "{message}"
+    );
+    assert!(!png.exists(), "an image was written");
+    assert!(
+        started.elapsed().as_secs() < 30,
+        "took {:?}",
+        started.elapsed()
+    );
+    for bad in ["0", "-1", "nan", "soon"] {
+        let out = voxcast(&["render", "--fence-timeout", bad, "--size", "8x8"]);
+        assert!(
+            !out.status.success() && !stderr(&out).contains("panicked"),
+            "{bad}"
+        );
+    }
 }
 
 /// Every case must fail with a message that says what is wrong, and not panic.
