@@ -445,32 +445,6 @@ pub(crate) fn choose(devices: &[DeviceInfo], selector: Option<&DeviceSelector>) 
     }
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn device(index: usize, device_type: &str, has_compute_queue: bool) -> DeviceInfo {
-        let mut info = crate::testing::gpu().info().clone();
-        info.index = index;
-        info.device_type = device_type.into();
-        info.has_compute_queue = has_compute_queue;
-        info
-    }
-
-    /// A discrete GPU wins over lavapipe listed first; a device without a
-    /// compute queue is never chosen.
-    #[test]
-    fn automatic_choice_prefers_gpus_with_compute() {
-        let cpu_first = [device(0, "cpu", true), device(1, "discrete", true)];
-        assert_eq!(automatic_choice(&cpu_first), Some(1));
-        let no_compute = [device(0, "discrete", false), device(1, "cpu", true)];
-        assert_eq!(automatic_choice(&no_compute), Some(1));
-        assert_eq!(choose(&no_compute, None).unwrap(), 1);
-        let by_index = choose(&no_compute, Some(&DeviceSelector::Index(0)));
-        assert!(matches!(by_index, Err(Error::NoDevice(m)) if m.contains("no compute queue")));
-        assert_eq!(automatic_choice(&[device(0, "discrete", false)]), None);
-    }
-}
 
 /// The logical device and everything about it the other modules consult.
 /// `Drop` waits for the device, destroys it, then the instance (field order).
@@ -591,5 +565,32 @@ impl Drop for Context {
             let _ = self.device.device_wait_idle();
             self.device.destroy_device(None);
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn device(index: usize, device_type: &str, has_compute_queue: bool) -> DeviceInfo {
+        let mut info = crate::testing::gpu().info().clone();
+        info.index = index;
+        info.device_type = device_type.into();
+        info.has_compute_queue = has_compute_queue;
+        info
+    }
+
+    /// A discrete GPU wins over lavapipe listed first; a device without a
+    /// compute queue is never chosen.
+    #[test]
+    fn automatic_choice_prefers_gpus_with_compute() {
+        let cpu_first = [device(0, "cpu", true), device(1, "discrete", true)];
+        assert_eq!(automatic_choice(&cpu_first), Some(1));
+        let no_compute = [device(0, "discrete", false), device(1, "cpu", true)];
+        assert_eq!(automatic_choice(&no_compute), Some(1));
+        assert_eq!(choose(&no_compute, None).unwrap(), 1);
+        let by_index = choose(&no_compute, Some(&DeviceSelector::Index(0)));
+        assert!(matches!(by_index, Err(Error::NoDevice(m)) if m.contains("no compute queue")));
+        assert_eq!(automatic_choice(&[device(0, "discrete", false)]), None);
     }
 }
