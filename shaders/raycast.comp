@@ -52,6 +52,7 @@ struct ParamsData {
     uvec2 image_size;  vec2 pixel_scale;    // pixels; 2 / image_size
     ivec3 brick_dims;  uint jitter_seed;    // SKIP_EMPTY: bricks along x, y, z; JITTER's seed
     vec4 shading;      // LIGHTING: ambient, diffuse, specular, shininess
+    vec3 inv_forward;  float pad1;          // 1 / forward (host-computed, shared by orthographic rays)
 };
 layout(std140, set = 0, binding = 3) uniform Params {
     ParamsData data;
@@ -86,24 +87,38 @@ layout(set = 0, binding = 5, r8ui) uniform readonly uimage3D empty_space;
 layout(set = 0, binding = 6, r32ui) uniform readonly uimage3D clear_cells;
 #endif
 
+// Ray geometry is `precise` (NoContraction): a device may otherwise fuse or
+// reorder its multiply-adds, and where a sample's segment is picked by
+// truncation an ulp there becomes a sample more or fewer. Additions and
+// products are correctly rounded on every Vulkan device, so precise geometry
+// built of them alone is bit-identical to the CPU's; that is all of the
+// orthographic geometry (its reciprocal direction comes from the host).
+// Perspective rays need a square root and a reciprocal per ray, which devices
+// approximate: there a rare pixel may take one sample more or fewer than the
+// CPU (tests/integration/gpu_matches_cpu.rs bounds their share).
 struct Ray {
     vec3 origin;
-    vec3 dir; // unit length, so t is a world distance
+    vec3 dir;     // unit length, so t is a world distance
+    vec3 inv_dir; // 1 / dir, infinite where dir is 0
 };
 
 // The ray through the centre of a pixel; image rows go down, screen y goes up.
 Ray camera_ray(uvec2 pixel) {
-    float x = (float(pixel.x) + 0.5) * params.pixel_scale.x - 1.0;
-    float y = 1.0 - (float(pixel.y) + 0.5) * params.pixel_scale.y;
+    precise float x = (float(pixel.x) + 0.5) * params.pixel_scale.x - 1.0;
+    precise float y = 1.0 - (float(pixel.y) + 0.5) * params.pixel_scale.y;
     int perspective = PERSPECTIVE;
     Ray ray;
     if (perspective != 0) {
-        vec3 d = params.forward + x * params.right + y * params.up;
+        precise vec3 d = params.forward + x * params.right + y * params.up;
+        precise vec3 dir = d / sqrt(dot(d, d));
         ray.origin = params.eye;
-        ray.dir = d / sqrt(dot(d, d));
+        ray.dir = dir;
+        ray.inv_dir = 1.0 / dir;
     } else {
-        ray.origin = params.eye + x * params.right + y * params.up;
+        precise vec3 origin = params.eye + x * params.right + y * params.up;
+        ray.origin = origin;
         ray.dir = params.forward;
+        ray.inv_dir = params.inv_forward;
     }
     return ray;
 }
@@ -124,8 +139,8 @@ vec2 intersect_box(Ray ray) {
                 return vec2(1.0, 0.0);
             }
         } else {
-            float t0 = (lo - o) / d;
-            float t1 = (hi - o) / d;
+            precise float t0 = (lo - o) * ray.inv_dir[axis];
+            precise float t1 = (hi - o) * ray.inv_dir[axis];
             t_enter = max(t_enter, min(t0, t1));
             t_exit = min(t_exit, max(t0, t1));
         }
@@ -190,8 +205,9 @@ vec3 shade(vec3 rgb, vec3 v, vec3 dir) {
 
 // The voxel coordinates of sample number j (counted from the ray's start).
 vec3 sample_position(Ray ray, float t_start, int j) {
-    vec3 p = ray.origin + (t_start + float(j) * params.sample_step) * ray.dir;
-    return (p - params.box_min) * params.inv_spacing;
+    precise vec3 p = ray.origin + (t_start + float(j) * params.sample_step) * ray.dir;
+    precise vec3 v = (p - params.box_min) * params.inv_spacing;
+    return v;
 }
 
 // A sample classified at v, shaded with LIGHTING.
@@ -302,7 +318,7 @@ float jitter_offset(uvec2 pixel) {
 // an `if` there runs for all lanes of a SIMD vector whenever one takes it.
 vec4 march(Ray ray, uvec2 pixel, out uint samples) {
     int n = OVERSAMPLE;
-    vec2 span = intersect_box(ray);
+    precise vec2 span = intersect_box(ray);
 #if JITTER
     span.x += jitter_offset(pixel) * params.unit_step;
 #endif
@@ -310,9 +326,10 @@ vec4 march(Ray ray, uvec2 pixel, out uint samples) {
     float alpha = 0.0;
     samples = 0u;
     if (span.x <= span.y) {
-        float unit_length = (span.y - span.x) * params.inv_unit_step;
+        precise float unit_length = (span.y - span.x) * params.inv_unit_step;
         int segments = int(unit_length) + 1;
-        int last_count = min(n, int((unit_length - float(segments - 1)) * float(n)) + 1);
+        precise float last_samples = (unit_length - float(segments - 1)) * float(n);
+        int last_count = min(n, int(last_samples) + 1);
         float inv_n = 1.0 / float(n);
 #if SKIP_EMPTY
         vec3 segment_voxels = ray.dir * (float(n) * params.sample_step) * params.inv_spacing;

@@ -63,6 +63,12 @@ pub struct RaycastParams {
     /// Lighting: ambient, diffuse, specular coefficients and the shininess
     /// exponent (scenes with lighting; zero otherwise).
     pub shading: [f32; 4],
+    /// 1 / forward per axis (infinite where forward's is 0), computed here
+    /// once: orthographic rays share it, so every device's slab test
+    /// multiplies by the same reciprocal instead of dividing by its own.
+    pub inv_forward: [f32; 3],
+    /// std140 padding.
+    pub pad1: f32,
 }
 
 impl RaycastParams {
@@ -103,6 +109,8 @@ impl RaycastParams {
             shading: scene.lighting.map_or([0.0; 4], |l| {
                 [l.ambient, l.diffuse, l.specular, l.shininess]
             }),
+            inv_forward: basis.forward.recip().into(),
+            pad1: 0.0,
         })
     }
 }
@@ -138,6 +146,8 @@ mod tests {
             "brick_dims" => offset_of!(RaycastParams, brick_dims),
             "jitter_seed" => offset_of!(RaycastParams, jitter_seed),
             "shading" => offset_of!(RaycastParams, shading),
+            "inv_forward" => offset_of!(RaycastParams, inv_forward),
+            "pad1" => offset_of!(RaycastParams, pad1),
             other => panic!("the shader's Params has a member `{other}` that RaycastParams lacks"),
         }
     }
@@ -147,8 +157,8 @@ mod tests {
     fn layout_matches_the_shader() {
         let (members, size) = crate::shader::tests::params_layout();
         assert_eq!(size_of::<RaycastParams>(), size as usize);
-        // 23 fields on the Rust side: the shader must name every one of them.
-        assert_eq!(members.len(), 23);
+        // 25 fields on the Rust side: the shader must name every one of them.
+        assert_eq!(members.len(), 25);
         for (name, offset) in &members {
             assert_eq!(rust_offset(name), *offset as usize, "member {name}");
         }

@@ -12,6 +12,7 @@ use crate::params::RaycastParams;
 use crate::scene::Scene;
 use crate::skip::{ClearCells, Skipping, BRICK_SIZE};
 use crate::Result;
+pub use raycast::Arithmetic;
 use raycast::{Params, Raycaster, Spec};
 use real::Real;
 
@@ -75,11 +76,17 @@ impl<R: Real> Bound<R> {
         })
     }
 
-    /// The ray caster over this data.
+    /// The ray caster over this data, in the shader's order of operations.
     pub fn raycaster(&self) -> Raycaster<'_, R> {
+        self.raycaster_in(Arithmetic::Shader)
+    }
+
+    /// The ray caster over this data, in the given order of operations.
+    pub fn raycaster_in(&self, arithmetic: Arithmetic) -> Raycaster<'_, R> {
         Raycaster {
             params: self.params,
             spec: self.spec,
+            arithmetic,
             volume: &self.volume,
             table: &self.table,
             empty_space: &self.empty_space,
@@ -95,8 +102,14 @@ impl<R: Real> Bound<R> {
 
 /// Renders a scene on the CPU in precision R.
 pub fn render<R: Real>(scene: &Scene) -> Result<CpuFrame> {
+    render_in::<R>(scene, Arithmetic::Shader)
+}
+
+/// Renders a scene on the CPU in precision R and the given order of
+/// operations (`Arithmetic::Reordered` is for testing comparisons only).
+pub fn render_in<R: Real>(scene: &Scene, arithmetic: Arithmetic) -> Result<CpuFrame> {
     let bound = Bound::<R>::new(scene)?;
-    let caster = bound.raycaster();
+    let caster = bound.raycaster_in(arithmetic);
     let [width, height] = bound.size();
     let results: Vec<([f32; 4], u32)> = (0..width * height)
         .into_par_iter()

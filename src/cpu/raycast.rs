@@ -1,6 +1,7 @@
 //! The CPU port of shaders/raycast.comp. Read the two side by side: same
 //! functions, same order of operations, so that in f32 they agree with
-//! lavapipe to rounding (and in f64 give references).
+//! lavapipe to rounding (and in f64 give references). `Arithmetic::Reordered`
+//! evaluates some of them in another order a Vulkan device may legally use.
 
 use super::real::{Real, V3};
 use crate::correction::{composite, Correction, Scheme, MAX_OVERSAMPLE};
@@ -32,6 +33,7 @@ pub struct Params<R> {
     pub brick_dims: [i32; 3],
     pub jitter_seed: u32,
     pub shading: [R; 4],
+    pub inv_forward: V3<R>,
 }
 
 impl<R: Real> Params<R> {
@@ -60,6 +62,7 @@ impl<R: Real> Params<R> {
             brick_dims: p.brick_dims,
             jitter_seed: p.jitter_seed,
             shading: p.shading.map(R::of),
+            inv_forward: V3::of(p.inv_forward),
         }
     }
 }
@@ -81,12 +84,28 @@ pub struct Spec {
     pub skip_empty: bool,
 }
 
+/// The order in which the CPU evaluates the shader's arithmetic.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Arithmetic {
+    /// The shader's order, as written (the reference: lavapipe evaluates so).
+    #[default]
+    Shader,
+    /// An order a Vulkan device may use instead: outside `precise` code
+    /// multiply-adds fuse (trilinear and table interpolation); divisions are
+    /// a product with the reciprocal, and a square root is the reciprocal of
+    /// an inverse square root (each rounded once; the spec allows more). It
+    /// exists only to test how the GPU comparison accounts for such a device,
+    /// and is never a reference.
+    Reordered,
+}
+
 /// What a pipeline binds: constants, the volume (normalised values, x
 /// fastest), the transfer-function table and (SKIP_EMPTY) the empty-space
 /// grid (`crate::skip::bricks::EmptySpace::distances`) and the clear-cell bits.
 pub struct Raycaster<'a, R> {
     pub params: Params<R>,
     pub spec: Spec,
+    pub arithmetic: Arithmetic,
     pub volume: &'a [R],
     pub table: &'a [[R; 4]],
     pub empty_space: &'a [u8],
@@ -102,14 +121,40 @@ pub struct SegmentLayout<R> {
     pub last_count: usize,
 }
 
-/// A ray: origin and unit direction, so t is a world distance.
+/// A ray: origin and unit direction, so t is a world distance, and the
+/// direction's reciprocal (infinite where it is 0).
 #[derive(Debug, Clone, Copy)]
 pub struct Ray<R> {
     pub origin: V3<R>,
     pub dir: V3<R>,
+    pub inv_dir: V3<R>,
 }
 
 impl<R: Real> Raycaster<'_, R> {
+    /// `a + f * (b - a)`, a multiply-add the device may fuse outside precise code.
+    fn lerp(&self, a: R, b: R, f: R) -> R {
+        match self.arithmetic {
+            Arithmetic::Shader => a + f * (b - a),
+            Arithmetic::Reordered => f.mul_add(b - a, a),
+        }
+    }
+
+    /// `a / b` as the device may compute it.
+    fn divide(&self, a: R, b: R) -> R {
+        match self.arithmetic {
+            Arithmetic::Shader => a / b,
+            Arithmetic::Reordered => a * (R::one() / b),
+        }
+    }
+
+    /// `sqrt(x)` as the device may compute it.
+    fn sqrt(&self, x: R) -> R {
+        match self.arithmetic {
+            Arithmetic::Shader => x.sqrt(),
+            Arithmetic::Reordered => R::one() / (R::one() / x.sqrt()),
+        }
+    }
+
     /// `imageLoad(volume, i).r`.
     fn load(&self, i: [i32; 3]) -> R {
         let [nx, ny, _] = self.params.dims;
@@ -122,16 +167,25 @@ impl<R: Real> Raycaster<'_, R> {
         let half = R::of(0.5);
         let x = (R::of_int(pixel[0] as i64) + half) * p.pixel_scale[0] - R::one();
         let y = R::one() - (R::of_int(pixel[1] as i64) + half) * p.pixel_scale[1];
+        let one = R::one();
         if self.spec.perspective {
             let d = p.forward + p.right * x + p.up * y;
+            let length = self.sqrt(d.dot(d));
+            let dir = V3::new(
+                self.divide(d.x, length),
+                self.divide(d.y, length),
+                self.divide(d.z, length),
+            );
             Ray {
                 origin: p.eye,
-                dir: d / d.dot(d).sqrt(),
+                dir,
+                inv_dir: V3::new(one / dir.x, one / dir.y, one / dir.z),
             }
         } else {
             Ray {
                 origin: p.eye + p.right * x + p.up * y,
                 dir: p.forward,
+                inv_dir: p.inv_forward,
             }
         }
     }
@@ -150,8 +204,8 @@ impl<R: Real> Raycaster<'_, R> {
                     return (R::one(), R::zero());
                 }
             } else {
-                let t0 = (lo - o) / d;
-                let t1 = (hi - o) / d;
+                let t0 = (lo - o) * ray.inv_dir.axis(axis);
+                let t1 = (hi - o) * ray.inv_dir.axis(axis);
                 t_enter = t_enter.max(t0.min(t1));
                 t_exit = t_exit.min(t0.max(t1));
             }
@@ -185,13 +239,13 @@ impl<R: Real> Raycaster<'_, R> {
         let c101 = self.load([i[0] + 1, i[1], i[2] + 1]);
         let c011 = self.load([i[0], i[1] + 1, i[2] + 1]);
         let c111 = self.load([i[0] + 1, i[1] + 1, i[2] + 1]);
-        let c00 = c000 + f.x * (c100 - c000);
-        let c10 = c010 + f.x * (c110 - c010);
-        let c01 = c001 + f.x * (c101 - c001);
-        let c11 = c011 + f.x * (c111 - c011);
-        let c0 = c00 + f.y * (c10 - c00);
-        let c1 = c01 + f.y * (c11 - c01);
-        c0 + f.z * (c1 - c0)
+        let c00 = self.lerp(c000, c100, f.x);
+        let c10 = self.lerp(c010, c110, f.x);
+        let c01 = self.lerp(c001, c101, f.x);
+        let c11 = self.lerp(c011, c111, f.x);
+        let c0 = self.lerp(c00, c10, f.y);
+        let c1 = self.lerp(c01, c11, f.y);
+        self.lerp(c0, c1, f.z)
     }
 
     /// Transfer function: the value's table coordinate, linear between entries.
@@ -202,7 +256,7 @@ impl<R: Real> Raycaster<'_, R> {
         let f = x - R::of_int(i as i64);
         let lo = self.table[i as usize];
         let hi = self.table[i as usize + 1];
-        std::array::from_fn(|c| lo[c] + f * (hi[c] - lo[c]))
+        std::array::from_fn(|c| self.lerp(lo[c], hi[c], f))
     }
 
     /// Blinn-Phong with a headlight, the normal by central differences (LIGHTING).
@@ -340,11 +394,8 @@ impl<R: Real> Raycaster<'_, R> {
         }
         let unit_length = (t_exit - t_enter) * self.params.inv_unit_step;
         let segments = unit_length.trunc_i32() as usize + 1;
-        let last_count = n.min(
-            ((unit_length - R::of_int(segments as i64 - 1)) * R::of_int(n as i64)).trunc_i32()
-                as usize
-                + 1,
-        );
+        let last_samples = (unit_length - R::of_int(segments as i64 - 1)) * R::of_int(n as i64);
+        let last_count = n.min(last_samples.trunc_i32() as usize + 1);
         Some(SegmentLayout {
             t_enter,
             segments,

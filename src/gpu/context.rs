@@ -445,7 +445,6 @@ pub(crate) fn choose(devices: &[DeviceInfo], selector: Option<&DeviceSelector>) 
     }
 }
 
-
 /// The logical device and everything about it the other modules consult.
 /// `Drop` waits for the device, destroys it, then the instance (field order).
 pub(crate) struct Context {
