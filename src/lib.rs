@@ -7,6 +7,7 @@
 //! [`metrics::difference`] compares the two.
 
 pub mod camera;
+pub mod compare;
 pub mod correction;
 pub mod correction_bench;
 pub mod cpu;

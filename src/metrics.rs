@@ -30,6 +30,16 @@ impl Difference {
 /// Compares two images channel by channel. A NaN anywhere counts as an
 /// infinite difference, so it cannot hide.
 pub fn difference(a: &Image, b: &Image) -> Result<Difference> {
+    difference_where(a, b, |_| true)
+}
+
+/// `difference` over the pixels (row-major indices) that `include` admits:
+/// means are over those pixels (0 where there are none).
+pub fn difference_where(
+    a: &Image,
+    b: &Image,
+    include: impl Fn(usize) -> bool,
+) -> Result<Difference> {
     if (a.width, a.height) != (b.width, b.height) {
         return Err(Error::input(format!(
             "cannot compare a {}x{} image with a {}x{} one",
@@ -40,7 +50,12 @@ pub fn difference(a: &Image, b: &Image) -> Result<Difference> {
     let mut sum = [0.0f64; 4];
     let mut worst = (0.0f64, 0usize);
     let mut differing = 0;
+    let mut included = 0usize;
     for (i, (pa, pb)) in a.pixels.iter().zip(&b.pixels).enumerate() {
+        if !include(i) {
+            continue;
+        }
+        included += 1;
         let mut differs = false;
         for c in 0..4 {
             let d = (pa[c] as f64 - pb[c] as f64).abs();
@@ -54,7 +69,7 @@ pub fn difference(a: &Image, b: &Image) -> Result<Difference> {
         }
         differing += differs as usize;
     }
-    let n = a.pixels.len().max(1) as f64;
+    let n = included.max(1) as f64;
     Ok(Difference {
         max_abs,
         mean_abs: sum.map(|s| s / n),

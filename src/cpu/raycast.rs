@@ -90,12 +90,12 @@ pub enum Arithmetic {
     /// The shader's order, as written (the reference: lavapipe evaluates so).
     #[default]
     Shader,
-    /// An order a Vulkan device may use instead: outside `precise` code
-    /// multiply-adds fuse (trilinear and table interpolation); divisions are
-    /// a product with the reciprocal, and a square root is the reciprocal of
-    /// an inverse square root (each rounded once; the spec allows more). It
-    /// exists only to test how the GPU comparison accounts for such a device,
-    /// and is never a reference.
+    /// What a Vulkan device may compute instead: outside `precise` code
+    /// multiply-adds fuse (trilinear and table interpolation); a division is
+    /// a product with a reciprocal two ulp high, and a square root the
+    /// reciprocal of an inverse square root two ulp low (the spec allows 2.5
+    /// ulp for a division, 2 for inversesqrt). It exists only to test how the
+    /// GPU comparison accounts for such a device, and is never a reference.
     Reordered,
 }
 
@@ -139,19 +139,31 @@ impl<R: Real> Raycaster<'_, R> {
         }
     }
 
+    /// `1 / x` as the device may compute it (`Reordered`: two ulp high).
+    fn reciprocal(&self, x: R) -> R {
+        match self.arithmetic {
+            Arithmetic::Shader => R::one() / x,
+            Arithmetic::Reordered => (R::one() / x) * (R::one() + R::epsilon() + R::epsilon()),
+        }
+    }
+
     /// `a / b` as the device may compute it.
     fn divide(&self, a: R, b: R) -> R {
         match self.arithmetic {
             Arithmetic::Shader => a / b,
-            Arithmetic::Reordered => a * (R::one() / b),
+            Arithmetic::Reordered => a * self.reciprocal(b),
         }
     }
 
-    /// `sqrt(x)` as the device may compute it.
+    /// `sqrt(x)` as the device may compute it (`Reordered`: the reciprocal of
+    /// an inverse square root two ulp low).
     fn sqrt(&self, x: R) -> R {
         match self.arithmetic {
             Arithmetic::Shader => x.sqrt(),
-            Arithmetic::Reordered => R::one() / (R::one() / x.sqrt()),
+            Arithmetic::Reordered => {
+                let two_ulp = R::epsilon() + R::epsilon();
+                self.reciprocal((R::one() / x.sqrt()) * (R::one() - two_ulp))
+            }
         }
     }
 
@@ -167,7 +179,6 @@ impl<R: Real> Raycaster<'_, R> {
         let half = R::of(0.5);
         let x = (R::of_int(pixel[0] as i64) + half) * p.pixel_scale[0] - R::one();
         let y = R::one() - (R::of_int(pixel[1] as i64) + half) * p.pixel_scale[1];
-        let one = R::one();
         if self.spec.perspective {
             let d = p.forward + p.right * x + p.up * y;
             let length = self.sqrt(d.dot(d));
@@ -179,7 +190,11 @@ impl<R: Real> Raycaster<'_, R> {
             Ray {
                 origin: p.eye,
                 dir,
-                inv_dir: V3::new(one / dir.x, one / dir.y, one / dir.z),
+                inv_dir: V3::new(
+                    self.reciprocal(dir.x),
+                    self.reciprocal(dir.y),
+                    self.reciprocal(dir.z),
+                ),
             }
         } else {
             Ray {

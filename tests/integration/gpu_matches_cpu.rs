@@ -1,22 +1,26 @@
 //! The GPU ray caster against the f32 CPU reference: every correction, every
-//! N in {1, 2, 3, 5, 8, 16}, both projections, every native voxel type.
+//! N in {1, 2, 3, 5, 8, 16, 32}, both projections, every native voxel type.
 //!
 //! Early termination is off in the matrix: it is a threshold, so a 1-ulp
 //! difference in opacity can stop one ray a segment before the other (a
 //! difference of up to 1 - threshold in that pixel). It has its own test below.
 
 use crate::common::{self, bounds};
+use voxcast::compare::FrameComparison;
+use voxcast::cpu::Arithmetic;
 use voxcast::metrics::difference;
-use voxcast::{cpu, gpu, Correction, Projection, Sampling, VoxelType};
+use voxcast::{cpu, gpu, Camera, Correction, Projection, Sampling, VoxelType};
 
-/// The oversampling factors the foundation's tests cover.
-const FACTORS: [u32; 6] = [1, 2, 3, 5, 8, 16];
+/// The oversampling factors the comparison covers.
+const FACTORS: [u32; 7] = [1, 2, 3, 5, 8, 16, 32];
 
+/// Every case is held to the device's bound, counting the pixels whose
+/// sample counts differ (none may on lavapipe).
 #[test]
 fn every_correction_factor_projection_and_voxel_type() {
     let gpu = common::gpu();
     let lavapipe = common::is_lavapipe(&gpu);
-    let bound = bounds::gpu_against_cpu(&gpu);
+    let bound = bounds::frame_bound(&gpu);
     let mut failures = Vec::new();
     let mut cases = 0;
     let mut worst = (0.0f64, String::new());
@@ -32,25 +36,24 @@ fn every_correction_factor_projection_and_voxel_type() {
                     let on_gpu = gpu::raycast::render(&gpu, &scene).unwrap();
                     common::assert_no_validation_errors(&gpu);
                     let on_cpu = cpu::render::<f32>(&scene).unwrap();
-                    let diff = difference(&on_gpu.image, &on_cpu.image).unwrap();
+                    let compared = compare(&on_gpu, &on_cpu);
+                    let diff = compared.matched;
                     if diff.max() > worst.0 {
                         worst = (diff.max(), label.clone());
                     }
                     if diff.mean() > worst_mean.0 {
                         worst_mean = (diff.mean(), label.clone());
                     }
-                    if !bound.admits(&diff) {
-                        failures.push(format!("{label}: {diff:?}"));
+                    if let Err(e) = bound.check(&compared) {
+                        failures.push(format!("{label}: {e}"));
                     }
                     // On lavapipe the ray geometry is bit-identical, so every pixel
-                    // takes the same samples; on float volumes, methods without
-                    // transcendentals or divisions in the compositing path match bit
-                    // for bit (UNORM volumes differ in the last bit of the conversion
-                    // to float: the CPU divides by 255 or 65535, lavapipe need not).
+                    // takes the same samples (the bound allows no mismatch); on float
+                    // volumes, methods without transcendentals or divisions in the
+                    // compositing path match bit for bit (UNORM volumes differ in the
+                    // last bit of the conversion to float: the CPU divides by 255 or
+                    // 65535, lavapipe need not).
                     if lavapipe {
-                        if on_gpu.sample_counts != on_cpu.sample_counts {
-                            failures.push(format!("{label}: sample counts differ"));
-                        }
                         let exact_path =
                             matches!(correction, Correction::None | Correction::Table) || n == 1;
                         let bit_exact = exact_path && voxel_type == VoxelType::F32;
@@ -73,6 +76,80 @@ fn every_correction_factor_projection_and_voxel_type() {
         failures.len(),
         failures.join("\n")
     );
+}
+
+/// The any-device comparison holds against the CPU in another legal order
+/// of operations (`Arithmetic::Reordered`): on lavapipe that proves the
+/// accounting a real GPU needs, since the reordering moves some pixels'
+/// sample counts. Counts depend on the geometry alone, and move only where a
+/// ray's length in samples lies within a few ulps of a whole number: so one
+/// correction serves, and frames are larger than the matrix's and seen from
+/// three sides (a move is a rare event), and skipping is off (it leaps over the empty segments where most
+/// rays end, whose counts then cannot move). Orthographic geometry is exact
+/// on every device: no count may move there.
+#[test]
+fn a_legally_reordered_cpu_passes_the_any_device_comparison() {
+    let gpu = common::gpu();
+    let (mut mismatches, mut pixels) = (0, 0);
+    let mut worst_share = (0.0f64, String::new());
+    let mut failures = Vec::new();
+    for projection in [Projection::Orthographic, Projection::Perspective] {
+        for n in FACTORS {
+            for azimuth in [30.0, 110.0, 200.0] {
+                let mut scene = common::scene(VoxelType::F32, projection, n, Correction::None);
+                let extent = scene.volume.extent();
+                scene.camera = Camera {
+                    background: scene.camera.background,
+                    ..Camera::orbit(extent, azimuth, 40.0, projection, 160, 120)
+                };
+                scene.sampling.termination = Sampling::NO_TERMINATION;
+                scene.sampling.skip_empty = false;
+                let label = format!("{projection:?} N={n} azimuth {azimuth}");
+                let on_gpu = gpu::raycast::render(&gpu, &scene).unwrap();
+                let reordered = cpu::render_in::<f32>(&scene, Arithmetic::Reordered).unwrap();
+                let compared = compare(&on_gpu, &reordered);
+                if let Err(e) = voxcast::compare::ANY_DEVICE.check(&compared) {
+                    failures.push(format!("{label}: {e}"));
+                }
+                if projection == Projection::Orthographic && compared.count_mismatches > 0 {
+                    failures.push(format!("{label}: orthographic counts moved"));
+                }
+                mismatches += compared.count_mismatches;
+                pixels += compared.pixels;
+                let share = compared.count_mismatches as f64 / compared.pixels as f64;
+                if share > worst_share.0 {
+                    worst_share = (share, label);
+                }
+            }
+        }
+    }
+    common::assert_no_validation_errors(&gpu);
+    println!(
+        "reordered CPU: {mismatches} of {pixels} pixels ({:.2e}) take another number of \
+         samples than the GPU; worst frame {:.2e} ({})",
+        mismatches as f64 / pixels as f64,
+        worst_share.0,
+        worst_share.1
+    );
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+    if common::is_lavapipe(&gpu) {
+        // Else the reordered mode proves nothing about the accounting.
+        assert!(
+            mismatches > 0,
+            "the reordering moved no pixel's sample count"
+        );
+    }
+}
+
+/// A GPU frame against a CPU frame, pixel by pixel where their counts agree.
+fn compare(on_gpu: &gpu::raycast::GpuFrame, on_cpu: &cpu::CpuFrame) -> FrameComparison {
+    FrameComparison::new(
+        &on_gpu.image,
+        &on_gpu.sample_counts,
+        &on_cpu.image,
+        &on_cpu.sample_counts,
+    )
+    .unwrap()
 }
 
 /// With early termination on, pixels agree within the same bounds except where

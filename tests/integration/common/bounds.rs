@@ -2,30 +2,11 @@
 //! files hold, each defined once with its reason. A bound that belongs to one
 //! test stays beside it.
 
+use voxcast::compare::{FrameBound, ImageBound};
 use voxcast::gpu::Gpu;
-use voxcast::metrics::Difference;
 
-/// Bounds on the per-channel |GPU - CPU| of an image: the largest, and the
-/// largest channel mean.
-#[derive(Debug, Clone, Copy)]
-pub struct ImageBound {
-    pub max_abs: f64,
-    pub mean_abs: f64,
-}
-
-impl ImageBound {
-    /// Whether `diff` lies within both bounds (a NaN does not).
-    pub fn admits(&self, diff: &Difference) -> bool {
-        diff.max() <= self.max_abs && diff.mean() <= self.mean_abs
-    }
-}
-
-/// The foundation's bar for any device: real GPUs may fuse multiply-adds and
-/// approximate pow, sqrt and division.
-pub const ANY_DEVICE: ImageBound = ImageBound {
-    max_abs: 1e-3,
-    mean_abs: 1e-5,
-};
+/// The foundation's image bar for any device (`voxcast::compare::ANY_DEVICE`).
+pub const ANY_DEVICE: ImageBound = voxcast::compare::ANY_DEVICE.image;
 
 /// The bar on lavapipe, which rounds like the CPU except in pow, sqrt,
 /// division and UNORM conversion: measured worst cases 1.6e-6 (max, uint16
@@ -36,12 +17,22 @@ pub const LAVAPIPE: ImageBound = ImageBound {
     mean_abs: 1e-6,
 };
 
-/// The bar for `gpu`: lavapipe's on lavapipe, the foundation's elsewhere.
+/// The image bar for `gpu`: lavapipe's on lavapipe, the foundation's elsewhere.
 pub fn gpu_against_cpu(gpu: &Gpu) -> ImageBound {
+    frame_bound(gpu).image
+}
+
+/// The frame bar for `gpu`: on lavapipe, which computes the CPU's ray
+/// geometry bit for bit, no pixel may take another number of samples and
+/// the image bar is lavapipe's; elsewhere `voxcast::compare::ANY_DEVICE`.
+pub fn frame_bound(gpu: &Gpu) -> FrameBound {
     if super::is_lavapipe(gpu) {
-        LAVAPIPE
+        FrameBound {
+            image: LAVAPIPE,
+            count_mismatch_share: 0.0,
+        }
     } else {
-        ANY_DEVICE
+        voxcast::compare::ANY_DEVICE
     }
 }
 
