@@ -81,17 +81,21 @@ fn allocate(
             )),
         });
     };
-    if req.size > ctx.max_allocation {
-        return Err(Error::OutOfMemory(format!(
-            "{what} needs {} bytes, over maxMemoryAllocationSize {}",
-            req.size, ctx.max_allocation
-        )));
-    }
     let info = vk::MemoryAllocateInfo::default()
         .allocation_size(req.size)
         .memory_type_index(index as u32);
-    let memory = unsafe { ctx.device.allocate_memory(&info, None) }
-        .vk_context(&format!("allocating {} bytes for {what}", req.size))?;
+    // maxMemoryAllocationSize is advice: several drivers allocate more. Try,
+    // and where the driver refuses past it, say so.
+    let memory = match unsafe { ctx.device.allocate_memory(&info, None) } {
+        Err(e) if req.size > ctx.max_allocation => {
+            return Err(Error::OutOfMemory(format!(
+                "{what} needs {} bytes, over maxMemoryAllocationSize {}, and the driver \
+                 refused them ({e}); use a smaller volume or image",
+                req.size, ctx.max_allocation
+            )))
+        }
+        result => result.vk_context(&format!("allocating {} bytes for {what}", req.size))?,
+    };
     let coherent = types[index].property_flags.contains(Flags::HOST_COHERENT);
     Ok(Allocation { memory, coherent })
 }
@@ -267,9 +271,23 @@ impl Image {
             .usage(usage)
             .sharing_mode(vk::SharingMode::EXCLUSIVE)
             .initial_layout(vk::ImageLayout::UNDEFINED);
+        let limits = image_format_limits(ctx, &info, what)?;
+        let (e, max) = (extent, limits.max_extent);
+        if e.width > max.width || e.height > max.height || e.depth > max.depth {
+            return Err(Error::Unsupported(format!(
+                "{what}: {}x{}x{} texels of {format:?} exceed the device's {}x{}x{} for that format",
+                e.width, e.height, e.depth, max.width, max.height, max.depth
+            )));
+        }
         img.image = unsafe { d.create_image(&info, None) }
             .vk_context(&format!("creating {what} ({extent:?}, {format:?})"))?;
         let req = unsafe { d.get_image_memory_requirements(img.image) };
+        if req.size > limits.max_resource_size {
+            return Err(Error::Unsupported(format!(
+                "{what}: {} bytes exceed the device's maxResourceSize {} for {format:?}",
+                req.size, limits.max_resource_size
+            )));
+        }
         img.memory = allocate(ctx, req, DEVICE, what)?.memory;
         img.device_bytes = req.size;
         unsafe { d.bind_image_memory(img.image, img.memory, 0) }
@@ -334,6 +352,32 @@ impl Drop for Image {
             self.ctx.device.destroy_image(self.image, None);
             self.ctx.device.free_memory(self.memory, None);
         }
+    }
+}
+
+/// vkGetPhysicalDeviceImageFormatProperties for an image about to be
+/// created: its format, type, tiling and usage must be supported.
+fn image_format_limits(
+    ctx: &Context,
+    info: &vk::ImageCreateInfo,
+    what: &str,
+) -> Result<vk::ImageFormatProperties> {
+    let result = unsafe {
+        ctx.instance.instance.get_physical_device_image_format_properties(
+            ctx.physical,
+            info.format,
+            info.image_type,
+            info.tiling,
+            info.usage,
+            info.flags,
+        )
+    };
+    match result {
+        Err(vk::Result::ERROR_FORMAT_NOT_SUPPORTED) => Err(Error::Unsupported(format!(
+            "{what}: the device has no {:?} {:?} image with usage {:?}",
+            info.image_type, info.format, info.usage
+        ))),
+        result => result.vk_context("vkGetPhysicalDeviceImageFormatProperties"),
     }
 }
 

@@ -286,10 +286,15 @@ fn rejects_bad_input_before_allocating() {
         Err(Error::Input(_))
     ));
     assert!(matches!(frame(&[], [1, 1]), Err(Error::Input(_))));
-    assert!(matches!(
-        frame(&vec![0; 1 << 20], [1, 1]),
-        Err(Error::Unsupported(_))
-    ));
+    // One block past the device's maxUniformBufferRange (lavapipe 64 KiB;
+    // RADV and ANV report 4 GiB, more than a test should allocate).
+    let range = gpu.info().limits.max_uniform_buffer_range as usize;
+    if range < 1 << 28 {
+        assert!(matches!(
+            frame(&vec![0; range + 16], [1, 1]),
+            Err(Error::Unsupported(_))
+        ));
+    }
     assert!(matches!(
         frame(&uniforms(1, 0), [1 << 20, 1]),
         Err(Error::Unsupported(_))

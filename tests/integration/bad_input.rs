@@ -796,7 +796,9 @@ fn committed_files_are_refused() {
 
 /// A volume within voxcast's limits but beyond the device's: the message
 /// names the file, the device and the Vulkan limit (lavapipe:
-/// maxImageDimension3D 4096).
+/// maxImageDimension3D 4096). The axis is the device's limit plus one; where
+/// that is past voxcast's own 16384 (NVIDIA reports 16384), an axis of 16384
+/// must render instead.
 #[test]
 fn a_volume_beyond_the_device_limit_names_the_file_and_the_limit() {
     let path = scratch("wide.raw", &noise(16385 * 2 * 2));
@@ -823,14 +825,17 @@ fn a_volume_beyond_the_device_limit_names_the_file_and_the_limit() {
         "{}",
         run.stderr
     );
-    let path = scratch("wide.raw", &noise(16384 * 2 * 2));
+    let device_limit = crate::common::gpu().info().limits.max_image_dimension_3d;
+    let axis = device_limit.saturating_add(1).min(16384);
+    let path = scratch("wide.raw", &noise(axis as usize * 2 * 2));
+    let dims = format!("{axis}x2x2");
     let run = voxcast(
         &[
             "render",
             "--volume",
             shown,
             "--dims",
-            "16384x2x2",
+            &dims,
             "--type",
             "uint8",
             "--size",
@@ -841,8 +846,13 @@ fn a_volume_beyond_the_device_limit_names_the_file_and_the_limit() {
         false,
     );
     assert_eq!(path.to_str().unwrap(), shown);
-    assert_eq!(run.code, Some(1), "{}", run.stderr);
     assert!(!run.stderr.contains("panicked"), "{}", run.stderr);
+    if axis <= device_limit {
+        assert_eq!(run.code, Some(0), "{}", run.stderr);
+        assert!(out.exists());
+        return;
+    }
+    assert_eq!(run.code, Some(1), "{}", run.stderr);
     assert!(run.stderr.contains("maxImageDimension3D"), "{}", run.stderr);
     assert!(run.stderr.contains(shown), "{}", run.stderr);
     assert!(!out.exists());
