@@ -1,5 +1,6 @@
 //! Speed without a changed image: empty-space skipping leaves every pixel as
-//! it is (bit for bit, on the CPU and on the GPU) and takes fewer samples;
+//! it is (bit for bit, on the CPU and on lavapipe; on other devices two
+//! modules may round differently) and takes fewer samples;
 //! GPU and CPU skip alike; frames split into several submissions and other
 //! workgroup shapes give the very same image; a new transfer function
 //! rebuilds the empty-space grid. The measurements of these frames that the
@@ -74,7 +75,7 @@ fn skipping_changes_no_pixel_on_the_gpu_and_skips_as_the_cpu_does() {
         let on = gpu::raycast::render(&gpu, &scene).unwrap();
         let off = gpu::raycast::render(&gpu, &without_skipping(&scene)).unwrap();
         common::assert_no_validation_errors(&gpu);
-        assert_eq!(on.image.pixels, off.image.pixels, "{label}");
+        bounds::assert_same_image_across_modules(&gpu, &on.image, &off.image, &label);
         assert!(
             total(&on.sample_counts) < total(&off.sample_counts),
             "{label}"
@@ -96,7 +97,7 @@ fn engine_takes_several_times_fewer_samples_with_skipping() {
     let on = gpu::raycast::render(&gpu, &scene).unwrap();
     let off = gpu::raycast::render(&gpu, &without_skipping(&scene)).unwrap();
     common::assert_no_validation_errors(&gpu);
-    assert_eq!(on.image.pixels, off.image.pixels);
+    bounds::assert_same_image_across_modules(&gpu, &on.image, &off.image, "engine");
     let (a, b) = (total(&on.sample_counts), total(&off.sample_counts));
     println!(
         "engine, 96x96, x5 polyfit: {a} samples skipping, {b} not ({:.1}x fewer)",

@@ -4,6 +4,8 @@
 
 use voxcast::compare::{FrameBound, ImageBound};
 use voxcast::gpu::Gpu;
+use voxcast::metrics::difference;
+use voxcast::Image;
 
 /// The foundation's image bar for any device (`voxcast::compare::ANY_DEVICE`).
 pub const ANY_DEVICE: ImageBound = voxcast::compare::ANY_DEVICE.image;
@@ -40,3 +42,17 @@ pub fn frame_bound(gpu: &Gpu) -> FrameBound {
 /// segment's opacity): F is quadratic there, so the fit is exact and the two
 /// differ by rounding only.
 pub const QUADRATIC_FIT_F32: f64 = 1e-5;
+
+/// Two GPU images of one scene from two shader modules (with and without
+/// skipping): lavapipe compiles both alike, so they agree bit for bit;
+/// another device may contract each module's arithmetic outside the precise
+/// geometry differently, so they agree within the any-device bound.
+#[track_caller]
+pub fn assert_same_image_across_modules(gpu: &Gpu, a: &Image, b: &Image, label: &str) {
+    if super::is_lavapipe(gpu) {
+        assert_eq!(a.pixels, b.pixels, "{label}");
+    } else {
+        let diff = difference(a, b).unwrap();
+        assert!(ANY_DEVICE.admits(&diff), "{label}: {diff:?}");
+    }
+}
