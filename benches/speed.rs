@@ -16,7 +16,7 @@ use voxcast::gpu::raycast::{PreparedScene, Tuning};
 use voxcast::gpu::Gpu;
 use voxcast::{testing, Correction, Sampling, Scene};
 
-#[allow(dead_code)] // the tests' other scenes
+#[allow(dead_code, unused_imports)] // the tests' other scenes
 #[path = "../tests/integration/common/scenes.rs"]
 mod scenes;
 

@@ -14,6 +14,7 @@ pub mod cpu;
 pub mod error;
 pub mod fit_error;
 pub mod gpu;
+pub mod gpu_check;
 pub mod image;
 pub mod metrics;
 pub mod params;

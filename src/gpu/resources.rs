@@ -363,14 +363,16 @@ fn image_format_limits(
     what: &str,
 ) -> Result<vk::ImageFormatProperties> {
     let result = unsafe {
-        ctx.instance.instance.get_physical_device_image_format_properties(
-            ctx.physical,
-            info.format,
-            info.image_type,
-            info.tiling,
-            info.usage,
-            info.flags,
-        )
+        ctx.instance
+            .instance
+            .get_physical_device_image_format_properties(
+                ctx.physical,
+                info.format,
+                info.image_type,
+                info.tiling,
+                info.usage,
+                info.flags,
+            )
     };
     match result {
         Err(vk::Result::ERROR_FORMAT_NOT_SUPPORTED) => Err(Error::Unsupported(format!(

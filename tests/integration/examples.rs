@@ -7,84 +7,27 @@
 //! --test integration examples::` rewrites the goldens from this machine's
 //! renders: look at them before committing.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use crate::common::{self, bounds};
-use voxcast::metrics::{difference, image_error};
-use voxcast::scene_file::{Defaults, SceneFile};
+use voxcast::compare::FrameComparison;
+use voxcast::gpu_check::goldens::{self, quantised, SCENES};
+use voxcast::metrics::image_error;
 use voxcast::study::heat_map;
 use voxcast::{cpu, gpu, Image, Sampling, Scene};
 
-/// Golden images are small, to keep the repository and the test light.
-const GOLDEN_SIZE: [u32; 2] = [128, 128];
-
-/// The scenes and their perceptual thresholds against the golden image:
-/// (file stem, minimum SSIM of the 8-bit images, maximum RMSE in [0, 1]).
-/// On the machine that blessed them the renders match exactly (SSIM 1, RMSE
-/// 0). Other drivers and devices may fuse multiply-adds and approximate pow
-/// and division: the CPU-GPU bound of 1e-3 a channel would give an RMSE of
-/// at most 1e-3 and SSIM above 0.999 (an estimate: no real GPU has run these
-/// yet). The thresholds sit between that and what a real change costs:
-/// `golden_thresholds_catch_small_changes` measured what a two-pixel pan or a
-/// 2% window shift costs on lavapipe: RMSE 0.011 (walnut, window) to 0.117
-/// (walnut, pan), SSIM 0.61 to 0.997; it fails if any such change would pass.
-const SCENES: &[(&str, f64, f64)] = &[
-    ("engine", 0.995, 0.004),
-    ("hydrogen", 0.995, 0.004),
-    ("nucleon", 0.995, 0.004),
-    ("walnut", 0.995, 0.004),
-    ("mri_head", 0.995, 0.004),
-];
-
-fn manifest() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
-
 /// An example scene at the golden size.
 fn example(name: &str) -> Scene {
-    let path = manifest().join(format!("examples/scenes/{name}.toml"));
-    let mut file = SceneFile::read(&path).unwrap_or_else(|e| panic!("{name}: {e}"));
-    file.camera.size = Some(GOLDEN_SIZE);
-    file.build(Defaults::RENDER)
-        .unwrap_or_else(|e| panic!("{name}: {e}"))
+    goldens::example(name).unwrap_or_else(|e| panic!("{name}: {e}"))
 }
 
 fn load_png(path: &Path) -> Option<Image> {
-    let rgb = image::open(path).ok()?.to_rgb8();
-    Some(Image {
-        width: rgb.width(),
-        height: rgb.height(),
-        pixels: rgb
-            .pixels()
-            .map(|p| [0, 1, 2].map(|c| p[c] as f32 / 255.0))
-            .map(|[r, g, b]| [r, g, b, 1.0])
-            .collect(),
-    })
-}
-
-/// The image as its PNG holds it (8 bits a channel).
-fn quantised(image: &Image) -> Image {
-    let rgb = image.to_rgb8();
-    Image {
-        width: image.width,
-        height: image.height,
-        pixels: rgb
-            .pixels()
-            .map(|p| {
-                [
-                    p[0] as f32 / 255.0,
-                    p[1] as f32 / 255.0,
-                    p[2] as f32 / 255.0,
-                    1.0,
-                ]
-            })
-            .collect(),
-    }
+    goldens::load_png(path).ok()
 }
 
 #[test]
 fn every_volume_has_an_example_scene() {
-    let data = manifest().join("../shared/data");
+    let data = goldens::repository("../shared/data");
     for entry in std::fs::read_dir(&data).expect("../shared/data") {
         let path = entry.unwrap().path();
         if path.extension().is_some_and(|e| e == "nrrd") {
@@ -102,8 +45,8 @@ fn every_volume_has_an_example_scene() {
 fn examples_match_their_golden_images() {
     let gpu = common::gpu();
     let bless = std::env::var_os("VOXCAST_BLESS").is_some_and(|v| v == "1");
-    let golden_dir = manifest().join("tests/golden");
-    let out_dir = manifest().join("target/golden");
+    let golden_dir = goldens::repository("tests/golden");
+    let out_dir = goldens::repository("target/golden");
     let mut failures = Vec::new();
     for &(name, min_ssim, max_rmse) in SCENES {
         let scene = example(name);
@@ -153,7 +96,7 @@ fn examples_match_their_golden_images() {
 #[test]
 fn examples_render_alike_on_gpu_and_cpu() {
     let gpu = common::gpu();
-    let bound = bounds::gpu_against_cpu(&gpu);
+    let bound = bounds::frame_bound(&gpu);
     let mut failures = Vec::new();
     for &(name, ..) in SCENES {
         let mut scene = example(name);
@@ -163,13 +106,17 @@ fn examples_render_alike_on_gpu_and_cpu() {
         let on_gpu = gpu::raycast::render(&gpu, &scene).unwrap();
         common::assert_no_validation_errors(&gpu);
         let on_cpu = cpu::render::<f32>(&scene).unwrap();
-        let diff = difference(&on_gpu.image, &on_cpu.image).unwrap();
+        let compared = FrameComparison::new(
+            &on_gpu.image,
+            &on_gpu.sample_counts,
+            &on_cpu.image,
+            &on_cpu.sample_counts,
+        )
+        .unwrap();
+        let diff = compared.matched;
         println!("{name}: max {:.2e}, mean {:.2e}", diff.max(), diff.mean());
-        if !bound.admits(&diff) {
-            failures.push(format!("{name}: {diff:?}"));
-        }
-        if on_gpu.sample_counts != on_cpu.sample_counts {
-            failures.push(format!("{name}: sample counts differ"));
+        if let Err(e) = bound.check(&compared) {
+            failures.push(format!("{name}: {e}"));
         }
     }
     assert!(failures.is_empty(), "{}", failures.join("\n"));

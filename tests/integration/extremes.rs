@@ -7,9 +7,12 @@ use crate::common::{self, bounds};
 use voxcast::correction::MAX_OVERSAMPLE;
 use voxcast::correction_bench::{run_cpu, run_gpu, segment_methods, BenchResult};
 use voxcast::gpu::Gpu;
+use voxcast::gpu_check::extremes::{
+    along_the_faces, blue_to_opaque_red, checkerboard, constant_tf, grazing, orbit, scene_with,
+};
 use voxcast::metrics::difference;
-use voxcast::transfer::{ControlPoint, TransferFunction};
-use voxcast::{cpu, gpu, Camera, Correction, Projection, Sampling, Scene, Volume, Voxels};
+use voxcast::transfer::TransferFunction;
+use voxcast::{cpu, gpu, Correction, Sampling, Scene, Volume, Voxels};
 
 /// N values the bench covers: 1, 2, the foundation's factors and the largest.
 const BENCH_FACTORS: [u32; 8] = [1, 2, 3, 5, 8, 16, 32, MAX_OVERSAMPLE];
@@ -266,47 +269,6 @@ fn thousands_of_random_segments_agree_on_gpu_and_cpu() {
 // ---- whole scenes -------------------------------------------------------
 
 /// A transfer function with one opacity and colour everywhere.
-fn constant_tf(opacity: f32) -> TransferFunction {
-    TransferFunction::new(
-        vec![ControlPoint {
-            x: 0.0,
-            rgba: [0.9, 0.5, 0.2, opacity],
-        }],
-        [0.0, 1.0],
-    )
-    .unwrap()
-}
-
-/// A checkerboard of 0 and 1 voxels, n^3.
-fn checkerboard(n: u32) -> Volume {
-    let values = (0..n * n * n)
-        .map(|i| ((i % n + (i / n) % n + i / (n * n)) % 2) as f32)
-        .collect();
-    Volume::new([n; 3], [1.0; 3], Voxels::F32(values)).unwrap()
-}
-
-fn scene_with(
-    volume: Volume,
-    transfer: TransferFunction,
-    n: u32,
-    correction: Correction,
-    camera: Camera,
-) -> Scene {
-    Scene {
-        volume,
-        transfer,
-        camera,
-        sampling: Sampling {
-            oversample: n,
-            correction,
-            termination: 0.99,
-            jitter: None,
-            skip_empty: true,
-        },
-        lighting: None,
-    }
-}
-
 /// Renders on GPU and CPU for every correction at the given N's, checks for
 /// NaN/Inf and agreement, and returns the GPU frames for extra checks.
 fn render_everywhere(
@@ -339,10 +301,6 @@ fn render_everywhere(
         }
     }
     frames
-}
-
-fn orbit(volume: &Volume, w: u32, h: u32) -> Camera {
-    Camera::orbit(volume.extent(), 25.0, 30.0, Projection::Perspective, w, h)
 }
 
 #[test]
@@ -394,20 +352,7 @@ fn opaque_volume_and_transfer_function_with_opacity_one() {
 fn checkerboard_of_transparent_and_opaque_voxels() {
     let gpu = common::gpu();
     let volume = checkerboard(8);
-    let tf = TransferFunction::new(
-        vec![
-            ControlPoint {
-                x: 0.0,
-                rgba: [0.0, 0.0, 1.0, 0.0],
-            },
-            ControlPoint {
-                x: 1.0,
-                rgba: [1.0, 0.0, 0.0, 1.0],
-            },
-        ],
-        [0.0, 1.0],
-    )
-    .unwrap();
+    let tf = blue_to_opaque_red();
     render_everywhere(
         &gpu,
         "checkerboard",
@@ -450,10 +395,13 @@ fn rays_that_miss_graze_and_run_along_the_box_faces() {
     // outside them miss.
     let volume = checkerboard(8);
     let make = |n, c| {
-        let mut cam = Camera::orbit(volume.extent(), 0.0, 0.0, Projection::Orthographic, 16, 16);
-        cam.view_height = 16.0;
-        cam.background = [0.1, 0.1, 0.1];
-        scene_with(volume.clone(), constant_tf(0.5), n, c, cam)
+        scene_with(
+            volume.clone(),
+            constant_tf(0.5),
+            n,
+            c,
+            along_the_faces(&volume),
+        )
     };
     let frames = render_everywhere(&gpu, "box faces", make, &[1, 5]);
     for (_, frame) in frames {
@@ -478,18 +426,7 @@ fn rays_that_miss_graze_and_run_along_the_box_faces() {
     let grazing = render_everywhere(
         &gpu,
         "grazing",
-        |n, c| {
-            let mut cam = Camera::orbit(
-                volume.extent(),
-                45.0,
-                35.26,
-                Projection::Perspective,
-                31,
-                29,
-            );
-            cam.fov_y_degrees = 40.0;
-            scene_with(volume.clone(), constant_tf(0.5), n, c, cam)
-        },
+        |n, c| scene_with(volume.clone(), constant_tf(0.5), n, c, grazing(&volume)),
         &[1, 16],
     );
     // At N = 16 a ray that stays less than a voxel length in the box takes

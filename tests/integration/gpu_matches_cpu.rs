@@ -1,5 +1,6 @@
 //! The GPU ray caster against the f32 CPU reference: every correction, every
-//! N in {1, 2, 3, 5, 8, 16, 32}, both projections, every native voxel type.
+//! N in {1, 2, 3, 5, 8, 16, 32}, both projections, every native voxel type
+//! (`voxcast::gpu_check::matrix`, which `voxcast check` runs too).
 //!
 //! Early termination is off in the matrix: it is a threshold, so a 1-ulp
 //! difference in opacity can stop one ray a segment before the other (a
@@ -11,8 +12,7 @@ use voxcast::cpu::Arithmetic;
 use voxcast::metrics::difference;
 use voxcast::{cpu, gpu, Camera, Correction, Projection, Sampling, VoxelType};
 
-/// The oversampling factors the comparison covers.
-const FACTORS: [u32; 7] = [1, 2, 3, 5, 8, 16, 32];
+use voxcast::gpu_check::matrix::{self, FACTORS};
 
 /// Every case is held to the device's bound, counting the pixels whose
 /// sample counts differ (none may on lavapipe).
@@ -25,14 +25,13 @@ fn every_correction_factor_projection_and_voxel_type() {
     let mut cases = 0;
     let mut worst = (0.0f64, String::new());
     let mut worst_mean = (0.0f64, String::new());
-    for voxel_type in [VoxelType::U8, VoxelType::U16, VoxelType::F32] {
-        for projection in [Projection::Orthographic, Projection::Perspective] {
-            for n in FACTORS {
-                for correction in Correction::ALL {
-                    let mut scene = common::scene(voxel_type, projection, n, correction);
-                    scene.sampling.termination = Sampling::NO_TERMINATION;
+    for (label, scene) in matrix::cases(false) {
+        let (voxel_type, n) = (scene.volume.voxel_type(), scene.sampling.oversample);
+        let correction = scene.sampling.correction;
+        {
+            {
+                {
                     cases += 1;
-                    let label = format!("{} {projection:?} N={n} {correction}", voxel_type.name());
                     let on_gpu = gpu::raycast::render(&gpu, &scene).unwrap();
                     common::assert_no_validation_errors(&gpu);
                     let on_cpu = cpu::render::<f32>(&scene).unwrap();

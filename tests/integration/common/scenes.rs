@@ -6,34 +6,11 @@ use std::path::Path;
 use voxcast::scene::{DEFAULT_AZIMUTH, DEFAULT_ELEVATION};
 use voxcast::transfer::TransferFunction;
 use voxcast::volume::{marschner_lobb, read_nrrd, Volume};
-use voxcast::{Camera, Correction, Projection, Sampling, Scene, VoxelType};
+use voxcast::{Camera, Projection, Sampling, Scene};
 
-/// A small Marschner-Lobb scene: 32^3 in the given voxel type, 61x47 pixels
-/// (not a multiple of the 8x8 workgroup), a background that is not black.
-pub fn scene(
-    voxel_type: VoxelType,
-    projection: Projection,
-    oversample: u32,
-    correction: Correction,
-) -> Scene {
-    let volume = marschner_lobb(32).unwrap().converted(voxel_type);
-    let (lo, hi) = volume.voxels().range();
-    let mut camera = Camera::orbit(volume.extent(), 30.0, 40.0, projection, 61, 47);
-    camera.background = [0.1, 0.2, 0.3];
-    Scene {
-        transfer: TransferFunction::preset("rings", [lo, hi]).unwrap(),
-        volume,
-        camera,
-        sampling: Sampling {
-            oversample,
-            correction,
-            termination: 0.99,
-            jitter: None,
-            skip_empty: true,
-        },
-        lighting: None,
-    }
-}
+/// The small Marschner-Lobb scene of the GPU = CPU matrix (61x47 pixels,
+/// not a multiple of the workgroup).
+pub use voxcast::gpu_check::matrix::scene;
 
 /// The engine CT (256^3 uint8, empty below slice 73 and above 180) with the
 /// `ramp` transfer function over its range, from the default camera.

@@ -1,0 +1,67 @@
+//! The GPU = CPU matrix: every correction at every N in FACTORS, both
+//! projections, every native voxel type, on a small Marschner-Lobb scene.
+
+use crate::correction::Correction;
+use crate::transfer::TransferFunction;
+use crate::volume::marschner_lobb;
+use crate::{Camera, Projection, Sampling, Scene, VoxelType};
+
+/// The oversampling factors of the matrix.
+pub const FACTORS: [u32; 7] = [1, 2, 3, 5, 8, 16, 32];
+/// The factors of `--quick`: unit sampling, the paper's x5, the largest.
+pub const QUICK_FACTORS: [u32; 3] = [1, 5, 32];
+/// The voxel types of `--quick`: the narrowest and the float.
+pub const QUICK_VOXEL_TYPES: [VoxelType; 2] = [VoxelType::U8, VoxelType::F32];
+
+/// A small Marschner-Lobb scene: 32^3 in the given voxel type, 61x47 pixels
+/// (not a multiple of the 8x8 workgroup), a background that is not black,
+/// early termination at 0.99.
+pub fn scene(
+    voxel_type: VoxelType,
+    projection: Projection,
+    oversample: u32,
+    correction: Correction,
+) -> Scene {
+    let volume = marschner_lobb(32)
+        .expect("a 32^3 volume is valid")
+        .converted(voxel_type);
+    let (lo, hi) = volume.voxels().range();
+    let mut camera = Camera::orbit(volume.extent(), 30.0, 40.0, projection, 61, 47);
+    camera.background = [0.1, 0.2, 0.3];
+    Scene {
+        transfer: TransferFunction::preset("rings", [lo, hi]).expect("a built-in preset"),
+        volume,
+        camera,
+        sampling: Sampling {
+            oversample,
+            correction,
+            termination: 0.99,
+            jitter: None,
+            skip_empty: true,
+        },
+        lighting: None,
+    }
+}
+
+/// The matrix's scenes with labels, early termination off (a threshold: a
+/// 1-ulp difference in opacity may stop one ray a segment before the other).
+pub fn cases(quick: bool) -> Vec<(String, Scene)> {
+    let (types, factors): (&[VoxelType], &[u32]) = match quick {
+        true => (&QUICK_VOXEL_TYPES, &QUICK_FACTORS),
+        false => (&VoxelType::ALL, &FACTORS),
+    };
+    let mut cases = Vec::new();
+    for &voxel_type in types {
+        for projection in [Projection::Orthographic, Projection::Perspective] {
+            for &n in factors {
+                for correction in Correction::ALL {
+                    let mut scene = scene(voxel_type, projection, n, correction);
+                    scene.sampling.termination = Sampling::NO_TERMINATION;
+                    let label = format!("{} {projection:?} N={n} {correction}", voxel_type.name());
+                    cases.push((label, scene));
+                }
+            }
+        }
+    }
+    cases
+}

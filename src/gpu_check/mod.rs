@@ -1,0 +1,125 @@
+//! The device check behind `voxcast check` and `scripts/gpu-check.sh`: on a
+//! device voxcast has never seen, every GPU result against the CPU reference
+//! under the bounds that hold on any Vulkan device (`crate::compare`), and
+//! the golden images and extreme scenes, each case named where it fails.
+//! The integration tests render the same cases.
+
+pub mod extremes;
+pub mod goldens;
+pub mod matrix;
+
+use std::time::Instant;
+
+use crate::compare::{FrameBound, FrameComparison};
+use crate::gpu::Gpu;
+use crate::{cpu, Result, Scene};
+
+/// What one part of the check found.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Section {
+    /// The part: "matrix", "goldens", "extremes", ...
+    pub name: String,
+    /// Cases run.
+    pub cases: usize,
+    /// One line per failed case: what, where, by how much.
+    pub failures: Vec<String>,
+    /// The largest |GPU - CPU| over the cases, and its case.
+    pub worst_max: (f64, String),
+    /// The largest mean |GPU - CPU|, and its case.
+    pub worst_mean: (f64, String),
+    /// Pixels whose sample counts differ, over all cases.
+    pub count_mismatches: usize,
+    /// Pixels compared, over all cases.
+    pub pixels: usize,
+    /// Wall-clock seconds.
+    pub seconds: f64,
+}
+
+impl Section {
+    /// An empty section, its clock started.
+    fn start(name: &str) -> (Section, Instant) {
+        let section = Section {
+            name: name.into(),
+            cases: 0,
+            failures: Vec::new(),
+            worst_max: (0.0, String::new()),
+            worst_mean: (0.0, String::new()),
+            count_mismatches: 0,
+            pixels: 0,
+            seconds: 0.0,
+        };
+        (section, Instant::now())
+    }
+
+    /// Records one GPU-CPU comparison of case `label` under `bound`.
+    fn record(&mut self, label: &str, compared: &FrameComparison, bound: &FrameBound) {
+        self.cases += 1;
+        let d = &compared.matched;
+        if d.max() > self.worst_max.0 {
+            self.worst_max = (d.max(), label.into());
+        }
+        if d.mean() > self.worst_mean.0 {
+            self.worst_mean = (d.mean(), label.into());
+        }
+        self.count_mismatches += compared.count_mismatches;
+        self.pixels += compared.pixels;
+        if let Err(e) = bound.check(compared) {
+            self.failures.push(format!("{label}: {e}"));
+        }
+    }
+
+    /// Whether every case passed.
+    pub fn passed(&self) -> bool {
+        self.failures.is_empty()
+    }
+}
+
+/// Renders `scene` on the GPU and on the CPU (f32) and compares the frames;
+/// a value outside [0, 1] or not finite is reported as an error.
+pub fn gpu_against_cpu(gpu: &Gpu, scene: &Scene) -> Result<FrameComparison> {
+    let on_gpu = crate::gpu::raycast::render(gpu, scene)?;
+    let on_cpu = cpu::render::<f32>(scene)?;
+    for (who, image) in [("GPU", &on_gpu.image), ("CPU", &on_cpu.image)] {
+        let sane = |v: &f32| v.is_finite() && (0.0..=1.0).contains(v);
+        if let Some(i) = image.pixels.iter().position(|p| !p.iter().all(sane)) {
+            return Err(crate::Error::input(format!(
+                "the {who} image has {:?} at pixel {:?}",
+                image.pixels[i],
+                [i as u32 % image.width, i as u32 / image.width]
+            )));
+        }
+    }
+    FrameComparison::new(
+        &on_gpu.image,
+        &on_gpu.sample_counts,
+        &on_cpu.image,
+        &on_cpu.sample_counts,
+    )
+}
+
+/// Runs `scenes` (label, scene) GPU against CPU under `bound` as a section;
+/// a render that fails is a failed case, not the end of the check.
+pub fn compare_scenes(
+    name: &str,
+    gpu: &Gpu,
+    scenes: impl IntoIterator<Item = (String, Scene)>,
+    bound: &FrameBound,
+) -> Section {
+    let (mut section, started) = Section::start(name);
+    for (label, scene) in scenes {
+        match gpu_against_cpu(gpu, &scene) {
+            Ok(compared) => section.record(&label, &compared, bound),
+            Err(e) => {
+                section.cases += 1;
+                section.failures.push(format!("{label}: {e}"));
+            }
+        }
+        for error in gpu.take_validation_errors() {
+            section
+                .failures
+                .push(format!("{label}: validation: {error}"));
+        }
+    }
+    section.seconds = started.elapsed().as_secs_f64();
+    section
+}
