@@ -94,7 +94,7 @@ pub fn grazing(volume: &Volume) -> Camera {
 }
 
 /// A family of scenes by N and correction.
-type MakeScene = Box<dyn Fn(u32, Correction) -> Scene>;
+type MakeScene<'a> = Box<dyn Fn(u32, Correction) -> Scene + 'a>;
 
 /// The extreme scenes, labelled, for every correction. Early termination
 /// is off except where the first sample is opaque (there it stops every
@@ -105,7 +105,7 @@ pub fn cases(quick: bool) -> Vec<(String, Scene)> {
     let smooth12 = marschner_lobb(12).expect("a 12^3 volume is valid");
     let smooth10 = marschner_lobb(10).expect("a 10^3 volume is valid");
     let rings = TransferFunction::preset("rings", [0.0, 1.0]).expect("a built-in preset");
-    let mut families: Vec<(String, MakeScene, Vec<u32>)> = vec![
+    let mut families: Vec<(String, MakeScene<'_>, Vec<u32>)> = vec![
         (
             "opacity 0".into(),
             Box::new(|n, c| {
