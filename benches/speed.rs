@@ -14,7 +14,7 @@ use std::time::Instant;
 
 use voxcast::gpu::raycast::{PreparedScene, Tuning};
 use voxcast::gpu::Gpu;
-use voxcast::{testing, Correction, Sampling, Scene};
+use voxcast::{Correction, Sampling, Scene};
 
 #[allow(dead_code, unused_imports)] // the tests' other scenes
 #[path = "../tests/integration/common/scenes.rs"]
@@ -27,6 +27,35 @@ const MEASUREMENTS: [(&str, fn()); 2] = [
     ("polyfit_against_none", polyfit_against_none),
 ];
 
+/// `--allow-cpu`: measure on a CPU device (lavapipe) too.
+static ALLOW_CPU: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+/// The measured device: the automatic choice with validation off (it would
+/// be timed too); a CPU device only with `--allow-cpu` (exit code 2 else).
+fn bench_gpu() -> voxcast::gpu::Gpu {
+    let options = voxcast::gpu::GpuOptions {
+        validation: voxcast::gpu::Validation::Off,
+        ..voxcast::gpu::GpuOptions::from_env()
+    };
+    let gpu = voxcast::gpu::Gpu::new(&options).unwrap_or_else(|e| {
+        eprintln!("speed: no Vulkan device: {e}");
+        std::process::exit(1)
+    });
+    let info = gpu.info();
+    eprintln!(
+        "speed: device {} ({} {})",
+        info.name, info.driver_name, info.driver_info
+    );
+    if info.device_type == "cpu" && !ALLOW_CPU.load(std::sync::atomic::Ordering::Relaxed) {
+        eprintln!(
+            "speed: {} is a CPU device: its timings say nothing about a GPU (add --allow-cpu)",
+            info.name
+        );
+        std::process::exit(2);
+    }
+    gpu
+}
+
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
     // `cargo bench` passes --bench; `cargo test --benches` does not, and a
@@ -35,10 +64,12 @@ fn main() {
         eprintln!("speed: measures only under `cargo bench --bench speed`");
         return;
     }
+    let allow_cpu = args.iter().any(|a| a == "--allow-cpu");
+    ALLOW_CPU.store(allow_cpu, std::sync::atomic::Ordering::Relaxed);
     let names: Vec<&str> = args
         .iter()
         .map(String::as_str)
-        .filter(|&a| a != "--bench")
+        .filter(|&a| a != "--bench" && a != "--allow-cpu")
         .collect();
     for name in &names {
         if !MEASUREMENTS.iter().any(|(known, _)| known == name) {
@@ -128,7 +159,7 @@ fn measured_scenes(gpu: &Gpu) -> [(&'static str, Scene); 2] {
 /// The README's measurements: skipping, brick sizes, submissions, workgroup
 /// shapes, row order, culling.
 fn measure() {
-    let gpu = testing::gpu();
+    let gpu = bench_gpu();
     let rounds = 5;
     let scenes = measured_scenes(&gpu);
     for (name, scene) in &scenes {
@@ -240,15 +271,13 @@ fn measure() {
         ];
         report(&gpu, configs, rounds);
     }
-    // A frame with validation errors is no figure to quote.
-    testing::assert_no_validation_errors(&gpu);
 }
 
 /// The bar for the correction's cost, polyfit against none at x5 on
 /// both scenes, with and without early termination, in more rounds than
 /// `measure` (the machine is shared and the ratio is close to the bar).
 fn polyfit_against_none() {
-    let gpu = testing::gpu();
+    let gpu = bench_gpu();
     let rounds = 11;
     let scenes = measured_scenes(&gpu);
     for (name, scene) in &scenes {
@@ -282,7 +311,6 @@ fn polyfit_against_none() {
         ];
         report(&gpu, configs, rounds);
     }
-    testing::assert_no_validation_errors(&gpu);
 }
 
 fn report(gpu: &Gpu, configs: Vec<(String, Scene, Tuning)>, rounds: usize) {

@@ -7,7 +7,7 @@
 #
 #   bash scripts/gpu-bench.sh                 # on a machine with a real GPU
 #   bash scripts/gpu-bench.sh --device 0      # pick the device (see voxcast devices)
-#   bash scripts/gpu-bench.sh --quick         # small and fast: tests it on lavapipe
+#   bash scripts/gpu-bench.sh --quick --allow-cpu  # small and fast: tests it on lavapipe
 #
 # VOXCAST_BIN=path uses that binary instead of building target/release/voxcast.
 set -euo pipefail
@@ -16,15 +16,17 @@ cd "$(dirname "$0")/.."
 args_text="$*"
 quick=0
 device=()
+allow_cpu=()
 rounds=5
 frames=20
 while [[ $# -gt 0 ]]; do
     case "$1" in
         --quick) quick=1; rounds=2; frames=2 ;;
+        --allow-cpu) allow_cpu=(--allow-cpu) ;;
         --device) device=(--device "$2"); shift ;;
         --rounds) rounds="$2"; shift ;;
         --frames) frames="$2"; shift ;;
-        *) echo "gpu-bench: unknown option $1 (--quick, --device D, --rounds R, --frames K)" >&2; exit 2 ;;
+        *) echo "gpu-bench: unknown option $1 (--quick, --allow-cpu, --device D, --rounds R, --frames K)" >&2; exit 2 ;;
     esac
     shift
 done
@@ -55,9 +57,9 @@ fi
 methods=(none pow polyfit)
 
 echo "gpu-bench: study" >&2
-"$bin" study "${device[@]}" "${study[@]}" --out "$out/study" > /dev/null
+"$bin" study "${device[@]}" "${allow_cpu[@]}" "${study[@]}" --out "$out/study" > /dev/null
 echo "gpu-bench: scaling" >&2
-"$bin" scaling "${device[@]}" "${scaling[@]}" --out "$out/scaling" > /dev/null
+"$bin" scaling "${device[@]}" "${allow_cpu[@]}" "${scaling[@]}" --out "$out/scaling" > /dev/null
 
 # Interleaved: every round renders every scene with every method, so drift in
 # a shared machine hits them alike; each run times only its frames (after

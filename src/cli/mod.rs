@@ -73,7 +73,10 @@ pub(crate) struct DeviceArgs {
 
 impl DeviceArgs {
     pub(crate) fn open(&self) -> Result<Gpu> {
-        let mut options = GpuOptions::from_env();
+        self.open_with(GpuOptions::from_env())
+    }
+
+    fn open_with(&self, mut options: GpuOptions) -> Result<Gpu> {
         options.device = self.device.as_ref().map(|d| match d.parse::<usize>() {
             Ok(i) => DeviceSelector::Index(i),
             Err(_) => DeviceSelector::Name(d.clone()),
@@ -97,6 +100,38 @@ impl DeviceArgs {
                 "off"
             }
         );
+        Ok(gpu)
+    }
+}
+
+/// The device of a measurement: validation off (it would be timed too), and
+/// a CPU device (lavapipe) only where asked for, since its figures say
+/// nothing about a GPU.
+#[derive(clap::Args)]
+pub(crate) struct BenchDeviceArgs {
+    #[command(flatten)]
+    device: DeviceArgs,
+    /// Measure on a CPU device (lavapipe) too; without it a CPU device is
+    /// refused with exit code 2.
+    #[arg(long)]
+    allow_cpu: bool,
+}
+
+/// A CPU device was chosen for a measurement without `--allow-cpu`: exit code 2.
+#[derive(Debug, thiserror::Error)]
+#[error("the device is {0}, a CPU device: its timings say nothing about a GPU (--allow-cpu measures it anyway)")]
+pub(crate) struct CpuDeviceRefused(String);
+
+impl BenchDeviceArgs {
+    pub(crate) fn open(&self) -> Result<Gpu> {
+        let options = GpuOptions {
+            validation: gpu::Validation::Off,
+            ..GpuOptions::from_env()
+        };
+        let gpu = self.device.open_with(options)?;
+        if gpu.info().device_type == "cpu" && !self.allow_cpu {
+            return Err(CpuDeviceRefused(gpu.info().name.clone()).into());
+        }
         Ok(gpu)
     }
 }
@@ -170,7 +205,10 @@ pub fn run() -> ExitCode {
         Ok(code) => code,
         Err(error) => {
             eprintln!("voxcast: error: {error:#}");
-            ExitCode::FAILURE
+            match error.downcast_ref::<CpuDeviceRefused>() {
+                Some(_) => ExitCode::from(2),
+                None => ExitCode::FAILURE,
+            }
         }
     }
 }

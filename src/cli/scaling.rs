@@ -7,7 +7,7 @@ use std::process::ExitCode;
 
 use anyhow::{bail, Context, Result};
 
-use super::{check_validation, DeviceArgs, FrameBar};
+use super::{check_validation, BenchDeviceArgs, FrameBar};
 use voxcast::study::{scaling, scaling_plot, ScalingOptions};
 use voxcast::Correction;
 
@@ -15,7 +15,7 @@ use voxcast::Correction;
 #[derive(clap::Args)]
 pub struct ScalingArgs {
     #[command(flatten)]
-    device: DeviceArgs,
+    device: BenchDeviceArgs,
     /// The correction every point uses.
     #[arg(long, value_enum, default_value_t = Correction::Polyfit)]
     correction: Correction,

@@ -9,7 +9,7 @@ use std::time::Instant;
 use anyhow::{Context, Result};
 
 use super::scene_args::SceneArgs;
-use super::{check_validation, settings_json, DeviceArgs, FrameBar};
+use super::{check_validation, settings_json, BenchDeviceArgs, FrameBar};
 use voxcast::scene_file::Defaults;
 use voxcast::study::{
     self, heat_map, markdown, trade_plot, trade_series, StudyOptions, StudyScene,
@@ -22,7 +22,7 @@ pub struct StudyArgs {
     #[command(flatten)]
     scene: SceneArgs,
     #[command(flatten)]
-    device: DeviceArgs,
+    device: BenchDeviceArgs,
     /// Methods to compare, comma separated [default: all].
     #[arg(long, value_enum, value_delimiter = ',')]
     methods: Vec<Correction>,

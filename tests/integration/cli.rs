@@ -318,12 +318,37 @@ fn a_missing_driver_is_a_clear_error() {
     assert!(message.contains("found no driver"), "{message}");
 }
 
+/// Measurements refuse a CPU device unless asked: exit code 2, naming it.
+#[test]
+fn measurements_refuse_a_cpu_device_without_allow_cpu() {
+    let gpu = crate::common::gpu();
+    if gpu.info().device_type != "cpu" {
+        return; // a GPU is measured without asking
+    }
+    let out = scratch("refused");
+    for args in [
+        &["study", "--ml-size", "8", "--size", "8x8", "--out"][..],
+        &["scaling", "--quick", "--out"],
+    ] {
+        let mut args = args.to_vec();
+        args.push(out.to_str().unwrap());
+        let run = voxcast(&args);
+        let message = stderr(&run);
+        assert_eq!(run.status.code(), Some(2), "{args:?}: {message}");
+        assert!(
+            message.contains(&gpu.info().name) && message.contains("--allow-cpu"),
+            "{message}"
+        );
+    }
+}
+
 #[test]
 fn study_writes_every_output() {
     let out = scratch("study");
     let _ = std::fs::remove_dir_all(&out);
     let run = voxcast(&[
         "study",
+        "--allow-cpu",
         "--ml-size",
         "16",
         "--size",
@@ -396,7 +421,13 @@ fn a_closed_stdout_is_an_error_not_a_panic() {
 fn scaling_writes_its_report() {
     let out = scratch("scaling");
     let _ = std::fs::remove_dir_all(&out);
-    let run = voxcast(&["scaling", "--quick", "--out", out.to_str().unwrap()]);
+    let run = voxcast(&[
+        "scaling",
+        "--quick",
+        "--allow-cpu",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
     assert!(run.status.success(), "{}", stderr(&run));
     for file in ["scaling.json", "scaling.md", "scaling.png"] {
         assert!(out.join(file).exists(), "{file} missing");
@@ -488,7 +519,7 @@ fn gpu_bench_script_writes_a_report() {
     let _ = std::fs::remove_dir_all(&out);
     let run = Command::new("bash")
         .arg(concat!(env!("CARGO_MANIFEST_DIR"), "/scripts/gpu-bench.sh"))
-        .arg("--quick")
+        .args(["--quick", "--allow-cpu"])
         .env("VOXCAST_BIN", env!("CARGO_BIN_EXE_voxcast"))
         .env("OUT", &out)
         .output()
