@@ -8,6 +8,7 @@ macro_rules! out {
     };
 }
 
+mod check;
 mod scaling;
 mod scene_args;
 mod study;
@@ -47,6 +48,8 @@ enum Command {
     Study(study::StudyArgs),
     /// Frame time against pixels, N and volume size, and device memory; writes a report folder.
     Scaling(scaling::ScalingArgs),
+    /// Prove voxcast on this device: GPU against CPU, goldens, extremes, study, scaling.
+    Check(check::CheckArgs),
 }
 
 /// Where a frame is computed.
@@ -76,11 +79,16 @@ impl DeviceArgs {
         self.open_with(GpuOptions::from_env())
     }
 
-    fn open_with(&self, mut options: GpuOptions) -> Result<Gpu> {
-        options.device = self.device.as_ref().map(|d| match d.parse::<usize>() {
+    /// The device asked for: an index or part of a name.
+    fn selector(&self) -> Option<DeviceSelector> {
+        self.device.as_ref().map(|d| match d.parse::<usize>() {
             Ok(i) => DeviceSelector::Index(i),
             Err(_) => DeviceSelector::Name(d.clone()),
-        });
+        })
+    }
+
+    fn open_with(&self, mut options: GpuOptions) -> Result<Gpu> {
+        options.device = self.selector();
         if let Some(timeout) = self.fence_timeout {
             options.fence_timeout = timeout;
         }
@@ -117,10 +125,14 @@ pub(crate) struct BenchDeviceArgs {
     allow_cpu: bool,
 }
 
-/// A CPU device was chosen for a measurement without `--allow-cpu`: exit code 2.
+/// A CPU device was chosen where a GPU is wanted, without `--allow-cpu`:
+/// exit code 2. The device's name, and why a GPU is wanted.
 #[derive(Debug, thiserror::Error)]
-#[error("the device is {0}, a CPU device: its timings say nothing about a GPU (--allow-cpu measures it anyway)")]
-pub(crate) struct CpuDeviceRefused(String);
+#[error("the device is {0}, a CPU device: {1} (--allow-cpu takes it anyway)")]
+pub(crate) struct CpuDeviceRefused(String, &'static str);
+
+/// Why a measurement refuses a CPU device.
+const TIMINGS_OF_A_CPU: &str = "its timings say nothing about a GPU";
 
 impl BenchDeviceArgs {
     pub(crate) fn open(&self) -> Result<Gpu> {
@@ -130,7 +142,7 @@ impl BenchDeviceArgs {
         };
         let gpu = self.device.open_with(options)?;
         if gpu.info().device_type == "cpu" && !self.allow_cpu {
-            return Err(CpuDeviceRefused(gpu.info().name.clone()).into());
+            return Err(CpuDeviceRefused(gpu.info().name.clone(), TIMINGS_OF_A_CPU).into());
         }
         Ok(gpu)
     }
@@ -200,6 +212,7 @@ pub fn run() -> ExitCode {
         Command::FitError(args) => fit_error(args),
         Command::Study(args) => study::run(args),
         Command::Scaling(args) => scaling::run(args),
+        Command::Check(args) => check::run(args),
     };
     match result {
         Ok(code) => code,
@@ -517,10 +530,16 @@ fn fit_error(args: FitErrorArgs) -> Result<ExitCode> {
 
 #[derive(clap::Args)]
 struct DevicesArgs {
+    /// Vulkan device to mark as chosen: an index, or part of its name.
+    #[arg(long, value_name = "NAME|INDEX")]
+    device: Option<String>,
     /// Print one line of JSON: every device with its type, driver, API
-    /// version and the limits voxcast depends on, and the automatic choice.
+    /// version and the limits voxcast depends on, and the choice.
     #[arg(long)]
     json: bool,
+    /// Fail with exit code 2 where the chosen device is a CPU one (lavapipe).
+    #[arg(long)]
+    require_gpu: bool,
 }
 
 fn devices(args: DevicesArgs) -> Result<ExitCode> {
@@ -528,12 +547,26 @@ fn devices(args: DevicesArgs) -> Result<ExitCode> {
     if devices.is_empty() {
         bail!("the Vulkan loader reports no devices; install a driver (scripts/setup.sh installs lavapipe)");
     }
-    let chosen = gpu::automatic_choice(&devices);
+    let selector = DeviceArgs {
+        device: args.device.clone(),
+        fence_timeout: None,
+    }
+    .selector();
+    let chosen = match selector {
+        None => gpu::automatic_choice(&devices),
+        Some(selector) => Some(gpu::choose_device(&devices, Some(&selector))?),
+    };
+    if args.require_gpu {
+        if let Some(d) = chosen
+            .map(|i| &devices[i])
+            .filter(|d| d.device_type == "cpu")
+        {
+            let why = "no GPU is chosen (voxcast devices lists them all)";
+            return Err(CpuDeviceRefused(d.name.clone(), why).into());
+        }
+    }
     if args.json {
-        out!(
-            "{}",
-            json!({ "devices": devices, "automatic_choice": chosen })
-        );
+        out!("{}", json!({ "devices": devices, "chosen": chosen }));
         return Ok(ExitCode::SUCCESS);
     }
     for d in &devices {

@@ -399,8 +399,9 @@ pub fn automatic_choice(devices: &[DeviceInfo]) -> Option<usize> {
         .map(|(i, _)| i)
 }
 
-/// Applies the selector, or the type preference (discrete first) without one.
-pub(crate) fn choose(devices: &[DeviceInfo], selector: Option<&DeviceSelector>) -> Result<usize> {
+/// The device `selector` picks among `devices`, or the automatic choice
+/// without one; an error lists the devices where none matches.
+pub fn choose(devices: &[DeviceInfo], selector: Option<&DeviceSelector>) -> Result<usize> {
     if devices.is_empty() {
         return Err(Error::NoDevice(
             "the loader found no Vulkan devices (install a driver, e.g. mesa-vulkan-drivers)"

@@ -38,7 +38,9 @@ use crate::volume::VoxelType;
 use crate::{Error, Result};
 use commands::Commands;
 use context::Context;
-pub use context::{automatic_choice, DeviceInfo, DeviceLimits, DEVICE_TYPE_PREFERENCE};
+pub use context::{
+    automatic_choice, choose as choose_device, DeviceInfo, DeviceLimits, DEVICE_TYPE_PREFERENCE,
+};
 use frame::Targets;
 pub use frame::{
     ClearCellsImage, EmptySpaceImage, Frame, FrameInputs, FramePlan, TableImage, VolumeImage,

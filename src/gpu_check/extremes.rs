@@ -152,7 +152,7 @@ pub fn cases(quick: bool) -> Vec<(String, Scene)> {
     for opacity in [1e-7, 1.0 - 1e-7, 1.0 - 1e-3] {
         let volume = smooth12.clone();
         families.push((
-            format!("opacity {opacity}"),
+            format!("opacity {opacity:e}"),
             Box::new(move |n, c| {
                 scene_with(
                     volume.clone(),

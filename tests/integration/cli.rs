@@ -147,7 +147,7 @@ fn devices_json_lists_types_drivers_and_limits() {
     let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let devices = report["devices"].as_array().unwrap();
     assert!(!devices.is_empty());
-    let chosen = report["automatic_choice"].as_u64().unwrap() as usize;
+    let chosen = report["chosen"].as_u64().unwrap() as usize;
     assert!(chosen < devices.len());
     for d in devices {
         for key in ["name", "device_type", "driver_name", "api_version"] {
@@ -539,4 +539,61 @@ fn gpu_bench_script_writes_a_report() {
         );
     }
     assert!(out.join("study/trade.png").exists() && out.join("scaling/scaling.png").exists());
+}
+
+/// scripts/gpu-check.sh, the first run on a new machine: here `--quick
+/// --allow-cpu` on lavapipe with the test's binary writes report.md and
+/// results.json with every part passed; without `--allow-cpu` it stops with
+/// exit code 2, naming the CPU device.
+#[test]
+fn gpu_check_script_proves_the_device_or_refuses_a_cpu_one() {
+    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/scripts/gpu-check.sh");
+    let out = scratch("gpu-check");
+    let _ = std::fs::remove_dir_all(&out);
+    let run = |flags: &[&str]| {
+        Command::new("bash")
+            .arg(script)
+            .args(flags)
+            .args(["--out", out.to_str().unwrap()])
+            .env("VOXCAST_BIN", env!("CARGO_BIN_EXE_voxcast"))
+            .output()
+            .unwrap()
+    };
+    let started = Instant::now();
+    let checked = run(&["--quick", "--allow-cpu"]);
+    let seconds = started.elapsed().as_secs_f64();
+    assert!(checked.status.success(), "{}", stderr(&checked));
+    println!("gpu-check --quick --allow-cpu: {seconds:.0} s");
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    let results: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("results.json")).unwrap()).unwrap();
+    let device = crate::common::gpu().info().name.clone();
+    assert!(report.contains("# voxcast check: passed"), "{report}");
+    assert!(report.contains(&device), "{report}");
+    assert_eq!(results["passed"], true, "{results}");
+    assert_eq!(results["device"]["name"], device.as_str());
+    assert!(results["commit"].as_str().is_some_and(|c| !c.is_empty()));
+    let sections = results["sections"].as_array().unwrap();
+    let names: Vec<&str> = sections
+        .iter()
+        .map(|s| s["name"].as_str().unwrap())
+        .collect();
+    assert_eq!(names, ["matrix", "extremes", "goldens"]);
+    for s in sections {
+        assert!(s["cases"].as_u64().unwrap() > 0, "{s}");
+        assert_eq!(s["failures"].as_array().unwrap().len(), 0, "{s}");
+    }
+    for measurement in ["study-builtin", "scaling"] {
+        assert!(
+            results["measurements"][measurement].is_object(),
+            "{measurement}"
+        );
+    }
+    if crate::common::gpu().info().device_type == "cpu" {
+        let refused = run(&["--quick"]);
+        assert_eq!(refused.status.code(), Some(2), "{}", stderr(&refused));
+        assert!(stderr(&refused).contains(&device), "{}", stderr(&refused));
+    }
+    let bad = run(&["--no-such-flag"]);
+    assert_eq!(bad.status.code(), Some(2), "{}", stderr(&bad));
 }
