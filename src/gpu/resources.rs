@@ -397,8 +397,14 @@ const LAYERS: vk::ImageSubresourceLayers = vk::ImageSubresourceLayers {
     layer_count: 1,
 };
 
-/// Fills `image` from `bytes` through a staging buffer and leaves it in GENERAL,
-/// visible to compute shaders. Waits for completion.
+/// The most bytes an upload stages at once: larger images are filled in
+/// chunks of whole slices or rows (a 4 GiB volume needs no 4 GiB staging
+/// buffer), each a submission the host waits for.
+pub(crate) const STAGING_BYTES: u64 = 64 << 20;
+
+/// Fills `image` from `bytes` (x fastest, tightly packed) through a staging
+/// buffer of at most STAGING_BYTES and leaves it in GENERAL, visible to
+/// compute shaders. Waits for completion.
 pub(crate) fn upload(
     ctx: &Arc<Context>,
     commands: &mut Commands,
@@ -406,34 +412,125 @@ pub(crate) fn upload(
     bytes: &[u8],
     what: &str,
 ) -> Result<()> {
-    let what = format!("staging buffer for {what}");
+    upload_chunked(ctx, commands, image, bytes, what, STAGING_BYTES)
+}
+
+/// A box of an image's texels that one staging chunk fills: whole rows
+/// `y..y + rows` of slices `z..z + depth` (several slices only when whole).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) struct Chunk {
+    pub z: u32,
+    pub depth: u32,
+    pub y: u32,
+    pub rows: u32,
+}
+
+/// The chunks of an image of `extent` with `row_bytes` to a row, each at
+/// most `staging` bytes where a row fits (at least one row each).
+pub(crate) fn chunks(extent: vk::Extent3D, row_bytes: u64, staging: u64) -> Vec<Chunk> {
+    let (h, d) = (extent.height, extent.depth);
+    let slice_bytes = row_bytes * h as u64;
+    let mut out = Vec::new();
+    if slice_bytes <= staging {
+        let per = (staging / slice_bytes.max(1)).clamp(1, d as u64) as u32;
+        for z in (0..d).step_by(per as usize) {
+            out.push(Chunk {
+                z,
+                depth: per.min(d - z),
+                y: 0,
+                rows: h,
+            });
+        }
+    } else {
+        let per = (staging / row_bytes.max(1)).clamp(1, h as u64) as u32;
+        for z in 0..d {
+            for y in (0..h).step_by(per as usize) {
+                out.push(Chunk {
+                    z,
+                    depth: 1,
+                    y,
+                    rows: per.min(h - y),
+                });
+            }
+        }
+    }
+    out
+}
+
+/// `upload` with a staging buffer of at most `staging` bytes.
+pub(crate) fn upload_chunked(
+    ctx: &Arc<Context>,
+    commands: &mut Commands,
+    image: &Image,
+    bytes: &[u8],
+    what: &str,
+    staging: u64,
+) -> Result<()> {
+    let e = image.extent;
+    let rows = e.height as u64 * e.depth as u64;
+    let row_bytes = bytes.len() as u64 / rows.max(1);
+    if row_bytes * rows != bytes.len() as u64 || row_bytes % e.width as u64 != 0 {
+        return Err(Error::input(format!(
+            "{} bytes do not fill the {}x{}x{} {what}",
+            bytes.len(),
+            e.width,
+            e.height,
+            e.depth
+        )));
+    }
+    let plan = chunks(e, row_bytes, staging);
+    let largest = plan
+        .iter()
+        .map(|c| c.depth as u64 * c.rows as u64 * row_bytes)
+        .max()
+        .unwrap_or(0);
+    let name = format!("staging buffer for {what}");
     let usage = vk::BufferUsageFlags::TRANSFER_SRC;
-    let mut staging = Buffer::new(ctx, bytes.len() as u64, usage, UPLOAD, &what)?;
-    staging.write(bytes)?;
-    commands.submit(|d, cb| {
-        use vk::{AccessFlags as A, ImageLayout as L, PipelineStageFlags as S};
-        let to_dst = image.barrier(
-            (A::empty(), A::TRANSFER_WRITE),
-            (L::UNDEFINED, L::TRANSFER_DST_OPTIMAL),
-        );
-        barrier(
-            d,
-            cb,
-            (S::HOST, S::TRANSFER),
-            (A::HOST_WRITE, A::TRANSFER_READ),
-            &[to_dst],
-        );
-        let (buffer, region) = (staging.buffer, [image.region(0)]);
-        let layout = L::TRANSFER_DST_OPTIMAL;
-        unsafe { d.cmd_copy_buffer_to_image(cb, buffer, image.image, layout, &region) };
-        let to_general = image.barrier((A::TRANSFER_WRITE, A::SHADER_READ), (layout, L::GENERAL));
-        let access = (A::TRANSFER_WRITE, A::SHADER_READ);
-        barrier(
-            d,
-            cb,
-            (S::TRANSFER, S::COMPUTE_SHADER),
-            access,
-            &[to_general],
-        );
-    })
+    let mut buffer = Buffer::new(ctx, largest.max(1), usage, UPLOAD, &name)?;
+    for (k, chunk) in plan.iter().enumerate() {
+        let (first, last) = (k == 0, k + 1 == plan.len());
+        let start = (chunk.z as u64 * e.height as u64 + chunk.y as u64) * row_bytes;
+        let len = chunk.depth as u64 * chunk.rows as u64 * row_bytes;
+        buffer.write(&bytes[start as usize..(start + len) as usize])?;
+        let region = [vk::BufferImageCopy::default()
+            .image_subresource(LAYERS)
+            .image_offset(vk::Offset3D {
+                x: 0,
+                y: chunk.y as i32,
+                z: chunk.z as i32,
+            })
+            .image_extent(vk::Extent3D {
+                width: e.width,
+                height: chunk.rows,
+                depth: chunk.depth,
+            })];
+        commands.submit(|d, cb| {
+            use vk::{AccessFlags as A, ImageLayout as L, PipelineStageFlags as S};
+            let layout = L::TRANSFER_DST_OPTIMAL;
+            // The first chunk's barrier also moves the image into TRANSFER_DST;
+            // later chunks keep it there (the host waits between submissions).
+            let to_dst = image.barrier((A::empty(), A::TRANSFER_WRITE), (L::UNDEFINED, layout));
+            let transitions = if first { &[to_dst][..] } else { &[] };
+            barrier(
+                d,
+                cb,
+                (S::HOST, S::TRANSFER),
+                (A::HOST_WRITE, A::TRANSFER_READ),
+                transitions,
+            );
+            unsafe { d.cmd_copy_buffer_to_image(cb, buffer.buffer, image.image, layout, &region) };
+            if last {
+                let to_general =
+                    image.barrier((A::TRANSFER_WRITE, A::SHADER_READ), (layout, L::GENERAL));
+                barrier(
+                    d,
+                    cb,
+                    (S::TRANSFER, S::COMPUTE_SHADER),
+                    (A::TRANSFER_WRITE, A::SHADER_READ),
+                    &[to_general],
+                );
+            }
+        })?;
+    }
+    Ok(())
 }

@@ -89,6 +89,60 @@ fn probe_u8_odd_sizes_and_reuse() {
     assert_no_validation_errors(&gpu);
 }
 
+/// Uploads in chunks fill every texel: whole slices where they fit the
+/// staging buffer, rows of one slice where not, and a last partial chunk.
+#[test]
+fn chunked_uploads_fill_every_texel() {
+    use resources::{chunks, Chunk};
+    let extent = |width, height, depth| vk::Extent3D {
+        width,
+        height,
+        depth,
+    };
+    // 4x3 rows of 4 bytes: 12 bytes a slice.
+    let slices = chunks(extent(4, 3, 5), 4, 24);
+    let chunk = |z, depth, y, rows| Chunk { z, depth, y, rows };
+    assert_eq!(
+        slices,
+        [chunk(0, 2, 0, 3), chunk(2, 2, 0, 3), chunk(4, 1, 0, 3)]
+    );
+    let rows = chunks(extent(4, 3, 2), 4, 8);
+    let expected = [
+        chunk(0, 1, 0, 2),
+        chunk(0, 1, 2, 1),
+        chunk(1, 1, 0, 2),
+        chunk(1, 1, 2, 1),
+    ];
+    assert_eq!(rows, expected);
+    // A row larger than the staging buffer still goes whole.
+    assert_eq!(chunks(extent(4, 1, 1), 4, 1), [chunk(0, 1, 0, 1)]);
+
+    let gpu = gpu();
+    let pipeline = gpu
+        .pipeline(&spirv(PROBE_R8), &[(0, 8), (1, 8)], [8, 8])
+        .unwrap();
+    let dims = [4, 3, 2];
+    let bytes: Vec<u8> = (0..24).map(|i| (i * 10 + 3) as u8).collect();
+    let value = |x, y| bytes[voxel(dims, x, y)] as f32 / 255.0;
+    for staging in [24, 12, 8, 4, 1] {
+        let volume = gpu.upload_volume(dims, VoxelType::U8, &[0; 24]).unwrap();
+        let ctx = &gpu.ctx;
+        let mut state = gpu.state();
+        resources::upload_chunked(
+            ctx,
+            &mut state.commands,
+            &volume.image,
+            &bytes,
+            "volume",
+            staging,
+        )
+        .unwrap();
+        drop(state);
+        check_probe(&gpu, &pipeline, &volume, [13, 7], value);
+    }
+    assert_no_validation_errors(&gpu);
+}
+
 /// A frame plan's rectangle is dispatched and the rest of the image is the
 /// fill with 0 samples; with nothing to render no dispatch runs at all. (The
 /// probe ignores the tile's pixel offset, so its one 8x8 workgroup writes
