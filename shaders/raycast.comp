@@ -67,8 +67,10 @@ ParamsData params;
 // several submissions): its first pixel (TILE_PUSH_BYTES in Rust).
 layout(push_constant) uniform Tile {
     uvec2 pixel_offset;
-    uint row_stride; // the workgroup row permutation's stride (see main)
-    uint pad;
+    uint row_stride;  // the workgroup row permutation's stride (see main)
+    uint counts_base; // the pixel index of sample_counts[0]: each tile binds
+                      // only its range, since maxStorageBufferRange may not
+                      // hold a whole frame's counts
 } tile;
 
 layout(set = 0, binding = 0, VOXEL_FORMAT) uniform readonly image3D volume;
@@ -429,5 +431,5 @@ void main() {
     uint samples;
     vec4 result = march(ray, pixel, samples);
     imageStore(out_image, ivec2(pixel), result);
-    sample_counts[pixel.y * params.image_size.x + pixel.x] = samples;
+    sample_counts[pixel.y * params.image_size.x + pixel.x - tile.counts_base] = samples;
 }

@@ -271,10 +271,11 @@ fn check(
             l.max_uniform_buffer_range
         ));
     }
-    let counts = w as u64 * h as u64 * 4;
-    if counts > l.max_storage_buffer_range as u64 {
+    // Tiles bind their range of the counts: a row and the alignment must fit.
+    let row = w as u64 * 4 + l.min_storage_buffer_offset_alignment;
+    if row > l.max_storage_buffer_range as u64 {
         return unsupported(format!(
-            "{counts} bytes of sample counts exceed maxStorageBufferRange {}",
+            "a row of {w} sample counts exceeds maxStorageBufferRange {}",
             l.max_storage_buffer_range
         ));
     }
@@ -329,6 +330,30 @@ pub(crate) fn tile_rows(rows: u32, workgroup: [u32; 2], height: u32) -> u32 {
         .min(height.div_ceil(wy) * wy)
 }
 
+/// The most rows of `width` pixels whose sample counts one tile may bind
+/// (a range of at most `max_range` bytes from an offset aligned down to
+/// `alignment`), in whole workgroup rows; at least one workgroup row.
+pub(crate) fn rows_per_counts_range(
+    width: u32,
+    workgroup: [u32; 2],
+    max_range: u64,
+    alignment: u64,
+) -> u32 {
+    let wy = workgroup[1].max(1) as u64;
+    let rows = max_range.saturating_sub(alignment) / (width as u64 * 4).max(1);
+    ((rows / wy).max(1) * wy).min(u32::MAX as u64) as u32
+}
+
+/// The bytes of the sample-count buffer a tile binds, from its first row
+/// `first` for `rows` rows of `width`: (offset aligned down to `alignment`,
+/// range), and the pixel index at the offset (the shader's `counts_base`).
+pub(crate) fn counts_range(width: u32, first: u32, rows: u32, alignment: u64) -> (u64, u64, u32) {
+    let start = first as u64 * width as u64 * 4;
+    let offset = start - start % alignment.max(1);
+    let end = (first as u64 + rows as u64) * width as u64 * 4;
+    (offset, end - offset, (offset / 4) as u32)
+}
+
 /// Binds everything, dispatches `plan.rect` of the image in tiles of
 /// `plan.tile_rows` rows (one submission each; the rest of the image is
 /// cleared), copies the results back after the last and reads them.
@@ -361,7 +386,10 @@ pub(crate) fn render(
         rect
     };
     let ctx = commands.ctx().clone();
-    let rows = self::tile_rows(tile_rows, pipeline.workgroup, size[1]);
+    let alignment = ctx.limits.min_storage_buffer_offset_alignment;
+    let max_range = ctx.limits.max_storage_buffer_range as u64;
+    let range_rows = rows_per_counts_range(size[0], pipeline.workgroup, max_range, alignment);
+    let rows = self::tile_rows(tile_rows.min(range_rows), pipeline.workgroup, size[1]);
     let padded = check(&ctx, pipeline, uniforms.len(), size, rows)?;
     let reuse = matches!(targets, Some(t) if t.size == size && t.uniforms.size == padded);
     if !reuse {
@@ -386,12 +414,9 @@ pub(crate) fn render(
             .clear_cells
             .map_or(vk::ImageView::null(), |c| c.image.view),
     ];
-    let set = bind(&ctx, commands, pipeline, views, t)?;
-
     let recording = Recording {
         targets: t,
         pipeline,
-        set,
         timestamps: commands.timestamps(),
     };
     let tiles = rect.height().div_ceil(rows);
@@ -407,10 +432,18 @@ pub(crate) fn render(
         } else {
             1
         };
-        let dispatch = (tiles > 0).then_some(TileDispatch {
-            push: [offset[0], offset[1], stride, 0],
-            groups,
-        });
+        let dispatch = match tiles > 0 {
+            true => {
+                let (start, range, base) = counts_range(size[0], offset[1], height, alignment);
+                let set = bind(&ctx, commands, pipeline, views, t, (start, range))?;
+                Some(TileDispatch {
+                    push: [offset[0], offset[1], stride, base],
+                    groups,
+                    set,
+                })
+            }
+            false => None,
+        };
         // The clear, where there is one, counts in the GPU time too.
         let clears = first && clear;
         commands.submit(|d, cb| {
@@ -454,16 +487,18 @@ pub(crate) fn render(
 struct Recording<'a> {
     targets: &'a Targets,
     pipeline: &'a Pipeline,
-    set: vk::DescriptorSet,
     timestamps: Timestamps,
 }
 
 /// One tile's dispatch.
 struct TileDispatch {
-    /// `Tile` in shaders/raycast.comp: the tile's first pixel, the row stride, padding.
+    /// `Tile` in shaders/raycast.comp: the tile's first pixel, the row
+    /// stride, the pixel index where its range of the sample counts starts.
     push: [u32; 4],
     /// Workgroups along x and y.
     groups: [u32; 2],
+    /// The tile's bindings (its range of the sample counts).
+    set: vk::DescriptorSet,
 }
 
 impl Recording<'_> {
@@ -526,7 +561,7 @@ impl Recording<'_> {
         let bind = vk::PipelineBindPoint::COMPUTE;
         let handles = &self.pipeline.handles;
         unsafe { d.cmd_bind_pipeline(cb, bind, handles.pipeline) };
-        unsafe { d.cmd_bind_descriptor_sets(cb, bind, handles.layout, 0, &[self.set], &[]) };
+        unsafe { d.cmd_bind_descriptor_sets(cb, bind, handles.layout, 0, &[tile.set], &[]) };
         let push: &[u8] = bytemuck::cast_slice(&tile.push);
         debug_assert_eq!(push.len() as u32, TILE_PUSH_BYTES);
         let stage = vk::ShaderStageFlags::COMPUTE;
@@ -565,13 +600,16 @@ impl Recording<'_> {
     }
 }
 
-/// Writes a fresh descriptor set (the previous frame has finished, so the pool can be reset).
+/// Writes a fresh descriptor set for one tile, binding `counts` (offset,
+/// range) of the sample counts (the previous submission has finished, so
+/// the pool can be reset).
 fn bind(
     ctx: &Context,
     commands: &Commands,
     pipeline: &Pipeline,
     views: [vk::ImageView; 5],
     t: &Targets,
+    (offset, range): (u64, u64),
 ) -> Result<vk::DescriptorSet> {
     let d = &ctx.device;
     let set = commands.fresh_set(pipeline.handles.set_layout)?;
@@ -580,7 +618,11 @@ fn bind(
             .image_view(view)
             .image_layout(L::GENERAL)]
     });
-    let (uniforms, samples) = (t.uniforms.descriptor(), t.samples.descriptor());
+    let uniforms = t.uniforms.descriptor();
+    let samples = [vk::DescriptorBufferInfo::default()
+        .buffer(t.samples.buffer)
+        .offset(offset)
+        .range(range)];
     let write = |binding: &Binding| binding.descriptor_write(set);
     let mut writes = vec![
         write(&VOLUME).image_info(&images[0]),

@@ -11,7 +11,7 @@ use crate::common::{self, bounds};
 use voxcast::gpu::raycast::{GpuFrame, PreparedScene, Tuning};
 use voxcast::metrics::difference;
 use voxcast::transfer::TransferFunction;
-use voxcast::{cpu, gpu, Correction, Lighting, Projection, Sampling, Scene, VoxelType};
+use voxcast::{cpu, gpu, Camera, Correction, Lighting, Projection, Sampling, Scene, VoxelType};
 
 /// The scenes the skipping tests run: the test scene with each projection and
 /// a few corrections, with lighting, with jitter, with early termination off.
@@ -174,6 +174,77 @@ fn large_frames_are_split_by_the_work_budget() {
     assert_eq!(whole.tiles, 1);
     assert_same_frame(&split, &whole, "split by the budget");
     common::assert_no_validation_errors(&gpu);
+}
+
+/// An 8192x8192 frame, whose sample counts (256 MiB) exceed lavapipe's
+/// maxStorageBufferRange (128 MiB): each tile binds its range of the counts,
+/// and the pixels agree with the CPU reference on the rows where the ranges
+/// meet and on rows spread over the image.
+#[test]
+fn frames_beyond_the_storage_buffer_range_bind_their_counts_by_tile() {
+    use voxcast::gpu_check::extremes::{checkerboard, constant_tf, scene_with};
+    let gpu = common::gpu();
+    let volume = checkerboard(4);
+    let side = 8192;
+    let camera = Camera::orbit(
+        volume.extent(),
+        0.0,
+        0.0,
+        Projection::Orthographic,
+        side,
+        side,
+    );
+    let mut scene = scene_with(volume, constant_tf(0.5), 1, Correction::None, camera);
+    scene.sampling.termination = Sampling::NO_TERMINATION;
+    let limits = gpu.info().limits.clone();
+    let counts_bytes = side as u64 * side as u64 * 4;
+    let prepared = PreparedScene::new(&gpu, &scene).unwrap();
+    let frame = prepared.frame(&gpu).unwrap();
+    common::assert_no_validation_errors(&gpu);
+    let range_rows = limits.max_storage_buffer_range as u64 / (side as u64 * 4);
+    let rect = prepared.rect();
+    println!(
+        "{side}x{side}: {counts_bytes} bytes of counts, maxStorageBufferRange {}, \
+         {} rendered rows in {} tiles",
+        limits.max_storage_buffer_range,
+        rect.height(),
+        frame.tiles
+    );
+    if counts_bytes > limits.max_storage_buffer_range as u64 {
+        assert!(
+            rect.height() as u64 > range_rows,
+            "the rows fit one range: {rect:?}"
+        );
+        assert!(frame.tiles as u64 >= (rect.height() as u64).div_ceil(range_rows));
+    }
+    let max_abs = bounds::gpu_against_cpu(&gpu).max_abs;
+    let bound = cpu::Bound::<f32>::new(&scene).unwrap();
+    let caster = bound.raycaster();
+    let (first, last) = (rect.y[0], rect.y[1] - 1);
+    let mut rows: Vec<u32> = (first..=last).step_by(509).chain([first, last]).collect();
+    for boundary in (1..=4).map(|k| first + k * range_rows as u32) {
+        rows.extend(
+            [boundary.saturating_sub(1), boundary]
+                .into_iter()
+                .filter(|&r| r <= last),
+        );
+    }
+    let mut sampled = 0;
+    for y in rows {
+        for x in (0..side).step_by(31) {
+            let ray = caster.camera_ray([x, y]);
+            let (rgba, samples) = caster.march(&ray, [x, y]);
+            let i = (y * side + x) as usize;
+            assert_eq!(frame.sample_counts[i], samples, "pixel ({x}, {y})");
+            let gpu_rgba = frame.image.pixels[i];
+            let d = (0..4)
+                .map(|c| (gpu_rgba[c] - rgba[c]).abs())
+                .fold(0.0, f32::max);
+            assert!(d as f64 <= max_abs, "pixel ({x}, {y}): {d}");
+            sampled += (samples > 0) as usize;
+        }
+    }
+    assert!(sampled > 1000, "only {sampled} checked pixels took samples");
 }
 
 /// Screen-space culling (src/screen_rect.rs) leaves every pixel and sample
