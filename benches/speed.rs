@@ -12,7 +12,7 @@
 
 use std::time::Instant;
 
-use voxcast::gpu::raycast::{PreparedScene, Tuning};
+use voxcast::gpu::raycast::{PreparedScene, Submissions, Tuning};
 use voxcast::gpu::Gpu;
 use voxcast::{Correction, Sampling, Scene};
 
@@ -174,7 +174,7 @@ fn measure() {
         let mut table = scene.clone();
         table.sampling.correction = Correction::Table;
         let one_submission = Tuning {
-            max_samples_per_submission: u64::MAX,
+            submissions: Submissions::Budget(u64::MAX),
             ..Tuning::default()
         };
         let configs: Vec<(String, Scene, Tuning)> = vec![

@@ -71,6 +71,20 @@ pub struct DeviceLimits {
     pub storage_image_extended_formats: bool,
     /// VK_KHR_portability_subset: a layered implementation (MoltenVK).
     pub portability_subset: bool,
+    /// Displays the device drives directly (VK_KHR_display); None where the
+    /// driver cannot tell.
+    pub displays: Option<u32>,
+}
+
+impl DeviceInfo {
+    /// Whether a display watchdog may end long submissions: where the device
+    /// drives a display, or may (the driver cannot tell, and it is no CPU).
+    pub fn may_drive_a_display(&self) -> bool {
+        match self.limits.displays {
+            Some(n) => n > 0,
+            None => self.device_type != "cpu",
+        }
+    }
 }
 
 /// Owns the loader, instance and messenger; `Drop` destroys messenger, then instance.
@@ -84,6 +98,8 @@ pub(crate) struct Instance {
     /// Set where the device is abandoned (`Context::abandon`): the instance
     /// must outlive it, so it is not destroyed either.
     leak: bool,
+    /// VK_KHR_display is enabled: devices can say which displays they drive.
+    display: bool,
 }
 
 /// The validation layer's messenger and the extension functions that destroy it.
@@ -165,6 +181,12 @@ impl Instance {
             extension_names.push(ash::khr::portability_enumeration::NAME.as_ptr());
             flags |= vk::InstanceCreateFlags::ENUMERATE_PORTABILITY_KHR;
         }
+        // To ask whether a device drives a display (DeviceLimits::displays).
+        let display = has(ash::khr::display::NAME) && has(ash::khr::surface::NAME);
+        if display {
+            extension_names.push(ash::khr::surface::NAME.as_ptr());
+            extension_names.push(ash::khr::display::NAME.as_ptr());
+        }
         if enable {
             extension_names.push(ash::ext::debug_utils::NAME.as_ptr());
         }
@@ -194,6 +216,7 @@ impl Instance {
             debug: None,
             errors,
             leak: false,
+            display,
         };
         if enable {
             let loader = ash::ext::debug_utils::Instance::new(&owner.entry, &owner.instance);
@@ -285,6 +308,15 @@ impl Instance {
         let portability_subset = extensions
             .iter()
             .any(|e| e.extension_name_as_c_str() == Ok(ash::khr::portability_subset::NAME));
+        let displays = match self.display {
+            true => {
+                let khr = ash::khr::display::Instance::new(&self.entry, i);
+                unsafe { khr.get_physical_device_display_properties(physical) }
+                    .ok()
+                    .map(|d| d.len() as u32)
+            }
+            false => None,
+        };
         let l = &props.limits;
         let limits = DeviceLimits {
             max_image_dimension_3d: l.max_image_dimension3_d,
@@ -301,6 +333,7 @@ impl Instance {
             storage_image_extended_formats: features.shader_storage_image_extended_formats
                 == vk::TRUE,
             portability_subset,
+            displays,
         };
         Ok(Candidate {
             physical,

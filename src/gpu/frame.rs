@@ -3,6 +3,7 @@
 //! as one submission per tile of rows and one readback.
 
 use std::sync::Arc;
+use std::time::Instant;
 
 use ash::vk;
 use vk::{AccessFlags as A, ImageLayout as L, PipelineStageFlags as S};
@@ -120,8 +121,13 @@ pub struct FrameInputs<'a> {
 /// whose value differs from `fill` or whose sample count is not 0.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FramePlan {
-    /// Rows per submission, rounded up to a multiple of the workgroup height.
+    /// Rows per submission, rounded up to a multiple of the workgroup height
+    /// (the first submission's, where `target_ms` is set).
     pub tile_rows: u32,
+    /// Where set, each later band is sized by the time the one before took,
+    /// to take about this many milliseconds (display watchdogs end longer
+    /// submissions).
+    pub target_ms: Option<f64>,
     /// Spread each run of workgroup ids over its band (see
     /// `shaders/raycast.comp`, `main`): only the order in which the device
     /// renders the workgroups changes.
@@ -138,6 +144,7 @@ impl FramePlan {
     pub fn whole(size: [u32; 2]) -> Self {
         FramePlan {
             tile_rows: size[1],
+            target_ms: None,
             permute_rows: true,
             rect: PixelRect::full(size),
             fill: [0.0; 4],
@@ -330,6 +337,16 @@ pub(crate) fn tile_rows(rows: u32, workgroup: [u32; 2], height: u32) -> u32 {
         .min(height.div_ceil(wy) * wy)
 }
 
+/// The next band's rows after one of `rows` rows took `ms`: as many as
+/// `target_ms` allows at that pace, at most 4x more or fewer (a band's time
+/// varies with what its rays see).
+pub(crate) fn timed_rows(rows: u32, ms: f64, target_ms: f64) -> u32 {
+    let scale = if ms > 0.0 { target_ms / ms } else { 4.0 };
+    (rows as f64 * scale.clamp(0.25, 4.0))
+        .round()
+        .clamp(1.0, u32::MAX as f64) as u32
+}
+
 /// The most rows of `width` pixels whose sample counts one tile may bind
 /// (a range of at most `max_range` bytes from an offset aligned down to
 /// `alignment`), in whole workgroup rows; at least one workgroup row.
@@ -368,6 +385,7 @@ pub(crate) fn render(
 ) -> Result<Frame> {
     let FramePlan {
         tile_rows,
+        target_ms,
         permute_rows,
         rect,
         fill,
@@ -389,8 +407,10 @@ pub(crate) fn render(
     let alignment = ctx.limits.min_storage_buffer_offset_alignment;
     let max_range = ctx.limits.max_storage_buffer_range as u64;
     let range_rows = rows_per_counts_range(size[0], pipeline.workgroup, max_range, alignment);
-    let rows = self::tile_rows(tile_rows.min(range_rows), pipeline.workgroup, size[1]);
-    let padded = check(&ctx, pipeline, uniforms.len(), size, rows)?;
+    // The most rows a band may take, and the first band's.
+    let max_rows = self::tile_rows(range_rows, pipeline.workgroup, size[1]);
+    let mut rows = self::tile_rows(tile_rows.min(max_rows), pipeline.workgroup, size[1]);
+    let padded = check(&ctx, pipeline, uniforms.len(), size, max_rows)?;
     let reuse = matches!(targets, Some(t) if t.size == size && t.uniforms.size == padded);
     if !reuse {
         *targets = None; // free the old ones before allocating new ones
@@ -419,20 +439,21 @@ pub(crate) fn render(
         pipeline,
         timestamps: commands.timestamps(),
     };
-    let tiles = rect.height().div_ceil(rows);
     let mut gpu_ms = Some(0.0);
+    let (mut tiles, mut next_row) = (0, rect.y[0]);
     // A frame with nothing to render still clears and reads back, in one submission.
-    for tile in 0..tiles.max(1) {
-        let (first, last) = (tile == 0, tile + 1 >= tiles);
-        let offset = [rect.x[0], rect.y[0] + tile * rows];
+    loop {
+        let first = tiles == 0;
+        let offset = [rect.x[0], next_row];
         let height = rows.min(rect.y[1].saturating_sub(offset[1]));
+        let last = offset[1] + height >= rect.y[1];
         let groups = groups([rect.width(), height], pipeline.workgroup);
         let stride = if permute_rows {
             row_stride(groups[1])
         } else {
             1
         };
-        let dispatch = match tiles > 0 {
+        let dispatch = match height > 0 {
             true => {
                 let (start, range, base) = counts_range(size[0], offset[1], height, alignment);
                 let set = bind(&ctx, commands, pipeline, views, t, (start, range))?;
@@ -446,6 +467,7 @@ pub(crate) fn render(
         };
         // The clear, where there is one, counts in the GPU time too.
         let clears = first && clear;
+        let started = Instant::now();
         commands.submit(|d, cb| {
             recording.timestamps.reset(d, cb);
             if first {
@@ -463,10 +485,23 @@ pub(crate) fn render(
                 recording.read_back(d, cb);
             }
         })?;
+        let wall_ms = started.elapsed().as_secs_f64() * 1e3;
         gpu_ms = match (gpu_ms, commands.elapsed_ms()?) {
             (Some(sum), Some(ms)) => Some(sum + ms),
             _ => None,
         };
+        tiles += u32::from(height > 0);
+        next_row += height;
+        if last {
+            break;
+        }
+        if let Some(target) = target_ms {
+            rows = self::tile_rows(
+                timed_rows(height, wall_ms, target),
+                pipeline.workgroup,
+                max_rows,
+            );
+        }
     }
 
     let inputs_bytes = volume.image.device_bytes
@@ -645,7 +680,32 @@ fn bind(
 
 #[cfg(test)]
 mod tests {
-    use super::row_stride;
+    use super::{counts_range, row_stride, rows_per_counts_range, timed_rows};
+
+    #[test]
+    fn bands_follow_the_time_they_took_within_a_factor_of_four() {
+        assert_eq!(timed_rows(100, 15.0, 30.0), 200);
+        assert_eq!(timed_rows(100, 60.0, 30.0), 50);
+        assert_eq!(timed_rows(100, 1.0, 30.0), 400);
+        assert_eq!(timed_rows(100, 1e9, 30.0), 25);
+        assert_eq!(timed_rows(100, 0.0, 30.0), 400);
+        assert_eq!(timed_rows(1, 1e9, 30.0), 1);
+    }
+
+    /// A tile's range of the counts starts at an aligned offset at or before
+    /// its first pixel and ends after its last; the range rows fit the limit.
+    #[test]
+    fn counts_ranges_are_aligned_and_cover_their_rows() {
+        let (offset, range, base) = counts_range(61, 8, 16, 64);
+        assert_eq!(offset % 64, 0);
+        assert!(offset <= 8 * 61 * 4 && (8 * 61 * 4 - offset) < 64);
+        assert_eq!(offset + range, 24 * 61 * 4);
+        assert_eq!(base as u64 * 4, offset);
+        let rows = rows_per_counts_range(8192, [8, 8], 1 << 27, 64);
+        assert_eq!(rows, 4088); // whole workgroup rows: (2^27 - 64) / 32768 = 4095.99
+        assert!(rows as u64 * 8192 * 4 + 64 <= 1 << 27);
+        assert_eq!(rows_per_counts_range(16384, [8, 8], 1 << 10, 64), 8);
+    }
 
     /// The shader's row permutation is a bijection (checked up to 1100 rows of
     /// workgroups, 8800 pixels at 8x8), and it spreads the first half of the

@@ -25,13 +25,31 @@ use crate::{Error, Result};
 /// and larger groups cost a little less per group.
 pub const WORKGROUP: [u32; 2] = [8, 8];
 
-/// The most samples one submission may take, estimated as pixels x the
-/// samples of a ray along the box's diagonal (no early termination, no
-/// skipping, so real frames take far fewer): 2^27, under 70 ms at 2 billion
-/// samples per second. Larger frames are split into bands of rows; on
-/// lavapipe the 2-3 submissions of a culled 512x512 frame of a 128^3 or
-/// 256^3 volume at x5 cost 0-9% over one (docs/speed.md).
+/// The most samples the first submission of a frame may take where the
+/// device may drive a display, estimated as pixels x the samples of a ray
+/// along the box's diagonal (no early termination, no skipping, so real
+/// frames take far fewer): 2^27, under 70 ms at 2 billion samples per second.
+/// The bands after it are sized by the time the one before took.
 pub const MAX_SAMPLES_PER_SUBMISSION: u64 = 1 << 27;
+
+/// The time a submission aims at where the device may drive a display:
+/// display watchdogs end submissions after about 2 s (Windows' TDR) and
+/// compositors stutter long before; 30 ms keeps the desktop responsive,
+/// and at that length the fence round trip per band costs little.
+pub const SUBMISSION_MS: f64 = 30.0;
+
+/// How a frame is split into submissions.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Submissions {
+    /// One submission where the device drives no display (no watchdog, and
+    /// on a fast GPU a fence round trip per band would cost more than the
+    /// band); elsewhere bands of about SUBMISSION_MS each, the first sized
+    /// by MAX_SAMPLES_PER_SUBMISSION.
+    Auto,
+    /// Bands of at most this many estimated samples each (see
+    /// MAX_SAMPLES_PER_SUBMISSION), whatever the device.
+    Budget(u64),
+}
 
 /// The module a scene needs: only the features it uses are compiled in.
 pub fn variant(scene: &Scene) -> RaycastVariant {
@@ -93,8 +111,8 @@ pub struct Tuning {
     pub workgroup: [u32; 2],
     /// Empty-space brick size in cells per axis (a power of two).
     pub brick_size: u32,
-    /// The work budget of one submission (see `MAX_SAMPLES_PER_SUBMISSION`).
-    pub max_samples_per_submission: u64,
+    /// How frames are split into submissions.
+    pub submissions: Submissions,
     /// Permute workgroup rows so that each of lavapipe's threads (one
     /// contiguous run of workgroup ids each) gets rows from all over the image.
     pub permute_rows: bool,
@@ -109,7 +127,7 @@ impl Default for Tuning {
         Tuning {
             workgroup: WORKGROUP,
             brick_size: BRICK_SIZE,
-            max_samples_per_submission: MAX_SAMPLES_PER_SUBMISSION,
+            submissions: Submissions::Auto,
             permute_rows: true,
             cull: true,
         }
@@ -127,6 +145,24 @@ pub fn tile_rows(params: &RaycastParams, oversample: u32, budget: u64) -> u32 {
     let per_ray = ((extent / params.unit_step as f64).ceil() as u64 + 1) * oversample as u64;
     let per_row = per_ray * params.image_size[0] as u64;
     (budget / per_row.max(1)).clamp(1, u32::MAX as u64) as u32
+}
+
+/// The first band's rows and the time later bands aim at, for a frame of
+/// `params` on `gpu` (see `Submissions`).
+fn submission_plan(
+    gpu: &Gpu,
+    params: &RaycastParams,
+    oversample: u32,
+    submissions: Submissions,
+) -> (u32, Option<f64>) {
+    match submissions {
+        Submissions::Budget(budget) => (tile_rows(params, oversample, budget), None),
+        Submissions::Auto if !gpu.info().may_drive_a_display() => (u32::MAX, None),
+        Submissions::Auto => (
+            tile_rows(params, oversample, MAX_SAMPLES_PER_SUBMISSION),
+            Some(SUBMISSION_MS),
+        ),
+    }
 }
 
 /// Empty-space skipping on the device: what the volume keeps for new
@@ -194,6 +230,8 @@ pub struct PreparedScene {
     spec: Vec<(u32, u32)>,
     tuning: Tuning,
     tile_rows: u32,
+    /// Where set, later bands are sized to take about this long.
+    target_ms: Option<f64>,
     /// The pixels a frame renders (`Tuning::cull`).
     rect: PixelRect,
 }
@@ -245,12 +283,14 @@ impl PreparedScene {
         let spec = spec_constants(scene, tuning.workgroup);
         let pipeline = gpu.pipeline(&shader::raycast(variant)?, &spec, tuning.workgroup)?;
         let oversample = scene.sampling.oversample;
+        let (tile_rows, target_ms) = submission_plan(gpu, &params, oversample, tuning.submissions);
         Ok(PreparedScene {
             volume: volume_image,
             table,
             skipping,
             pipeline,
-            tile_rows: tile_rows(&params, oversample, tuning.max_samples_per_submission),
+            tile_rows,
+            target_ms,
             params,
             variant,
             spec,
@@ -282,10 +322,11 @@ impl PreparedScene {
         let cull = self.tuning.cull;
         self.rect = rendered_rect(&params, perspective(scene), cull, empty_space.as_ref());
         self.table = table;
-        self.tile_rows = tile_rows(
+        (self.tile_rows, self.target_ms) = submission_plan(
+            gpu,
             &params,
             scene.sampling.oversample,
-            self.tuning.max_samples_per_submission,
+            self.tuning.submissions,
         );
         self.params = params;
         Ok(())
@@ -301,7 +342,7 @@ impl PreparedScene {
         self.rect
     }
 
-    /// Rows per submission under the tuning's budget.
+    /// Rows of the first submission (u32::MAX: the whole frame in one).
     pub fn tile_rows(&self) -> u32 {
         self.tile_rows
     }
@@ -311,14 +352,20 @@ impl PreparedScene {
         self.volume.device_bytes()
     }
 
-    /// Renders one frame, in submissions of `tile_rows()` rows.
+    /// Renders one frame, in submissions as the tuning's `Submissions` say.
     pub fn frame(&self, gpu: &Gpu) -> Result<GpuFrame> {
-        self.frame_tiled(gpu, self.tile_rows)
+        self.frame_planned(gpu, self.tile_rows, self.target_ms)
     }
 
     /// Renders one frame in submissions of `rows` rows (rounded up to whole
     /// workgroups): the same image for any `rows`.
     pub fn frame_tiled(&self, gpu: &Gpu, rows: u32) -> Result<GpuFrame> {
+        self.frame_planned(gpu, rows, None)
+    }
+
+    /// Renders one frame in bands of `rows` rows, each later one sized to
+    /// take about `target_ms` where set: the same image for any plan.
+    pub fn frame_planned(&self, gpu: &Gpu, rows: u32, target_ms: Option<f64>) -> Result<GpuFrame> {
         let size = self.params.image_size;
         let inputs = FrameInputs {
             volume: &self.volume,
@@ -330,6 +377,7 @@ impl PreparedScene {
         let [r, g, b] = self.params.background;
         let plan = FramePlan {
             tile_rows: rows,
+            target_ms,
             permute_rows: self.tuning.permute_rows,
             rect: self.rect,
             fill: [r, g, b, 0.0], // `march` without samples: the background, opacity 0

@@ -8,7 +8,7 @@
 
 use crate::common::scenes::{engine, marschner_lobb_scene, total, without_skipping};
 use crate::common::{self, bounds};
-use voxcast::gpu::raycast::{GpuFrame, PreparedScene, Tuning};
+use voxcast::gpu::raycast::{GpuFrame, PreparedScene, Submissions, Tuning};
 use voxcast::metrics::difference;
 use voxcast::transfer::TransferFunction;
 use voxcast::{cpu, gpu, Camera, Correction, Lighting, Projection, Sampling, Scene, VoxelType};
@@ -157,7 +157,7 @@ fn large_frames_are_split_by_the_work_budget() {
     let gpu = common::gpu();
     let scene = marschner_lobb_scene(32, 64);
     let tuning = Tuning {
-        max_samples_per_submission: 1 << 18,
+        submissions: Submissions::Budget(1 << 18),
         ..Tuning::default()
     };
     let small = PreparedScene::with_tuning(&gpu, &scene, tuning).unwrap();
@@ -171,8 +171,15 @@ fn large_frames_are_split_by_the_work_budget() {
         .unwrap()
         .frame(&gpu)
         .unwrap();
-    assert_eq!(whole.tiles, 1);
+    if !gpu.info().may_drive_a_display() {
+        assert_eq!(whole.tiles, 1, "no display: one submission");
+    }
     assert_same_frame(&split, &whole, "split by the budget");
+    // Bands sized by time: at a target far below any band's time, 16 rows
+    // and then a quarter of the band before, at least one workgroup row (8).
+    let timed = small.frame_planned(&gpu, 16, Some(1e-6)).unwrap();
+    assert!(timed.tiles >= 4, "{} bands", timed.tiles);
+    assert_same_frame(&timed, &whole, "split by time");
     common::assert_no_validation_errors(&gpu);
 }
 
