@@ -360,12 +360,24 @@ fn render(args: RenderArgs) -> Result<ExitCode> {
             "bands": bands,
             "device_bytes": device_bytes,
             "volume_device_bytes": volume_bytes,
+            // The frame's image and sample counts as read back (RGBA32F + u32).
+            "frame_host_bytes": image.pixels.len() as u64 * 20,
+            "peak_host_bytes": peak_host_bytes(),
             "shader": shader_json(&scene)?,
             "out": args.out.display().to_string(),
         });
         out!("{line}");
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// The process's peak resident memory (VmHWM, Linux only): the volume, the
+/// frames, the driver's own (lavapipe's device memory is host memory).
+fn peak_host_bytes() -> Option<u64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib * 1024)
 }
 
 /// The variant a scene's pipeline is compiled for and what its module holds.

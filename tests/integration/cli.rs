@@ -67,6 +67,11 @@ fn json_reports_device_timing_samples_and_bytes() {
         json["device_bytes"].as_u64().unwrap() > 64 * 64 * 64 * 4,
         "{json}"
     );
+    assert_eq!(json["frame_host_bytes"], 64 * 48 * 20, "{json}");
+    assert!(
+        json["peak_host_bytes"].as_u64().unwrap() > 64 * 48 * 20,
+        "{json}"
+    );
     assert!(
         json["device"].as_str().is_some() && json["driver"].as_str().is_some(),
         "{json}"
