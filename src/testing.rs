@@ -4,6 +4,7 @@
 //! docs); it panics rather than returning errors, because a test that cannot
 //! get what it needs must fail, not skip.
 
+use std::io::Write;
 use std::sync::Once;
 
 use crate::gpu::{Gpu, GpuOptions, Validation};
@@ -39,11 +40,13 @@ pub fn gpu() -> Gpu {
     };
     if !gpu.validation_enabled() {
         static SAID: Once = Once::new();
+        // Straight to stderr: the test harness captures `eprintln!`.
         SAID.call_once(|| {
-            eprintln!(
+            let _ = writeln!(
+                std::io::stderr(),
                 "voxcast tests: validation is off (VK_LAYER_KHRONOS_validation is not \
                  installed); VOXCAST_VALIDATION=1 requires it"
-            )
+            );
         });
     }
     gpu

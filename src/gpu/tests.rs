@@ -379,6 +379,13 @@ fn handles_outlive_gpu() {
 #[test]
 fn validation_errors_are_recorded_and_drained() {
     let gpu = gpu();
+    if !gpu.validation_enabled() {
+        // Nothing records errors, and the invalid call below is not for a bare driver.
+        eprintln!(
+            "validation_errors_are_recorded_and_drained: validation is off, nothing to check"
+        );
+        return;
+    }
     let d = &gpu.ctx.device;
     // Anisotropy without the samplerAnisotropy feature (never enabled): a benign error.
     let info = vk::SamplerCreateInfo::default()
