@@ -308,7 +308,9 @@ impl Instance {
         let portability_subset = extensions
             .iter()
             .any(|e| e.extension_name_as_c_str() == Ok(ash::khr::portability_subset::NAME));
-        let displays = match self.display {
+        // Not asked of CPU devices: they drive no display, and lavapipe's
+        // driver lacks the call (the loader warns).
+        let displays = match self.display && props.device_type != vk::PhysicalDeviceType::CPU {
             true => {
                 let khr = ash::khr::display::Instance::new(&self.entry, i);
                 unsafe { khr.get_physical_device_display_properties(physical) }

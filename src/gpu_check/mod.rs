@@ -123,3 +123,18 @@ pub fn compare_scenes(
     section.seconds = started.elapsed().as_secs_f64();
     section
 }
+
+#[cfg(test)]
+mod tests {
+    use super::{extremes, matrix};
+
+    /// The counts docs/real-gpus.md states: 7 methods x 7 factors x 2
+    /// projections x 5 voxel types; `--quick`: 3 factors, 2 types.
+    #[test]
+    fn the_check_runs_the_cases_it_says() {
+        assert_eq!(matrix::cases(false).len(), 490);
+        assert_eq!(matrix::cases(true).len(), 84);
+        assert_eq!(extremes::cases(false).len(), 182);
+        assert_eq!(extremes::cases(true).len(), 91);
+    }
+}

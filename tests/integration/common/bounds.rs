@@ -11,9 +11,10 @@ use voxcast::Image;
 pub const ANY_DEVICE: ImageBound = voxcast::compare::ANY_DEVICE.image;
 
 /// The bar on lavapipe, which rounds like the CPU except in pow, sqrt,
-/// division and UNORM conversion: measured worst cases 1.6e-6 (max, uint16
-/// perspective N=16 pow) and 5.9e-8 (mean, uint16 orthographic N=16 pow) over
-/// gpu_matches_cpu's matrix; these bounds leave 6-17x headroom.
+/// division and UNORM conversion: measured worst cases 2.3e-6 (max, uint16
+/// perspective N=32 pow) and 7.1e-8 (mean, float32 orthographic N=32 pow)
+/// over gpu_matches_cpu's matrix (docs/tests.md); these bounds leave 4-14x
+/// headroom.
 pub const LAVAPIPE: ImageBound = ImageBound {
     max_abs: 1e-5,
     mean_abs: 1e-6,
