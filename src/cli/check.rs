@@ -394,3 +394,23 @@ fn report(
     }
     md
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every study and sweep the check runs, quick and full, parses: a typo
+    /// there would only show on the device.
+    #[test]
+    fn the_measurement_commands_parse() {
+        for quick in [true, false] {
+            for (name, words) in measurement_runs(Path::new("out"), quick) {
+                let parsed = match name.starts_with("study") {
+                    true => Sub::<study::StudyArgs>::try_parse_from(&words).map(|_| ()),
+                    false => Sub::<scaling::ScalingArgs>::try_parse_from(&words).map(|_| ()),
+                };
+                assert!(parsed.is_ok(), "{words:?}: {parsed:?}");
+            }
+        }
+    }
+}
