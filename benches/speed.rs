@@ -46,7 +46,7 @@ fn bench_gpu() -> voxcast::gpu::Gpu {
         "speed: device {} ({} {})",
         info.name, info.driver_name, info.driver_info
     );
-    if info.device_type == "cpu" && !ALLOW_CPU.load(std::sync::atomic::Ordering::Relaxed) {
+    if info.is_cpu() && !ALLOW_CPU.load(std::sync::atomic::Ordering::Relaxed) {
         eprintln!(
             "speed: {} is a CPU device: its timings say nothing about a GPU (add --allow-cpu)",
             info.name

@@ -47,7 +47,7 @@ pub fn run(args: CheckArgs) -> Result<ExitCode> {
     let started = Instant::now();
     let gpu = args.device.open()?;
     let info = gpu.info().clone();
-    if info.device_type == "cpu" && !args.allow_cpu {
+    if info.is_cpu() && !args.allow_cpu {
         let why = "this check proves voxcast on a GPU";
         return Err(CpuDeviceRefused(info.name, why).into());
     }

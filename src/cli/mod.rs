@@ -141,7 +141,7 @@ impl BenchDeviceArgs {
             ..GpuOptions::from_env()
         };
         let gpu = self.device.open_with(options)?;
-        if gpu.info().device_type == "cpu" && !self.allow_cpu {
+        if gpu.info().is_cpu() && !self.allow_cpu {
             return Err(CpuDeviceRefused(gpu.info().name.clone(), TIMINGS_OF_A_CPU).into());
         }
         Ok(gpu)
@@ -569,10 +569,7 @@ fn devices(args: DevicesArgs) -> Result<ExitCode> {
         Some(selector) => Some(gpu::choose_device(&devices, Some(&selector))?),
     };
     if args.require_gpu {
-        if let Some(d) = chosen
-            .map(|i| &devices[i])
-            .filter(|d| d.device_type == "cpu")
-        {
+        if let Some(d) = chosen.map(|i| &devices[i]).filter(|d| d.is_cpu()) {
             let why = "no GPU is chosen (voxcast devices lists them all)";
             return Err(CpuDeviceRefused(d.name.clone(), why).into());
         }

@@ -77,12 +77,18 @@ pub struct DeviceLimits {
 }
 
 impl DeviceInfo {
+    /// A CPU implementation (lavapipe, SwiftShader): right for tests, no
+    /// measure of a GPU.
+    pub fn is_cpu(&self) -> bool {
+        self.device_type == "cpu"
+    }
+
     /// Whether a display watchdog may end long submissions: where the device
     /// drives a display, or may (the driver cannot tell, and it is no CPU).
     pub fn may_drive_a_display(&self) -> bool {
         match self.limits.displays {
             Some(n) => n > 0,
-            None => self.device_type != "cpu",
+            None => !self.is_cpu(),
         }
     }
 }

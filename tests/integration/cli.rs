@@ -327,7 +327,7 @@ fn a_missing_driver_is_a_clear_error() {
 #[test]
 fn measurements_refuse_a_cpu_device_without_allow_cpu() {
     let gpu = crate::common::gpu();
-    if gpu.info().device_type != "cpu" {
+    if !gpu.info().is_cpu() {
         return; // a GPU is measured without asking
     }
     let out = scratch("refused");
@@ -594,7 +594,7 @@ fn gpu_check_script_proves_the_device_or_refuses_a_cpu_one() {
             "{measurement}"
         );
     }
-    if crate::common::gpu().info().device_type == "cpu" {
+    if crate::common::gpu().info().is_cpu() {
         let refused = run(&["--quick"]);
         assert_eq!(refused.status.code(), Some(2), "{}", stderr(&refused));
         assert!(stderr(&refused).contains(&device), "{}", stderr(&refused));
