@@ -455,7 +455,10 @@ pub(crate) fn render(
         };
         let dispatch = match height > 0 {
             true => {
-                let (start, range, base) = counts_range(size[0], offset[1], height, alignment);
+                // The workgroups may reach past the band's last row (where the
+                // rectangle ends mid-workgroup): the range covers their rows too.
+                let covered = (groups[1] * pipeline.workgroup[1]).min(size[1] - offset[1]);
+                let (start, range, base) = counts_range(size[0], offset[1], covered, alignment);
                 let set = bind(&ctx, commands, pipeline, views, t, (start, range))?;
                 Some(TileDispatch {
                     push: [offset[0], offset[1], stride, base],
