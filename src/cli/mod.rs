@@ -246,7 +246,9 @@ fn render(args: RenderArgs) -> Result<ExitCode> {
         || "the built-in volume".to_string(),
         |p| p.display().to_string(),
     );
+    let read_started = Instant::now();
     let scene = file.build(voxcast::scene_file::Defaults::RENDER)?;
+    let read_ms = read_started.elapsed().as_secs_f64() * 1e3;
     let frames = args.frames as usize;
     let started = Instant::now();
     // Per frame: wall-clock ms (dispatch, wait and readback; the CPU
@@ -254,6 +256,7 @@ fn render(args: RenderArgs) -> Result<ExitCode> {
     let mut frame_ms = Vec::with_capacity(frames);
     let mut frame_gpu_ms = Vec::with_capacity(frames);
     let mut prepare_ms = None;
+    let mut prepare_times = None;
     let mut volume_bytes = None;
     let mut rendered_pixels = None;
     let mut bands = None;
@@ -269,6 +272,7 @@ fn render(args: RenderArgs) -> Result<ExitCode> {
                 .with_context(|| format!("{volume_name} on {}", gpu.info().name))?;
             rendered_pixels = Some(prepared.rect().pixels());
             prepare_ms = Some(prepare_started.elapsed().as_secs_f64() * 1e3);
+            prepare_times = Some(prepared.prepare_times());
             volume_bytes = Some(prepared.volume_bytes());
             let mut last = None;
             for _ in 0..frames {
@@ -350,6 +354,9 @@ fn render(args: RenderArgs) -> Result<ExitCode> {
             "wall_ms": wall_ms,
             "frames": frames,
             "prepare_ms": prepare_ms,
+            // The volume read (and generated) on the host, then `prepare_ms` by part.
+            "read_ms": read_ms,
+            "prepare": prepare_times,
             "frame_ms": frame_ms,
             "frame_gpu_ms": frame_gpu_ms,
             "first_frame_ms": frame_ms[0],

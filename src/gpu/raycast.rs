@@ -218,6 +218,26 @@ impl DeviceSkipping {
     }
 }
 
+/// Where preparing a scene spends its time, in milliseconds.
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
+pub struct PrepareTimes {
+    /// The voxels as the bytes of their native type (little-endian).
+    pub convert_ms: f64,
+    /// The volume's and the table's uploads (the table built first).
+    pub upload_ms: f64,
+    /// The empty-space grid, the clear-cell bits and the culled rectangle.
+    pub skipping_ms: f64,
+    /// The module's compilation to SPIR-V and the pipeline's creation.
+    pub pipeline_ms: f64,
+}
+
+/// Milliseconds since `start`, and restarts it.
+fn lap(start: &mut std::time::Instant) -> f64 {
+    let ms = start.elapsed().as_secs_f64() * 1e3;
+    *start = std::time::Instant::now();
+    ms
+}
+
 /// A scene uploaded and compiled, ready to render any number of frames.
 pub struct PreparedScene {
     volume: VolumeImage,
@@ -234,6 +254,7 @@ pub struct PreparedScene {
     target_ms: Option<f64>,
     /// The pixels a frame renders (`Tuning::cull`).
     rect: PixelRect,
+    prepare_times: PrepareTimes,
 }
 
 impl PreparedScene {
@@ -256,14 +277,16 @@ impl PreparedScene {
                 scene.sampling.oversample
             )));
         }
+        let mut clock = std::time::Instant::now();
+        let mut times = PrepareTimes::default();
         let volume = &scene.volume;
-        let volume_image = gpu.upload_volume(
-            volume.dims(),
-            volume.voxel_type(),
-            &volume.voxels().to_le_bytes(),
-        )?;
+        let bytes = volume.voxels().to_le_bytes();
+        times.convert_ms = lap(&mut clock);
+        let volume_image = gpu.upload_volume(volume.dims(), volume.voxel_type(), &bytes)?;
+        drop(bytes);
         let table_entries = scene.table();
         let table = gpu.upload_table(&table_entries)?;
+        times.upload_ms = lap(&mut clock);
         let (skipping, empty_space) = match scene.sampling.skip_empty {
             true => {
                 let brick_size = tuning.brick_size;
@@ -279,9 +302,11 @@ impl PreparedScene {
             tuning.cull,
             empty_space.as_ref(),
         );
+        times.skipping_ms = lap(&mut clock);
         let variant = variant(scene);
         let spec = spec_constants(scene, tuning.workgroup);
         let pipeline = gpu.pipeline(&shader::raycast(variant)?, &spec, tuning.workgroup)?;
+        times.pipeline_ms = lap(&mut clock);
         let oversample = scene.sampling.oversample;
         let (tile_rows, target_ms) = submission_plan(gpu, &params, oversample, tuning.submissions);
         Ok(PreparedScene {
@@ -296,7 +321,13 @@ impl PreparedScene {
             spec,
             tuning,
             rect,
+            prepare_times: times,
         })
+    }
+
+    /// Where `new` spent its time.
+    pub fn prepare_times(&self) -> PrepareTimes {
+        self.prepare_times
     }
 
     /// Replaces the transfer function (and the camera and the constants that

@@ -68,6 +68,15 @@ fn json_reports_device_timing_samples_and_bytes() {
         "{json}"
     );
     assert_eq!(json["frame_host_bytes"], 64 * 48 * 20, "{json}");
+    // prepare_ms by part: each measured, together no more than the whole.
+    let parts = ["convert_ms", "upload_ms", "skipping_ms", "pipeline_ms"];
+    let sum: f64 = parts
+        .iter()
+        .map(|p| json["prepare"][p].as_f64().unwrap_or(-1.0))
+        .inspect(|&ms| assert!(ms >= 0.0, "{json}"))
+        .sum();
+    assert!(sum <= json["prepare_ms"].as_f64().unwrap(), "{json}");
+    assert!(json["read_ms"].as_f64().unwrap() >= 0.0, "{json}");
     assert!(
         json["peak_host_bytes"].as_u64().unwrap() > 64 * 48 * 20,
         "{json}"
