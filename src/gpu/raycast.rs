@@ -221,7 +221,8 @@ impl DeviceSkipping {
 /// Where preparing a scene spends its time, in milliseconds.
 #[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
 pub struct PrepareTimes {
-    /// The voxels as the bytes of their native type (little-endian).
+    /// The voxels as the bytes of their native type (little-endian; a view,
+    /// no copy, on a little-endian host).
     pub convert_ms: f64,
     /// The volume's and the table's uploads (the table built first).
     pub upload_ms: f64,
@@ -280,7 +281,7 @@ impl PreparedScene {
         let mut clock = std::time::Instant::now();
         let mut times = PrepareTimes::default();
         let volume = &scene.volume;
-        let bytes = volume.voxels().to_le_bytes();
+        let bytes = volume.voxels().as_le_bytes();
         times.convert_ms = lap(&mut clock);
         let volume_image = gpu.upload_volume(volume.dims(), volume.voxel_type(), &bytes)?;
         drop(bytes);

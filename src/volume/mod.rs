@@ -194,15 +194,27 @@ impl Voxels {
         }
     }
 
-    /// The raw bytes, little-endian, as uploaded to the GPU.
-    pub fn to_le_bytes(&self) -> Vec<u8> {
-        match self {
+    /// The raw bytes, little-endian, as uploaded to the GPU: the voxels themselves on a
+    /// little-endian host (no copy of a volume that may be gigabytes), a
+    /// byte-swapped copy elsewhere.
+    pub fn as_le_bytes(&self) -> std::borrow::Cow<'_, [u8]> {
+        use std::borrow::Cow;
+        if cfg!(target_endian = "little") {
+            return Cow::Borrowed(match self {
+                Voxels::U8(v) => v,
+                Voxels::U16(v) => bytemuck::cast_slice(v),
+                Voxels::I8(v) => bytemuck::cast_slice(v),
+                Voxels::I16(v) => bytemuck::cast_slice(v),
+                Voxels::F32(v) => bytemuck::cast_slice(v),
+            });
+        }
+        Cow::Owned(match self {
             Voxels::U8(v) => v.clone(),
             Voxels::U16(v) => v.iter().flat_map(|x| x.to_le_bytes()).collect(),
             Voxels::I8(v) => v.iter().map(|&x| x as u8).collect(),
             Voxels::I16(v) => v.iter().flat_map(|x| x.to_le_bytes()).collect(),
             Voxels::F32(v) => v.iter().flat_map(|x| x.to_le_bytes()).collect(),
-        }
+        })
     }
 
     /// The smallest and largest raw value.
@@ -369,4 +381,30 @@ pub fn checked_voxel_count(dims: [u32; 3]) -> Result<u64> {
         )));
     }
     Ok(count)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Voxels;
+
+    /// Every type's bytes are its values in little-endian order, as the GPU
+    /// reads them, whether viewed or copied.
+    #[test]
+    fn le_bytes_are_the_values_little_endian() {
+        let cases = [
+            (Voxels::U8(vec![1, 255]), vec![1, 255]),
+            (Voxels::I8(vec![-1, 5]), vec![255, 5]),
+            (Voxels::U16(vec![0x0102, 0xfffe]), vec![2, 1, 0xfe, 0xff]),
+            (Voxels::I16(vec![-2, 0x0304]), vec![0xfe, 0xff, 4, 3]),
+            (Voxels::F32(vec![1.0]), 1.0f32.to_le_bytes().to_vec()),
+        ];
+        for (voxels, expected) in cases {
+            assert_eq!(
+                *voxels.as_le_bytes(),
+                expected[..],
+                "{:?}",
+                voxels.voxel_type()
+            );
+        }
+    }
 }
