@@ -10,6 +10,8 @@
 //! one sample more or fewer than the CPU: such pixels are counted and their
 //! share bounded, and the image bounds hold on all the others.
 
+use crate::cpu::CpuFrame;
+use crate::gpu::raycast::GpuFrame;
 use crate::image::Image;
 use crate::metrics::{difference_where, Difference};
 use crate::{Error, Result};
@@ -96,6 +98,18 @@ impl FrameComparison {
                 .map(|&i| [i as u32 % gpu.width, i as u32 / gpu.width]),
             matched,
         })
+    }
+}
+
+impl FrameComparison {
+    /// A GPU frame against a CPU frame of the same scene.
+    pub fn of(on_gpu: &GpuFrame, on_cpu: &CpuFrame) -> Result<FrameComparison> {
+        FrameComparison::new(
+            &on_gpu.image,
+            &on_gpu.sample_counts,
+            &on_cpu.image,
+            &on_cpu.sample_counts,
+        )
     }
 }
 

@@ -12,10 +12,9 @@ use std::time::Instant;
 
 use anyhow::{Context, Result};
 use clap::Parser;
-use serde_json::json;
 
 use super::{scaling, study, CpuDeviceRefused, DeviceArgs};
-use voxcast::compare::ANY_DEVICE;
+use voxcast::compare::{FrameBound, ANY_DEVICE};
 use voxcast::gpu::DeviceInfo;
 use voxcast::gpu_check::{self, extremes, goldens, matrix, Section};
 
@@ -43,6 +42,74 @@ struct Sub<T: clap::Args> {
     args: T,
 }
 
+/// The measurements the check runs as subcommands.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Kind {
+    Study,
+    Scaling,
+}
+
+/// A measurement's subcommand, its arguments parsed.
+enum Parsed {
+    Study(Box<study::StudyArgs>),
+    Scaling(scaling::ScalingArgs),
+}
+
+impl Kind {
+    /// The subcommand's name, and the JSON and Markdown files it writes.
+    fn files(self) -> (&'static str, &'static str, &'static str) {
+        match self {
+            Kind::Study => ("study", "study.json", "study.md"),
+            Kind::Scaling => ("scaling", "scaling.json", "scaling.md"),
+        }
+    }
+
+    /// `words` (the subcommand's name first) as its arguments.
+    fn parse(self, words: &[String]) -> Result<Parsed, clap::Error> {
+        Ok(match self {
+            Kind::Study => Parsed::Study(Box::new(Sub::try_parse_from(words)?.args)),
+            Kind::Scaling => Parsed::Scaling(Sub::try_parse_from(words)?.args),
+        })
+    }
+}
+
+impl Parsed {
+    fn run(self) -> Result<ExitCode> {
+        match self {
+            Parsed::Study(args) => study::run(*args),
+            Parsed::Scaling(args) => scaling::run(args),
+        }
+    }
+}
+
+/// One measurement: its output folder's name under `--out`, and its words.
+struct Run {
+    name: String,
+    kind: Kind,
+    words: Vec<String>,
+}
+
+/// Everything the check found: results.json, and what report.md shows.
+#[derive(serde::Serialize)]
+struct Outcome {
+    command: &'static str,
+    commit: String,
+    quick: bool,
+    device: DeviceInfo,
+    validation: bool,
+    bound: FrameBound,
+    passed: bool,
+    sections: Vec<Section>,
+    goldens: Vec<goldens::GoldenResult>,
+    /// Each measurement's JSON report by its folder's name.
+    measurements: serde_json::Map<String, serde_json::Value>,
+    measurement_failures: Vec<String>,
+    seconds: f64,
+    /// (folder, Markdown report) of each measurement, for report.md.
+    #[serde(skip)]
+    reports: Vec<(String, &'static str)>,
+}
+
 pub fn run(args: CheckArgs) -> Result<ExitCode> {
     let started = Instant::now();
     let gpu = args.device.open()?;
@@ -56,22 +123,15 @@ pub fn run(args: CheckArgs) -> Result<ExitCode> {
     let quick = args.quick;
 
     let mut sections = Vec::new();
-    eprintln!("voxcast check: the GPU = CPU matrix");
-    sections.push(gpu_check::compare_scenes(
-        "matrix",
-        &gpu,
-        matrix::cases(quick),
-        &ANY_DEVICE,
-    ));
-    eprintln!("voxcast check: the extreme scenes");
-    sections.push(gpu_check::compare_scenes(
-        "extremes",
-        &gpu,
-        extremes::cases(quick),
-        &ANY_DEVICE,
-    ));
-    eprintln!("voxcast check: the golden examples");
-    let (goldens_section, golden_results) = golden_examples(&gpu, quick);
+    for (name, cases) in [
+        ("matrix", matrix::cases(quick)),
+        ("extremes", extremes::cases(quick)),
+    ] {
+        eprintln!("voxcast check: {name}");
+        sections.push(gpu_check::compare_scenes(name, &gpu, cases, &ANY_DEVICE));
+    }
+    eprintln!("voxcast check: goldens");
+    let (goldens_section, golden_results) = goldens::section(&gpu, quick);
     sections.push(goldens_section);
     let validation = gpu.validation_enabled();
     drop(gpu); // the study and the sweep open the device themselves
@@ -83,146 +143,88 @@ pub fn run(args: CheckArgs) -> Result<ExitCode> {
     ];
     let mut measurements = serde_json::Map::new();
     let mut measurement_failures = Vec::new();
-    for (name, words) in measurement_runs(out, quick) {
+    let mut reports = Vec::new();
+    for Run { name, kind, words } in measurement_runs(out, quick) {
         eprintln!("voxcast check: {name}");
         let words: Vec<String> = words.into_iter().chain(device.iter().cloned()).collect();
-        let result = match name.starts_with("study") {
-            true => Sub::<study::StudyArgs>::try_parse_from(&words)
-                .map_err(anyhow::Error::from)
-                .and_then(|s| study::run(s.args)),
-            false => Sub::<scaling::ScalingArgs>::try_parse_from(&words)
-                .map_err(anyhow::Error::from)
-                .and_then(|s| scaling::run(s.args)),
-        };
-        let json_name = if name.starts_with("study") {
-            "study.json"
-        } else {
-            "scaling.json"
-        };
-        match result {
+        let (_, json_file, md_file) = kind.files();
+        match kind
+            .parse(&words)
+            .map_err(anyhow::Error::from)
+            .and_then(Parsed::run)
+        {
             Ok(code) if code == ExitCode::SUCCESS => {
-                let path = out.join(&name).join(json_name);
+                let path = out.join(&name).join(json_file);
                 let text = std::fs::read_to_string(&path)
                     .with_context(|| format!("reading {}", path.display()))?;
                 measurements.insert(name.clone(), serde_json::from_str(&text)?);
+                reports.push((name, md_file));
             }
             Ok(_) => measurement_failures.push(format!("{name}: did not converge or pass")),
             Err(e) => measurement_failures.push(format!("{name}: {e:#}")),
         }
     }
-
     // The VTK comparison, where scripts/gpu-check.sh ran it (python3 with vtk).
-    let vtk_path = out.join("vtk").join("results.json");
-    if let Ok(text) = std::fs::read_to_string(&vtk_path) {
+    if let Ok(text) = std::fs::read_to_string(out.join("vtk").join("results.json")) {
         measurements.insert("vtk".into(), serde_json::from_str(&text)?);
+        reports.push(("vtk".into(), "report.md"));
     }
 
-    let passed = sections.iter().all(Section::passed) && measurement_failures.is_empty();
-    let commit = commit();
-    let seconds = started.elapsed().as_secs_f64();
-    let results = json!({
-        "command": "check",
-        "commit": commit,
-        "quick": quick,
-        "device": info,
-        "validation": validation,
-        "bound": ANY_DEVICE,
-        "passed": passed,
-        "sections": sections,
-        "goldens": golden_results,
-        "measurements": measurements,
-        "measurement_failures": measurement_failures,
-        "seconds": seconds,
-    });
-    let json_path = out.join("results.json");
-    std::fs::write(&json_path, serde_json::to_string_pretty(&results)?)
-        .with_context(|| format!("writing {}", json_path.display()))?;
-    let md = report(
-        out,
-        &info,
-        &commit,
-        validation,
+    let outcome = Outcome {
+        command: "check",
+        commit: commit(),
         quick,
-        &sections,
-        &golden_results,
-        &measurements,
-        &measurement_failures,
-        passed,
-        seconds,
-    );
+        passed: sections.iter().all(Section::passed) && measurement_failures.is_empty(),
+        device: info,
+        validation,
+        bound: ANY_DEVICE,
+        sections,
+        goldens: golden_results,
+        measurements,
+        measurement_failures,
+        seconds: started.elapsed().as_secs_f64(),
+        reports,
+    };
+    let json_path = out.join("results.json");
+    std::fs::write(&json_path, serde_json::to_string_pretty(&outcome)?)
+        .with_context(|| format!("writing {}", json_path.display()))?;
+    let md = report(out, &outcome);
     let md_path = out.join("report.md");
     std::fs::write(&md_path, &md).with_context(|| format!("writing {}", md_path.display()))?;
     out!("{md}");
     eprintln!(
         "voxcast check: {} on {}; wrote {} and {}",
-        if passed { "passed" } else { "FAILED" },
-        info.name,
+        if outcome.passed { "passed" } else { "FAILED" },
+        outcome.device.name,
         md_path.display(),
         json_path.display()
     );
-    Ok(if passed {
+    Ok(if outcome.passed {
         ExitCode::SUCCESS
     } else {
         ExitCode::FAILURE
     })
 }
 
-/// Every example against its golden image (`--quick`: the first two).
-fn golden_examples(gpu: &voxcast::gpu::Gpu, quick: bool) -> (Section, Vec<goldens::GoldenResult>) {
-    let started = Instant::now();
-    let scenes = match quick {
-        true => &goldens::SCENES[..2],
-        false => goldens::SCENES,
-    };
-    let mut failures = Vec::new();
-    let mut results = Vec::new();
-    for &(name, min_ssim, max_rmse) in scenes {
-        match goldens::check(gpu, name, min_ssim, max_rmse) {
-            Ok(r) => {
-                if !r.passed {
-                    failures.push(format!(
-                        "{name}: SSIM {:.4} (min {min_ssim}), RMSE {:.4} (max {max_rmse})",
-                        r.error.ssim, r.error.rmse
-                    ));
-                }
-                results.push(r);
-            }
-            Err(e) => failures.push(format!("{name}: {e}")),
-        }
-        failures.extend(
-            gpu.take_validation_errors()
-                .into_iter()
-                .map(|e| format!("{name}: validation: {e}")),
-        );
-    }
-    let section = Section {
-        name: "goldens".into(),
-        cases: scenes.len(),
-        failures,
-        worst_max: (0.0, String::new()),
-        worst_mean: (0.0, String::new()),
-        count_mismatches: 0,
-        pixels: 0,
-        seconds: started.elapsed().as_secs_f64(),
-    };
-    (section, results)
-}
-
-/// The study and scaling runs, as (output folder name, command words).
-fn measurement_runs(out: &Path, quick: bool) -> Vec<(String, Vec<String>)> {
+/// The study and scaling runs.
+fn measurement_runs(out: &Path, quick: bool) -> Vec<Run> {
     let engine = goldens::repository("../shared/data/engine.nrrd");
-    let words = |name: &str, command: &str, flags: &[&str]| {
-        let mut w = vec![command.to_string()];
-        w.extend(flags.iter().map(|f| f.to_string()));
-        w.push("--out".into());
-        w.push(out.join(name).display().to_string());
-        (name.to_string(), w)
+    let run = |name: &str, kind: Kind, flags: &[&str]| {
+        let mut words = vec![kind.files().0.to_string()];
+        words.extend(flags.iter().map(|f| f.to_string()));
+        words.push("--out".into());
+        words.push(out.join(name).display().to_string());
+        Run {
+            name: name.into(),
+            kind,
+            words,
+        }
     };
     if quick {
         return vec![
-            words(
+            run(
                 "study-builtin",
-                "study",
+                Kind::Study,
                 &[
                     "--ml-size",
                     "24",
@@ -240,19 +242,19 @@ fn measurement_runs(out: &Path, quick: bool) -> Vec<(String, Vec<String>)> {
                     "5",
                 ],
             ),
-            words("scaling", "scaling", &["--quick", "--frames", "2"]),
+            run("scaling", Kind::Scaling, &["--quick", "--frames", "2"]),
         ];
     }
-    let mut runs = vec![words("study-builtin", "study", &[])];
+    let mut runs = vec![run("study-builtin", Kind::Study, &[])];
     if engine.exists() {
         let engine = engine.display().to_string();
-        runs.push(words(
+        runs.push(run(
             "study-engine",
-            "study",
+            Kind::Study,
             &["--volume", &engine, "--size", "192x192", "--frames", "7"],
         ));
     }
-    runs.push(words("scaling", "scaling", &[]));
+    runs.push(run("scaling", Kind::Scaling, &[]));
     runs
 }
 
@@ -276,22 +278,22 @@ fn commit() -> String {
     }
 }
 
-/// report.md: the device, every section's figures and failures, the study's
-/// and the sweep's reports by link.
-#[allow(clippy::too_many_arguments)]
-fn report(
-    out: &Path,
-    info: &DeviceInfo,
-    commit: &str,
-    validation: bool,
-    quick: bool,
-    sections: &[Section],
-    goldens: &[goldens::GoldenResult],
-    measurements: &serde_json::Map<String, serde_json::Value>,
-    measurement_failures: &[String],
-    passed: bool,
-    seconds: f64,
-) -> String {
+/// report.md: the device, every section's figures and failures, the
+/// measurements' reports inlined.
+fn report(out: &Path, outcome: &Outcome) -> String {
+    let Outcome {
+        commit,
+        quick,
+        device: info,
+        validation,
+        passed,
+        sections,
+        goldens,
+        measurement_failures,
+        seconds,
+        reports,
+        ..
+    } = outcome;
     let mut md = String::new();
     let mut line = |s: String| {
         md.push_str(&s);
@@ -299,7 +301,7 @@ fn report(
     };
     line(format!(
         "# voxcast check: {}",
-        if passed { "passed" } else { "FAILED" }
+        if *passed { "passed" } else { "FAILED" }
     ));
     line(String::new());
     line(format!(
@@ -312,8 +314,8 @@ fn report(
     ));
     line(format!(
         "- Commit: {commit}; validation {}; {}",
-        if validation { "on" } else { "off" },
-        if quick { "--quick" } else { "full" }
+        if *validation { "on" } else { "off" },
+        if *quick { "--quick" } else { "full" }
     ));
     line(format!(
         "- Bounds: |GPU - CPU| at most {:.0e} per channel, mean at most {:.0e}, on the pixels whose sample counts agree; at most {:.0e} of a frame's pixels (plus 4) may take another number of samples",
@@ -358,18 +360,13 @@ fn report(
     for failure in measurement_failures {
         line(format!("- FAILED: {failure}"));
     }
-    if !measurements.contains_key("vtk") {
+    if !reports.iter().any(|(name, _)| name == "vtk") {
         line(
             "- VTK: not run (scripts/gpu-check.sh runs it where python3 imports vtk and numpy)"
                 .into(),
         );
     }
-    for name in measurements.keys() {
-        let file = match name.as_str() {
-            "vtk" => "report.md",
-            study if study.starts_with("study") => "study.md",
-            _ => "scaling.md",
-        };
+    for (name, file) in reports {
         let text = std::fs::read_to_string(out.join(name).join(file)).unwrap_or_default();
         line(String::new());
         line(format!("### {name} ([{name}/{file}]({name}/{file}))"));
@@ -404,11 +401,8 @@ mod tests {
     #[test]
     fn the_measurement_commands_parse() {
         for quick in [true, false] {
-            for (name, words) in measurement_runs(Path::new("out"), quick) {
-                let parsed = match name.starts_with("study") {
-                    true => Sub::<study::StudyArgs>::try_parse_from(&words).map(|_| ()),
-                    false => Sub::<scaling::ScalingArgs>::try_parse_from(&words).map(|_| ()),
-                };
+            for Run { kind, words, .. } in measurement_runs(Path::new("out"), quick) {
+                let parsed = kind.parse(&words).map(|_| ());
                 assert!(parsed.is_ok(), "{words:?}: {parsed:?}");
             }
         }

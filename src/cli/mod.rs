@@ -63,6 +63,14 @@ enum Backend {
     CpuF64,
 }
 
+/// The device `--device` asks for: an index, or part of a name.
+fn selector(device: Option<&str>) -> Option<DeviceSelector> {
+    device.map(|d| match d.parse::<usize>() {
+        Ok(i) => DeviceSelector::Index(i),
+        Err(_) => DeviceSelector::Name(d.to_string()),
+    })
+}
+
 #[derive(clap::Args)]
 pub(crate) struct DeviceArgs {
     /// Vulkan device: an index from `voxcast devices`, or part of its name.
@@ -79,16 +87,8 @@ impl DeviceArgs {
         self.open_with(GpuOptions::from_env())
     }
 
-    /// The device asked for: an index or part of a name.
-    fn selector(&self) -> Option<DeviceSelector> {
-        self.device.as_ref().map(|d| match d.parse::<usize>() {
-            Ok(i) => DeviceSelector::Index(i),
-            Err(_) => DeviceSelector::Name(d.clone()),
-        })
-    }
-
     fn open_with(&self, mut options: GpuOptions) -> Result<Gpu> {
-        options.device = self.selector();
+        options.device = selector(self.device.as_deref());
         if let Some(timeout) = self.fence_timeout {
             options.fence_timeout = timeout;
         }
@@ -566,12 +566,7 @@ fn devices(args: DevicesArgs) -> Result<ExitCode> {
     if devices.is_empty() {
         bail!("the Vulkan loader reports no devices; install a driver (scripts/setup.sh installs lavapipe)");
     }
-    let selector = DeviceArgs {
-        device: args.device.clone(),
-        fence_timeout: None,
-    }
-    .selector();
-    let chosen = match selector {
+    let chosen = match selector(args.device.as_deref()) {
         None => gpu::automatic_choice(&devices),
         Some(selector) => Some(gpu::choose_device(&devices, Some(&selector))?),
     };

@@ -97,8 +97,9 @@ pub fn grazing(volume: &Volume) -> Camera {
 type MakeScene<'a> = Box<dyn Fn(u32, Correction) -> Scene + 'a>;
 
 /// The extreme scenes, labelled, for every correction. Early termination
-/// is off except where the first sample is opaque (there it stops every
-/// device's ray at the same segment); `quick` keeps fewer factors.
+/// is off (a threshold: a 1-ulp difference may stop two devices' rays a
+/// segment apart) except where every sample is opaque, which stops every
+/// device's ray after its first segment; `quick` keeps fewer factors.
 pub fn cases(quick: bool) -> Vec<(String, Scene)> {
     let board6 = checkerboard(6);
     let board8 = checkerboard(8);
@@ -184,7 +185,7 @@ pub fn cases(quick: bool) -> Vec<(String, Scene)> {
         for &n in factors {
             for correction in Correction::ALL {
                 let mut scene = make(n, correction);
-                if family != "opacity 1" {
+                if !scene.table().iter().all(|entry| entry[3] == 1.0) {
                     scene.sampling.termination = Sampling::NO_TERMINATION;
                 }
                 cases.push((format!("{family} N={n} {correction}"), scene));

@@ -4,6 +4,7 @@
 
 use std::path::{Path, PathBuf};
 
+use super::Section;
 use crate::gpu::Gpu;
 use crate::image::Image;
 use crate::metrics::{image_error, ImageError};
@@ -50,12 +51,9 @@ pub fn golden_path(name: &str) -> PathBuf {
     repository(&format!("tests/golden/{name}.png"))
 }
 
-/// An 8-bit PNG as an image (opacity 1).
-pub fn load_png(path: &Path) -> Result<Image> {
-    let rgb = image::open(path)
-        .map_err(|e| Error::input(format!("{}: {e}", path.display())))?
-        .to_rgb8();
-    Ok(Image {
+/// An 8-bit RGB image as an image of opacity 1.
+fn from_rgb8(rgb: &image::RgbImage) -> Image {
+    Image {
         width: rgb.width(),
         height: rgb.height(),
         pixels: rgb
@@ -63,21 +61,20 @@ pub fn load_png(path: &Path) -> Result<Image> {
             .map(|p| [p[0], p[1], p[2]].map(|c| c as f32 / 255.0))
             .map(|[r, g, b]| [r, g, b, 1.0])
             .collect(),
-    })
+    }
+}
+
+/// An 8-bit PNG as an image (opacity 1).
+pub fn load_png(path: &Path) -> Result<Image> {
+    let rgb = image::open(path)
+        .map_err(|e| Error::input(format!("{}: {e}", path.display())))?
+        .to_rgb8();
+    Ok(from_rgb8(&rgb))
 }
 
 /// The image as its PNG holds it (8 bits a channel, opacity 1).
 pub fn quantised(image: &Image) -> Image {
-    let rgb = image.to_rgb8();
-    Image {
-        width: image.width,
-        height: image.height,
-        pixels: rgb
-            .pixels()
-            .map(|p| [p[0], p[1], p[2]].map(|c| c as f32 / 255.0))
-            .map(|[r, g, b]| [r, g, b, 1.0])
-            .collect(),
-    }
+    from_rgb8(&image.to_rgb8())
 }
 
 /// One example against its golden image.
@@ -101,4 +98,38 @@ pub fn check(gpu: &Gpu, name: &str, min_ssim: f64, max_rmse: f64) -> Result<Gold
         error,
         passed: error.ssim >= min_ssim && error.rmse <= max_rmse,
     })
+}
+
+/// Every example against its golden image (`quick`: the first two) as a
+/// section of the check, with each example's figures.
+pub fn section(gpu: &Gpu, quick: bool) -> (Section, Vec<GoldenResult>) {
+    let (mut section, started) = Section::start("goldens");
+    let scenes = match quick {
+        true => &SCENES[..2],
+        false => SCENES,
+    };
+    let mut results = Vec::new();
+    for &(name, min_ssim, max_rmse) in scenes {
+        section.cases += 1;
+        match check(gpu, name, min_ssim, max_rmse) {
+            Ok(r) => {
+                if !r.passed {
+                    section.failures.push(format!(
+                        "{name}: SSIM {:.4} (min {min_ssim}), RMSE {:.4} (max {max_rmse})",
+                        r.error.ssim, r.error.rmse
+                    ));
+                }
+                results.push(r);
+            }
+            Err(e) => section.failures.push(format!("{name}: {e}")),
+        }
+        let errors = gpu.take_validation_errors();
+        section.failures.extend(
+            errors
+                .into_iter()
+                .map(|e| format!("{name}: validation: {e}")),
+        );
+    }
+    section.seconds = started.elapsed().as_secs_f64();
+    (section, results)
 }

@@ -89,12 +89,7 @@ pub fn gpu_against_cpu(gpu: &Gpu, scene: &Scene) -> Result<FrameComparison> {
             )));
         }
     }
-    FrameComparison::new(
-        &on_gpu.image,
-        &on_gpu.sample_counts,
-        &on_cpu.image,
-        &on_cpu.sample_counts,
-    )
+    FrameComparison::of(&on_gpu, &on_cpu)
 }
 
 /// Runs `scenes` (label, scene) GPU against CPU under `bound` as a section;
@@ -136,5 +131,10 @@ mod tests {
         assert_eq!(matrix::cases(true).len(), 84);
         assert_eq!(extremes::cases(false).len(), 182);
         assert_eq!(extremes::cases(true).len(), 91);
+        // Early termination only where every sample is opaque.
+        for (label, scene) in extremes::cases(false) {
+            let terminates = scene.sampling.termination <= 1.0;
+            assert_eq!(terminates, label.starts_with("opacity 1 "), "{label}");
+        }
     }
 }

@@ -106,13 +106,7 @@ fn examples_render_alike_on_gpu_and_cpu() {
         let on_gpu = gpu::raycast::render(&gpu, &scene).unwrap();
         common::assert_no_validation_errors(&gpu);
         let on_cpu = cpu::render::<f32>(&scene).unwrap();
-        let compared = FrameComparison::new(
-            &on_gpu.image,
-            &on_gpu.sample_counts,
-            &on_cpu.image,
-            &on_cpu.sample_counts,
-        )
-        .unwrap();
+        let compared = FrameComparison::of(&on_gpu, &on_cpu).unwrap();
         let diff = compared.matched;
         println!("{name}: max {:.2e}, mean {:.2e}", diff.max(), diff.mean());
         if let Err(e) = bound.check(&compared) {

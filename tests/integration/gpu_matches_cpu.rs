@@ -35,7 +35,7 @@ fn every_correction_factor_projection_and_voxel_type() {
                     let on_gpu = gpu::raycast::render(&gpu, &scene).unwrap();
                     common::assert_no_validation_errors(&gpu);
                     let on_cpu = cpu::render::<f32>(&scene).unwrap();
-                    let compared = compare(&on_gpu, &on_cpu);
+                    let compared = FrameComparison::of(&on_gpu, &on_cpu).unwrap();
                     let diff = compared.matched;
                     if diff.max() > worst.0 {
                         worst = (diff.max(), label.clone());
@@ -106,7 +106,7 @@ fn a_legally_reordered_cpu_passes_the_any_device_comparison() {
                 let label = format!("{projection:?} N={n} azimuth {azimuth}");
                 let on_gpu = gpu::raycast::render(&gpu, &scene).unwrap();
                 let reordered = cpu::render_in::<f32>(&scene, Arithmetic::Reordered).unwrap();
-                let compared = compare(&on_gpu, &reordered);
+                let compared = FrameComparison::of(&on_gpu, &reordered).unwrap();
                 if let Err(e) = voxcast::compare::ANY_DEVICE.check(&compared) {
                     failures.push(format!("{label}: {e}"));
                 }
@@ -138,17 +138,6 @@ fn a_legally_reordered_cpu_passes_the_any_device_comparison() {
             "the reordering moved no pixel's sample count"
         );
     }
-}
-
-/// A GPU frame against a CPU frame, pixel by pixel where their counts agree.
-fn compare(on_gpu: &gpu::raycast::GpuFrame, on_cpu: &cpu::CpuFrame) -> FrameComparison {
-    FrameComparison::new(
-        &on_gpu.image,
-        &on_gpu.sample_counts,
-        &on_cpu.image,
-        &on_cpu.sample_counts,
-    )
-    .unwrap()
 }
 
 /// With early termination on, pixels agree within the same bounds except where
