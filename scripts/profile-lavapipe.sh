@@ -10,7 +10,7 @@
 #     which is how it loads what it cannot gather;
 #   - the samples by the instruction before each sampled address (a sample
 #     lands just after the instruction that stalled), top 12.
-# Files: target/profile/{perf.data,jit.bin,jit.s,annotated.txt}.
+# Files: target/profile/{perf.data,jit-*.bin,jit.s,annotated.txt}.
 #
 #   bash scripts/profile-lavapipe.sh                       # 128^3 Marschner-Lobb, rings, polyfit, x5, 512x512
 #   bash scripts/profile-lavapipe.sh --correction none     # more `voxcast render` flags (they override)
@@ -34,21 +34,32 @@ mkdir -p "$out"
 export VOXCAST_VALIDATION=0
 scene=(--ml-size 128 --tf rings --window 0,1) # the built-in volume unless one is given
 case " $* " in *" --volume "*|*" --scene "*) scene=() ;; esac
-"$bin" render --size 512x512 --oversample 5 --correction polyfit "${scene[@]}" "$@" \
+# The defaults below, each unless the flags give it (clap takes a flag once).
+defaults=()
+for d in "--size 512x512" "--oversample 5" "--correction polyfit"; do
+  case " $* " in *" ${d%% *} "*) ;; *) defaults+=($d) ;; esac
+done
+"$bin" render "${defaults[@]}" "${scene[@]}" "$@" \
   --frames 100000 --out "$out/frame.png" >/dev/null 2>"$out/render.err" &
 pid=$!
 trap 'kill $pid 2>/dev/null || true' EXIT
 sleep 3
 kill -0 $pid 2>/dev/null || { echo "profile-lavapipe: voxcast exited early:" >&2; cat "$out/render.err" >&2; exit 1; }
 perf record -q -p $pid -o "$out/perf.data" -- sleep 2 >/dev/null 2>&1
-# The JIT code: llvmpipe's executable mapping without a file behind it.
-range=$(awk '$2 ~ /x/ && $6 == "" { print $1; exit }' /proc/$pid/maps)
-[ -n "$range" ] || { echo "profile-lavapipe: no anonymous executable mapping in process $pid" >&2; exit 1; }
-start=0x${range%-*}
-end=0x${range#*-}
-gdb -p $pid -batch -ex "dump binary memory $out/jit.bin $start $end" >/dev/null 2>&1
+# The JIT code: llvmpipe's executable mappings without a file behind them
+# (its code spreads over several), each copied out and disassembled.
+ranges=$(awk '$2 ~ /x/ && $6 == "" { print $1 }' /proc/$pid/maps)
+[ -n "$ranges" ] || { echo "profile-lavapipe: no anonymous executable mapping in process $pid" >&2; exit 1; }
+dumps=()
+for range in $ranges; do
+  dumps+=(-ex "dump binary memory $out/jit-${range%-*}.bin 0x${range%-*} 0x${range#*-}")
+done
+gdb -p $pid -batch "${dumps[@]}" >/dev/null 2>&1
 kill $pid 2>/dev/null || true
-objdump -D -b binary -m i386:x86-64 --adjust-vma="$start" "$out/jit.bin" > "$out/jit.s"
+: > "$out/jit.s"
+for range in $ranges; do
+  objdump -D -b binary -m i386:x86-64 --adjust-vma="0x${range%-*}" "$out/jit-${range%-*}.bin" >> "$out/jit.s"
+done
 perf report -i "$out/perf.data" --sort sym --no-children 2>/dev/null | grep "%" > "$out/symbols.txt" || true
 
 python3 - "$out" "$*" <<'EOF'
