@@ -3,9 +3,11 @@
 # (not part of CI). Installs VTK from PyPI into a venv under target/ and the
 # Debian packages for headless OpenGL (EGL on Mesa llvmpipe, OSMesa as VTK's
 # fallback), builds voxcast in release, then runs scripts/bench_vtk.py:
-# the 128^3 Marschner-Lobb scene (`rings`) and the engine CT (`ramp`),
+# the 128^3 Marschner-Lobb scene (`rings`), the engine CT (`ramp`), and the
+# engine CT and the MRI head with a translucent transfer function (deep rays),
 # 512x512, x5 oversampling, voxcast's `none`, `pow`, `table` and `polyfit`
-# against vtkFixedPointVolumeRayCastMapper and vtkGPUVolumeRayCastMapper,
+# (and its probe, the limit of its samples per second) against
+# vtkFixedPointVolumeRayCastMapper and vtkGPUVolumeRayCastMapper,
 # interleaved over rounds. Prints a Markdown report and writes it to
 # target/bench-vtk/report.md (raw times in results.json, images in images/).
 #

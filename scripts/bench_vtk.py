@@ -3,12 +3,15 @@
 
 Run through scripts/bench-vtk.sh, which makes the venv (vtk, numpy) and builds
 voxcast. For each scene (the 128^3 Marschner-Lobb signal with `rings`, the
-engine CT with `ramp`) it renders the same volume, transfer function, camera,
+engine CT with `ramp`, and two where rays go deep: the engine CT and the MRI
+head with a translucent transfer function) it renders the same volume, transfer function, camera,
 image size and sample distance with voxcast (`render --frames K+1 --json`, one
 process per method per round, the first frame dropped) and with VTK's
 vtkFixedPointVolumeRayCastMapper (CPU) and vtkGPUVolumeRayCastMapper (OpenGL,
 here Mesa llvmpipe through headless EGL), interleaved over R rounds, and
 reports per-frame medians, VTK / voxcast ratios and the images' differences.
+voxcast's probe (`render --probe`) runs in the same rounds: its samples per
+second are the limit voxcast's are given as a share of.
 
 Only rendering is timed on both sides: voxcast's `frame_ms` is the wall clock
 of PreparedScene::frame (dispatch, wait, readback of the float image and the
@@ -55,6 +58,22 @@ PRESETS = {
         (1.0, (1.0, 1.0, 0.95, 0.8)),
     ],
 }
+# Not a voxcast preset: passed to voxcast as points. Translucent, so rays go
+# deep: opacity 0 up to value 60 of 255, 0.05 at 110, 0.4 at 255; grey ramp.
+PRESETS["translucent"] = [
+    (0.0, (0.0, 0.0, 0.0, 0.0)),
+    (60 / 255, (60 / 255, 60 / 255, 60 / 255, 0.0)),
+    (110 / 255, (110 / 255, 110 / 255, 110 / 255, 0.05)),
+    (1.0, (1.0, 1.0, 1.0, 0.4)),
+]
+VOXCAST_PRESETS = {"rings", "ramp"}
+
+
+def voxcast_tf(name):
+    """voxcast's --tf for a transfer function of PRESETS: its name or its points."""
+    if name in VOXCAST_PRESETS:
+        return name
+    return ";".join(f"{x:.6g}:{r:.6g},{g:.6g},{b:.6g},{a:.6g}" for x, (r, g, b, a) in PRESETS[name])
 
 MAPPERS = {
     "vtk-fixed-point": "vtkFixedPointVolumeRayCastMapper (CPU)",
@@ -315,7 +334,7 @@ def check_same_volume(scene, work, voxcast_native_args):
     raw = work / f"{scene.name}-numpy.raw"
     scene.volume.astype("<" + scene.volume.dtype.str[1:]).tofile(raw)
     kind = {"float32": "float32", "uint8": "uint8", "uint16": "uint16"}[str(scene.volume.dtype)]
-    common = ["render", "--size", "128x128", "--oversample", "5", "--correction", "pow", "--tf", scene.tf,
+    common = ["render", "--size", "128x128", "--oversample", "5", "--correction", "pow", "--tf", voxcast_tf(scene.tf),
               "--window", f"{scene.window[0]},{scene.window[1]}"]
     a, b = work / f"{scene.name}-native.png", work / f"{scene.name}-numpy.png"
     voxcast([*common, *voxcast_native_args, "--out", str(a)], {"VOXCAST_VALIDATION": "0"})
@@ -372,9 +391,12 @@ def main():
     parser.add_argument("--size", type=int, default=512, help="image side in pixels (default 512)")
     parser.add_argument("--oversample", type=int, default=5, help="samples per voxel length (default 5)")
     parser.add_argument("--methods", default="none,pow,table,polyfit", help="voxcast corrections to time")
-    parser.add_argument("--scenes", default="ml,engine", help="ml (128^3 Marschner-Lobb, rings), engine (CT, ramp)")
+    parser.add_argument("--scenes", default="ml,engine,translucent,mri",
+                        help="ml (128^3 Marschner-Lobb, rings), engine (CT, ramp), translucent (the engine CT, translucent), "
+                             "mri (the MRI head, translucent)")
     parser.add_argument("--ml-size", type=int, default=128)
     parser.add_argument("--engine", default=str(ROOT.parent / "shared" / "data" / "engine.nrrd"))
+    parser.add_argument("--mri", default=str(ROOT.parent / "shared" / "data" / "mri_head.nrrd"))
     parser.add_argument("--out", default=str(ROOT / "target" / "bench-vtk"), help="report folder")
     parser.add_argument("--quick", action="store_true", help="one small round (1 round, 2 frames, 128x128): a smoke test")
     parser.add_argument("--command-line", default=None, help=argparse.SUPPRESS)
@@ -404,6 +426,13 @@ def main():
             lo, hi = float(volume.min()), float(volume.max())
             scene = Scene("engine", volume, spacing, "ramp", [lo, hi], ["--volume", args.engine],
                           f"engine CT {'x'.join(map(str, volume.shape[::-1]))} ({volume.dtype}), `ramp` over the data range [{lo:g}, {hi:g}]")
+        elif name in ("translucent", "mri"):
+            path = args.engine if name == "translucent" else args.mri
+            volume, spacing = read_nrrd(path)
+            what = "engine CT" if name == "translucent" else "MRI head"
+            scene = Scene(name, volume, spacing, "translucent", [0.0, 255.0], ["--volume", path],
+                          f"{what} {'x'.join(map(str, volume.shape[::-1]))} ({volume.dtype}), translucent over [0, 255] "
+                          "(opacity 0 up to 60, 0.05 at 110, 0.4 at 255; grey ramp): rays go deep")
         else:
             parser.error(f"unknown scene {name}")
         scene.same_volume = check_same_volume(scene, work, scene.voxcast_volume_args)
@@ -440,11 +469,12 @@ def main():
 
     # times[(scene, renderer)] = list per round of lists of frame ms
     times, gpu_times, samples, voxcast_first = {}, {}, {}, {}
+    probes, probe_samples = {}, {}  # per scene: per round the probe's frame ms; its samples
     base_args = ["render", "--size", f"{args.size}x{args.size}", "--oversample", str(args.oversample)]
     loads = [os.getloadavg()[0]]
 
     def run_voxcast(rnd, scene):
-        tf_args = ["--tf", scene.tf, "--window", f"{scene.window[0]},{scene.window[1]}"]
+        tf_args = ["--tf", voxcast_tf(scene.tf), "--window", f"{scene.window[0]},{scene.window[1]}"]
         for method in methods:
             png = images / f"{scene.name}-voxcast-{method}.png"
             d, _ = voxcast_json([*base_args, *scene.voxcast_volume_args, *tf_args, "--correction", method,
@@ -455,6 +485,13 @@ def main():
             voxcast_first.setdefault(key, []).append(d["frame_ms"][0])
             samples[key] = d["samples"]
             log(f"round {rnd + 1}/{args.rounds} {scene.name} voxcast {method}: median {statistics.median(d['frame_ms'][1:]):.0f} ms (first {d['frame_ms'][0]:.0f})")
+        # The probe: the same rays, every sample's 8 loads and a max (`render --probe`).
+        d, _ = voxcast_json([*base_args, *scene.voxcast_volume_args, *tf_args, "--probe",
+                             "--frames", str(args.frames + 1), "--out", str(work / f"{scene.name}-probe.png")],
+                            {"VOXCAST_VALIDATION": "0"})
+        probes.setdefault(scene.name, []).append(d["frame_ms"][1:])
+        probe_samples[scene.name] = d["samples"]
+        log(f"round {rnd + 1}/{args.rounds} {scene.name} voxcast probe: median {statistics.median(d['frame_ms'][1:]):.0f} ms")
 
     def run_vtk(rnd, scene):
         for kind in MAPPERS:
@@ -562,8 +599,21 @@ def main():
             for m in methods:
                 ratios = [statistics.median(a) / statistics.median(b)
                           for a, b in zip(times[(scene.name, fastest)], times[(scene.name, f"voxcast {m}")])]
-                bar.append(f"{m} {statistics.median(ratios):.2f}x ({'met' if statistics.median(ratios) >= 2.0 else 'not met'})")
-            say(f"Against the bar (voxcast at least 2x faster per frame than VTK's fastest mapper): {'; '.join(bar)}.")
+                bar.append(f"{m} {statistics.median(ratios):.2f}x ({'met' if statistics.median(ratios) >= 3.0 else 'not met'})")
+            say(f"Against the bar (voxcast at least 3x faster per frame than VTK's fastest mapper): {'; '.join(bar)}.")
+        if scene.name in probes:
+            shares = []
+            for m in methods:
+                # Per round: voxcast's samples/s over the probe's, both from that round's medians.
+                per_round = [(samples[(scene.name, f"voxcast {m}")] / statistics.median(v)) /
+                             (probe_samples[scene.name] / statistics.median(p))
+                             for v, p in zip(times[(scene.name, f"voxcast {m}")], probes[scene.name])]
+                shares.append(f"{m} {100 * statistics.median(per_round):.0f}%")
+            flat = [ms for r in probes[scene.name] for ms in r]
+            say(f"The probe (`render --probe`: the same rays, every sample's 8 volume loads and a max; no skipping or "
+                f"termination): {statistics.median(flat):.1f} ms per frame, {probe_samples[scene.name]} samples, "
+                f"{probe_samples[scene.name] / statistics.median(flat) / 1e3:.0f} M samples/s. voxcast's samples/s as a share "
+                f"of the probe's (median of rounds): {'; '.join(shares)}.")
         say("")
         say("Image differences (8-bit RGB in [0, 1] units; per-channel RMSE; max and 99th percentile of the per-pixel max |difference|; share of pixels differing by more than 4/255):")
         say("")
@@ -594,6 +644,9 @@ def main():
         "times_ms": {f"{s}/{r}": v for (s, r), v in times.items()},
         "voxcast_gpu_ms": {f"{s}/{r}": v for (s, r), v in gpu_times.items()},
         "voxcast_first_frame_ms": {f"{s}/{r}": v for (s, r), v in voxcast_first.items()},
+        "voxcast_samples": {f"{s}/{r}": v for (s, r), v in samples.items()},
+        "probe_ms": probes,
+        "probe_samples": probe_samples,
         "differences": {f"{s}/{a}/{b}": d for (s, a, b), d in diffs.items()},
         "vtk_notes": vtk_notes,
         "load_average_1min": loads,

@@ -17,7 +17,9 @@
 //   SKIP_EMPTY         1: empty-space skipping, leaping over voxel segments
 //                      whose brick holds no opacity (the empty-space grid at
 //                      binding 5) and over single segments whose unit
-//                      sample's cell is clear (the clear-cell bits at binding 6).
+//                      sample's cell is clear (the clear-cell bits at binding 6);
+//   PROBE              1: the probe instead of the ray caster (`probe_march`),
+//                      with the other features off.
 // Only the code a variant uses is compiled in. Numbers that shape no code
 // (N, projection, workgroup) are specialization constants.
 #extension GL_GOOGLE_include_directive : require
@@ -150,24 +152,40 @@ vec2 intersect_box(Ray ray) {
     return vec2(t_enter, t_exit);
 }
 
+// The 8 voxels of the cell a ray read last. At N samples per voxel length
+// most consecutive samples lie in one cell, and they reuse its voxels: the
+// same corners and weights as fresh loads, so the same value. On a GPU whose
+// lanes branch (not lavapipe's: it masks, see docs/lavapipe.md) only the
+// lanes that leave their cell load.
+struct Cell {
+    ivec3 index; // its lowest voxel; NO_CELL before the first load
+    vec4 z0;     // c000, c100, c010, c110
+    vec4 z1;     // c001, c101, c011, c111
+};
+const ivec3 NO_CELL = ivec3(-1);
+
 // Trilinear reconstruction from the 8 voxels around v (voxel coordinates,
-// voxel centres at integers). Storage images have no sampler.
-float sample_volume(vec3 v) {
+// voxel centres at integers), loaded unless `cell` holds them. Storage
+// images have no sampler.
+float sample_volume(vec3 v, inout Cell cell) {
     vec3 c = clamp(v, vec3(0.0), vec3(params.dims - 1));
     ivec3 i = min(ivec3(c), params.dims - 2);
     vec3 f = c - vec3(i);
-    float c000 = imageLoad(volume, i).r;
-    float c100 = imageLoad(volume, i + ivec3(1, 0, 0)).r;
-    float c010 = imageLoad(volume, i + ivec3(0, 1, 0)).r;
-    float c110 = imageLoad(volume, i + ivec3(1, 1, 0)).r;
-    float c001 = imageLoad(volume, i + ivec3(0, 0, 1)).r;
-    float c101 = imageLoad(volume, i + ivec3(1, 0, 1)).r;
-    float c011 = imageLoad(volume, i + ivec3(0, 1, 1)).r;
-    float c111 = imageLoad(volume, i + ivec3(1, 1, 1)).r;
-    float c00 = c000 + f.x * (c100 - c000);
-    float c10 = c010 + f.x * (c110 - c010);
-    float c01 = c001 + f.x * (c101 - c001);
-    float c11 = c011 + f.x * (c111 - c011);
+    if (any(notEqual(i, cell.index))) {
+        cell.index = i;
+        cell.z0 = vec4(imageLoad(volume, i).r,
+                       imageLoad(volume, i + ivec3(1, 0, 0)).r,
+                       imageLoad(volume, i + ivec3(0, 1, 0)).r,
+                       imageLoad(volume, i + ivec3(1, 1, 0)).r);
+        cell.z1 = vec4(imageLoad(volume, i + ivec3(0, 0, 1)).r,
+                       imageLoad(volume, i + ivec3(1, 0, 1)).r,
+                       imageLoad(volume, i + ivec3(0, 1, 1)).r,
+                       imageLoad(volume, i + ivec3(1, 1, 1)).r);
+    }
+    float c00 = cell.z0.x + f.x * (cell.z0.y - cell.z0.x);
+    float c10 = cell.z0.z + f.x * (cell.z0.w - cell.z0.z);
+    float c01 = cell.z1.x + f.x * (cell.z1.y - cell.z1.x);
+    float c11 = cell.z1.z + f.x * (cell.z1.w - cell.z1.z);
     float c0 = c00 + f.y * (c10 - c00);
     float c1 = c01 + f.y * (c11 - c01);
     return c0 + f.z * (c1 - c0);
@@ -189,10 +207,12 @@ vec4 classify(float value) {
 // voxel apart, in world units; both sides of a surface are lit alike. Where
 // the gradient vanishes the sample keeps its colour, unshaded.
 vec3 shade(vec3 rgb, vec3 v, vec3 dir) {
+    Cell around; // the gradient's reads, apart from the ray's cell
+    around.index = NO_CELL;
     vec3 g = vec3(
-        sample_volume(v + vec3(1.0, 0.0, 0.0)) - sample_volume(v - vec3(1.0, 0.0, 0.0)),
-        sample_volume(v + vec3(0.0, 1.0, 0.0)) - sample_volume(v - vec3(0.0, 1.0, 0.0)),
-        sample_volume(v + vec3(0.0, 0.0, 1.0)) - sample_volume(v - vec3(0.0, 0.0, 1.0)));
+        sample_volume(v + vec3(1.0, 0.0, 0.0), around) - sample_volume(v - vec3(1.0, 0.0, 0.0), around),
+        sample_volume(v + vec3(0.0, 1.0, 0.0), around) - sample_volume(v - vec3(0.0, 1.0, 0.0), around),
+        sample_volume(v + vec3(0.0, 0.0, 1.0), around) - sample_volume(v - vec3(0.0, 0.0, 1.0), around));
     g = g * params.inv_spacing;
     float length2 = dot(g, g);
     if (length2 == 0.0) {
@@ -222,10 +242,11 @@ vec4 lit(vec4 rgba, vec3 v, vec3 dir) {
     return rgba;
 }
 
-// The classified (and, with LIGHTING, shaded) sample number j along the ray.
-vec4 sample_ray(Ray ray, float t_start, int j) {
+// The classified (and, with LIGHTING, shaded) sample number j along the ray,
+// which last read `cell`.
+vec4 sample_ray(Ray ray, float t_start, int j, inout Cell cell) {
     vec3 v = sample_position(ray, t_start, j);
-    return lit(classify(sample_volume(v)), v, ray.dir);
+    return lit(classify(sample_volume(v, cell)), v, ray.dir);
 }
 
 #if SKIP_EMPTY
@@ -337,6 +358,8 @@ vec4 march(Ray ray, uvec2 pixel, out uint samples) {
         vec3 segment_voxels = ray.dir * (float(n) * params.sample_step) * params.inv_spacing;
         vec3 segment_rate = 1.0 / segment_voxels; // used only where segment_voxels != 0
 #endif
+        Cell cell; // the cell the ray's samples last read
+        cell.index = NO_CELL;
         int k = 0;
         while (k < segments) {
 #if SKIP_EMPTY
@@ -366,7 +389,7 @@ vec4 march(Ray ray, uvec2 pixel, out uint samples) {
                 vec4 segment[MAX_OVERSAMPLE];
                 float segment_alpha[MAX_OVERSAMPLE];
                 [[unroll]] for (int s = 0; s < n; ++s) {
-                    segment[s] = s < count ? sample_ray(ray, span.x, k * n + s) : vec4(0.0);
+                    segment[s] = s < count ? sample_ray(ray, span.x, k * n + s, cell) : vec4(0.0);
                     segment_alpha[s] = segment[s].a;
                 }
                 float p = 1.0; // N = 1: the unit sample alone, uncorrected
@@ -384,7 +407,7 @@ vec4 march(Ray ray, uvec2 pixel, out uint samples) {
                 // does the per-segment ones, so the methods are timed alike.
                 [[unroll]] for (int s = 0; s < n; ++s) {
                     if (s < count) {
-                        vec4 rgba = sample_ray(ray, span.x, k * n + s);
+                        vec4 rgba = sample_ray(ray, span.x, k * n + s, cell);
                         float a = rgba.a;
 #ifdef SAMPLE_CORRECTION
                         if (n > 1) {
@@ -406,6 +429,35 @@ vec4 march(Ray ray, uvec2 pixel, out uint samples) {
     }
     return vec4(color + (1.0 - alpha) * params.background, alpha);
 }
+
+#if PROBE
+// The probe, a limit to measure `march` against (src/gpu/raycast.rs,
+// PreparedScene::probe): the same rays and sample positions, every sample
+// from the box entry to the exit, each with the 8 loads of a fresh cell, and
+// their maximum where `march` classifies and composites: in grey, opaque; a
+// ray that takes no sample leaves the background with opacity 0, as the
+// pixels outside the rendered rectangle.
+vec4 probe_march(Ray ray, out uint samples) {
+    int n = OVERSAMPLE;
+    precise vec2 span = intersect_box(ray);
+    float m = 0.0;
+    samples = 0u;
+    if (span.x <= span.y) {
+        precise float unit_length = (span.y - span.x) * params.inv_unit_step;
+        int segments = int(unit_length) + 1;
+        precise float last_samples = (unit_length - float(segments - 1)) * float(n);
+        int total = (segments - 1) * n + min(n, int(last_samples) + 1);
+        for (int j = 0; j < total; ++j) {
+            Cell fresh;
+            fresh.index = NO_CELL;
+            m = max(m, sample_volume(sample_position(ray, span.x, j), fresh));
+        }
+        samples = uint(total);
+        return vec4(vec3(m), 1.0);
+    }
+    return vec4(params.background, 0.0);
+}
+#endif
 
 void main() {
     params = params_block.data; // see `params`
@@ -429,7 +481,11 @@ void main() {
     }
     Ray ray = camera_ray(pixel);
     uint samples;
+#if PROBE
+    vec4 result = probe_march(ray, samples);
+#else
     vec4 result = march(ray, pixel, samples);
+#endif
     imageStore(out_image, ivec2(pixel), result);
     sample_counts[pixel.y * params.image_size.x + pixel.x - tile.counts_base] = samples;
 }

@@ -54,6 +54,9 @@ pub struct RaycastVariant {
     pub jitter: bool,
     /// Empty-space skipping over the bricks of the empty-space grid (binding 5).
     pub skip_empty: bool,
+    /// The probe instead of the ray caster (`PreparedScene::probe`); with
+    /// it, `correction` is `None` and the other features are off.
+    pub probe: bool,
 }
 
 impl RaycastVariant {
@@ -71,11 +74,20 @@ impl RaycastVariant {
                                 lighting,
                                 jitter,
                                 skip_empty,
+                                probe: false,
                             });
                         }
                     }
                 }
             }
+            all.push(RaycastVariant {
+                voxel_type,
+                correction: Correction::None,
+                lighting: false,
+                jitter: false,
+                skip_empty: false,
+                probe: true,
+            });
         }
         all
     }
@@ -96,6 +108,7 @@ impl RaycastVariant {
             ("LIGHTING", flag(self.lighting)),
             ("JITTER", flag(self.jitter)),
             ("SKIP_EMPTY", flag(self.skip_empty)),
+            ("PROBE", flag(self.probe)),
         ];
         match self.correction.method::<f32>().scheme {
             Scheme::Uncorrected | Scheme::Baked => defines.push(("PER_SEGMENT", flag(false))),
@@ -163,15 +176,20 @@ pub fn compile(file: &str, defines: &[(&str, String)]) -> Result<Vec<u32>> {
     shader.compile().map_err(|e| failed(e.to_string()))
 }
 
-/// An embedded or generated source by its `#include` name.
+/// An embedded or generated source by its `#include` name. With the
+/// environment variable `VOXCAST_SHADER_DIR` set, the embedded sources are read
+/// from that directory instead: shader experiments without a rebuild.
 fn source(name: &str) -> Option<String> {
     match name {
         "facts.glsl" => Some(facts()),
         "segment_methods.glsl" => Some(segment_methods()),
-        _ => SOURCES
-            .iter()
-            .find(|(n, _)| *n == name)
-            .map(|(_, s)| s.to_string()),
+        _ => {
+            let embedded = SOURCES.iter().find(|(n, _)| *n == name)?.1;
+            match std::env::var_os("VOXCAST_SHADER_DIR") {
+                Some(dir) => std::fs::read_to_string(std::path::Path::new(&dir).join(name)).ok(),
+                None => Some(embedded.to_string()),
+            }
+        }
     }
 }
 
@@ -352,7 +370,11 @@ pub(crate) mod tests {
     fn every_variant_compiles_and_validates() {
         let all = RaycastVariant::all();
         let corrections = Correction::ALL.len();
-        assert_eq!(all.len(), VoxelType::ALL.len() * corrections * 2 * 2 * 2);
+        // Lighting, jitter and skipping on and off; and the probe.
+        assert_eq!(
+            all.len(),
+            VoxelType::ALL.len() * (corrections * 2 * 2 * 2 + 1)
+        );
         for variant in all {
             raycast(variant).unwrap();
             validate(&twin("raycast.comp", &variant.defines()));
@@ -370,6 +392,7 @@ pub(crate) mod tests {
             lighting: true,
             jitter: true,
             skip_empty: true,
+            probe: false,
         };
         let module = validate(&twin("raycast.comp", &variant.defines()));
         let global = module
@@ -412,6 +435,7 @@ pub(crate) mod tests {
                 lighting: false,
                 jitter: false,
                 skip_empty: false,
+                probe: false,
             };
             let found = inventory(&raycast(variant).unwrap());
             let has = |name: &str| found.functions.iter().any(|f| f == name);

@@ -174,7 +174,21 @@ struct RenderArgs {
     /// occupied brick (for comparisons: the same image, more work).
     #[arg(long)]
     no_cull: bool,
+    /// GPU, with --json: count the shader's image reads per sample with the
+    /// CPU port on every 4th pixel of every 4th row (a CPU pass of its own;
+    /// the CPU backends count theirs over the whole frame anyway).
+    #[arg(long)]
+    count_reads: bool,
+    /// Render the probe instead: the same rays, every sample's 8 volume
+    /// loads and their maximum, no classification, compositing, skipping or
+    /// early termination (a limit to measure the ray caster's samples per
+    /// second against; the image is the maximum value in grey).
+    #[arg(long)]
+    probe: bool,
 }
+
+/// The pixel stride of `--count-reads`.
+const COUNT_READS_STRIDE: u32 = 4;
 
 #[derive(clap::Args)]
 struct CompareArgs {
@@ -260,6 +274,7 @@ fn render(args: RenderArgs) -> Result<ExitCode> {
     let mut volume_bytes = None;
     let mut rendered_pixels = None;
     let mut bands = None;
+    let mut reads = None; // (reads, the samples they were counted over, pixel stride)
     let (image, samples, device_bytes, device) = match args.backend {
         Backend::Gpu => {
             let gpu = args.device.open()?;
@@ -268,8 +283,11 @@ fn render(args: RenderArgs) -> Result<ExitCode> {
                 cull: !args.no_cull,
                 ..Default::default()
             };
-            let prepared = gpu::raycast::PreparedScene::with_tuning(&gpu, &scene, tuning)
-                .with_context(|| format!("{volume_name} on {}", gpu.info().name))?;
+            let prepared = match args.probe {
+                true => gpu::raycast::PreparedScene::probe(&gpu, &scene),
+                false => gpu::raycast::PreparedScene::with_tuning(&gpu, &scene, tuning),
+            }
+            .with_context(|| format!("{volume_name} on {}", gpu.info().name))?;
             rendered_pixels = Some(prepared.rect().pixels());
             prepare_ms = Some(prepare_started.elapsed().as_secs_f64() * 1e3);
             prepare_times = Some(prepared.prepare_times());
@@ -297,9 +315,11 @@ fn render(args: RenderArgs) -> Result<ExitCode> {
             let mut last = None;
             for _ in 0..frames {
                 let frame_started = Instant::now();
-                let frame = match args.backend {
-                    Backend::Cpu => cpu::render::<f32>(&scene)?,
-                    _ => cpu::render::<f64>(&scene)?,
+                let frame = match (args.backend, args.probe) {
+                    (Backend::Cpu, false) => cpu::render::<f32>(&scene)?,
+                    (_, false) => cpu::render::<f64>(&scene)?,
+                    (Backend::Cpu, true) => cpu::probe::<f32>(&scene)?,
+                    (_, true) => cpu::probe::<f64>(&scene)?,
                 };
                 frame_ms.push(frame_started.elapsed().as_secs_f64() * 1e3);
                 frame_gpu_ms.push(None);
@@ -307,6 +327,7 @@ fn render(args: RenderArgs) -> Result<ExitCode> {
             }
             let frame = last.expect("at least one frame");
             let samples = frame.sample_counts.iter().map(|&s| s as u64).sum::<u64>();
+            reads = Some((frame.reads, samples, 1));
             (frame.image, samples, None, None)
         }
     };
@@ -342,6 +363,22 @@ fn render(args: RenderArgs) -> Result<ExitCode> {
         samples,
     );
     if args.json {
+        // Before the count's own CPU copy of the volume.
+        let peak_host_bytes = peak_host_bytes();
+        if args.count_reads && reads.is_none() {
+            let (counted, samples) = cpu::count_reads(&scene, COUNT_READS_STRIDE)?;
+            reads = Some((counted, samples, COUNT_READS_STRIDE));
+        }
+        let per_sample = |n: u64, samples: u64| n as f64 / samples.max(1) as f64;
+        let reads = reads.map(|(r, samples, stride)| {
+            json!({
+                "volume_per_sample": per_sample(r.volume, samples),
+                "table_per_sample": per_sample(r.table, samples),
+                "table_repeat_share": per_sample(r.table_repeats, r.table / 2),
+                "samples_counted": samples,
+                "pixel_stride": stride,
+            })
+        });
         let line = json!({
             "command": "render",
             "backend": format!("{:?}", args.backend).to_lowercase(),
@@ -369,8 +406,10 @@ fn render(args: RenderArgs) -> Result<ExitCode> {
             "volume_device_bytes": volume_bytes,
             // The frame's image and sample counts as read back (RGBA32F + u32).
             "frame_host_bytes": image.pixels.len() as u64 * 20,
-            "peak_host_bytes": peak_host_bytes(),
-            "shader": shader_json(&scene)?,
+            "peak_host_bytes": peak_host_bytes,
+            // Image reads as the shader makes them, counted by the CPU port.
+            "reads": reads,
+            "shader": shader_json(&scene, args.probe)?,
             "out": args.out.display().to_string(),
         });
         out!("{line}");
@@ -388,14 +427,18 @@ fn peak_host_bytes() -> Option<u64> {
 }
 
 /// The variant a scene's pipeline is compiled for and what its module holds.
-fn shader_json(scene: &Scene) -> Result<serde_json::Value> {
-    let variant = gpu::raycast::variant(scene);
+fn shader_json(scene: &Scene, probe: bool) -> Result<serde_json::Value> {
+    let variant = match probe {
+        true => gpu::raycast::probe_variant(scene),
+        false => gpu::raycast::variant(scene),
+    };
     let words = voxcast::shader::raycast(variant)?;
     Ok(json!({
         "voxel_format": variant.voxel_type.name(),
         "correction": variant.correction,
         "lighting": variant.lighting,
         "jitter": variant.jitter,
+        "probe": variant.probe,
         "spirv_words": words.len(),
         "inventory": voxcast::shader::inventory(&words),
     }))

@@ -12,7 +12,7 @@ use crate::params::RaycastParams;
 use crate::scene::Scene;
 use crate::skip::{ClearCells, Skipping, BRICK_SIZE};
 use crate::Result;
-pub use raycast::Arithmetic;
+pub use raycast::{Arithmetic, Reads};
 use raycast::{Params, Raycaster, Spec};
 use real::Real;
 
@@ -23,6 +23,8 @@ pub struct CpuFrame {
     pub image: Image,
     /// Samples per pixel, row-major.
     pub sample_counts: Vec<u32>,
+    /// The image reads all rays made, as the shader makes them.
+    pub reads: Reads,
 }
 
 /// A scene's data as the CPU ray caster binds it, in precision R: what the
@@ -110,23 +112,72 @@ pub fn render<R: Real>(scene: &Scene) -> Result<CpuFrame> {
 pub fn render_in<R: Real>(scene: &Scene, arithmetic: Arithmetic) -> Result<CpuFrame> {
     let bound = Bound::<R>::new(scene)?;
     let caster = bound.raycaster_in(arithmetic);
-    let [width, height] = bound.size();
-    let results: Vec<([f32; 4], u32)> = (0..width * height)
+    Ok(every_pixel(&caster, bound.size(), |ray, pixel| {
+        caster.march_counted(ray, pixel)
+    }))
+}
+
+/// The probe's frame (`gpu::raycast::PreparedScene::probe`) on the CPU.
+pub fn probe<R: Real>(scene: &Scene) -> Result<CpuFrame> {
+    let bound = Bound::<R>::new(scene)?;
+    let caster = bound.raycaster();
+    Ok(every_pixel(&caster, bound.size(), |ray, _| {
+        caster.probe_march(ray)
+    }))
+}
+
+/// A frame of `march`'s results for every pixel's ray, one rayon task each.
+fn every_pixel<R: Real>(
+    caster: &Raycaster<'_, R>,
+    [width, height]: [u32; 2],
+    march: impl Fn(&raycast::Ray<R>, [u32; 2]) -> ([R; 4], u32, Reads) + Sync,
+) -> CpuFrame {
+    let results: Vec<([f32; 4], u32, Reads)> = (0..width * height)
         .into_par_iter()
         .map(|i| {
             let pixel = [i % width, i / width];
-            let ray = caster.camera_ray(pixel);
-            let (rgba, samples) = caster.march(&ray, pixel);
-            (rgba.map(R::as_f32), samples)
+            let (rgba, samples, reads) = march(&caster.camera_ray(pixel), pixel);
+            (rgba.map(R::as_f32), samples, reads)
         })
         .collect();
-    let (pixels, sample_counts) = results.into_iter().unzip();
-    Ok(CpuFrame {
+    let mut frame = CpuFrame {
         image: Image {
             width,
             height,
-            pixels,
+            pixels: Vec::with_capacity(results.len()),
         },
-        sample_counts,
-    })
+        sample_counts: Vec::with_capacity(results.len()),
+        reads: Reads::default(),
+    };
+    for (rgba, samples, reads) in results {
+        frame.image.pixels.push(rgba);
+        frame.sample_counts.push(samples);
+        frame.reads += reads;
+    }
+    frame
+}
+
+/// The image reads and samples of every `stride`-th pixel of every
+/// `stride`-th row, as the shader makes them (the CPU port, in f32): a GPU
+/// render's reads per sample without a whole CPU frame.
+pub fn count_reads(scene: &Scene, stride: u32) -> Result<(Reads, u64)> {
+    let bound = Bound::<f32>::new(scene)?;
+    let caster = bound.raycaster();
+    let [width, height] = bound.size();
+    let stride = stride.max(1);
+    let (columns, rows) = (width.div_ceil(stride), height.div_ceil(stride));
+    Ok((0..columns * rows)
+        .into_par_iter()
+        .map(|i| {
+            let pixel = [i % columns * stride, i / columns * stride];
+            let (_, samples, reads) = caster.march_counted(&caster.camera_ray(pixel), pixel);
+            (reads, samples as u64)
+        })
+        .reduce(
+            || (Reads::default(), 0),
+            |(mut a, n), (b, m)| {
+                a += b;
+                (a, n + m)
+            },
+        ))
 }

@@ -130,6 +130,70 @@ pub struct Ray<R> {
     pub inv_dir: V3<R>,
 }
 
+/// The 8 voxels of the cell a ray read last (the shader's `Cell`): samples
+/// in the same cell reuse them instead of loading.
+#[derive(Debug, Clone, Copy)]
+pub struct Cell<R> {
+    /// Its lowest voxel; `NO_CELL` before the first load.
+    index: [i32; 3],
+    /// c000, c100, c010, c110, c001, c101, c011, c111.
+    corners: [R; 8],
+}
+
+/// A `Cell::index` no cell has (every axis has at least 2 voxels, so cells
+/// start at 0).
+const NO_CELL: [i32; 3] = [-1; 3];
+
+impl<R: Real> Cell<R> {
+    /// No cell yet: the first sample loads.
+    pub fn none() -> Self {
+        Cell {
+            index: NO_CELL,
+            corners: [R::zero(); 8],
+        }
+    }
+}
+
+/// The image reads a ray makes, as the shader makes them (the CPU counts
+/// them; `render --json` reports them per sample).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Reads {
+    /// Volume voxels loaded: 8 each time a sample leaves its ray's cell, and
+    /// those of lighting's gradients.
+    pub volume: u64,
+    /// Transfer-function entries loaded: 2 per classified sample.
+    pub table: u64,
+    /// Classified samples whose two table entries were those of the
+    /// previous sample along the ray (what a kept table interval would save).
+    pub table_repeats: u64,
+}
+
+impl std::ops::AddAssign for Reads {
+    fn add_assign(&mut self, other: Reads) {
+        self.volume += other.volume;
+        self.table += other.table;
+        self.table_repeats += other.table_repeats;
+    }
+}
+
+/// What a ray keeps from sample to sample: its cell, the table entry it read
+/// last, and the reads counted.
+struct RayCache<R> {
+    cell: Cell<R>,
+    table_entry: Option<i32>,
+    reads: Reads,
+}
+
+impl<R: Real> RayCache<R> {
+    fn new() -> Self {
+        RayCache {
+            cell: Cell::none(),
+            table_entry: None,
+            reads: Reads::default(),
+        }
+    }
+}
+
 impl<R: Real> Raycaster<'_, R> {
     /// `a + f * (b - a)`, a multiply-add the device may fuse outside precise code.
     fn lerp(&self, a: R, b: R, f: R) -> R {
@@ -228,8 +292,9 @@ impl<R: Real> Raycaster<'_, R> {
         (t_enter, t_exit)
     }
 
-    /// Trilinear reconstruction at voxel coordinates v.
-    fn sample_volume(&self, v: V3<R>) -> R {
+    /// Trilinear reconstruction at voxel coordinates v, loaded unless `cell`
+    /// holds its voxels (the count of loads goes to `reads`).
+    fn sample_volume(&self, v: V3<R>, cell: &mut Cell<R>, reads: &mut Reads) -> R {
         let dims = self.params.dims;
         let c = V3::new(
             clamp(v.x, R::zero(), R::of_int(dims[0] as i64 - 1)),
@@ -246,14 +311,21 @@ impl<R: Real> Raycaster<'_, R> {
             R::of_int(i[1] as i64),
             R::of_int(i[2] as i64),
         );
-        let c000 = self.load([i[0], i[1], i[2]]);
-        let c100 = self.load([i[0] + 1, i[1], i[2]]);
-        let c010 = self.load([i[0], i[1] + 1, i[2]]);
-        let c110 = self.load([i[0] + 1, i[1] + 1, i[2]]);
-        let c001 = self.load([i[0], i[1], i[2] + 1]);
-        let c101 = self.load([i[0] + 1, i[1], i[2] + 1]);
-        let c011 = self.load([i[0], i[1] + 1, i[2] + 1]);
-        let c111 = self.load([i[0] + 1, i[1] + 1, i[2] + 1]);
+        if i != cell.index {
+            cell.index = i;
+            cell.corners = [
+                self.load([i[0], i[1], i[2]]),
+                self.load([i[0] + 1, i[1], i[2]]),
+                self.load([i[0], i[1] + 1, i[2]]),
+                self.load([i[0] + 1, i[1] + 1, i[2]]),
+                self.load([i[0], i[1], i[2] + 1]),
+                self.load([i[0] + 1, i[1], i[2] + 1]),
+                self.load([i[0], i[1] + 1, i[2] + 1]),
+                self.load([i[0] + 1, i[1] + 1, i[2] + 1]),
+            ];
+            reads.volume += 8;
+        }
+        let [c000, c100, c010, c110, c001, c101, c011, c111] = cell.corners;
         let c00 = self.lerp(c000, c100, f.x);
         let c10 = self.lerp(c010, c110, f.x);
         let c01 = self.lerp(c001, c101, f.x);
@@ -263,19 +335,24 @@ impl<R: Real> Raycaster<'_, R> {
         self.lerp(c0, c1, f.z)
     }
 
-    /// Transfer function: the value's table coordinate, linear between entries.
-    fn classify(&self, value: R) -> [R; 4] {
+    /// Transfer function: the value's table coordinate, linear between
+    /// entries (its two loads counted in `cache`).
+    fn classify(&self, value: R, cache: &mut RayCache<R>) -> [R; 4] {
         let p = &self.params;
         let x = clamp(value * p.tf_scale + p.tf_offset, R::zero(), R::one()) * p.tf_last;
         let i = x.trunc_i32().min(p.tf_last.trunc_i32() - 1);
         let f = x - R::of_int(i as i64);
+        cache.reads.table += 2;
+        if cache.table_entry.replace(i) == Some(i) {
+            cache.reads.table_repeats += 1;
+        }
         let lo = self.table[i as usize];
         let hi = self.table[i as usize + 1];
         std::array::from_fn(|c| self.lerp(lo[c], hi[c], f))
     }
 
     /// Blinn-Phong with a headlight, the normal by central differences (LIGHTING).
-    fn shade(&self, rgb: V3<R>, v: V3<R>, dir: V3<R>) -> V3<R> {
+    fn shade(&self, rgb: V3<R>, v: V3<R>, dir: V3<R>, reads: &mut Reads) -> V3<R> {
         let p = &self.params;
         let (one, zero) = (R::one(), R::zero());
         let (ex, ey, ez) = (
@@ -283,10 +360,14 @@ impl<R: Real> Raycaster<'_, R> {
             V3::new(zero, one, zero),
             V3::new(zero, zero, one),
         );
+        let mut around = Cell::none(); // the gradient's reads, apart from the ray's cell
         let mut g = V3::new(
-            self.sample_volume(v + ex) - self.sample_volume(v - ex),
-            self.sample_volume(v + ey) - self.sample_volume(v - ey),
-            self.sample_volume(v + ez) - self.sample_volume(v - ez),
+            self.sample_volume(v + ex, &mut around, reads)
+                - self.sample_volume(v - ex, &mut around, reads),
+            self.sample_volume(v + ey, &mut around, reads)
+                - self.sample_volume(v - ey, &mut around, reads),
+            self.sample_volume(v + ez, &mut around, reads)
+                - self.sample_volume(v - ez, &mut around, reads),
         );
         g = g * p.inv_spacing;
         let length2 = g.dot(g);
@@ -313,18 +394,21 @@ impl<R: Real> Raycaster<'_, R> {
 
     /// A sample classified at v, shaded with LIGHTING (transparent samples
     /// composite nothing: they skip their gradient).
-    fn lit(&self, rgba: [R; 4], v: V3<R>, dir: V3<R>) -> [R; 4] {
+    fn lit(&self, rgba: [R; 4], v: V3<R>, dir: V3<R>, reads: &mut Reads) -> [R; 4] {
         if self.spec.lighting && rgba[3] > R::zero() {
-            let lit = self.shade(rgb(&rgba), v, dir);
+            let lit = self.shade(rgb(&rgba), v, dir, reads);
             return [lit.x, lit.y, lit.z, rgba[3]];
         }
         rgba
     }
 
-    /// The classified (and, with LIGHTING, shaded) sample number j along the ray.
-    fn sample_ray(&self, ray: &Ray<R>, t_start: R, j: usize) -> [R; 4] {
+    /// The classified (and, with LIGHTING, shaded) sample number j along the
+    /// ray, which keeps `cache` from sample to sample.
+    fn sample_ray(&self, ray: &Ray<R>, t_start: R, j: usize, cache: &mut RayCache<R>) -> [R; 4] {
         let v = self.sample_position(ray, t_start, j);
-        self.lit(self.classify(self.sample_volume(v)), v, ray.dir)
+        let value = self.sample_volume(v, &mut cache.cell, &mut cache.reads);
+        let rgba = self.classify(value, cache);
+        self.lit(rgba, v, ray.dir, &mut cache.reads)
     }
 
     /// The cell (its lowest voxel) of the sample at voxel coordinates `v`:
@@ -399,11 +483,16 @@ impl<R: Real> Raycaster<'_, R> {
     /// `march`): `None` for a ray that misses the box (or, with jitter, ends
     /// before its offset start).
     pub fn segment_layout(&self, ray: &Ray<R>, pixel: [u32; 2]) -> Option<SegmentLayout<R>> {
-        let n = self.spec.oversample;
         let (mut t_enter, t_exit) = self.intersect_box(ray);
         if self.spec.jitter {
             t_enter = t_enter + self.jitter_offset(pixel) * self.params.unit_step;
         }
+        self.layout_between(t_enter, t_exit)
+    }
+
+    /// How the ray from `t_enter` to `t_exit` is cut into segments.
+    fn layout_between(&self, t_enter: R, t_exit: R) -> Option<SegmentLayout<R>> {
+        let n = self.spec.oversample;
         if t_enter > t_exit {
             return None;
         }
@@ -427,6 +516,7 @@ impl<R: Real> Raycaster<'_, R> {
             return;
         };
         let mut alphas = [R::zero(); MAX_OVERSAMPLE as usize];
+        let mut cache = RayCache::new();
         for k in 0..layout.segments {
             let count = if k == layout.segments - 1 {
                 layout.last_count
@@ -435,13 +525,34 @@ impl<R: Real> Raycaster<'_, R> {
             };
             for (s, a) in alphas[..n].iter_mut().enumerate() {
                 *a = if s < count {
-                    self.sample_ray(ray, layout.t_enter, k * n + s)[3]
+                    self.sample_ray(ray, layout.t_enter, k * n + s, &mut cache)[3]
                 } else {
                     R::zero()
                 };
             }
             visit(&alphas[..n]);
         }
+    }
+
+    /// The probe (the shader's `probe_march`; `PreparedScene::probe`): the
+    /// maximum value of every sample from the box entry to the exit, each
+    /// loaded from a fresh cell, in grey and opaque (a ray that takes no
+    /// sample leaves the background, opacity 0), and the samples taken.
+    pub fn probe_march(&self, ray: &Ray<R>) -> ([R; 4], u32, Reads) {
+        let n = self.spec.oversample;
+        let (t_enter, t_exit) = self.intersect_box(ray);
+        let mut reads = Reads::default();
+        let Some(layout) = self.layout_between(t_enter, t_exit) else {
+            let bg = self.params.background;
+            return ([bg.x, bg.y, bg.z, R::zero()], 0, reads);
+        };
+        let samples = (layout.segments - 1) * n + layout.last_count;
+        let mut m = R::zero();
+        for j in 0..samples {
+            let v = self.sample_position(ray, t_enter, j);
+            m = m.max(self.sample_volume(v, &mut Cell::none(), &mut reads));
+        }
+        ([m, m, m, R::one()], samples as u32, reads)
     }
 
     /// Whether `cell`, the cell of a segment's unit sample, is clear (the
@@ -455,17 +566,23 @@ impl<R: Real> Raycaster<'_, R> {
     /// and the number of samples taken. Segments, partial last segments and
     /// early termination as described in shaders/raycast.comp (`march`).
     pub fn march(&self, ray: &Ray<R>, pixel: [u32; 2]) -> ([R; 4], u32) {
+        let (rgba, samples, _) = self.march_observed(ray, pixel, |_| {});
+        (rgba, samples)
+    }
+
+    /// `march`, with the image reads the ray made.
+    pub fn march_counted(&self, ray: &Ray<R>, pixel: [u32; 2]) -> ([R; 4], u32, Reads) {
         self.march_observed(ray, pixel, |_| {})
     }
 
-    /// `march`, calling `observe` with the accumulated opacity after every
-    /// composited sample (for tests of the compositing invariants).
+    /// `march_counted`, calling `observe` with the accumulated opacity after
+    /// every composited sample (for tests of the compositing invariants).
     pub fn march_observed(
         &self,
         ray: &Ray<R>,
         pixel: [u32; 2],
         mut observe: impl FnMut(R),
-    ) -> ([R; 4], u32) {
+    ) -> ([R; 4], u32, Reads) {
         let n = self.spec.oversample;
         // The variant's correction (the shader's PER_SEGMENT, SEGMENT_FACTOR
         // and SAMPLE_CORRECTION).
@@ -473,6 +590,7 @@ impl<R: Real> Raycaster<'_, R> {
         let mut color = V3::new(R::zero(), R::zero(), R::zero());
         let mut alpha = R::zero();
         let mut samples = 0u32;
+        let mut cache = RayCache::new(); // the cell the ray's samples last read
         if let Some(SegmentLayout {
             t_enter,
             segments,
@@ -521,7 +639,7 @@ impl<R: Real> Raycaster<'_, R> {
                     // All N slots, the ones past a partial segment's end transparent.
                     for s in 0..n {
                         segment[s] = if s < count {
-                            self.sample_ray(ray, t_enter, k * n + s)
+                            self.sample_ray(ray, t_enter, k * n + s, &mut cache)
                         } else {
                             [R::zero(); 4]
                         };
@@ -537,7 +655,7 @@ impl<R: Real> Raycaster<'_, R> {
                     }
                 } else {
                     for s in 0..count {
-                        let rgba = self.sample_ray(ray, t_enter, k * n + s);
+                        let rgba = self.sample_ray(ray, t_enter, k * n + s, &mut cache);
                         let mut a = rgba[3];
                         if let Scheme::PerSample {
                             cpu: sample_correction,
@@ -570,6 +688,7 @@ impl<R: Real> Raycaster<'_, R> {
                 alpha,
             ],
             samples,
+            cache.reads,
         )
     }
 }

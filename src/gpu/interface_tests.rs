@@ -215,6 +215,7 @@ fn variants() -> Vec<RaycastVariant> {
                 lighting: i % 2 == 0,
                 jitter: i % 2 == 1,
                 skip_empty,
+                probe: false,
             });
         }
     }

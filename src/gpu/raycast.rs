@@ -66,6 +66,19 @@ pub fn variant(scene: &Scene) -> RaycastVariant {
         lighting: scene.lighting.is_some(),
         jitter: scene.sampling.jitter.is_some(),
         skip_empty: scene.sampling.skip_empty,
+        probe: false,
+    }
+}
+
+/// The probe's module for a scene's volume (see `PreparedScene::probe`).
+pub fn probe_variant(scene: &Scene) -> RaycastVariant {
+    RaycastVariant {
+        voxel_type: scene.volume.voxel_type(),
+        correction: Correction::None,
+        lighting: false,
+        jitter: false,
+        skip_empty: false,
+        probe: true,
     }
 }
 
@@ -268,6 +281,21 @@ impl PreparedScene {
     /// `new` with another workgroup, brick size or submission budget (for
     /// measurements; the image is the same for any tuning).
     pub fn with_tuning(gpu: &Gpu, scene: &Scene, tuning: Tuning) -> Result<Self> {
+        Self::build(gpu, scene, tuning, variant(scene))
+    }
+
+    /// The probe for `scene`: a limit to measure the ray caster against. Its
+    /// frames cast the same rays, take every sample from the box entry to
+    /// the exit at the same positions, each with the 8 volume loads of a
+    /// fresh cell, and keep their maximum where the ray caster classifies and
+    /// composites (no skipping, no early termination; the image is the
+    /// maximum value in grey). Its samples per second are what the device
+    /// gives the loads and the loop alone.
+    pub fn probe(gpu: &Gpu, scene: &Scene) -> Result<Self> {
+        Self::build(gpu, scene, Tuning::default(), probe_variant(scene))
+    }
+
+    fn build(gpu: &Gpu, scene: &Scene, tuning: Tuning, variant: RaycastVariant) -> Result<Self> {
         let mut params = RaycastParams::new(scene)?;
         // The shader unrolls its sample loops N times (constant trip count):
         // beyond MAX_OVERSAMPLE the pipeline would take minutes to compile.
@@ -288,7 +316,7 @@ impl PreparedScene {
         let table_entries = scene.table();
         let table = gpu.upload_table(&table_entries)?;
         times.upload_ms = lap(&mut clock);
-        let (skipping, empty_space) = match scene.sampling.skip_empty {
+        let (skipping, empty_space) = match variant.skip_empty {
             true => {
                 let brick_size = tuning.brick_size;
                 let (s, e) =
@@ -304,7 +332,6 @@ impl PreparedScene {
             empty_space.as_ref(),
         );
         times.skipping_ms = lap(&mut clock);
-        let variant = variant(scene);
         let spec = spec_constants(scene, tuning.workgroup);
         let pipeline = gpu.pipeline(&shader::raycast(variant)?, &spec, tuning.workgroup)?;
         times.pipeline_ms = lap(&mut clock);

@@ -89,6 +89,11 @@ pub struct ScalingPoint {
     pub volume_bytes: u64,
     /// Device memory of everything the frame binds (volume, table, output, buffers).
     pub device_bytes: u64,
+    /// The probe's median time per sample on the same scene, ns
+    /// (`PreparedScene::probe`: every sample's 8 loads and a max).
+    pub probe_ns_per_sample: f64,
+    /// The ray caster's samples per second as a share of the probe's.
+    pub probe_share: f64,
 }
 
 /// The base scene at one point of a sweep.
@@ -122,7 +127,16 @@ fn scene(
     })
 }
 
-/// Times one point.
+/// A frame's GPU time (timestamps; wall clock where the queue has none), ms.
+fn timed_frame(gpu: &Gpu, prepared: &PreparedScene) -> Result<f64> {
+    let started = std::time::Instant::now();
+    let frame = prepared.frame(gpu)?;
+    Ok(frame
+        .gpu_ms
+        .unwrap_or(started.elapsed().as_secs_f64() * 1e3))
+}
+
+/// Times one point, the ray caster's frames interleaved with the probe's.
 fn measure(
     gpu: &Gpu,
     scene: &Scene,
@@ -131,19 +145,29 @@ fn measure(
     progress: &dyn Progress,
 ) -> Result<ScalingPoint> {
     let prepared = PreparedScene::new(gpu, scene)?;
-    let first = prepared.frame(gpu)?; // compiles the pipeline on lavapipe
+    let probe = PreparedScene::probe(gpu, scene)?;
+    let first = prepared.frame(gpu)?; // compiles the pipelines on lavapipe
+    let probe_samples: u64 = probe
+        .frame(gpu)?
+        .sample_counts
+        .iter()
+        .map(|&s| s as u64)
+        .sum();
     progress.tick();
     let samples: u64 = first.sample_counts.iter().map(|&s| s as u64).sum();
     let mut times = Vec::with_capacity(frames);
+    let mut probe_times = Vec::with_capacity(frames);
     for _ in 0..frames.max(1) {
-        let started = std::time::Instant::now();
-        let frame = prepared.frame(gpu)?;
-        let wall = started.elapsed().as_secs_f64() * 1e3;
-        times.push(frame.gpu_ms.unwrap_or(wall));
+        times.push(timed_frame(gpu, &prepared)?);
+        probe_times.push(timed_frame(gpu, &probe)?);
         progress.tick();
     }
     times.sort_by(f64::total_cmp);
+    probe_times.sort_by(f64::total_cmp);
     let median_ms = times[times.len() / 2];
+    let ns_per_sample = median_ms * 1e6 / samples.max(1) as f64;
+    let probe_ns_per_sample =
+        probe_times[probe_times.len() / 2] * 1e6 / probe_samples.max(1) as f64;
     Ok(ScalingPoint {
         sweep,
         image_side: scene.camera.width,
@@ -152,9 +176,11 @@ fn measure(
         median_ms,
         range_ms: [times[0], times[times.len() - 1]],
         samples,
-        ns_per_sample: median_ms * 1e6 / samples.max(1) as f64,
+        ns_per_sample,
         volume_bytes: prepared.volume_bytes(),
         device_bytes: first.device_bytes,
+        probe_ns_per_sample,
+        probe_share: probe_ns_per_sample / ns_per_sample,
     })
 }
 
@@ -201,7 +227,10 @@ pub fn markdown(points: &[ScalingPoint], options: &ScalingOptions, device: &str)
         "# Scaling\n\nDevice: {device}. Marschner-Lobb signal in uint8, `rings`, perspective, \
          `{}`, early termination off; base point {side}x{side} pixels, N = {n}, {volume}^3 voxels. \
          Median of {} frames after one untimed frame (GPU timestamps). \
-         `ns/sample` relative to the sweep's base point: 1.00 is linear in pixels x samples.\n",
+         `ns/sample` relative to the sweep's base point: 1.00 is linear in pixels x samples. \
+         `probe`: the probe's ns/sample on the same scene, its frames interleaved (every \
+         sample's 8 volume loads and a max; no skipping or termination), and `share` the ray \
+         caster's samples/s as a share of the probe's.\n",
         options.correction, options.frames
     );
     for (sweep, title) in [
@@ -217,12 +246,12 @@ pub fn markdown(points: &[ScalingPoint], options: &ScalingOptions, device: &str)
             .map_or(1.0, |p| p.ns_per_sample);
         let _ = writeln!(
             out,
-            "## {title}\n\n| pixels | N | volume | ms (median) | min-max ms | samples | ns/sample | vs base | volume MiB | device MiB |\n|---|---|---|---|---|---|---|---|---|---|"
+            "## {title}\n\n| pixels | N | volume | ms (median) | min-max ms | samples | ns/sample | vs base | probe ns/sample | share | volume MiB | device MiB |\n|---|---|---|---|---|---|---|---|---|---|---|---|"
         );
         for p in rows {
             let _ = writeln!(
                 out,
-                "| {0}x{0} | {1} | {2}^3 | {3:.2} | {4:.2}-{5:.2} | {6} | {7:.3} | {8:.2} | {9:.1} | {10:.1} |",
+                "| {0}x{0} | {1} | {2}^3 | {3:.2} | {4:.2}-{5:.2} | {6} | {7:.3} | {8:.2} | {11:.3} | {12:.0}% | {9:.1} | {10:.1} |",
                 p.image_side,
                 p.oversample,
                 p.volume_side,
@@ -234,6 +263,8 @@ pub fn markdown(points: &[ScalingPoint], options: &ScalingOptions, device: &str)
                 p.ns_per_sample / base,
                 p.volume_bytes as f64 / (1 << 20) as f64,
                 p.device_bytes as f64 / (1 << 20) as f64,
+                p.probe_ns_per_sample,
+                100.0 * p.probe_share,
             );
         }
         out.push('\n');

@@ -117,6 +117,38 @@ fn json_reports_device_timing_samples_and_bytes() {
     assert_eq!(std::fs::read(&png).unwrap(), std::fs::read(&all).unwrap());
 }
 
+/// `--count-reads` reports the shader's reads per sample as the CPU port
+/// counts them (the CPU backend counts its own frame); `--probe` renders the
+/// probe, which takes more samples than the skipping ray caster.
+#[test]
+fn json_reports_reads_per_sample_and_the_probe_renders() {
+    let png = scratch("reads.png");
+    let run = |extra: &[&str]| {
+        let mut args = vec!["render", "--size", "64x48", "--json", "--out"];
+        args.push(png.to_str().unwrap());
+        args.extend_from_slice(extra);
+        let out = voxcast(&args);
+        assert!(out.status.success(), "{extra:?}: {}", stderr(&out));
+        serde_json::from_slice::<serde_json::Value>(&out.stdout).unwrap()
+    };
+    let gpu = run(&["--count-reads"]);
+    let cpu = run(&["--backend", "cpu"]);
+    for (json, stride) in [(&gpu, 4), (&cpu, 1)] {
+        let reads = &json["reads"];
+        assert_eq!(reads["pixel_stride"], stride, "{json}");
+        let volume = reads["volume_per_sample"].as_f64().unwrap();
+        assert!(volume > 0.0 && volume < 8.0, "{json}");
+        assert_eq!(reads["table_per_sample"], 2.0, "{json}");
+    }
+    assert!(run(&[])["reads"].is_null(), "counted only when asked");
+    let probe = run(&["--probe"]);
+    assert_eq!(probe["shader"]["probe"], true, "{probe}");
+    assert!(
+        probe["samples"].as_u64().unwrap() > gpu["samples"].as_u64().unwrap(),
+        "{probe}"
+    );
+}
+
 #[test]
 fn compare_passes_on_the_default_scene_and_cpu_backend_renders() {
     let out = voxcast(&["compare", "--size", "64x48", "--correction", "pow"]);

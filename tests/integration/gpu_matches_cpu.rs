@@ -323,3 +323,40 @@ fn jitter_is_reproducible_per_seed() {
     }
     common::assert_no_validation_errors(&gpu);
 }
+
+/// The probe (`PreparedScene::probe`) matches its CPU port, and takes every
+/// sample the ray caster takes without skipping or early termination: the
+/// same rays, cut the same way.
+#[test]
+fn the_probe_matches_the_cpu_and_takes_every_sample() {
+    let gpu = common::gpu();
+    let bound = bounds::gpu_against_cpu(&gpu);
+    let mut failures = Vec::new();
+    for voxel_type in [VoxelType::U8, VoxelType::F32] {
+        for projection in [Projection::Orthographic, Projection::Perspective] {
+            let mut scene = common::scene(voxel_type, projection, 5, Correction::Polyfit);
+            let label = format!("{} {projection:?}", voxel_type.name());
+            let prepared = gpu::raycast::PreparedScene::probe(&gpu, &scene).unwrap();
+            let on_gpu = prepared.frame(&gpu).unwrap();
+            common::assert_no_validation_errors(&gpu);
+            let on_cpu = cpu::probe::<f32>(&scene).unwrap();
+            let diff = difference(&on_gpu.image, &on_cpu.image).unwrap();
+            if !bound.admits(&diff) {
+                failures.push(format!("{label}: {diff:?}"));
+            }
+            if on_gpu.sample_counts != on_cpu.sample_counts {
+                failures.push(format!("{label}: sample counts differ"));
+            }
+            scene.sampling.skip_empty = false;
+            scene.sampling.termination = Sampling::NO_TERMINATION;
+            let whole = cpu::render::<f32>(&scene).unwrap();
+            if whole.sample_counts != on_cpu.sample_counts {
+                failures.push(format!("{label}: the probe's rays take other samples"));
+            }
+            if on_cpu.image.pixels.iter().all(|p| p[0] == 0.0) {
+                failures.push(format!("{label}: the probe saw no voxel"));
+            }
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}

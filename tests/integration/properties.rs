@@ -206,7 +206,7 @@ proptest! {
                 let mut previous = 0.0f32;
                 let mut ok = true;
                 let ray = caster.camera_ray([x, y]);
-                let (rgba, _) = caster.march_observed(&ray, [x, y], |alpha| {
+                let (rgba, _, _) = caster.march_observed(&ray, [x, y], |alpha| {
                     ok &= alpha.is_finite() && (0.0..=1.0).contains(&alpha) && alpha >= previous;
                     previous = alpha;
                 });

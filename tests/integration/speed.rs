@@ -375,3 +375,37 @@ fn a_new_transfer_function_rebuilds_the_empty_space() {
     assert!(prepared.set_transfer(&gpu, &lit).is_err());
     common::assert_no_validation_errors(&gpu);
 }
+
+/// The ray's kept cell (shaders/raycast.comp, `Cell`): at N samples per
+/// voxel length most samples reuse their cell's voxels, so the CPU port
+/// counts fewer than 8 volume loads per sample, and fewer the larger N; the
+/// probe loads all 8 for every sample; classification reads 2 table entries.
+#[test]
+fn samples_reuse_their_cell_and_the_probe_loads_every_voxel() {
+    let mut per_sample = Vec::new();
+    for n in [1, 5, 16] {
+        let mut scene = common::scene(
+            VoxelType::U8,
+            Projection::Orthographic,
+            n,
+            Correction::Polyfit,
+        );
+        scene.sampling.termination = Sampling::NO_TERMINATION;
+        let frame = cpu::render::<f32>(&scene).unwrap();
+        let samples = total(&frame.sample_counts);
+        assert!(samples > 5_000, "N={n}: {samples} samples");
+        assert_eq!(frame.reads.table, 2 * samples, "N={n}");
+        per_sample.push(frame.reads.volume as f64 / samples as f64);
+        let probe = cpu::probe::<f32>(&scene).unwrap();
+        assert_eq!(probe.reads.volume, 8 * total(&probe.sample_counts), "N={n}");
+    }
+    println!("volume loads per sample at N = 1, 5, 16: {per_sample:?}");
+    // Unit steps cross about one cell per sample on each axis the ray runs
+    // along; N steps per voxel cross about one in N.
+    assert!(
+        per_sample[0] <= 8.0 && per_sample[0] > 4.0,
+        "{per_sample:?}"
+    );
+    assert!(per_sample[1] < 0.5 * per_sample[0], "{per_sample:?}");
+    assert!(per_sample[2] < 0.5 * per_sample[1], "{per_sample:?}");
+}
