@@ -19,7 +19,9 @@
 //                      binding 5) and over single segments whose unit
 //                      sample's cell is clear (the clear-cell bits at binding 6);
 //   PROBE              1: the probe instead of the ray caster (`probe_march`),
-//                      with the other features off.
+//                      with the other features off;
+//   HARDWARE_INTERPOLATION 1: volume samples through the device's trilinear
+//                      filter (bindings 7 and 8) instead of 8 loads.
 // Only the code a variant uses is compiled in. Numbers that shape no code
 // (N, projection, workgroup) are specialization constants.
 #extension GL_GOOGLE_include_directive : require
@@ -82,6 +84,12 @@ layout(set = 0, binding = 2, rgba32f) uniform writeonly image2D out_image;
 layout(std430, set = 0, binding = 4) buffer SampleCounts {
     uint sample_counts[];
 };
+#if HARDWARE_INTERPOLATION
+// The volume of binding 0 again, sampled, and a trilinear sampler clamped to
+// the edge (src/gpu/resources.rs, Sampler::trilinear).
+layout(set = 0, binding = 7) uniform texture3D volume_texture;
+layout(set = 0, binding = 8) uniform sampler volume_sampler;
+#endif
 #if SKIP_EMPTY
 // The empty-space grid (src/skip/bricks.rs): per brick the chessboard distance in
 // bricks to the nearest occupied brick (0: occupied, sample it).
@@ -169,6 +177,12 @@ const ivec3 NO_CELL = ivec3(-1);
 // images have no sampler.
 float sample_volume(vec3 v, inout Cell cell) {
     vec3 c = clamp(v, vec3(0.0), vec3(params.dims - 1));
+#if HARDWARE_INTERPOLATION
+    // The filter's texel centres lie at (i + 0.5) / dims: the same clamped
+    // position, with the device's weights (a few fractional bits).
+    vec3 u = (c + 0.5) / vec3(params.dims);
+    return textureLod(sampler3D(volume_texture, volume_sampler), u, 0.0).r;
+#endif
     ivec3 i = min(ivec3(c), params.dims - 2);
     vec3 f = c - vec3(i);
     if (any(notEqual(i, cell.index))) {

@@ -28,6 +28,34 @@ pub struct Sampling {
     /// the same bit for bit; only fewer samples are taken. On by default;
     /// off for comparisons.
     pub skip_empty: bool,
+    /// How the volume is reconstructed between voxels (GPU only: the CPU
+    /// reference is always exact).
+    pub interpolation: Interpolation,
+}
+
+/// How a sample's value is reconstructed from the 8 voxels around it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, clap::ValueEnum)]
+pub enum Interpolation {
+    /// Trilinear in f32 from 8 loads (the CPU reference's arithmetic).
+    #[default]
+    Exact,
+    /// The device's trilinear filter (a sampled image with a linear
+    /// sampler): one texture read, with weights of a few fractional bits
+    /// (NVIDIA documents 8), so not exact.
+    Hardware,
+}
+
+impl Interpolation {
+    /// Every mode.
+    pub const ALL: [Interpolation; 2] = [Interpolation::Exact, Interpolation::Hardware];
+
+    /// The name in scene files and on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Interpolation::Exact => "exact",
+            Interpolation::Hardware => "hardware",
+        }
+    }
 }
 
 impl Sampling {
@@ -45,6 +73,7 @@ impl Default for Sampling {
             termination: Sampling::DEFAULT_TERMINATION,
             jitter: None,
             skip_empty: true,
+            interpolation: Interpolation::Exact,
         }
     }
 }

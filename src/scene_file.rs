@@ -34,8 +34,8 @@ use crate::camera::{Camera, Projection};
 use crate::correction::Correction;
 use crate::paraview;
 use crate::scene::{
-    Lighting, Sampling, Scene, DEFAULT_AZIMUTH, DEFAULT_ELEVATION, DEFAULT_IMAGE_SIZE,
-    DEFAULT_VOLUME_SIDE,
+    Interpolation, Lighting, Sampling, Scene, DEFAULT_AZIMUTH, DEFAULT_ELEVATION,
+    DEFAULT_IMAGE_SIZE, DEFAULT_VOLUME_SIDE,
 };
 use crate::transfer::TransferFunction;
 use crate::volume::{marschner_lobb, read_volume, RawLayout, Volume, VoxelType};
@@ -156,6 +156,8 @@ pub struct SamplingSection {
     /// Empty-space skipping (default on; false for comparisons: the same
     /// image, more samples).
     pub skip_empty: Option<bool>,
+    /// exact (default) or hardware: the device's trilinear filter.
+    pub interpolation: Option<String>,
 }
 
 /// `[lighting]`: present means on; unset coefficients keep their defaults.
@@ -262,7 +264,7 @@ impl SceneFile {
             (self.camera.eye, self.camera.target, self.camera.up) = (None, None, None);
         }
         take!(camera: projection, azimuth, elevation, distance, eye, target, up, fov, view_height, size, background);
-        take!(sampling: oversample, correction, termination, jitter, jitter_seed, skip_empty);
+        take!(sampling: oversample, correction, termination, jitter, jitter_seed, skip_empty, interpolation);
         match (self.lighting.as_mut(), over.lighting) {
             (_, None) => {}
             (None, Some(l)) => self.lighting = Some(l),
@@ -481,6 +483,17 @@ impl SceneFile {
                     ))
                 })?,
         };
+        let interpolation = match &s.interpolation {
+            None => Interpolation::default(),
+            Some(name) => Interpolation::ALL
+                .into_iter()
+                .find(|i| i.name() == name)
+                .ok_or_else(|| {
+                    Error::input(format!(
+                        "unknown interpolation '{name}' (expected exact or hardware)"
+                    ))
+                })?,
+        };
         if s.jitter_seed.is_some() && s.jitter == Some(false) {
             return Err(Error::input("a jitter seed with jitter = false"));
         }
@@ -494,6 +507,7 @@ impl SceneFile {
             termination: s.termination.unwrap_or(defaults.termination),
             jitter,
             skip_empty: s.skip_empty.unwrap_or(true),
+            interpolation,
         })
     }
 }
@@ -518,6 +532,7 @@ mod tests {
              [transfer]\ncolors = [[0, 1, 0, 0], [1, 0, 0, 1]]\nopacities = [[0, 0], [1, 0.5]]\n\
              [camera]\nprojection = \"orthographic\"\nazimuth = 10\nsize = [40, 30]\nbackground = [0.1, 0.2, 0.3]\n\
              [sampling]\noversample = 3\ncorrection = \"pow-target\"\ntermination = 2\njitter_seed = 9\nskip_empty = false\n\
+             interpolation = \"hardware\"\n\
              [lighting]\nspecular = 0.5\n",
         )
         .unwrap();
@@ -533,6 +548,7 @@ mod tests {
         assert_eq!(scene.sampling.correction, Correction::PowTarget);
         assert_eq!(scene.sampling.jitter, Some(9));
         assert!(!scene.sampling.skip_empty);
+        assert_eq!(scene.sampling.interpolation, Interpolation::Hardware);
         assert_eq!(scene.lighting.unwrap().specular, 0.5);
         assert_eq!(scene.lighting.unwrap().ambient, Lighting::default().ambient);
     }
@@ -560,6 +576,10 @@ mod tests {
             (
                 "[sampling]\ncorrection = \"fast\"\n",
                 "unknown correction 'fast'",
+            ),
+            (
+                "[sampling]\ninterpolation = \"cubic\"\n",
+                "unknown interpolation 'cubic'",
             ),
             ("[camera]\nprojection = \"fisheye\"\n", "unknown projection"),
             ("[camera]\neye = [1, 2, 3]\nazimuth = 3\n", "not both"),

@@ -23,6 +23,7 @@ use crate::correction::{
     pow2, Correction, Scheme, EXACT_MAX_ITERATIONS, MAX_OVERSAMPLE, POW_TARGET_RESCALE,
 };
 use crate::cpu::real::Real;
+use crate::scene::Interpolation;
 use crate::skip::LEAP_MARGIN;
 use crate::volume::VoxelType;
 use crate::{Error, Result};
@@ -57,6 +58,8 @@ pub struct RaycastVariant {
     /// The probe instead of the ray caster (`PreparedScene::probe`); with
     /// it, `correction` is `None` and the other features are off.
     pub probe: bool,
+    /// Exact trilinear reconstruction from 8 loads, or the device's filter.
+    pub interpolation: Interpolation,
 }
 
 impl RaycastVariant {
@@ -75,10 +78,23 @@ impl RaycastVariant {
                                 jitter,
                                 skip_empty,
                                 probe: false,
+                                interpolation: Interpolation::Exact,
                             });
                         }
                     }
                 }
+            }
+            // The device's filter, with and without lighting's gradient.
+            for lighting in [false, true] {
+                all.push(RaycastVariant {
+                    voxel_type,
+                    correction: Correction::Polyfit,
+                    lighting,
+                    jitter: false,
+                    skip_empty: true,
+                    probe: false,
+                    interpolation: Interpolation::Hardware,
+                });
             }
             all.push(RaycastVariant {
                 voxel_type,
@@ -87,6 +103,7 @@ impl RaycastVariant {
                 jitter: false,
                 skip_empty: false,
                 probe: true,
+                interpolation: Interpolation::Exact,
             });
         }
         all
@@ -109,6 +126,10 @@ impl RaycastVariant {
             ("JITTER", flag(self.jitter)),
             ("SKIP_EMPTY", flag(self.skip_empty)),
             ("PROBE", flag(self.probe)),
+            (
+                "HARDWARE_INTERPOLATION",
+                flag(self.interpolation == Interpolation::Hardware),
+            ),
         ];
         match self.correction.method::<f32>().scheme {
             Scheme::Uncorrected | Scheme::Baked => defines.push(("PER_SEGMENT", flag(false))),
@@ -370,10 +391,11 @@ pub(crate) mod tests {
     fn every_variant_compiles_and_validates() {
         let all = RaycastVariant::all();
         let corrections = Correction::ALL.len();
-        // Lighting, jitter and skipping on and off; and the probe.
+        // Lighting, jitter and skipping on and off; hardware interpolation
+        // with lighting and without; and the probe.
         assert_eq!(
             all.len(),
-            VoxelType::ALL.len() * (corrections * 2 * 2 * 2 + 1)
+            VoxelType::ALL.len() * (corrections * 2 * 2 * 2 + 2 + 1)
         );
         for variant in all {
             raycast(variant).unwrap();
@@ -393,6 +415,7 @@ pub(crate) mod tests {
             jitter: true,
             skip_empty: true,
             probe: false,
+            interpolation: Interpolation::Exact,
         };
         let module = validate(&twin("raycast.comp", &variant.defines()));
         let global = module
@@ -436,6 +459,7 @@ pub(crate) mod tests {
                 jitter: false,
                 skip_empty: false,
                 probe: false,
+                interpolation: Interpolation::Exact,
             };
             let found = inventory(&raycast(variant).unwrap());
             let has = |name: &str| found.functions.iter().any(|f| f == name);

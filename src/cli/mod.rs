@@ -439,6 +439,7 @@ fn shader_json(scene: &Scene, probe: bool) -> Result<serde_json::Value> {
         "lighting": variant.lighting,
         "jitter": variant.jitter,
         "probe": variant.probe,
+        "interpolation": variant.interpolation.name(),
         "spirv_words": words.len(),
         "inventory": voxcast::shader::inventory(&words),
     }))
@@ -659,6 +660,7 @@ pub(crate) fn settings_json(scene: &Scene) -> serde_json::Value {
         "correction": scene.sampling.correction,
         "termination": scene.sampling.termination,
         "jitter_seed": scene.sampling.jitter,
+        "interpolation": scene.sampling.interpolation.name(),
         "lighting": scene.lighting.map(|l| json!({
             "ambient": l.ambient, "diffuse": l.diffuse, "specular": l.specular, "shininess": l.shininess,
         })),

@@ -11,7 +11,7 @@ use voxcast::scene_file::{
     CameraSection, Defaults, LightingSection, SamplingSection, SceneFile, TransferSection,
     VolumeSection,
 };
-use voxcast::{Correction, Projection, Scene};
+use voxcast::{Correction, Interpolation, Projection, Scene};
 
 /// Scene flags: a scene file, and volume, transfer function, camera and
 /// sampling flags that override it. Unset, everything keeps the built-in
@@ -110,6 +110,11 @@ pub struct SceneArgs {
     /// Turn off empty-space skipping (for comparisons: the same image, more samples).
     #[arg(long)]
     no_skip_empty: bool,
+    /// Volume reconstruction: exact (8 loads, f32 weights) or hardware (the
+    /// device's trilinear filter, faster where it has one, not exact; GPU
+    /// only) [default: exact].
+    #[arg(long, value_enum)]
+    interpolation: Option<Interpolation>,
 }
 
 impl SceneArgs {
@@ -212,6 +217,7 @@ impl SceneArgs {
                 },
                 jitter_seed: self.jitter,
                 skip_empty: self.no_skip_empty.then_some(false),
+                interpolation: self.interpolation.map(|i| i.name().to_string()),
             },
             lighting: match (self.lighting, self.no_lighting) {
                 (true, _) => Some(LightingSection {

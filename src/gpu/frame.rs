@@ -12,9 +12,10 @@ use super::commands::{barrier, Commands, Timestamps};
 use super::context::Context;
 use super::pipeline::{
     Binding, Pipeline, CLEAR_CELLS, EMPTY_SPACE, OUTPUT, SAMPLE_COUNTS, TABLE, TILE_PUSH_BYTES,
-    UNIFORMS, VOLUME,
+    UNIFORMS, VOLUME, VOLUME_SAMPLER, VOLUME_TEXTURE,
 };
-use super::resources::{Buffer, Image, DEVICE, READBACK, UNIFORM};
+use super::resources::{Buffer, Image, Sampler, DEVICE, READBACK, UNIFORM};
+use crate::scene::Interpolation;
 use crate::skip::screen_rect::PixelRect;
 use crate::volume::VoxelType;
 use crate::{Error, Result};
@@ -23,6 +24,9 @@ use crate::{Error, Result};
 pub struct VolumeImage {
     pub(super) image: Image,
     pub(super) voxel_type: VoxelType,
+    /// The device's trilinear filter over the image (bindings 7 and 8),
+    /// where it was uploaded for hardware interpolation.
+    pub(super) sampler: Option<Sampler>,
 }
 
 impl VolumeImage {
@@ -434,6 +438,14 @@ pub(crate) fn render(
             .clear_cells
             .map_or(vk::ImageView::null(), |c| c.image.view),
     ];
+    let sampler = match pipeline.interpolation {
+        Interpolation::Exact => None,
+        Interpolation::Hardware => {
+            Some(volume.sampler.as_ref().map(|s| s.sampler).ok_or_else(|| {
+                Error::input("a hardware-interpolation pipeline needs a volume uploaded for it")
+            })?)
+        }
+    };
     let recording = Recording {
         targets: t,
         pipeline,
@@ -459,7 +471,14 @@ pub(crate) fn render(
                 // rectangle ends mid-workgroup): the range covers their rows too.
                 let covered = (groups[1] * pipeline.workgroup[1]).min(size[1] - offset[1]);
                 let (start, range, base) = counts_range(size[0], offset[1], covered, alignment);
-                let set = bind(&ctx, commands, pipeline, views, t, (start, range))?;
+                let set = bind(
+                    &ctx,
+                    commands,
+                    pipeline,
+                    (views, sampler),
+                    t,
+                    (start, range),
+                )?;
                 Some(TileDispatch {
                     push: [offset[0], offset[1], stride, base],
                     groups,
@@ -645,7 +664,7 @@ fn bind(
     ctx: &Context,
     commands: &Commands,
     pipeline: &Pipeline,
-    views: [vk::ImageView; 5],
+    (views, sampler): ([vk::ImageView; 5], Option<vk::Sampler>),
     t: &Targets,
     (offset, range): (u64, u64),
 ) -> Result<vk::DescriptorSet> {
@@ -676,6 +695,18 @@ fn bind(
         if views[i] != vk::ImageView::null() {
             writes.push(write(binding).image_info(&images[i]));
         }
+    }
+    // Bindings 7 and 8 only for hardware interpolation: the volume again,
+    // sampled, and its sampler.
+    let filtered = sampler.map(|s| {
+        let image = [vk::DescriptorImageInfo::default()
+            .image_view(views[0])
+            .image_layout(L::GENERAL)];
+        (image, [vk::DescriptorImageInfo::default().sampler(s)])
+    });
+    if let Some((image, sampler)) = &filtered {
+        writes.push(write(&VOLUME_TEXTURE).image_info(image));
+        writes.push(write(&VOLUME_SAMPLER).image_info(sampler));
     }
     unsafe { d.update_descriptor_sets(&writes, &[]) };
     Ok(set)

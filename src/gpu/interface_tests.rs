@@ -15,6 +15,7 @@ use super::pipeline::{
 };
 use crate::correction::Correction;
 use crate::correction_bench::SPEC_OVERSAMPLE;
+use crate::scene::Interpolation;
 use crate::shader::tests::{twin, validate};
 use crate::shader::{self, RaycastVariant};
 use crate::volume::VoxelType;
@@ -28,10 +29,23 @@ enum Declared {
         glsl: String,
         access: Access,
     },
+    SampledImage {
+        dim: vk::ImageViewType,
+    },
+    Sampler,
     UniformBuffer,
     StorageBuffer {
         access: Access,
     },
+}
+
+fn view_type(dim: naga::ImageDimension) -> vk::ImageViewType {
+    match dim {
+        naga::ImageDimension::D1 => vk::ImageViewType::TYPE_1D,
+        naga::ImageDimension::D2 => vk::ImageViewType::TYPE_2D,
+        naga::ImageDimension::D3 => vk::ImageViewType::TYPE_3D,
+        naga::ImageDimension::Cube => vk::ImageViewType::CUBE,
+    }
 }
 
 /// The Vulkan format and the GLSL qualifier of a storage-image format.
@@ -76,18 +90,29 @@ fn reflect(module: &naga::Module, what: &str) -> BTreeMap<u32, Declared> {
             ) => {
                 assert!(!arrayed, "{what}: {name} is an array image");
                 let (format, glsl) = storage_format(*format);
-                let dim = match dim {
-                    naga::ImageDimension::D1 => vk::ImageViewType::TYPE_1D,
-                    naga::ImageDimension::D2 => vk::ImageViewType::TYPE_2D,
-                    naga::ImageDimension::D3 => vk::ImageViewType::TYPE_3D,
-                    naga::ImageDimension::Cube => vk::ImageViewType::CUBE,
-                };
                 Declared::StorageImage {
-                    dim,
+                    dim: view_type(*dim),
                     format,
                     glsl: glsl.into(),
                     access: access(*a),
                 }
+            }
+            (
+                naga::AddressSpace::Handle,
+                naga::TypeInner::Image {
+                    dim,
+                    arrayed: false,
+                    class:
+                        naga::ImageClass::Sampled {
+                            kind: naga::ScalarKind::Float,
+                            multi: false,
+                        },
+                },
+            ) => Declared::SampledImage {
+                dim: view_type(*dim),
+            },
+            (naga::AddressSpace::Handle, naga::TypeInner::Sampler { comparison: false }) => {
+                Declared::Sampler
             }
             (naga::AddressSpace::Handle, other) => {
                 panic!("{what}: {name} is a resource no table has a kind for: {other:?}")
@@ -151,6 +176,8 @@ fn expected(binding: &Binding, defines: &[(&str, String)], voxel: Option<VoxelTy
                 access,
             }
         }
+        Resource::SampledImage { dim } => Declared::SampledImage { dim },
+        Resource::Sampler => Declared::Sampler,
         Resource::UniformBuffer => Declared::UniformBuffer,
         Resource::StorageBuffer { access } => Declared::StorageBuffer { access },
     }
@@ -216,6 +243,10 @@ fn variants() -> Vec<RaycastVariant> {
                 jitter: i % 2 == 1,
                 skip_empty,
                 probe: false,
+                interpolation: match skip_empty {
+                    true => Interpolation::Hardware,
+                    false => Interpolation::Exact,
+                },
             });
         }
     }

@@ -34,6 +34,7 @@ use std::sync::{Arc, Mutex};
 
 use ash::vk;
 
+use crate::scene::Interpolation;
 use crate::volume::VoxelType;
 use crate::{Error, Result};
 use commands::Commands;
@@ -48,7 +49,7 @@ pub use frame::{
 pub use kernel::{Kernel, KernelOutput};
 pub use options::{parse_timeout, DeviceSelector, GpuOptions, Validation, DEFAULT_FENCE_TIMEOUT};
 pub use pipeline::Pipeline;
-use resources::Image;
+use resources::{Image, Sampler};
 
 /// All Vulkan devices, in loader order. Creates only an instance (no validation).
 pub fn list_devices() -> Result<Vec<DeviceInfo>> {
@@ -121,6 +122,19 @@ impl Gpu {
         voxel_type: VoxelType,
         bytes: &[u8],
     ) -> Result<VolumeImage> {
+        self.upload_volume_as(dims, voxel_type, bytes, Interpolation::Exact)
+    }
+
+    /// `upload_volume` for `interpolation`: `Hardware` makes the image a
+    /// sampled one too, with a trilinear sampler (bindings 7 and 8), where
+    /// the device filters the format linearly.
+    pub fn upload_volume_as(
+        &self,
+        dims: [u32; 3],
+        voxel_type: VoxelType,
+        bytes: &[u8],
+        interpolation: Interpolation,
+    ) -> Result<VolumeImage> {
         let [x, y, z] = dims;
         if dims.contains(&0) {
             return Err(Error::input(format!(
@@ -155,8 +169,31 @@ impl Gpu {
             height: y,
             depth: z,
         };
-        let image = self.upload_image(vk::ImageType::TYPE_3D, format, extent, bytes, "volume")?;
-        Ok(VolumeImage { image, voxel_type })
+        let filtered = interpolation == Interpolation::Hardware;
+        if filtered {
+            use vk::FormatFeatureFlags as F;
+            let what = "hardware interpolation of the volume";
+            self.ctx.check_format(
+                format,
+                F::SAMPLED_IMAGE | F::SAMPLED_IMAGE_FILTER_LINEAR,
+                what,
+            )?;
+        }
+        let sampled = match filtered {
+            true => vk::ImageUsageFlags::SAMPLED,
+            false => vk::ImageUsageFlags::empty(),
+        };
+        let ty = vk::ImageType::TYPE_3D;
+        let image = self.upload_image_for(ty, format, extent, bytes, "volume", sampled)?;
+        let sampler = match filtered {
+            true => Some(Sampler::trilinear(&self.ctx)?),
+            false => None,
+        };
+        Ok(VolumeImage {
+            image,
+            voxel_type,
+            sampler,
+        })
     }
 
     /// Uploads an empty-space grid: `distances` x-fastest, one byte per brick
@@ -268,9 +305,23 @@ impl Gpu {
         bytes: &[u8],
         what: &str,
     ) -> Result<Image> {
+        let usage = vk::ImageUsageFlags::empty();
+        self.upload_image_for(ty, format, extent, bytes, what, usage)
+    }
+
+    /// `upload_image` with more `usage` than storage and transfer.
+    fn upload_image_for(
+        &self,
+        ty: vk::ImageType,
+        format: vk::Format,
+        extent: vk::Extent3D,
+        bytes: &[u8],
+        what: &str,
+        usage: vk::ImageUsageFlags,
+    ) -> Result<Image> {
         let features = vk::FormatFeatureFlags::STORAGE_IMAGE | vk::FormatFeatureFlags::TRANSFER_DST;
         self.ctx.check_format(format, features, what)?;
-        let usage = vk::ImageUsageFlags::STORAGE | vk::ImageUsageFlags::TRANSFER_DST;
+        let usage = usage | vk::ImageUsageFlags::STORAGE | vk::ImageUsageFlags::TRANSFER_DST;
         let image = Image::new(&self.ctx, ty, format, extent, usage, what)?;
         resources::upload(&self.ctx, &mut self.state().commands, &image, bytes, what)?;
         Ok(image)
@@ -287,6 +338,18 @@ impl Gpu {
         workgroup: [u32; 2],
     ) -> Result<Pipeline> {
         Pipeline::new(&self.ctx, spirv, spec, workgroup)
+    }
+
+    /// `pipeline` for a ray-caster module of `interpolation` (see
+    /// `upload_volume_as`: the volume it binds must be uploaded alike).
+    pub fn raycast_pipeline(
+        &self,
+        spirv: &[u32],
+        spec: &[(u32, u32)],
+        workgroup: [u32; 2],
+        interpolation: Interpolation,
+    ) -> Result<Pipeline> {
+        Pipeline::with_interpolation(&self.ctx, spirv, spec, workgroup, interpolation)
     }
 
     /// One frame in one submission: binds everything (no empty-space grid),

@@ -8,6 +8,7 @@ use ash::vk;
 
 use super::context::Context;
 use crate::error::VkContext;
+use crate::scene::Interpolation;
 use crate::volume::VoxelType;
 use crate::{Error, Result};
 
@@ -44,6 +45,10 @@ pub(crate) enum Resource {
         texels: Texels,
         access: Access,
     },
+    /// `texture1D`, `texture2D` or `texture3D` of floats: read through a sampler.
+    SampledImage { dim: vk::ImageViewType },
+    /// `sampler`.
+    Sampler,
     /// A `uniform` block (std140).
     UniformBuffer,
     /// A `buffer` block (std430).
@@ -57,7 +62,6 @@ pub(crate) struct Binding {
     pub number: u32,
     pub resource: Resource,
     /// The shader declares it only where this define is 1 (`None`: always).
-    #[cfg_attr(not(test), expect(dead_code, reason = "checked by interface_tests"))]
     pub only_with: Option<&'static str>,
     /// What it holds.
     #[cfg_attr(
@@ -71,6 +75,8 @@ impl Binding {
     pub const fn descriptor_type(&self) -> vk::DescriptorType {
         match self.resource {
             Resource::StorageImage { .. } => vk::DescriptorType::STORAGE_IMAGE,
+            Resource::SampledImage { .. } => vk::DescriptorType::SAMPLED_IMAGE,
+            Resource::Sampler => vk::DescriptorType::SAMPLER,
             Resource::UniformBuffer => vk::DescriptorType::UNIFORM_BUFFER,
             Resource::StorageBuffer { .. } => vk::DescriptorType::STORAGE_BUFFER,
         }
@@ -188,9 +194,24 @@ pub(crate) const CLEAR_CELLS: Binding = Binding {
     holds: "the clear-cell bits, 4x4x2 cells per texel",
 };
 
+pub(crate) const VOLUME_TEXTURE: Binding = Binding {
+    number: 7,
+    resource: Resource::SampledImage {
+        dim: vk::ImageViewType::TYPE_3D,
+    },
+    only_with: Some("HARDWARE_INTERPOLATION"),
+    holds: "the volume's voxels (the image of binding 0), for the device's filter",
+};
+pub(crate) const VOLUME_SAMPLER: Binding = Binding {
+    number: 8,
+    resource: Resource::Sampler,
+    only_with: Some("HARDWARE_INTERPOLATION"),
+    holds: "a trilinear sampler, clamped to the edge",
+};
+
 /// The ray caster's interface (shaders/raycast.comp; src/gpu/testdata/probe.comp
 /// declares bindings 0 to 4 alike).
-pub(crate) const RAYCAST_BINDINGS: [Binding; 7] = [
+pub(crate) const RAYCAST_BINDINGS: [Binding; 9] = [
     VOLUME,
     TABLE,
     OUTPUT,
@@ -198,6 +219,8 @@ pub(crate) const RAYCAST_BINDINGS: [Binding; 7] = [
     SAMPLE_COUNTS,
     EMPTY_SPACE,
     CLEAR_CELLS,
+    VOLUME_TEXTURE,
+    VOLUME_SAMPLER,
 ];
 
 pub(crate) const KERNEL_INPUT: Binding = Binding {
@@ -328,6 +351,8 @@ impl Drop for Handles {
 pub struct Pipeline {
     pub(crate) handles: Handles,
     pub(crate) workgroup: [u32; 2],
+    /// Whether its layout holds the sampled volume and its sampler.
+    pub(crate) interpolation: Interpolation,
 }
 
 impl Pipeline {
@@ -351,9 +376,31 @@ impl Pipeline {
         spec: &[(u32, u32)],
         workgroup: [u32; 2],
     ) -> Result<Pipeline> {
+        Self::with_interpolation(ctx, spirv, spec, workgroup, Interpolation::Exact)
+    }
+
+    /// `new` for a module of `interpolation`: its set layout holds bindings
+    /// 7 and 8 (the sampled volume and its sampler) only for `Hardware`,
+    /// since a layout's sampler must be written before a dispatch.
+    pub(crate) fn with_interpolation(
+        ctx: &Arc<Context>,
+        spirv: &[u32],
+        spec: &[(u32, u32)],
+        workgroup: [u32; 2],
+        interpolation: Interpolation,
+    ) -> Result<Pipeline> {
         let spec = check(ctx, spirv, spec, &workgroup)?;
-        let handles = Handles::build(ctx, spirv, &spec, &RAYCAST_BINDINGS, TILE_PUSH_BYTES)?;
-        Ok(Pipeline { handles, workgroup })
+        let filtered = interpolation == Interpolation::Hardware;
+        let bindings: Vec<Binding> = RAYCAST_BINDINGS
+            .into_iter()
+            .filter(|b| filtered || b.only_with != Some("HARDWARE_INTERPOLATION"))
+            .collect();
+        let handles = Handles::build(ctx, spirv, &spec, &bindings, TILE_PUSH_BYTES)?;
+        Ok(Pipeline {
+            handles,
+            workgroup,
+            interpolation,
+        })
     }
 
     /// A descriptor set layout of `bindings`, one descriptor each.

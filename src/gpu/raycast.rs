@@ -13,7 +13,7 @@ use crate::camera::Projection;
 use crate::correction::{Correction, MAX_OVERSAMPLE};
 use crate::image::Image;
 use crate::params::RaycastParams;
-use crate::scene::Scene;
+use crate::scene::{Interpolation, Scene};
 use crate::shader::{self, RaycastVariant};
 use crate::skip::screen_rect::rendered_rect;
 use crate::skip::{EmptySpace, PixelRect, SkipMaps, Skipping, BRICK_SIZE};
@@ -67,6 +67,7 @@ pub fn variant(scene: &Scene) -> RaycastVariant {
         jitter: scene.sampling.jitter.is_some(),
         skip_empty: scene.sampling.skip_empty,
         probe: false,
+        interpolation: scene.sampling.interpolation,
     }
 }
 
@@ -79,6 +80,7 @@ pub fn probe_variant(scene: &Scene) -> RaycastVariant {
         jitter: false,
         skip_empty: false,
         probe: true,
+        interpolation: Interpolation::Exact,
     }
 }
 
@@ -311,7 +313,8 @@ impl PreparedScene {
         let volume = &scene.volume;
         let bytes = volume.voxels().as_le_bytes();
         times.convert_ms = lap(&mut clock);
-        let volume_image = gpu.upload_volume(volume.dims(), volume.voxel_type(), &bytes)?;
+        let (dims, voxel_type) = (volume.dims(), volume.voxel_type());
+        let volume_image = gpu.upload_volume_as(dims, voxel_type, &bytes, variant.interpolation)?;
         drop(bytes);
         let table_entries = scene.table();
         let table = gpu.upload_table(&table_entries)?;
@@ -333,7 +336,9 @@ impl PreparedScene {
         );
         times.skipping_ms = lap(&mut clock);
         let spec = spec_constants(scene, tuning.workgroup);
-        let pipeline = gpu.pipeline(&shader::raycast(variant)?, &spec, tuning.workgroup)?;
+        let spirv = shader::raycast(variant)?;
+        let interpolation = variant.interpolation;
+        let pipeline = gpu.raycast_pipeline(&spirv, &spec, tuning.workgroup, interpolation)?;
         times.pipeline_ms = lap(&mut clock);
         let oversample = scene.sampling.oversample;
         let (tile_rows, target_ms) = submission_plan(gpu, &params, oversample, tuning.submissions);

@@ -231,6 +231,41 @@ impl Drop for Buffer {
     }
 }
 
+/// A trilinear sampler, clamped to the edge, of normalised coordinates and
+/// one mip level (hardware interpolation of the volume).
+pub(crate) struct Sampler {
+    ctx: Arc<Context>,
+    pub sampler: vk::Sampler,
+}
+
+impl Sampler {
+    pub fn trilinear(ctx: &Arc<Context>) -> Result<Sampler> {
+        let clamp = vk::SamplerAddressMode::CLAMP_TO_EDGE;
+        let info = vk::SamplerCreateInfo::default()
+            .mag_filter(vk::Filter::LINEAR)
+            .min_filter(vk::Filter::LINEAR)
+            .mipmap_mode(vk::SamplerMipmapMode::NEAREST)
+            .address_mode_u(clamp)
+            .address_mode_v(clamp)
+            .address_mode_w(clamp)
+            .max_lod(0.0);
+        let sampler = unsafe { ctx.device.create_sampler(&info, None) }
+            .vk_context("creating the volume's sampler")?;
+        Ok(Sampler {
+            ctx: ctx.clone(),
+            sampler,
+        })
+    }
+}
+
+impl Drop for Sampler {
+    fn drop(&mut self) {
+        if self.ctx.may_destroy() {
+            unsafe { self.ctx.device.destroy_sampler(self.sampler, None) };
+        }
+    }
+}
+
 /// A device-local, optimally tiled image with one mip level, one layer and a view.
 pub(crate) struct Image {
     ctx: Arc<Context>,

@@ -58,6 +58,7 @@ pub fn scene_with(
             termination: 0.99,
             jitter: None,
             skip_empty: true,
+            interpolation: Default::default(),
         },
         lighting: None,
     }

@@ -38,6 +38,7 @@ pub fn scene(
             termination: 0.99,
             jitter: None,
             skip_empty: true,
+            interpolation: Default::default(),
         },
         lighting: None,
     }

@@ -122,6 +122,7 @@ fn scene(
             termination: Sampling::NO_TERMINATION,
             jitter: None,
             skip_empty: true,
+            interpolation: Default::default(),
         },
         lighting: None,
     })

@@ -39,6 +39,7 @@ fn scene(volume: Volume) -> Scene {
             termination: Sampling::NO_TERMINATION,
             jitter: None,
             skip_empty: false, // every segment sampled: the counts measure the steps
+            interpolation: Default::default(),
         },
         lighting: None,
     }

@@ -192,6 +192,7 @@ fn on_a_rising_edge_exact_keeps_the_unit_opacity_but_shifts_the_colour() {
                 termination: Sampling::NO_TERMINATION,
                 jitter: None,
                 skip_empty: true,
+                interpolation: Default::default(),
             },
             lighting: None,
         };

@@ -186,6 +186,7 @@ fn scene() -> impl Strategy<Value = Scene> {
                     termination: 0.99,
                     jitter: None,
                     skip_empty: true,
+                    interpolation: Default::default(),
                 },
                 lighting: None,
             }
