@@ -34,7 +34,8 @@ pub struct Sampling {
 }
 
 /// How a sample's value is reconstructed from the 8 voxels around it.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, clap::ValueEnum, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
 pub enum Interpolation {
     /// Trilinear in f32 from 8 loads (the CPU reference's arithmetic).
     #[default]

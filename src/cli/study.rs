@@ -72,6 +72,8 @@ pub fn run(args: StudyArgs) -> Result<ExitCode> {
         frames: args.frames,
         warmup: args.warmup,
         reference_n: args.reference_n,
+        // The baked table: the accuracy frontier's method, and as fast as `none`.
+        interpolation_method: Some(Correction::Table),
     };
     // The scene file is read once; the label and the built-in test come from it.
     let file = args.scene.file()?;
@@ -106,7 +108,8 @@ pub fn run(args: StudyArgs) -> Result<ExitCode> {
     std::fs::create_dir_all(&images).with_context(|| format!("creating {}", images.display()))?;
 
     let frames = (options.warmup + options.frames) * options.methods.len() * options.factors.len();
-    let bar = FrameBar::new(frames * (1 + extra.len()), 28);
+    let filtered = (options.warmup + options.frames) * 2 * options.factors.len();
+    let bar = FrameBar::new(frames * (1 + extra.len()) + filtered, 28);
     let result = study::run(&gpu, &main, &extra, &options, &bar)?;
     bar.finish();
     check_validation(&gpu)?;

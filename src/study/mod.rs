@@ -12,7 +12,7 @@ pub use plot::{scaling_plot, trade_plot, Series};
 pub use reference::{analytic_marschner_lobb, converged_reference, unit_reference};
 pub use report::{heat_map, markdown, trade_series, write_markdown};
 pub use scaling::{ScalingOptions, ScalingPoint};
-pub use timing::{time_methods, Progress, Timing};
+pub use timing::{time_interleaved, time_methods, Progress, Timing};
 
 use serde::Serialize;
 
@@ -20,7 +20,7 @@ use crate::correction::Correction;
 use crate::gpu::Gpu;
 use crate::image::Image;
 use crate::metrics::{image_error, ImageError};
-use crate::scene::Scene;
+use crate::scene::{Interpolation, Scene};
 use crate::{Error, Result};
 
 /// A scene to study, with the label the reports give it.
@@ -81,6 +81,8 @@ pub struct Study {
     pub speed: Vec<SpeedRow>,
     /// The main scene's errors, per method and N.
     pub errors: Vec<ErrorRow>,
+    /// Hardware interpolation against exact, per N (`StudyOptions::interpolation_method`).
+    pub interpolation: Vec<InterpolationRow>,
     /// The converged reference against twice its N.
     pub reference_check: ReferenceCheck,
     /// Whether that error is below every method's.
@@ -125,6 +127,23 @@ pub fn run(
         Ok((timings, frames))
     };
     let (timings, frames) = time_scene(main)?;
+    // Exact and hardware interpolation, interleaved, for one method at each N.
+    let mut filtered = Vec::new(); // (n, per-round ms of exact and hardware, their last images)
+    if let Some(method) = options.interpolation_method {
+        for &n in &options.factors {
+            progress.phase(&format!("interpolation x{n}"));
+            let scenes = Interpolation::ALL.map(|interpolation| {
+                let mut scene = main.scene.clone();
+                scene.sampling.oversample = n;
+                scene.sampling.correction = method;
+                scene.sampling.interpolation = interpolation;
+                scene
+            });
+            let (times, last) =
+                time_interleaved(gpu, &scenes, options.frames, options.warmup, progress)?;
+            filtered.push((n, times, last));
+        }
+    }
     let mut speed: Vec<SpeedRow> = options
         .factors
         .iter()
@@ -172,6 +191,23 @@ pub fn run(
             })
         })
         .collect::<Result<Vec<_>>>()?;
+    let mut interpolation = Vec::new();
+    for (n, times, last) in filtered {
+        let ratios: Vec<f64> = times[1].iter().zip(&times[0]).map(|(h, e)| h / e).collect();
+        for (i, mode) in Interpolation::ALL.into_iter().enumerate() {
+            interpolation.push(InterpolationRow {
+                interpolation: mode,
+                oversample: n,
+                median_ms: timing::median(&times[i]),
+                ratio_to_exact: match mode {
+                    Interpolation::Exact => 1.0,
+                    Interpolation::Hardware => timing::median(&ratios),
+                },
+                vs_converged: image_error(&last[i].image, &converged)?,
+                vs_exact: image_error(&last[i].image, &last[0].image)?,
+            });
+        }
+    }
     let smallest = errors
         .iter()
         .map(|e| e.vs_converged.rmse)
@@ -186,6 +222,7 @@ pub fn run(
         extra_scenes,
         speed,
         errors,
+        interpolation,
         reference_converged: reference_check.vs_double.rmse < smallest,
         reference_check,
         images: StudyImages {
@@ -215,6 +252,26 @@ pub struct StudyOptions {
     pub warmup: usize,
     /// N of the converged reference (its own error is checked against 2N).
     pub reference_n: u32,
+    /// The method hardware interpolation is timed with against exact (on
+    /// the main scene, at every N); `None`: not measured.
+    pub interpolation_method: Option<Correction>,
+}
+
+/// One interpolation mode at one N (`StudyOptions::interpolation_method`).
+#[derive(Debug, Clone, Serialize)]
+pub struct InterpolationRow {
+    /// Exact or hardware.
+    pub interpolation: Interpolation,
+    /// N.
+    pub oversample: u32,
+    /// Median GPU frame time, ms.
+    pub median_ms: f64,
+    /// Median of the per-round ratios to exact's frame time.
+    pub ratio_to_exact: f64,
+    /// Against the converged reference.
+    pub vs_converged: ImageError,
+    /// Against exact interpolation's image (what the filter alone changes).
+    pub vs_exact: ImageError,
 }
 
 /// The error of one method at one N against each reference.

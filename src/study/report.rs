@@ -7,6 +7,7 @@ use crate::correction::Correction;
 use crate::gpu::DeviceInfo;
 use crate::image::Image;
 use crate::metrics::ImageError;
+use crate::scene::Interpolation;
 
 /// A heat map of |image - reference| (largest over RGB): black at 0, through
 /// red and yellow to white at `full_scale` and above.
@@ -35,8 +36,16 @@ pub fn write_markdown(out: &mut String, header: &[&str], rows: &[Vec<String>]) {
 }
 
 /// The trade plot's lines: per method, (median GPU ms, RMSE against the
-/// converged reference, N) for each factor.
+/// converged reference, N) for each factor; and hardware interpolation's,
+/// where the study measured it.
 pub fn trade_series(study: &Study) -> Vec<Series> {
+    let hardware: Vec<(f64, f64, u32)> = study
+        .interpolation
+        .iter()
+        .filter(|r| r.interpolation == Interpolation::Hardware)
+        .map(|r| (r.median_ms, r.vs_converged.rmse, r.oversample))
+        .collect();
+    let hardware = (!hardware.is_empty()).then(|| ("table, hardware filter".to_string(), hardware));
     study
         .methods
         .iter()
@@ -58,6 +67,7 @@ pub fn trade_series(study: &Study) -> Vec<Series> {
                 .collect();
             (m.name().to_string(), points)
         })
+        .chain(hardware)
         .collect()
 }
 
@@ -247,6 +257,7 @@ pub fn markdown(study: &Study, info: &DeviceInfo, image_n: u32, seconds: f64) ->
             &rows,
         );
     }
+    interpolation_table(&mut md, study);
     let _ = writeln!(
         md,
         "Converged reference: CPU, f64, pow at N = {}, no early termination; its RMSE against N = {} is {} ({}: every method's error is {}).\n",
@@ -257,4 +268,48 @@ pub fn markdown(study: &Study, info: &DeviceInfo, image_n: u32, seconds: f64) ->
         if converged { "larger" } else { "not all larger" }
     );
     md
+}
+
+/// The section on `--interpolation hardware` against exact (none where the
+/// study did not measure it).
+fn interpolation_table(md: &mut String, study: &Study) {
+    if study.interpolation.is_empty() {
+        return;
+    }
+    let _ = writeln!(
+        md,
+        "## Hardware interpolation against exact (`table`)\n\n\
+         The device's trilinear filter (`--interpolation hardware`) in place of 8 loads and f32 \
+         weights, interleaved frame by frame with exact. Ratio: median of the per-round ratios of \
+         GPU frame times (below 1, the filter is faster). Errors against the converged reference, \
+         and against exact's image: what the filter's few fractional bits of weight change.\n"
+    );
+    let rows: Vec<Vec<String>> = study
+        .interpolation
+        .iter()
+        .map(|r| {
+            vec![
+                format!("x{}", r.oversample),
+                r.interpolation.name().into(),
+                format!("{:.2}", r.median_ms),
+                format!("{:.2}", r.ratio_to_exact),
+                sci(r.vs_converged.rmse),
+                sci(r.vs_exact.rmse),
+                sci(r.vs_exact.max_abs),
+            ]
+        })
+        .collect();
+    write_markdown(
+        md,
+        &[
+            "N",
+            "interpolation",
+            "GPU ms",
+            "/ exact",
+            "RMSE vs converged",
+            "RMSE vs exact",
+            "max abs vs exact",
+        ],
+        &rows,
+    );
 }

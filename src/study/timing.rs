@@ -60,34 +60,15 @@ pub fn time_methods(
     warmup: usize,
     progress: &dyn Progress,
 ) -> Result<(Vec<Timing>, Vec<GpuFrame>)> {
-    if frames == 0 {
-        return Err(Error::input("the study needs at least one timed frame"));
-    }
-    let prepared = methods
+    let scenes: Vec<Scene> = methods
         .iter()
         .map(|&method| {
             let mut s = scene.clone();
             s.sampling.correction = method;
-            PreparedScene::new(gpu, &s)
+            s
         })
-        .collect::<Result<Vec<_>>>()?;
-    let mut times = vec![Vec::with_capacity(frames); methods.len()];
-    let mut last = Vec::new();
-    for round in 0..warmup + frames {
-        let mut frames_of_round = Vec::with_capacity(methods.len());
-        for (i, p) in prepared.iter().enumerate() {
-            let frame = p.frame(gpu)?;
-            let ms = frame.gpu_ms.ok_or_else(|| {
-                Error::Unsupported("the study needs GPU timestamps, which this queue lacks".into())
-            })?;
-            if round >= warmup {
-                times[i].push(ms);
-            }
-            frames_of_round.push(frame);
-            progress.tick();
-        }
-        last = frames_of_round;
-    }
+        .collect();
+    let (times, last) = time_interleaved(gpu, &scenes, frames, warmup, progress)?;
     let none = methods.iter().position(|&m| m == Correction::None);
     let timings = methods
         .iter()
@@ -116,6 +97,48 @@ pub fn time_methods(
         })
         .collect();
     Ok((timings, last))
+}
+
+/// Times `scenes`: `warmup` untimed rounds, then `frames` rounds, each
+/// rendering every scene once. Returns each scene's GPU ms per timed round
+/// and its last frame.
+pub fn time_interleaved(
+    gpu: &Gpu,
+    scenes: &[Scene],
+    frames: usize,
+    warmup: usize,
+    progress: &dyn Progress,
+) -> Result<(Vec<Vec<f64>>, Vec<GpuFrame>)> {
+    if frames == 0 {
+        return Err(Error::input("the study needs at least one timed frame"));
+    }
+    let prepared = scenes
+        .iter()
+        .map(|s| PreparedScene::new(gpu, s))
+        .collect::<Result<Vec<_>>>()?;
+    let mut times = vec![Vec::with_capacity(frames); scenes.len()];
+    let mut last = Vec::new();
+    for round in 0..warmup + frames {
+        let mut frames_of_round = Vec::with_capacity(scenes.len());
+        for (i, p) in prepared.iter().enumerate() {
+            let frame = p.frame(gpu)?;
+            let ms = frame.gpu_ms.ok_or_else(|| {
+                Error::Unsupported("the study needs GPU timestamps, which this queue lacks".into())
+            })?;
+            if round >= warmup {
+                times[i].push(ms);
+            }
+            frames_of_round.push(frame);
+            progress.tick();
+        }
+        last = frames_of_round;
+    }
+    Ok((times, last))
+}
+
+/// The median of `values` (interpolated between the middle two).
+pub fn median(values: &[f64]) -> f64 {
+    quantile(values, 0.5)
 }
 
 /// The q-quantile (0..=1) by linear interpolation between order statistics.
