@@ -3,8 +3,8 @@
 //!
 //! `cargo bench --bench speed -- measure`: skipping, brick sizes, submissions,
 //! workgroup shapes, row order and culling.
-//! `cargo bench --bench speed -- polyfit_against_none`: the bar for
-//! the correction's cost, in more rounds.
+//! `cargo bench --bench speed -- polyfit_bar`: the bar for the correction's
+//! cost, in more rounds.
 //! `cargo bench --bench speed`: both, in that order.
 //!
 //! The scenes are the speed tests' (tests/integration/speed.rs), so the
@@ -22,10 +22,7 @@ mod scenes;
 
 use scenes::{engine, marschner_lobb_scene, total, without_skipping};
 
-const MEASUREMENTS: [(&str, fn()); 2] = [
-    ("measure", measure),
-    ("polyfit_against_none", polyfit_against_none),
-];
+const MEASUREMENTS: [(&str, fn()); 2] = [("measure", measure), ("polyfit_bar", polyfit_bar)];
 
 /// `--allow-cpu`: measure on a CPU device (lavapipe) too.
 static ALLOW_CPU: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
@@ -273,27 +270,30 @@ fn measure() {
     }
 }
 
-/// The bar for the correction's cost, polyfit against none at x5 on
-/// both scenes, with and without early termination, in more rounds than
-/// `measure` (the machine is shared and the ratio is close to the bar).
-fn polyfit_against_none() {
+/// The bar for the correction's cost at x5 on both scenes, in more rounds
+/// than `measure` (the machine is shared and the ratio is close to the bar):
+/// polyfit at most 1.15x `table` with early termination, and at most 1.15x
+/// `none` without it. Against `none` with termination the ratio would
+/// measure how much sooner `none`'s uncorrected, too opaque image saturates,
+/// not polyfit's cost; `table` corrects as accurately (docs/study.md), so its
+/// rays stop where polyfit's do.
+fn polyfit_bar() {
     let gpu = bench_gpu();
     let rounds = 11;
     let scenes = measured_scenes(&gpu);
     for (name, scene) in &scenes {
         println!("\n{name}, 512x512, x5 ({rounds} interleaved rounds; ratios: medians of per-round ratios to the first row)");
-        // polyfit against none with early termination (the default) and
-        // without it (then both stop at the box's far side, so the ratio is
-        // the correction's cost, not how soon each method's opacity saturates).
         let mut none = scene.clone();
         none.sampling.correction = Correction::None;
+        let mut table = scene.clone();
+        table.sampling.correction = Correction::Table;
         let endless = |s: &Scene| {
             let mut s = s.clone();
             s.sampling.termination = Sampling::NO_TERMINATION;
             s
         };
         let configs = vec![
-            ("none".into(), none.clone(), Tuning::default()),
+            ("table".into(), table, Tuning::default()),
             ("polyfit".into(), scene.clone(), Tuning::default()),
         ];
         report(&gpu, configs, rounds);

@@ -275,6 +275,8 @@ fn render(args: RenderArgs) -> Result<ExitCode> {
     let mut rendered_pixels = None;
     let mut bands = None;
     let mut reads = None; // (reads, the samples they were counted over, pixel stride)
+    let mut transfer_change_ms = None;
+    let mut driver_statistics = None;
     let (image, samples, device_bytes, device) = match args.backend {
         Backend::Gpu => {
             let gpu = args.device.open()?;
@@ -292,6 +294,16 @@ fn render(args: RenderArgs) -> Result<ExitCode> {
             prepare_ms = Some(prepare_started.elapsed().as_secs_f64() * 1e3);
             prepare_times = Some(prepared.prepare_times());
             volume_bytes = Some(prepared.volume_bytes());
+            let mut prepared = prepared;
+            driver_statistics = prepared.driver_statistics()?;
+            if args.json && !args.probe {
+                // What a new transfer function costs: the table's upload and
+                // what depends on it (the empty-space grid, the clear-cell
+                // bits, the culled rectangle), here with the same one again.
+                let started = Instant::now();
+                prepared.set_transfer(&gpu, &scene)?;
+                transfer_change_ms = Some(started.elapsed().as_secs_f64() * 1e3);
+            }
             let mut last = None;
             for _ in 0..frames {
                 let frame_started = Instant::now();
@@ -394,6 +406,8 @@ fn render(args: RenderArgs) -> Result<ExitCode> {
             // The volume read (and generated) on the host, then `prepare_ms` by part.
             "read_ms": read_ms,
             "prepare": prepare_times,
+            // A new transfer function on the prepared scene (set_transfer).
+            "transfer_change_ms": transfer_change_ms,
             "frame_ms": frame_ms,
             "frame_gpu_ms": frame_gpu_ms,
             "first_frame_ms": frame_ms[0],
@@ -410,6 +424,8 @@ fn render(args: RenderArgs) -> Result<ExitCode> {
             // Image reads as the shader makes them, counted by the CPU port.
             "reads": reads,
             "shader": shader_json(&scene, args.probe)?,
+            // VK_KHR_pipeline_executable_properties, where the driver has it.
+            "driver_statistics": driver_statistics,
             "out": args.out.display().to_string(),
         });
         out!("{line}");

@@ -71,6 +71,9 @@ pub struct DeviceLimits {
     pub storage_image_extended_formats: bool,
     /// VK_KHR_portability_subset: a layered implementation (MoltenVK).
     pub portability_subset: bool,
+    /// VK_KHR_pipeline_executable_properties with pipelineExecutableInfo:
+    /// the driver reports its compiled code's statistics (registers, spills).
+    pub executable_statistics: bool,
     /// Displays the device drives directly (VK_KHR_display); None where the
     /// driver cannot tell.
     pub displays: Option<u32>,
@@ -314,6 +317,16 @@ impl Instance {
         let portability_subset = extensions
             .iter()
             .any(|e| e.extension_name_as_c_str() == Ok(ash::khr::portability_subset::NAME));
+        let executable_statistics = base.api_version >= vk::API_VERSION_1_1
+            && extensions.iter().any(|e| {
+                e.extension_name_as_c_str() == Ok(ash::khr::pipeline_executable_properties::NAME)
+            })
+            && {
+                let mut info = vk::PhysicalDevicePipelineExecutablePropertiesFeaturesKHR::default();
+                let mut features2 = vk::PhysicalDeviceFeatures2::default().push_next(&mut info);
+                unsafe { i.get_physical_device_features2(physical, &mut features2) };
+                info.pipeline_executable_info == vk::TRUE
+            };
         // Not asked of CPU devices: they drive no display, and lavapipe's
         // driver lacks the call (the loader warns).
         let displays = match self.display && props.device_type != vk::PhysicalDeviceType::CPU {
@@ -341,6 +354,7 @@ impl Instance {
             storage_image_extended_formats: features.shader_storage_image_extended_formats
                 == vk::TRUE,
             portability_subset,
+            executable_statistics,
             displays,
         };
         Ok(Candidate {
@@ -504,6 +518,9 @@ pub(crate) struct Context {
     pub info: DeviceInfo,
     /// The longest wait for one submission (`GpuOptions::fence_timeout`).
     pub fence_timeout: Duration,
+    /// VK_KHR_pipeline_executable_properties, where enabled: pipelines
+    /// capture their statistics (`Pipeline::driver_statistics`).
+    pub executable_statistics: Option<ash::khr::pipeline_executable_properties::Device>,
     /// Set when a submission timed out: the device may still be using any
     /// handle, so none is destroyed (they are left to the process's end).
     abandoned: AtomicBool,
@@ -533,17 +550,33 @@ impl Context {
             .queue_family_index(family)
             .queue_priorities(&priorities)];
         // A portability-subset device must be created with the extension enabled.
-        let extensions = [ash::khr::portability_subset::NAME.as_ptr()];
-        let extensions = &extensions[..usize::from(chosen.info.limits.portability_subset)];
-        let create = vk::DeviceCreateInfo::default()
+        let limits = &chosen.info.limits;
+        let mut extensions = Vec::new();
+        if limits.portability_subset {
+            extensions.push(ash::khr::portability_subset::NAME.as_ptr());
+        }
+        let mut executable_info =
+            vk::PhysicalDevicePipelineExecutablePropertiesFeaturesKHR::default()
+                .pipeline_executable_info(true);
+        let mut create = vk::DeviceCreateInfo::default()
             .queue_create_infos(&queues)
-            .enabled_extension_names(extensions)
             .enabled_features(&features);
+        if limits.executable_statistics {
+            extensions.push(ash::khr::pipeline_executable_properties::NAME.as_ptr());
+            create = create.push_next(&mut executable_info);
+        }
+        let create = create.enabled_extension_names(&extensions);
         let device = unsafe { i.create_device(chosen.physical, &create, None) }
             .vk_context("vkCreateDevice")?;
         let props = unsafe { i.get_physical_device_properties(chosen.physical) };
         let families = unsafe { i.get_physical_device_queue_family_properties(chosen.physical) };
+        let executable_statistics = chosen
+            .info
+            .limits
+            .executable_statistics
+            .then(|| ash::khr::pipeline_executable_properties::Device::new(i, &device));
         Ok(Context {
+            executable_statistics,
             queue: unsafe { device.get_device_queue(family, 0) },
             device,
             physical: chosen.physical,

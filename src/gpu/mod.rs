@@ -48,7 +48,7 @@ pub use frame::{
 };
 pub use kernel::{Kernel, KernelOutput};
 pub use options::{parse_timeout, DeviceSelector, GpuOptions, Validation, DEFAULT_FENCE_TIMEOUT};
-pub use pipeline::Pipeline;
+pub use pipeline::{ExecutableStatistics, Pipeline};
 use resources::{Image, Sampler};
 
 /// All Vulkan devices, in loader order. Creates only an instance (no validation).

@@ -289,6 +289,18 @@ impl SpecId {
 /// renders, the row stride and padding (`Tile` in shaders/raycast.comp).
 pub(crate) const TILE_PUSH_BYTES: u32 = 16;
 
+/// One executable of a pipeline as its driver describes it
+/// (`Pipeline::driver_statistics`).
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct ExecutableStatistics {
+    /// The driver's name for it.
+    pub name: String,
+    /// The subgroup size it runs with.
+    pub subgroup_size: u32,
+    /// (name, value), as the driver reports them.
+    pub statistics: Vec<(String, f64)>,
+}
+
 /// The three handles every compute pipeline owns, destroyed together; null
 /// handles (a creation that failed half-way) are no-ops.
 pub(crate) struct Handles {
@@ -328,7 +340,8 @@ impl Handles {
         }
         h.layout = unsafe { d.create_pipeline_layout(&info, None) }
             .vk_context("vkCreatePipelineLayout")?;
-        h.pipeline = Pipeline::compile(d, spirv, spec, h.layout)?;
+        let capture = ctx.executable_statistics.is_some();
+        h.pipeline = Pipeline::compile(d, spirv, spec, h.layout, capture)?;
         Ok(h)
     }
 }
@@ -368,6 +381,52 @@ impl Pipeline {
 
     pub(crate) fn ctx(&self) -> &Arc<Context> {
         &self.handles.ctx
+    }
+
+    /// The driver's statistics of the compiled code, per executable
+    /// (VK_KHR_pipeline_executable_properties: registers, spills,
+    /// instructions, as the driver names them); `None` where the device
+    /// lacks the extension.
+    pub fn driver_statistics(&self) -> Result<Option<Vec<ExecutableStatistics>>> {
+        let ctx = &self.handles.ctx;
+        let Some(khr) = &ctx.executable_statistics else {
+            return Ok(None);
+        };
+        let text = |s: std::result::Result<&std::ffi::CStr, _>| {
+            s.map(|c: &std::ffi::CStr| c.to_string_lossy().into_owned())
+                .unwrap_or_default()
+        };
+        let info = vk::PipelineInfoKHR::default().pipeline(self.handles.pipeline);
+        let executables = unsafe { khr.get_pipeline_executable_properties(&info) }
+            .vk_context("vkGetPipelineExecutablePropertiesKHR")?;
+        let mut all = Vec::with_capacity(executables.len());
+        for (index, executable) in (0u32..).zip(&executables) {
+            let which = vk::PipelineExecutableInfoKHR::default()
+                .pipeline(self.handles.pipeline)
+                .executable_index(index);
+            let statistics = unsafe { khr.get_pipeline_executable_statistics(&which) }
+                .vk_context("vkGetPipelineExecutableStatisticsKHR")?;
+            let statistics = statistics
+                .iter()
+                .map(|s| {
+                    let value = unsafe {
+                        match s.format {
+                            vk::PipelineExecutableStatisticFormatKHR::BOOL32 => s.value.b32 as f64,
+                            vk::PipelineExecutableStatisticFormatKHR::INT64 => s.value.i64 as f64,
+                            vk::PipelineExecutableStatisticFormatKHR::UINT64 => s.value.u64 as f64,
+                            _ => s.value.f64,
+                        }
+                    };
+                    (text(s.name_as_c_str()), value)
+                })
+                .collect();
+            all.push(ExecutableStatistics {
+                name: text(executable.name_as_c_str()),
+                subgroup_size: executable.subgroup_size,
+                statistics,
+            });
+        }
+        Ok(Some(all))
     }
 
     pub(crate) fn new(
@@ -423,12 +482,14 @@ impl Pipeline {
             .vk_context("vkCreateDescriptorSetLayout")
     }
 
-    /// The pipeline for `spirv`'s `main` with `spec` (as returned by `check`) and `layout`.
+    /// The pipeline for `spirv`'s `main` with `spec` (as returned by `check`)
+    /// and `layout`; with `capture`, the driver keeps its statistics.
     pub(crate) fn compile(
         d: &ash::Device,
         spirv: &[u32],
         spec: &[(u32, u32)],
         layout: vk::PipelineLayout,
+        capture: bool,
     ) -> Result<vk::Pipeline> {
         let info = vk::ShaderModuleCreateInfo::default().code(spirv);
         let module =
@@ -450,7 +511,12 @@ impl Pipeline {
             .module(module)
             .name(c"main")
             .specialization_info(&specialization);
+        let flags = match capture {
+            true => vk::PipelineCreateFlags::CAPTURE_STATISTICS_KHR,
+            false => vk::PipelineCreateFlags::empty(),
+        };
         let info = [vk::ComputePipelineCreateInfo::default()
+            .flags(flags)
             .stage(stage)
             .layout(layout)];
         let created = unsafe { d.create_compute_pipelines(vk::PipelineCache::null(), &info, None) };

@@ -6,8 +6,8 @@
 
 pub use super::pipeline::SpecId;
 use super::{
-    ClearCellsImage, EmptySpaceImage, FrameInputs, FramePlan, Gpu, Pipeline, TableImage,
-    VolumeImage,
+    ClearCellsImage, EmptySpaceImage, ExecutableStatistics, FrameInputs, FramePlan, Gpu, Pipeline,
+    TableImage, VolumeImage,
 };
 use crate::camera::Projection;
 use crate::correction::{Correction, MAX_OVERSAMPLE};
@@ -361,6 +361,12 @@ impl PreparedScene {
     /// Where `new` spent its time.
     pub fn prepare_times(&self) -> PrepareTimes {
         self.prepare_times
+    }
+
+    /// The driver's statistics of the pipeline's compiled code
+    /// (`Pipeline::driver_statistics`; `None` without the extension).
+    pub fn driver_statistics(&self) -> Result<Option<Vec<ExecutableStatistics>>> {
+        self.pipeline.driver_statistics()
     }
 
     /// Replaces the transfer function (and the camera and the constants that

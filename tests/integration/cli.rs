@@ -77,6 +77,15 @@ fn json_reports_device_timing_samples_and_bytes() {
         .sum();
     assert!(sum <= json["prepare_ms"].as_f64().unwrap(), "{json}");
     assert!(json["read_ms"].as_f64().unwrap() >= 0.0, "{json}");
+    // A new transfer function's cost, measured on the prepared scene.
+    assert!(json["transfer_change_ms"].as_f64().unwrap() > 0.0, "{json}");
+    // The driver's statistics where it has VK_KHR_pipeline_executable_properties
+    // (lavapipe 22.3 does not), else null.
+    let statistics = &json["driver_statistics"];
+    assert!(
+        statistics.is_null() || statistics.as_array().is_some_and(|a| !a.is_empty()),
+        "{json}"
+    );
     assert!(
         json["peak_host_bytes"].as_u64().unwrap() > 64 * 48 * 20,
         "{json}"
