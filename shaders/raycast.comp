@@ -21,7 +21,10 @@
 //   PROBE              1: the probe instead of the ray caster (`probe_march`),
 //                      with the other features off;
 //   HARDWARE_INTERPOLATION 1: volume samples through the device's trilinear
-//                      filter (bindings 7 and 8) instead of 8 loads.
+//                      filter (bindings 7 and 8) instead of 8 loads;
+//   COMPACT_SEGMENTS   1 (with PER_SEGMENT): a segment keeps 2 floats a sample,
+//                      not 5, and classifies again when it composites
+//                      (src/gpu/raycast.rs, Tuning::compact_segments).
 // Only the code a variant uses is compiled in. Numbers that shape no code
 // (N, projection, workgroup) are specialization constants.
 #extension GL_GOOGLE_include_directive : require
@@ -205,14 +208,23 @@ float sample_volume(vec3 v, inout Cell cell) {
     return c0 + f.z * (c1 - c0);
 }
 
-// Transfer function: the value's table coordinate, linear between entries.
-vec4 classify(float value) {
-    float x = clamp(value * params.tf_scale + params.tf_offset, 0.0, 1.0) * params.tf_last;
+// A value's transfer-function table coordinate.
+float table_coordinate(float value) {
+    return clamp(value * params.tf_scale + params.tf_offset, 0.0, 1.0) * params.tf_last;
+}
+
+// The transfer function at table coordinate x, linear between entries.
+vec4 classify_at(float x) {
     int i = min(int(x), int(params.tf_last) - 1);
     float f = x - float(i);
     vec4 lo = imageLoad(transfer_table, i);
     vec4 hi = imageLoad(transfer_table, i + 1);
     return lo + f * (hi - lo);
+}
+
+// Transfer function: the value's table coordinate, linear between entries.
+vec4 classify(float value) {
+    return classify_at(table_coordinate(value));
 }
 
 #if LIGHTING
@@ -400,18 +412,44 @@ vec4 march(Ray ray, uvec2 pixel, out uint samples) {
                 // All N slots are used; those past a partial segment's end are
                 // transparent, a factor 1 in F and nothing when composited, so the
                 // loops have the constant trip count N and unroll into registers.
-                vec4 segment[MAX_OVERSAMPLE];
                 float segment_alpha[MAX_OVERSAMPLE];
+#if COMPACT_SEGMENTS
+                // A slot keeps only what the factor and the compositing need, its
+                // opacity and its table coordinate (2N live floats, not 5N: a
+                // GPU's occupancy at large N); the compositing pass classifies
+                // (and shades) again from the same coordinate, the same colour.
+                float segment_x[MAX_OVERSAMPLE];
+                [[unroll]] for (int s = 0; s < n; ++s) {
+                    segment_x[s] = 0.0;
+                    segment_alpha[s] = 0.0;
+                    if (s < count) {
+                        vec3 v = sample_position(ray, span.x, k * n + s);
+                        segment_x[s] = table_coordinate(sample_volume(v, cell));
+                        segment_alpha[s] = classify_at(segment_x[s]).a;
+                    }
+                }
+#else
+                vec4 segment[MAX_OVERSAMPLE];
                 [[unroll]] for (int s = 0; s < n; ++s) {
                     segment[s] = s < count ? sample_ray(ray, span.x, k * n + s, cell) : vec4(0.0);
                     segment_alpha[s] = segment[s].a;
                 }
+#endif
                 float p = 1.0; // N = 1: the unit sample alone, uncorrected
                 if (n > 1) {
                     p = SEGMENT_FACTOR(segment_alpha, n, inv_n);
                 }
                 [[unroll]] for (int s = 0; s < n; ++s) {
-                    composite(color, alpha, segment[s].rgb, p * segment[s].a);
+#if COMPACT_SEGMENTS
+                    vec3 rgb = vec3(0.0);
+                    if (s < count) {
+                        vec3 v = sample_position(ray, span.x, k * n + s);
+                        rgb = lit(classify_at(segment_x[s]), v, ray.dir).rgb;
+                    }
+#else
+                    vec3 rgb = segment[s].rgb;
+#endif
+                    composite(color, alpha, rgb, p * segment_alpha[s]);
                 }
             }
 #else

@@ -60,6 +60,9 @@ pub struct RaycastVariant {
     pub probe: bool,
     /// Exact trilinear reconstruction from 8 loads, or the device's filter.
     pub interpolation: Interpolation,
+    /// Per-segment methods keep 2 floats a sample and classify again when
+    /// they composite (`Tuning::compact_segments`; the same image).
+    pub compact_segments: bool,
 }
 
 impl RaycastVariant {
@@ -79,9 +82,29 @@ impl RaycastVariant {
                                 skip_empty,
                                 probe: false,
                                 interpolation: Interpolation::Exact,
+                                compact_segments: false,
                             });
                         }
                     }
+                }
+            }
+            // Compact segments for the per-segment methods, with and without
+            // lighting's gradient.
+            for correction in Correction::ALL {
+                if !matches!(correction.method::<f32>().scheme, Scheme::PerSegment { .. }) {
+                    continue;
+                }
+                for lighting in [false, true] {
+                    all.push(RaycastVariant {
+                        voxel_type,
+                        correction,
+                        lighting,
+                        jitter: false,
+                        skip_empty: true,
+                        probe: false,
+                        interpolation: Interpolation::Exact,
+                        compact_segments: true,
+                    });
                 }
             }
             // The device's filter, with and without lighting's gradient.
@@ -94,6 +117,7 @@ impl RaycastVariant {
                     skip_empty: true,
                     probe: false,
                     interpolation: Interpolation::Hardware,
+                    compact_segments: false,
                 });
             }
             all.push(RaycastVariant {
@@ -104,6 +128,7 @@ impl RaycastVariant {
                 skip_empty: false,
                 probe: true,
                 interpolation: Interpolation::Exact,
+                compact_segments: false,
             });
         }
         all
@@ -130,6 +155,7 @@ impl RaycastVariant {
                 "HARDWARE_INTERPOLATION",
                 flag(self.interpolation == Interpolation::Hardware),
             ),
+            ("COMPACT_SEGMENTS", flag(self.compact_segments)),
         ];
         match self.correction.method::<f32>().scheme {
             Scheme::Uncorrected | Scheme::Baked => defines.push(("PER_SEGMENT", flag(false))),
@@ -391,11 +417,16 @@ pub(crate) mod tests {
     fn every_variant_compiles_and_validates() {
         let all = RaycastVariant::all();
         let corrections = Correction::ALL.len();
-        // Lighting, jitter and skipping on and off; hardware interpolation
-        // with lighting and without; and the probe.
+        // Lighting, jitter and skipping on and off; compact segments for
+        // the per-segment methods and hardware interpolation, with lighting
+        // and without; and the probe.
+        let per_segment = Correction::ALL
+            .iter()
+            .filter(|c| matches!(c.method::<f32>().scheme, Scheme::PerSegment { .. }))
+            .count();
         assert_eq!(
             all.len(),
-            VoxelType::ALL.len() * (corrections * 2 * 2 * 2 + 2 + 1)
+            VoxelType::ALL.len() * (corrections * 2 * 2 * 2 + 2 * per_segment + 2 + 1)
         );
         for variant in all {
             raycast(variant).unwrap();
@@ -416,6 +447,7 @@ pub(crate) mod tests {
             skip_empty: true,
             probe: false,
             interpolation: Interpolation::Exact,
+            compact_segments: false,
         };
         let module = validate(&twin("raycast.comp", &variant.defines()));
         let global = module
@@ -460,6 +492,7 @@ pub(crate) mod tests {
                 skip_empty: false,
                 probe: false,
                 interpolation: Interpolation::Exact,
+                compact_segments: false,
             };
             let found = inventory(&raycast(variant).unwrap());
             let has = |name: &str| found.functions.iter().any(|f| f == name);

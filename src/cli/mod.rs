@@ -277,6 +277,7 @@ fn render(args: RenderArgs) -> Result<ExitCode> {
     let mut reads = None; // (reads, the samples they were counted over, pixel stride)
     let mut transfer_change_ms = None;
     let mut driver_statistics = None;
+    let mut variant = None; // the GPU's module
     let (image, samples, device_bytes, device) = match args.backend {
         Backend::Gpu => {
             let gpu = args.device.open()?;
@@ -296,6 +297,7 @@ fn render(args: RenderArgs) -> Result<ExitCode> {
             volume_bytes = Some(prepared.volume_bytes());
             let mut prepared = prepared;
             driver_statistics = prepared.driver_statistics()?;
+            variant = Some(prepared.variant());
             if args.json && !args.probe {
                 // What a new transfer function costs: the table's upload and
                 // what depends on it (the empty-space grid, the clear-cell
@@ -378,7 +380,8 @@ fn render(args: RenderArgs) -> Result<ExitCode> {
         // Before the count's own CPU copy of the volume.
         let peak_host_bytes = peak_host_bytes();
         if args.count_reads && reads.is_none() {
-            let (counted, samples) = cpu::count_reads(&scene, COUNT_READS_STRIDE)?;
+            let compact = variant.is_some_and(|v| v.compact_segments);
+            let (counted, samples) = cpu::count_reads(&scene, COUNT_READS_STRIDE, compact)?;
             reads = Some((counted, samples, COUNT_READS_STRIDE));
         }
         let per_sample = |n: u64, samples: u64| n as f64 / samples.max(1) as f64;
@@ -423,7 +426,7 @@ fn render(args: RenderArgs) -> Result<ExitCode> {
             "peak_host_bytes": peak_host_bytes,
             // Image reads as the shader makes them, counted by the CPU port.
             "reads": reads,
-            "shader": shader_json(&scene, args.probe)?,
+            "shader": shader_json(&scene, variant, args.probe)?,
             // VK_KHR_pipeline_executable_properties, where the driver has it.
             "driver_statistics": driver_statistics,
             "out": args.out.display().to_string(),
@@ -443,10 +446,17 @@ fn peak_host_bytes() -> Option<u64> {
 }
 
 /// The variant a scene's pipeline is compiled for and what its module holds.
-fn shader_json(scene: &Scene, probe: bool) -> Result<serde_json::Value> {
-    let variant = match probe {
-        true => gpu::raycast::probe_variant(scene),
-        false => gpu::raycast::variant(scene),
+/// The module's variant and what it holds: the GPU's where it rendered
+/// (`gpu`), else the one a device would compile for the scene.
+fn shader_json(
+    scene: &Scene,
+    gpu: Option<voxcast::shader::RaycastVariant>,
+    probe: bool,
+) -> Result<serde_json::Value> {
+    let variant = match (gpu, probe) {
+        (Some(variant), _) => variant,
+        (None, true) => gpu::raycast::probe_variant(scene),
+        (None, false) => gpu::raycast::variant(scene),
     };
     let words = voxcast::shader::raycast(variant)?;
     Ok(json!({
@@ -456,6 +466,7 @@ fn shader_json(scene: &Scene, probe: bool) -> Result<serde_json::Value> {
         "jitter": variant.jitter,
         "probe": variant.probe,
         "interpolation": variant.interpolation.name(),
+        "compact_segments": variant.compact_segments,
         "spirv_words": words.len(),
         "inventory": voxcast::shader::inventory(&words),
     }))

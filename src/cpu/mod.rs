@@ -69,6 +69,7 @@ impl<R: Real> Bound<R> {
                 lighting: scene.lighting.is_some(),
                 jitter: scene.sampling.jitter.is_some(),
                 skip_empty: scene.sampling.skip_empty,
+                compact_segments: false,
             },
             volume: voxels.map_normalised(0..voxels.len(), R::of),
             table: table.iter().map(|e| e.map(R::of)).collect(),
@@ -99,6 +100,20 @@ impl<R: Real> Bound<R> {
     /// Image width and height.
     pub fn size(&self) -> [u32; 2] {
         self.size
+    }
+
+    /// Casts as the shader's COMPACT_SEGMENTS does (the same image; the
+    /// per-segment methods read the table twice).
+    pub fn set_compact_segments(&mut self, on: bool) {
+        self.spec.compact_segments = on;
+    }
+
+    /// A frame of this data, every pixel, in the shader's order of operations.
+    pub fn render(&self) -> CpuFrame {
+        let caster = self.raycaster();
+        every_pixel(&caster, self.size, |ray, pixel| {
+            caster.march_counted(ray, pixel)
+        })
     }
 }
 
@@ -158,10 +173,12 @@ fn every_pixel<R: Real>(
 }
 
 /// The image reads and samples of every `stride`-th pixel of every
-/// `stride`-th row, as the shader makes them (the CPU port, in f32): a GPU
-/// render's reads per sample without a whole CPU frame.
-pub fn count_reads(scene: &Scene, stride: u32) -> Result<(Reads, u64)> {
-    let bound = Bound::<f32>::new(scene)?;
+/// `stride`-th row, as the shader makes them (the CPU port, in f32), with
+/// COMPACT_SEGMENTS where `compact_segments`: a GPU render's reads per
+/// sample without a whole CPU frame.
+pub fn count_reads(scene: &Scene, stride: u32, compact_segments: bool) -> Result<(Reads, u64)> {
+    let mut bound = Bound::<f32>::new(scene)?;
+    bound.set_compact_segments(compact_segments);
     let caster = bound.raycaster();
     let [width, height] = bound.size();
     let stride = stride.max(1);

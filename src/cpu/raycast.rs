@@ -82,6 +82,8 @@ pub struct Spec {
     pub jitter: bool,
     /// SKIP_EMPTY.
     pub skip_empty: bool,
+    /// COMPACT_SEGMENTS (the same image; only the reads differ).
+    pub compact_segments: bool,
 }
 
 /// The order in which the CPU evaluates the shader's arithmetic.
@@ -338,8 +340,18 @@ impl<R: Real> Raycaster<'_, R> {
     /// Transfer function: the value's table coordinate, linear between
     /// entries (its two loads counted in `cache`).
     fn classify(&self, value: R, cache: &mut RayCache<R>) -> [R; 4] {
+        self.classify_at(self.table_coordinate(value), cache)
+    }
+
+    /// A value's transfer-function table coordinate.
+    fn table_coordinate(&self, value: R) -> R {
         let p = &self.params;
-        let x = clamp(value * p.tf_scale + p.tf_offset, R::zero(), R::one()) * p.tf_last;
+        clamp(value * p.tf_scale + p.tf_offset, R::zero(), R::one()) * p.tf_last
+    }
+
+    /// The transfer function at table coordinate x, linear between entries.
+    fn classify_at(&self, x: R, cache: &mut RayCache<R>) -> [R; 4] {
+        let p = &self.params;
         let i = x.trunc_i32().min(p.tf_last.trunc_i32() - 1);
         let f = x - R::of_int(i as i64);
         cache.reads.table += 2;
@@ -609,6 +621,7 @@ impl<R: Real> Raycaster<'_, R> {
             // One segment's samples (per-segment corrections only).
             let mut segment = [[R::zero(); 4]; MAX_OVERSAMPLE as usize];
             let mut segment_alpha = [R::zero(); MAX_OVERSAMPLE as usize];
+            let mut segment_x = [R::zero(); MAX_OVERSAMPLE as usize]; // COMPACT_SEGMENTS
             let mut k = 0;
             while k < segments {
                 if self.spec.skip_empty {
@@ -638,19 +651,42 @@ impl<R: Real> Raycaster<'_, R> {
                 {
                     // All N slots, the ones past a partial segment's end transparent.
                     for s in 0..n {
-                        segment[s] = if s < count {
-                            self.sample_ray(ray, t_enter, k * n + s, &mut cache)
+                        segment_alpha[s] = R::zero();
+                        if self.spec.compact_segments {
+                            // COMPACT_SEGMENTS: the opacity and the table coordinate.
+                            segment_x[s] = R::zero();
+                            if s < count {
+                                let v = self.sample_position(ray, t_enter, k * n + s);
+                                let value =
+                                    self.sample_volume(v, &mut cache.cell, &mut cache.reads);
+                                segment_x[s] = self.table_coordinate(value);
+                                segment_alpha[s] = self.classify_at(segment_x[s], &mut cache)[3];
+                            }
                         } else {
-                            [R::zero(); 4]
-                        };
-                        segment_alpha[s] = segment[s][3];
+                            segment[s] = if s < count {
+                                self.sample_ray(ray, t_enter, k * n + s, &mut cache)
+                            } else {
+                                [R::zero(); 4]
+                            };
+                            segment_alpha[s] = segment[s][3];
+                        }
                     }
                     let mut p = R::one(); // N = 1: the unit sample alone, uncorrected
                     if n > 1 {
                         p = segment_factor(&segment_alpha[..n], inv_n);
                     }
-                    for rgba in &segment[..n] {
-                        composite(&mut color, &mut alpha, rgb(rgba), p * rgba[3]);
+                    for s in 0..n {
+                        let colour = match self.spec.compact_segments {
+                            // Classified (and shaded) again from the same coordinate.
+                            true if s < count => {
+                                let v = self.sample_position(ray, t_enter, k * n + s);
+                                let rgba = self.classify_at(segment_x[s], &mut cache);
+                                rgb(&self.lit(rgba, v, ray.dir, &mut cache.reads))
+                            }
+                            true => V3::new(R::zero(), R::zero(), R::zero()),
+                            false => rgb(&segment[s]),
+                        };
+                        composite(&mut color, &mut alpha, colour, p * segment_alpha[s]);
                         observe(alpha);
                     }
                 } else {

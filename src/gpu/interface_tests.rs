@@ -247,6 +247,7 @@ fn variants() -> Vec<RaycastVariant> {
                     true => Interpolation::Hardware,
                     false => Interpolation::Exact,
                 },
+                compact_segments: !skip_empty,
             });
         }
     }

@@ -10,7 +10,7 @@ use super::{
     TableImage, VolumeImage,
 };
 use crate::camera::Projection;
-use crate::correction::{Correction, MAX_OVERSAMPLE};
+use crate::correction::{Correction, Scheme, MAX_OVERSAMPLE};
 use crate::image::Image;
 use crate::params::RaycastParams;
 use crate::scene::{Interpolation, Scene};
@@ -68,6 +68,22 @@ pub fn variant(scene: &Scene) -> RaycastVariant {
         skip_empty: scene.sampling.skip_empty,
         probe: false,
         interpolation: scene.sampling.interpolation,
+        compact_segments: false,
+    }
+}
+
+/// The module a scene needs on `gpu` with `tuning`: `variant`, with
+/// compact segments where the tuning or the device asks for them.
+pub fn device_variant(gpu: &Gpu, scene: &Scene, tuning: &Tuning) -> RaycastVariant {
+    let base = variant(scene);
+    let per_segment = matches!(
+        base.correction.method::<f32>().scheme,
+        Scheme::PerSegment { .. }
+    );
+    let compact = tuning.compact_segments.unwrap_or(!gpu.info().is_cpu());
+    RaycastVariant {
+        compact_segments: compact && per_segment,
+        ..base
     }
 }
 
@@ -81,6 +97,7 @@ pub fn probe_variant(scene: &Scene) -> RaycastVariant {
         skip_empty: false,
         probe: true,
         interpolation: Interpolation::Exact,
+        compact_segments: false,
     }
 }
 
@@ -135,6 +152,14 @@ pub struct Tuning {
     /// brick (without skipping: the volume box) and clear the others to the
     /// background (src/skip/screen_rect.rs): the same image and sample counts.
     pub cull: bool,
+    /// Per-segment methods keep only each sample's opacity and table
+    /// coordinate and classify again when they composite (COMPACT_SEGMENTS:
+    /// the same image). `None`: on GPUs, where 5N live floats a segment
+    /// lower occupancy at large N (and spill at 64); off on CPU devices,
+    /// whose threads hold no registers for others, so the second
+    /// classification is pure cost (on lavapipe 1.45x the frame at N = 32,
+    /// equal at N = 5 and 16; docs/speed.md).
+    pub compact_segments: Option<bool>,
 }
 
 impl Default for Tuning {
@@ -145,6 +170,7 @@ impl Default for Tuning {
             submissions: Submissions::Auto,
             permute_rows: true,
             cull: true,
+            compact_segments: None,
         }
     }
 }
@@ -283,7 +309,7 @@ impl PreparedScene {
     /// `new` with another workgroup, brick size or submission budget (for
     /// measurements; the image is the same for any tuning).
     pub fn with_tuning(gpu: &Gpu, scene: &Scene, tuning: Tuning) -> Result<Self> {
-        Self::build(gpu, scene, tuning, variant(scene))
+        Self::build(gpu, scene, tuning, device_variant(gpu, scene, &tuning))
     }
 
     /// The probe for `scene`: a limit to measure the ray caster against. Its
@@ -358,6 +384,11 @@ impl PreparedScene {
         })
     }
 
+    /// The module its pipeline was compiled from.
+    pub fn variant(&self) -> RaycastVariant {
+        self.variant
+    }
+
     /// Where `new` spent its time.
     pub fn prepare_times(&self) -> PrepareTimes {
         self.prepare_times
@@ -375,7 +406,7 @@ impl PreparedScene {
     /// the new table and rebuilds the empty-space grid from the volume's brick
     /// ranges, without touching the volume or the pipeline.
     pub fn set_transfer(&mut self, gpu: &Gpu, scene: &Scene) -> Result<()> {
-        let same_pipeline = variant(scene) == self.variant
+        let same_pipeline = device_variant(gpu, scene, &self.tuning) == self.variant
             && spec_constants(scene, self.tuning.workgroup) == self.spec;
         if !same_pipeline || scene.volume.dims() != self.volume.dims() {
             return Err(Error::input(

@@ -402,3 +402,58 @@ fn hardware_interpolation_stays_within_its_bound() {
     }
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 }
+
+/// Compact segments (`Tuning::compact_segments`: on by default on GPUs, off
+/// on CPU devices) composite the same image as full ones: the same
+/// coordinate classified twice is the same colour. On the CPU and on
+/// lavapipe bit for bit; elsewhere within the device bound of the CPU.
+#[test]
+fn compact_segments_give_the_same_image() {
+    let gpu = common::gpu();
+    let lavapipe = common::is_lavapipe(&gpu);
+    let bound = bounds::gpu_against_cpu(&gpu);
+    let per_segment = [
+        Correction::Polyfit,
+        Correction::Exact,
+        Correction::PolyfitRefined,
+        Correction::PowTarget,
+    ];
+    let mut failures = Vec::new();
+    for correction in per_segment {
+        for (n, lighting) in [(2, false), (5, true), (16, false)] {
+            let mut scene = common::scene(VoxelType::U8, Projection::Perspective, n, correction);
+            scene.lighting = lighting.then(voxcast::Lighting::default);
+            let label = format!("{correction} N={n} lighting={lighting}");
+            let frame = |compact| {
+                let tuning = gpu::raycast::Tuning {
+                    compact_segments: Some(compact),
+                    ..Default::default()
+                };
+                let prepared = gpu::raycast::PreparedScene::with_tuning(&gpu, &scene, tuning);
+                let prepared = prepared.unwrap();
+                assert_eq!(prepared.variant().compact_segments, compact, "{label}");
+                prepared.frame(&gpu).unwrap()
+            };
+            let (full, compact) = (frame(false), frame(true));
+            common::assert_no_validation_errors(&gpu);
+            let mut cpu_bound = cpu::Bound::<f32>::new(&scene).unwrap();
+            let cpu_full = cpu_bound.render();
+            cpu_bound.set_compact_segments(true);
+            let cpu_compact = cpu_bound.render();
+            if cpu_compact.image.pixels != cpu_full.image.pixels {
+                failures.push(format!("{label}: the CPU's compact segments differ"));
+            }
+            if cpu_compact.reads.table <= cpu_full.reads.table {
+                failures.push(format!("{label}: compact segments read the table once"));
+            }
+            let diff = difference(&compact.image, &cpu_full.image).unwrap();
+            if !bound.admits(&diff) || compact.sample_counts != cpu_full.sample_counts {
+                failures.push(format!("{label}: against the CPU: {diff:?}"));
+            }
+            if lavapipe && compact.image.pixels != full.image.pixels {
+                failures.push(format!("{label}: not bit for bit the full segments' image"));
+            }
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
