@@ -238,7 +238,7 @@ fn measure() {
         report(&gpu, configs, rounds);
 
         let unpermuted = Tuning {
-            permute_rows: false,
+            permute_rows: Some(false),
             ..Tuning::default()
         };
         let configs = vec![

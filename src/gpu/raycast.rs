@@ -146,8 +146,12 @@ pub struct Tuning {
     /// How frames are split into submissions.
     pub submissions: Submissions,
     /// Permute workgroup rows so that each of lavapipe's threads (one
-    /// contiguous run of workgroup ids each) gets rows from all over the image.
-    pub permute_rows: bool,
+    /// contiguous run of workgroup ids each) gets rows from all over the
+    /// image. `None`: on CPU devices only. A GPU hands workgroups to its
+    /// compute units in id order, a few at a time, so no unit holds a long
+    /// run of rows, and neighbouring workgroups in flight together share the
+    /// volume's cache lines; the permutation would scatter them.
+    pub permute_rows: Option<bool>,
     /// Render only the rectangle of pixels whose rays can reach an occupied
     /// brick (without skipping: the volume box) and clear the others to the
     /// background (src/skip/screen_rect.rs): the same image and sample counts.
@@ -168,7 +172,7 @@ impl Default for Tuning {
             workgroup: WORKGROUP,
             brick_size: BRICK_SIZE,
             submissions: Submissions::Auto,
-            permute_rows: true,
+            permute_rows: None,
             cull: true,
             compact_segments: None,
         }
@@ -479,7 +483,7 @@ impl PreparedScene {
         let plan = FramePlan {
             tile_rows: rows,
             target_ms,
-            permute_rows: self.tuning.permute_rows,
+            permute_rows: self.tuning.permute_rows.unwrap_or(gpu.info().is_cpu()),
             rect: self.rect,
             fill: [r, g, b, 0.0], // `march` without samples: the background, opacity 0
         };

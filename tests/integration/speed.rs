@@ -324,7 +324,7 @@ fn workgroup_shapes_give_the_same_image() {
             ..Tuning::default()
         });
         let unpermuted = Tuning {
-            permute_rows: false,
+            permute_rows: Some(false),
             ..Tuning::default()
         };
         for tuning in shapes.into_iter().chain([unpermuted]) {
@@ -334,7 +334,7 @@ fn workgroup_shapes_give_the_same_image() {
                 .frame(&gpu)
                 .unwrap();
             let label = format!(
-                "{} {workgroup:?} {}",
+                "{} {workgroup:?} {:?}",
                 voxel_type.name(),
                 tuning.permute_rows
             );
