@@ -59,6 +59,24 @@ pub const ANY_DEVICE: FrameBound = FrameBound {
     count_mismatch_share: 1e-3,
 };
 
+/// `--interpolation hardware` against the exact CPU reference, on the
+/// check's Marschner-Lobb scene (`gpu_check::matrix::hardware_cases`).
+/// Filters weigh the 8 voxels with a few fractional bits (8 documented by
+/// NVIDIA; lavapipe's for uint8 texels likewise, for the other types in
+/// f32), which moves a value by up to 3 x 2^-9 of its cell's range, 0.6% of
+/// the window. `rings` raises opacity by 0.7 over 0.12 of the window (a slope
+/// of about 6), so a sample's opacity moves by up to about 0.035 and a pixel,
+/// summing them, by a few of those: max 0.1 (0.031 measured on lavapipe,
+/// uint8), mean 5e-3 (9e-4 measured). Early termination is off in those
+/// cases, so sample counts move only as `ANY_DEVICE` lets them.
+pub const HARDWARE_FILTER: FrameBound = FrameBound {
+    image: ImageBound {
+        max_abs: 0.1,
+        mean_abs: 5e-3,
+    },
+    count_mismatch_share: ANY_DEVICE.count_mismatch_share,
+};
+
 /// A GPU frame against a CPU frame.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
 pub struct FrameComparison {

@@ -14,7 +14,7 @@ use anyhow::{Context, Result};
 use clap::Parser;
 
 use super::{scaling, study, CpuDeviceRefused, DeviceArgs};
-use voxcast::compare::{FrameBound, ANY_DEVICE};
+use voxcast::compare::{FrameBound, ANY_DEVICE, HARDWARE_FILTER};
 use voxcast::gpu::DeviceInfo;
 use voxcast::gpu_check::{self, extremes, goldens, matrix, Section};
 
@@ -130,6 +130,16 @@ pub fn run(args: CheckArgs) -> Result<ExitCode> {
         eprintln!("voxcast check: {name}");
         sections.push(gpu_check::compare_scenes(name, &gpu, cases, &ANY_DEVICE));
     }
+    // The device's filter: its own bound.
+    eprintln!("voxcast check: hardware interpolation");
+    let cases = matrix::hardware_cases(quick);
+    let name = "hardware interpolation";
+    sections.push(gpu_check::compare_scenes(
+        name,
+        &gpu,
+        cases,
+        &HARDWARE_FILTER,
+    ));
     eprintln!("voxcast check: goldens");
     let (goldens_section, golden_results) = goldens::section(&gpu, quick);
     sections.push(goldens_section);
@@ -320,6 +330,10 @@ fn report(out: &Path, outcome: &Outcome) -> String {
     line(format!(
         "- Bounds: |GPU - CPU| at most {:.0e} per channel, mean at most {:.0e}, on the pixels whose sample counts agree; at most {:.0e} of a frame's pixels (plus 4) may take another number of samples",
         ANY_DEVICE.image.max_abs, ANY_DEVICE.image.mean_abs, ANY_DEVICE.count_mismatch_share
+    ));
+    line(format!(
+        "- Hardware interpolation against the exact CPU: at most {:.0e} per channel, mean at most {:.0e} (the filter's few fractional bits of weight)",
+        HARDWARE_FILTER.image.max_abs, HARDWARE_FILTER.image.mean_abs
     ));
     line(format!("- Took {seconds:.0} s"));
     line(String::new());

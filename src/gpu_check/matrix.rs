@@ -44,6 +44,27 @@ pub fn scene(
     }
 }
 
+/// Hardware interpolation's cases: `polyfit` at x5, both projections, every
+/// voxel type (`--quick`: its two), early termination off, under
+/// `compare::HARDWARE_FILTER`.
+pub fn hardware_cases(quick: bool) -> Vec<(String, Scene)> {
+    let types: &[VoxelType] = match quick {
+        true => &QUICK_VOXEL_TYPES,
+        false => &VoxelType::ALL,
+    };
+    let mut cases = Vec::new();
+    for &voxel_type in types {
+        for projection in [Projection::Orthographic, Projection::Perspective] {
+            let mut scene = scene(voxel_type, projection, 5, Correction::Polyfit);
+            scene.sampling.termination = Sampling::NO_TERMINATION;
+            scene.sampling.interpolation = crate::Interpolation::Hardware;
+            let label = format!("{} {projection:?} hardware", voxel_type.name());
+            cases.push((label, scene));
+        }
+    }
+    cases
+}
+
 /// The matrix's scenes with labels, early termination off (a threshold: a
 /// 1-ulp difference in opacity may stop one ray a segment before the other).
 pub fn cases(quick: bool) -> Vec<(String, Scene)> {

@@ -131,6 +131,8 @@ mod tests {
         assert_eq!(matrix::cases(true).len(), 84);
         assert_eq!(extremes::cases(false).len(), 182);
         assert_eq!(extremes::cases(true).len(), 91);
+        assert_eq!(matrix::hardware_cases(false).len(), 10);
+        assert_eq!(matrix::hardware_cases(true).len(), 4);
         // Early termination only where every sample is opaque.
         for (label, scene) in extremes::cases(false) {
             let terminates = scene.sampling.termination <= 1.0;

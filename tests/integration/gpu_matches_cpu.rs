@@ -361,43 +361,33 @@ fn the_probe_matches_the_cpu_and_takes_every_sample() {
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 }
 
-/// `--interpolation hardware` against the exact CPU reference. Its bound:
-/// filters weigh the 8 voxels with a few fractional bits (8 documented by
-/// NVIDIA; lavapipe's 8-bit path likewise, its 16-bit and float paths in
-/// f32), which moves a value by up to 3 x 2^-9 of its cell's range, 0.6% of
-/// the window. The test scene's `rings` raise opacity by 0.7 over 0.12 of the
-/// window (a slope of about 6), so a sample's opacity moves by up to about
-/// 0.035 and a pixel, summing them, by a few of those: max 0.1 (0.031
-/// measured on lavapipe, uint8), mean 5e-3 (9e-4 measured). Early
-/// termination is off, so no ray stops a segment early over it.
+/// `--interpolation hardware` against the exact CPU reference, under its
+/// own bound (`compare::HARDWARE_FILTER`, which says why), in the check's
+/// cases; the filter takes the same samples as exact interpolation.
 #[test]
 fn hardware_interpolation_stays_within_its_bound() {
     let gpu = common::gpu();
     let lavapipe = common::is_lavapipe(&gpu);
     let mut failures = Vec::new();
-    for voxel_type in [VoxelType::U8, VoxelType::U16, VoxelType::F32] {
-        for projection in [Projection::Orthographic, Projection::Perspective] {
-            let mut scene = common::scene(voxel_type, projection, 5, Correction::Polyfit);
-            scene.sampling.termination = Sampling::NO_TERMINATION;
-            let exact = gpu::raycast::render(&gpu, &scene).unwrap();
-            scene.sampling.interpolation = voxcast::Interpolation::Hardware;
-            let on_gpu = gpu::raycast::render(&gpu, &scene).unwrap();
-            common::assert_no_validation_errors(&gpu);
-            let on_cpu = cpu::render::<f32>(&scene).unwrap(); // exact, always
-            let label = format!("{} {projection:?}", voxel_type.name());
-            let diff = difference(&on_gpu.image, &on_cpu.image).unwrap();
-            println!("{label}: hardware against exact: {diff:?}");
-            if diff.max() > 0.1 || diff.mean() > 5e-3 {
-                failures.push(format!("{label}: {diff:?}"));
-            }
-            if on_gpu.sample_counts != exact.sample_counts {
-                failures.push(format!("{label}: the filter changed the samples taken"));
-            }
-            // lavapipe filters 8-bit texels with 8-bit weights: the mode is on.
-            let changed = difference(&on_gpu.image, &exact.image).unwrap();
-            if lavapipe && voxel_type == VoxelType::U8 && changed.max() == 0.0 {
-                failures.push(format!("{label}: the same image as exact"));
-            }
+    for (label, scene) in matrix::hardware_cases(false) {
+        let on_gpu = gpu::raycast::render(&gpu, &scene).unwrap();
+        common::assert_no_validation_errors(&gpu);
+        let on_cpu = cpu::render::<f32>(&scene).unwrap(); // exact, always
+        let compared = FrameComparison::of(&on_gpu, &on_cpu).unwrap();
+        println!("{label}: against exact: {:?}", compared.matched);
+        if let Err(e) = voxcast::compare::HARDWARE_FILTER.check(&compared) {
+            failures.push(format!("{label}: {e}"));
+        }
+        let mut exact_scene = scene.clone();
+        exact_scene.sampling.interpolation = voxcast::Interpolation::Exact;
+        let exact = gpu::raycast::render(&gpu, &exact_scene).unwrap();
+        if on_gpu.sample_counts != exact.sample_counts {
+            failures.push(format!("{label}: the filter changed the samples taken"));
+        }
+        // lavapipe filters 8-bit texels with 8-bit weights: the mode is on.
+        let changed = difference(&on_gpu.image, &exact.image).unwrap();
+        if lavapipe && scene.volume.voxel_type() == VoxelType::U8 && changed.max() == 0.0 {
+            failures.push(format!("{label}: the same image as exact"));
         }
     }
     assert!(failures.is_empty(), "{}", failures.join("\n"));
