@@ -120,18 +120,24 @@ impl RaycastVariant {
                     compact_segments: false,
                 });
             }
-            all.push(RaycastVariant {
-                voxel_type,
-                correction: Correction::None,
-                lighting: false,
-                jitter: false,
-                skip_empty: false,
-                probe: true,
-                interpolation: Interpolation::Exact,
-                compact_segments: false,
-            });
+            all.push(RaycastVariant::probe(voxel_type));
         }
         all
+    }
+
+    /// The probe's module for volumes of `voxel_type`
+    /// (`gpu::raycast::PreparedScene::probe`).
+    pub fn probe(voxel_type: VoxelType) -> RaycastVariant {
+        RaycastVariant {
+            voxel_type,
+            correction: Correction::None,
+            lighting: false,
+            jitter: false,
+            skip_empty: false,
+            probe: true,
+            interpolation: Interpolation::Exact,
+            compact_segments: false,
+        }
     }
 
     /// The preprocessor definitions of this variant (see the head of

@@ -51,6 +51,9 @@ pub use options::{parse_timeout, DeviceSelector, GpuOptions, Validation, DEFAULT
 pub use pipeline::{ExecutableStatistics, Pipeline};
 use resources::{Image, Sampler};
 
+/// `upload_image`'s usage beyond storage and transfer, for images the shader only loads.
+const NO_MORE_USAGE: vk::ImageUsageFlags = vk::ImageUsageFlags::empty();
+
 /// All Vulkan devices, in loader order. Creates only an instance (no validation).
 pub fn list_devices() -> Result<Vec<DeviceInfo>> {
     let instance = context::Instance::new(&Validation::Off)?;
@@ -184,7 +187,7 @@ impl Gpu {
             false => vk::ImageUsageFlags::empty(),
         };
         let ty = vk::ImageType::TYPE_3D;
-        let image = self.upload_image_for(ty, format, extent, bytes, "volume", sampled)?;
+        let image = self.upload_image(ty, format, extent, bytes, "volume", sampled)?;
         let sampler = match filtered {
             true => Some(Sampler::trilinear(&self.ctx)?),
             false => None,
@@ -252,7 +255,14 @@ impl Gpu {
             height: dims[1],
             depth: dims[2],
         };
-        self.upload_image(vk::ImageType::TYPE_3D, format, extent, bytes, what)
+        self.upload_image(
+            vk::ImageType::TYPE_3D,
+            format,
+            extent,
+            bytes,
+            what,
+            NO_MORE_USAGE,
+        )
     }
 
     /// Overwrites a grid `upload_grid` made with as many texels.
@@ -293,24 +303,14 @@ impl Gpu {
         };
         let format = const { pipeline::TABLE.fixed_format() };
         let bytes = bytemuck::cast_slice(table);
-        let image = self.upload_image(vk::ImageType::TYPE_1D, format, extent, bytes, "table")?;
+        let ty = vk::ImageType::TYPE_1D;
+        let image = self.upload_image(ty, format, extent, bytes, "table", NO_MORE_USAGE)?;
         Ok(TableImage { image })
     }
 
+    /// An image of `bytes`, a storage image and a transfer destination, and
+    /// `usage` besides.
     fn upload_image(
-        &self,
-        ty: vk::ImageType,
-        format: vk::Format,
-        extent: vk::Extent3D,
-        bytes: &[u8],
-        what: &str,
-    ) -> Result<Image> {
-        let usage = vk::ImageUsageFlags::empty();
-        self.upload_image_for(ty, format, extent, bytes, what, usage)
-    }
-
-    /// `upload_image` with more `usage` than storage and transfer.
-    fn upload_image_for(
         &self,
         ty: vk::ImageType,
         format: vk::Format,

@@ -13,7 +13,7 @@ use crate::camera::Projection;
 use crate::correction::{Correction, Scheme, MAX_OVERSAMPLE};
 use crate::image::Image;
 use crate::params::RaycastParams;
-use crate::scene::{Interpolation, Scene};
+use crate::scene::Scene;
 use crate::shader::{self, RaycastVariant};
 use crate::skip::screen_rect::rendered_rect;
 use crate::skip::{EmptySpace, PixelRect, SkipMaps, Skipping, BRICK_SIZE};
@@ -89,16 +89,7 @@ pub fn device_variant(gpu: &Gpu, scene: &Scene, tuning: &Tuning) -> RaycastVaria
 
 /// The probe's module for a scene's volume (see `PreparedScene::probe`).
 pub fn probe_variant(scene: &Scene) -> RaycastVariant {
-    RaycastVariant {
-        voxel_type: scene.volume.voxel_type(),
-        correction: Correction::None,
-        lighting: false,
-        jitter: false,
-        skip_empty: false,
-        probe: true,
-        interpolation: Interpolation::Exact,
-        compact_segments: false,
-    }
+    RaycastVariant::probe(scene.volume.voxel_type())
 }
 
 fn perspective(scene: &Scene) -> bool {

@@ -633,7 +633,10 @@ fn gpu_check_script_proves_the_device_or_refuses_a_cpu_one() {
         .iter()
         .map(|s| s["name"].as_str().unwrap())
         .collect();
-    assert_eq!(names, ["matrix", "extremes", "goldens"]);
+    assert_eq!(
+        names,
+        ["matrix", "extremes", "hardware interpolation", "goldens"]
+    );
     for s in sections {
         assert!(s["cases"].as_u64().unwrap() > 0, "{s}");
         assert_eq!(s["failures"].as_array().unwrap().len(), 0, "{s}");
