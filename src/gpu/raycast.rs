@@ -254,7 +254,9 @@ impl DeviceSkipping {
     }
 }
 
-/// Where preparing a scene spends its time, in milliseconds.
+/// Where preparing a scene spends its time, in milliseconds: conversion,
+/// upload and skipping one after another, the pipeline alongside them on a
+/// thread of its own.
 #[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
 pub struct PrepareTimes {
     /// The voxels as the bytes of their native type (little-endian; a view,
@@ -264,7 +266,8 @@ pub struct PrepareTimes {
     pub upload_ms: f64,
     /// The empty-space grid, the clear-cell bits and the culled rectangle.
     pub skipping_ms: f64,
-    /// The module's compilation to SPIR-V and the pipeline's creation.
+    /// The module's compilation to SPIR-V and the pipeline's creation (on
+    /// its own thread, while the others run).
     pub pipeline_ms: f64,
 }
 
@@ -329,38 +332,53 @@ impl PreparedScene {
                 scene.sampling.oversample
             )));
         }
-        let mut clock = std::time::Instant::now();
         let mut times = PrepareTimes::default();
-        let volume = &scene.volume;
-        let bytes = volume.voxels().as_le_bytes();
-        times.convert_ms = lap(&mut clock);
-        let (dims, voxel_type) = (volume.dims(), volume.voxel_type());
-        let volume_image = gpu.upload_volume_as(dims, voxel_type, &bytes, variant.interpolation)?;
-        drop(bytes);
-        let table_entries = scene.table();
-        let table = gpu.upload_table(&table_entries)?;
-        times.upload_ms = lap(&mut clock);
-        let (skipping, empty_space) = match variant.skip_empty {
-            true => {
-                let brick_size = tuning.brick_size;
-                let (s, e) =
-                    DeviceSkipping::new(gpu, scene, &table_entries, &mut params, brick_size)?;
-                (Some(s), Some(e))
-            }
-            false => (None, None),
-        };
-        let rect = rendered_rect(
-            &params,
-            perspective(scene),
-            tuning.cull,
-            empty_space.as_ref(),
-        );
-        times.skipping_ms = lap(&mut clock);
         let spec = spec_constants(scene, tuning.workgroup);
-        let spirv = shader::raycast(variant)?;
-        let interpolation = variant.interpolation;
-        let pipeline = gpu.raycast_pipeline(&spirv, &spec, tuning.workgroup, interpolation)?;
-        times.pipeline_ms = lap(&mut clock);
+        // The driver compiles the pipeline (LLVM on lavapipe: a few hundred
+        // ms) on a thread of its own while this one uploads the volume and
+        // builds the skipping structures.
+        let (pipeline, volume_image, table, skipping, rect) = std::thread::scope(|threads| {
+            let compiling = threads.spawn(|| -> Result<(Pipeline, f64)> {
+                let mut clock = std::time::Instant::now();
+                let spirv = shader::raycast(variant)?;
+                let interpolation = variant.interpolation;
+                let pipeline =
+                    gpu.raycast_pipeline(&spirv, &spec, tuning.workgroup, interpolation)?;
+                Ok((pipeline, lap(&mut clock)))
+            });
+            let mut clock = std::time::Instant::now();
+            let volume = &scene.volume;
+            let bytes = volume.voxels().as_le_bytes();
+            times.convert_ms = lap(&mut clock);
+            let (dims, voxel_type) = (volume.dims(), volume.voxel_type());
+            let volume_image =
+                gpu.upload_volume_as(dims, voxel_type, &bytes, variant.interpolation)?;
+            drop(bytes);
+            let table_entries = scene.table();
+            let table = gpu.upload_table(&table_entries)?;
+            times.upload_ms = lap(&mut clock);
+            let (skipping, empty_space) = match variant.skip_empty {
+                true => {
+                    let brick_size = tuning.brick_size;
+                    let (s, e) =
+                        DeviceSkipping::new(gpu, scene, &table_entries, &mut params, brick_size)?;
+                    (Some(s), Some(e))
+                }
+                false => (None, None),
+            };
+            let rect = rendered_rect(
+                &params,
+                perspective(scene),
+                tuning.cull,
+                empty_space.as_ref(),
+            );
+            times.skipping_ms = lap(&mut clock);
+            let (pipeline, pipeline_ms) = compiling
+                .join()
+                .map_err(|_| Error::Shader("the pipeline's compilation panicked".into()))??;
+            times.pipeline_ms = pipeline_ms;
+            Ok((pipeline, volume_image, table, skipping, rect))
+        })?;
         let oversample = scene.sampling.oversample;
         let (tile_rows, target_ms) = submission_plan(gpu, &params, oversample, tuning.submissions);
         Ok(PreparedScene {

@@ -68,14 +68,18 @@ fn json_reports_device_timing_samples_and_bytes() {
         "{json}"
     );
     assert_eq!(json["frame_host_bytes"], 64 * 48 * 20, "{json}");
-    // prepare_ms by part: each measured, together no more than the whole.
-    let parts = ["convert_ms", "upload_ms", "skipping_ms", "pipeline_ms"];
-    let sum: f64 = parts
+    // prepare_ms by part: each measured; the parts in sequence no more than
+    // the whole, and the pipeline (alongside them) no more than it either.
+    let part = |p: &str| json["prepare"][p].as_f64().unwrap_or(-1.0);
+    let sequence = ["convert_ms", "upload_ms", "skipping_ms"];
+    let sum: f64 = sequence
         .iter()
-        .map(|p| json["prepare"][p].as_f64().unwrap_or(-1.0))
+        .map(|p| part(p))
         .inspect(|&ms| assert!(ms >= 0.0, "{json}"))
         .sum();
-    assert!(sum <= json["prepare_ms"].as_f64().unwrap(), "{json}");
+    let whole = json["prepare_ms"].as_f64().unwrap();
+    assert!(sum <= whole, "{json}");
+    assert!((0.0..=whole).contains(&part("pipeline_ms")), "{json}");
     assert!(json["read_ms"].as_f64().unwrap() >= 0.0, "{json}");
     // A new transfer function's cost, measured on the prepared scene.
     assert!(json["transfer_change_ms"].as_f64().unwrap() > 0.0, "{json}");
