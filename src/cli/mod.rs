@@ -299,12 +299,21 @@ fn render(args: RenderArgs) -> Result<ExitCode> {
             driver_statistics = prepared.driver_statistics()?;
             variant = Some(prepared.variant());
             if args.json && !args.probe {
-                // What a new transfer function costs: the table's upload and
-                // what depends on it (the empty-space grid, the clear-cell
-                // bits, the culled rectangle), here with the same one again.
-                let started = Instant::now();
-                prepared.set_transfer(&gpu, &scene)?;
-                transfer_change_ms = Some(started.elapsed().as_secs_f64() * 1e3);
+                // What a new transfer function costs, here the same one
+                // again: the table's upload and what depends on it (the
+                // empty-space grid, the clear-cell bits, the culled
+                // rectangle) rebuilt, as for a function whose transparent
+                // entries move; then kept, as for one whose do not.
+                let mut timed = |rebuild| -> Result<f64> {
+                    let started = Instant::now();
+                    prepared.set_transfer_with(&gpu, &scene, rebuild)?;
+                    Ok(started.elapsed().as_secs_f64() * 1e3)
+                };
+                use gpu::raycast::Rebuild;
+                transfer_change_ms = Some(json!({
+                    "rebuilt": timed(Rebuild::Always)?,
+                    "kept": timed(Rebuild::WhereNeeded)?,
+                }));
             }
             let mut last = None;
             for _ in 0..frames {

@@ -15,6 +15,7 @@ use crate::image::Image;
 use crate::params::RaycastParams;
 use crate::scene::Scene;
 use crate::shader::{self, RaycastVariant};
+use crate::skip::bricks::OpaqueEntries;
 use crate::skip::screen_rect::rendered_rect;
 use crate::skip::{EmptySpace, PixelRect, SkipMaps, Skipping, BRICK_SIZE};
 use crate::{Error, Result};
@@ -70,6 +71,17 @@ pub fn variant(scene: &Scene) -> RaycastVariant {
         interpolation: scene.sampling.interpolation,
         compact_segments: false,
     }
+}
+
+/// Whether `PreparedScene::set_transfer_with` rebuilds the skipping
+/// structures.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Rebuild {
+    /// Only where the new table's transparent entries (or the window) differ
+    /// from those they were built for; otherwise they are the same structures.
+    WhereNeeded,
+    /// Always.
+    Always,
 }
 
 /// The module a scene needs on `gpu` with `tuning`: `variant`, with
@@ -207,6 +219,11 @@ struct DeviceSkipping {
     skipping: Skipping,
     grid: EmptySpaceImage,
     cells: ClearCellsImage,
+    /// What the structures on the device were built for, and their grid: a
+    /// transfer function that changes no table entry's transparency (new
+    /// colours, other non-zero opacities) keeps them.
+    built_for: OpaqueEntries,
+    empty_space: EmptySpace,
 }
 
 impl DeviceSkipping {
@@ -228,9 +245,11 @@ impl DeviceSkipping {
         let grid = gpu.upload_empty_space(empty_space.dims(), empty_space.distances())?;
         let cells = gpu.upload_clear_cells(clear_cells.dims(), clear_cells.words())?;
         let device = DeviceSkipping {
+            built_for: skipping.depends_on(table, params),
             skipping,
             grid,
             cells,
+            empty_space: empty_space.clone(),
         };
         Ok((device, empty_space))
     }
@@ -238,18 +257,26 @@ impl DeviceSkipping {
     /// Rebuilds the structures under a new transfer-function `table` (the
     /// same volume) and overwrites them on the device.
     fn update(
-        &self,
+        &mut self,
         gpu: &Gpu,
         scene: &Scene,
         table: &[[f32; 4]],
         params: &mut RaycastParams,
+        rebuild: Rebuild,
     ) -> Result<EmptySpace> {
+        let built_for = self.skipping.depends_on(table, params);
+        if rebuild == Rebuild::WhereNeeded && built_for == self.built_for {
+            self.skipping.describe(params);
+            return Ok(self.empty_space.clone());
+        }
         let SkipMaps {
             empty_space,
             clear_cells,
         } = self.skipping.build(&scene.volume, table, params);
         gpu.update_empty_space(&self.grid, empty_space.distances())?;
         gpu.update_clear_cells(&self.cells, clear_cells.words())?;
+        self.built_for = built_for;
+        self.empty_space = empty_space.clone();
         Ok(empty_space)
     }
 }
@@ -419,6 +446,13 @@ impl PreparedScene {
     /// the new table and rebuilds the empty-space grid from the volume's brick
     /// ranges, without touching the volume or the pipeline.
     pub fn set_transfer(&mut self, gpu: &Gpu, scene: &Scene) -> Result<()> {
+        self.set_transfer_with(gpu, scene, Rebuild::WhereNeeded)
+    }
+
+    /// `set_transfer`; `Rebuild::Always` rebuilds the skipping structures
+    /// even where the transparent table entries did not change (to measure
+    /// what a change that moves them costs).
+    pub fn set_transfer_with(&mut self, gpu: &Gpu, scene: &Scene, rebuild: Rebuild) -> Result<()> {
         let same_pipeline = device_variant(gpu, scene, &self.tuning) == self.variant
             && spec_constants(scene, self.tuning.workgroup) == self.spec;
         if !same_pipeline || scene.volume.dims() != self.volume.dims() {
@@ -429,8 +463,8 @@ impl PreparedScene {
         let mut params = RaycastParams::new(scene)?;
         let table_entries = scene.table();
         let table = gpu.upload_table(&table_entries)?;
-        let empty_space = match &self.skipping {
-            Some(s) => Some(s.update(gpu, scene, &table_entries, &mut params)?),
+        let empty_space = match &mut self.skipping {
+            Some(s) => Some(s.update(gpu, scene, &table_entries, &mut params, rebuild)?),
             None => None,
         };
         let cull = self.tuning.cull;

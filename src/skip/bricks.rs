@@ -190,7 +190,9 @@ impl BrickRanges {
 /// Which entries of a transfer-function table have a non-zero opacity, for
 /// the question the empty-space structures ask: can a value in a range
 /// classify to a non-zero opacity, as the ray caster classifies with the
-/// table (`params`' scale, offset and last entry)?
+/// table (`params`' scale, offset and last entry)? Two transfer functions
+/// whose `OpaqueEntries` are equal give the same empty-space structures.
+#[derive(Debug, Clone, PartialEq)]
 pub(crate) struct OpaqueEntries {
     /// nonzero[e]: entries before e with opacity != 0, for range queries.
     nonzero: Vec<u32>,

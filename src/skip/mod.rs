@@ -16,6 +16,7 @@ pub mod bricks;
 pub mod clear_cells;
 pub mod screen_rect;
 
+use bricks::OpaqueEntries;
 pub use bricks::{BrickRanges, EmptySpace, BRICK_SIZE};
 pub use clear_cells::{ClearCells, Reach};
 pub use screen_rect::PixelRect;
@@ -56,6 +57,17 @@ impl Skipping {
             ranges: BrickRanges::for_correction(&scene.volume, brick_size, correction)?,
             reach: Reach::for_correction(correction),
         })
+    }
+
+    /// What the structures `build` makes of a transfer-function `table`
+    /// depend on: the same value for two tables, the same structures.
+    pub(crate) fn depends_on(&self, table: &[[f32; 4]], params: &RaycastParams) -> OpaqueEntries {
+        OpaqueEntries::new(table, params)
+    }
+
+    /// Writes the brick grid's shape into `params` (as `build` does).
+    pub(crate) fn describe(&self, params: &mut RaycastParams) {
+        self.ranges.describe(params);
     }
 
     /// The empty-space grid and the clear-cell bits of `volume` (the one

@@ -81,8 +81,11 @@ fn json_reports_device_timing_samples_and_bytes() {
     assert!(sum <= whole, "{json}");
     assert!((0.0..=whole).contains(&part("pipeline_ms")), "{json}");
     assert!(json["read_ms"].as_f64().unwrap() >= 0.0, "{json}");
-    // A new transfer function's cost, measured on the prepared scene.
-    assert!(json["transfer_change_ms"].as_f64().unwrap() > 0.0, "{json}");
+    // A new transfer function's cost, measured on the prepared scene: with
+    // the skipping structures rebuilt, and kept.
+    let change = &json["transfer_change_ms"];
+    assert!(change["rebuilt"].as_f64().unwrap() > 0.0, "{json}");
+    assert!(change["kept"].as_f64().unwrap() > 0.0, "{json}");
     // The driver's statistics where it has VK_KHR_pipeline_executable_properties
     // (lavapipe 22.3 does not), else null.
     let statistics = &json["driver_statistics"];

@@ -8,7 +8,7 @@
 
 use crate::common::scenes::{engine, marschner_lobb_scene, total, without_skipping};
 use crate::common::{self, bounds};
-use voxcast::gpu::raycast::{GpuFrame, PreparedScene, Submissions, Tuning};
+use voxcast::gpu::raycast::{GpuFrame, PreparedScene, Rebuild, Submissions, Tuning};
 use voxcast::metrics::difference;
 use voxcast::transfer::TransferFunction;
 use voxcast::{cpu, gpu, Camera, Correction, Lighting, Projection, Sampling, Scene, VoxelType};
@@ -373,6 +373,43 @@ fn a_new_transfer_function_rebuilds_the_empty_space() {
     let mut lit = other.clone();
     lit.lighting = Some(Lighting::default());
     assert!(prepared.set_transfer(&gpu, &lit).is_err());
+    common::assert_no_validation_errors(&gpu);
+}
+
+/// A transfer function that leaves every table entry as transparent or not
+/// as it was (other colours, other non-zero opacities) keeps the skipping
+/// structures (`Rebuild::WhereNeeded`): the frame is still, bit for bit, a
+/// freshly prepared scene's, as with the structures rebuilt.
+#[test]
+fn a_transfer_function_with_the_same_transparent_entries_keeps_the_structures() {
+    let gpu = common::gpu();
+    for correction in [Correction::Polyfit, Correction::Table] {
+        let scene = common::scene(VoxelType::U8, Projection::Perspective, 5, correction);
+        let mut other = scene.clone();
+        let points = scene
+            .transfer
+            .points()
+            .iter()
+            .map(|p| voxcast::transfer::ControlPoint {
+                x: p.x,
+                rgba: [p.rgba[2], p.rgba[0], p.rgba[1], 0.5 * p.rgba[3]],
+            })
+            .collect();
+        other.transfer = TransferFunction::new(points, scene.transfer.window).unwrap();
+        let fresh = PreparedScene::new(&gpu, &other)
+            .unwrap()
+            .frame(&gpu)
+            .unwrap();
+        for rebuild in [Rebuild::WhereNeeded, Rebuild::Always] {
+            let mut prepared = PreparedScene::new(&gpu, &scene).unwrap();
+            let before = prepared.frame(&gpu).unwrap();
+            prepared.set_transfer_with(&gpu, &other, rebuild).unwrap();
+            let after = prepared.frame(&gpu).unwrap();
+            let label = format!("{correction} {rebuild:?}");
+            assert_same_frame(&after, &fresh, &label);
+            assert_ne!(after.image.pixels, before.image.pixels, "{label}");
+        }
+    }
     common::assert_no_validation_errors(&gpu);
 }
 
