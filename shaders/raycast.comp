@@ -176,8 +176,9 @@ struct Cell {
 const ivec3 NO_CELL = ivec3(-1);
 
 // Trilinear reconstruction from the 8 voxels around v (voxel coordinates,
-// voxel centres at integers), loaded unless `cell` holds them. Storage
-// images have no sampler.
+// voxel centres at integers): loaded from the storage image unless `cell`
+// holds them, and weighed in f32; with HARDWARE_INTERPOLATION the device's
+// filter instead.
 float sample_volume(vec3 v, inout Cell cell) {
     vec3 c = clamp(v, vec3(0.0), vec3(params.dims - 1));
 #if HARDWARE_INTERPOLATION
@@ -185,7 +186,7 @@ float sample_volume(vec3 v, inout Cell cell) {
     // position, with the device's weights (a few fractional bits).
     vec3 u = (c + 0.5) / vec3(params.dims);
     return textureLod(sampler3D(volume_texture, volume_sampler), u, 0.0).r;
-#endif
+#else
     ivec3 i = min(ivec3(c), params.dims - 2);
     vec3 f = c - vec3(i);
     if (any(notEqual(i, cell.index))) {
@@ -206,6 +207,7 @@ float sample_volume(vec3 v, inout Cell cell) {
     float c0 = c00 + f.y * (c10 - c00);
     float c1 = c01 + f.y * (c11 - c01);
     return c0 + f.z * (c1 - c0);
+#endif
 }
 
 // A value's transfer-function table coordinate.
