@@ -348,6 +348,17 @@ float jitter_offset(uvec2 pixel) {
 }
 #endif
 
+// How the ray from span.x to span.y (span.x <= span.y) is cut into voxel
+// segments of N samples (see `march`): the segments, and the samples of the
+// last one (1..=N).
+ivec2 segment_layout(vec2 span) {
+    int n = OVERSAMPLE;
+    precise float unit_length = (span.y - span.x) * params.inv_unit_step;
+    int segments = int(unit_length) + 1;
+    precise float last_samples = (unit_length - float(segments - 1)) * float(n);
+    return ivec2(segments, min(n, int(last_samples) + 1));
+}
+
 // Segments: the ray from its box entry is cut into voxel-length segments;
 // segment k holds samples j = kN .. kN + N - 1, and its first sample (j = kN) is
 // the unit sample, at the very position unit sampling (N = 1) takes. The last
@@ -377,10 +388,9 @@ vec4 march(Ray ray, uvec2 pixel, out uint samples) {
     float alpha = 0.0;
     samples = 0u;
     if (span.x <= span.y) {
-        precise float unit_length = (span.y - span.x) * params.inv_unit_step;
-        int segments = int(unit_length) + 1;
-        precise float last_samples = (unit_length - float(segments - 1)) * float(n);
-        int last_count = min(n, int(last_samples) + 1);
+        ivec2 cut = segment_layout(span);
+        int segments = cut.x;
+        int last_count = cut.y;
         float inv_n = 1.0 / float(n);
 #if SKIP_EMPTY
         vec3 segment_voxels = ray.dir * (float(n) * params.sample_step) * params.inv_spacing;
@@ -497,10 +507,8 @@ vec4 probe_march(Ray ray, out uint samples) {
     float m = 0.0;
     samples = 0u;
     if (span.x <= span.y) {
-        precise float unit_length = (span.y - span.x) * params.inv_unit_step;
-        int segments = int(unit_length) + 1;
-        precise float last_samples = (unit_length - float(segments - 1)) * float(n);
-        int total = (segments - 1) * n + min(n, int(last_samples) + 1);
+        ivec2 cut = segment_layout(span);
+        int total = (cut.x - 1) * n + cut.y;
         for (int j = 0; j < total; ++j) {
             Cell fresh;
             fresh.index = NO_CELL;

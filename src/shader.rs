@@ -91,7 +91,7 @@ impl RaycastVariant {
             // Compact segments for the per-segment methods, with and without
             // lighting's gradient.
             for correction in Correction::ALL {
-                if !matches!(correction.method::<f32>().scheme, Scheme::PerSegment { .. }) {
+                if !correction.is_per_segment() {
                     continue;
                 }
                 for lighting in [false, true] {
@@ -428,7 +428,7 @@ pub(crate) mod tests {
         // and without; and the probe.
         let per_segment = Correction::ALL
             .iter()
-            .filter(|c| matches!(c.method::<f32>().scheme, Scheme::PerSegment { .. }))
+            .filter(|c| c.is_per_segment())
             .count();
         assert_eq!(
             all.len(),

@@ -286,7 +286,7 @@ fn render(args: RenderArgs) -> Result<ExitCode> {
                 cull: !args.no_cull,
                 ..Default::default()
             };
-            let prepared = match args.probe {
+            let mut prepared = match args.probe {
                 true => gpu::raycast::PreparedScene::probe(&gpu, &scene),
                 false => gpu::raycast::PreparedScene::with_tuning(&gpu, &scene, tuning),
             }
@@ -295,7 +295,6 @@ fn render(args: RenderArgs) -> Result<ExitCode> {
             prepare_ms = Some(prepare_started.elapsed().as_secs_f64() * 1e3);
             prepare_times = Some(prepared.prepare_times());
             volume_bytes = Some(prepared.volume_bytes());
-            let mut prepared = prepared;
             driver_statistics = prepared.driver_statistics()?;
             variant = Some(prepared.variant());
             if args.json && !args.probe {
@@ -454,7 +453,6 @@ fn peak_host_bytes() -> Option<u64> {
     Some(kib * 1024)
 }
 
-/// The variant a scene's pipeline is compiled for and what its module holds.
 /// The module's variant and what it holds: the GPU's where it rendered
 /// (`gpu`), else the one a device would compile for the scene.
 fn shader_json(

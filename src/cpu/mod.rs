@@ -110,7 +110,12 @@ impl<R: Real> Bound<R> {
 
     /// A frame of this data, every pixel, in the shader's order of operations.
     pub fn render(&self) -> CpuFrame {
-        let caster = self.raycaster();
+        self.render_in(Arithmetic::Shader)
+    }
+
+    /// A frame of this data, every pixel, in the given order of operations.
+    pub fn render_in(&self, arithmetic: Arithmetic) -> CpuFrame {
+        let caster = self.raycaster_in(arithmetic);
         every_pixel(&caster, self.size, |ray, pixel| {
             caster.march_counted(ray, pixel)
         })
@@ -125,11 +130,7 @@ pub fn render<R: Real>(scene: &Scene) -> Result<CpuFrame> {
 /// Renders a scene on the CPU in precision R and the given order of
 /// operations (`Arithmetic::Reordered` is for testing comparisons only).
 pub fn render_in<R: Real>(scene: &Scene, arithmetic: Arithmetic) -> Result<CpuFrame> {
-    let bound = Bound::<R>::new(scene)?;
-    let caster = bound.raycaster_in(arithmetic);
-    Ok(every_pixel(&caster, bound.size(), |ray, pixel| {
-        caster.march_counted(ray, pixel)
-    }))
+    Ok(Bound::<R>::new(scene)?.render_in(arithmetic))
 }
 
 /// The probe's frame (`gpu::raycast::PreparedScene::probe`) on the CPU.

@@ -10,7 +10,7 @@ use super::{
     TableImage, VolumeImage,
 };
 use crate::camera::Projection;
-use crate::correction::{Correction, Scheme, MAX_OVERSAMPLE};
+use crate::correction::{Correction, MAX_OVERSAMPLE};
 use crate::image::Image;
 use crate::params::RaycastParams;
 use crate::scene::Scene;
@@ -88,13 +88,9 @@ pub enum Rebuild {
 /// compact segments where the tuning or the device asks for them.
 pub fn device_variant(gpu: &Gpu, scene: &Scene, tuning: &Tuning) -> RaycastVariant {
     let base = variant(scene);
-    let per_segment = matches!(
-        base.correction.method::<f32>().scheme,
-        Scheme::PerSegment { .. }
-    );
     let compact = tuning.compact_segments.unwrap_or(!gpu.info().is_cpu());
     RaycastVariant {
-        compact_segments: compact && per_segment,
+        compact_segments: compact && base.correction.is_per_segment(),
         ..base
     }
 }
@@ -236,7 +232,7 @@ impl DeviceSkipping {
         table: &[[f32; 4]],
         params: &mut RaycastParams,
         brick_size: u32,
-    ) -> Result<(Self, EmptySpace)> {
+    ) -> Result<Self> {
         let skipping = Skipping::new(scene, brick_size)?;
         let SkipMaps {
             empty_space,
@@ -244,18 +240,18 @@ impl DeviceSkipping {
         } = skipping.build(&scene.volume, table, params);
         let grid = gpu.upload_empty_space(empty_space.dims(), empty_space.distances())?;
         let cells = gpu.upload_clear_cells(clear_cells.dims(), clear_cells.words())?;
-        let device = DeviceSkipping {
+        Ok(DeviceSkipping {
             built_for: skipping.depends_on(table, params),
             skipping,
             grid,
             cells,
-            empty_space: empty_space.clone(),
-        };
-        Ok((device, empty_space))
+            empty_space,
+        })
     }
 
     /// Rebuilds the structures under a new transfer-function `table` (the
-    /// same volume) and overwrites them on the device.
+    /// same volume) and overwrites them on the device, unless `rebuild`
+    /// lets them stay where they were built for the same transparent entries.
     fn update(
         &mut self,
         gpu: &Gpu,
@@ -263,11 +259,11 @@ impl DeviceSkipping {
         table: &[[f32; 4]],
         params: &mut RaycastParams,
         rebuild: Rebuild,
-    ) -> Result<EmptySpace> {
+    ) -> Result<()> {
         let built_for = self.skipping.depends_on(table, params);
         if rebuild == Rebuild::WhereNeeded && built_for == self.built_for {
             self.skipping.describe(params);
-            return Ok(self.empty_space.clone());
+            return Ok(());
         }
         let SkipMaps {
             empty_space,
@@ -276,8 +272,8 @@ impl DeviceSkipping {
         gpu.update_empty_space(&self.grid, empty_space.distances())?;
         gpu.update_clear_cells(&self.cells, clear_cells.words())?;
         self.built_for = built_for;
-        self.empty_space = empty_space.clone();
-        Ok(empty_space)
+        self.empty_space = empty_space;
+        Ok(())
     }
 }
 
@@ -384,21 +380,17 @@ impl PreparedScene {
             let table_entries = scene.table();
             let table = gpu.upload_table(&table_entries)?;
             times.upload_ms = lap(&mut clock);
-            let (skipping, empty_space) = match variant.skip_empty {
+            let skipping = match variant.skip_empty {
                 true => {
                     let brick_size = tuning.brick_size;
-                    let (s, e) =
+                    let s =
                         DeviceSkipping::new(gpu, scene, &table_entries, &mut params, brick_size)?;
-                    (Some(s), Some(e))
+                    Some(s)
                 }
-                false => (None, None),
+                false => None,
             };
-            let rect = rendered_rect(
-                &params,
-                perspective(scene),
-                tuning.cull,
-                empty_space.as_ref(),
-            );
+            let empty_space = skipping.as_ref().map(|s| &s.empty_space);
+            let rect = rendered_rect(&params, perspective(scene), tuning.cull, empty_space);
             times.skipping_ms = lap(&mut clock);
             let (pipeline, pipeline_ms) = compiling
                 .join()
@@ -463,12 +455,12 @@ impl PreparedScene {
         let mut params = RaycastParams::new(scene)?;
         let table_entries = scene.table();
         let table = gpu.upload_table(&table_entries)?;
-        let empty_space = match &mut self.skipping {
-            Some(s) => Some(s.update(gpu, scene, &table_entries, &mut params, rebuild)?),
-            None => None,
-        };
+        if let Some(s) = &mut self.skipping {
+            s.update(gpu, scene, &table_entries, &mut params, rebuild)?;
+        }
+        let empty_space = self.skipping.as_ref().map(|s| &s.empty_space);
         let cull = self.tuning.cull;
-        self.rect = rendered_rect(&params, perspective(scene), cull, empty_space.as_ref());
+        self.rect = rendered_rect(&params, perspective(scene), cull, empty_space);
         self.table = table;
         (self.tile_rows, self.target_ms) = submission_plan(
             gpu,

@@ -402,14 +402,8 @@ fn compact_segments_give_the_same_image() {
     let gpu = common::gpu();
     let lavapipe = common::is_lavapipe(&gpu);
     let bound = bounds::gpu_against_cpu(&gpu);
-    let per_segment = [
-        Correction::Polyfit,
-        Correction::Exact,
-        Correction::PolyfitRefined,
-        Correction::PowTarget,
-    ];
     let mut failures = Vec::new();
-    for correction in per_segment {
+    for correction in Correction::ALL.into_iter().filter(|c| c.is_per_segment()) {
         for (n, lighting) in [(2, false), (5, true), (16, false)] {
             let mut scene = common::scene(VoxelType::U8, Projection::Perspective, n, correction);
             scene.lighting = lighting.then(voxcast::Lighting::default);
