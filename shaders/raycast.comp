@@ -24,7 +24,12 @@
 //                      filter (bindings 7 and 8) instead of 8 loads;
 //   COMPACT_SEGMENTS   1 (with PER_SEGMENT): a segment keeps 2 floats a sample,
 //                      not 5, and classifies again when it composites
-//                      (src/gpu/raycast.rs, Tuning::compact_segments).
+//                      (src/gpu/raycast.rs, Tuning::compact_segments);
+//   BRICKED            1: one pass per brick of a partitioned volume
+//                      (src/partition.rs, src/gpu/bricked.rs): the volume
+//                      image holds the brick's voxels, and the pass composites
+//                      the segments the brick owns, continuing from what the
+//                      passes before it left in the output image.
 // Only the code a variant uses is compiled in. Numbers that shape no code
 // (N, projection, workgroup) are specialization constants.
 #extension GL_GOOGLE_include_directive : require
@@ -60,6 +65,10 @@ struct ParamsData {
     ivec3 brick_dims;  uint jitter_seed;    // SKIP_EMPTY: bricks along x, y, z; JITTER's seed
     vec4 shading;      // LIGHTING: ambient, diffuse, specular, shininess
     vec3 inv_forward;  float pad1;          // 1 / forward (host-computed, shared by orthographic rays)
+    ivec3 volume_origin; int pad2;          // BRICKED: the voxel of the volume image's first texel
+    ivec3 volume_size;   int pad3;          // voxels of the volume image
+    ivec3 owned_lo;      int pad4;          // BRICKED: the cells whose segments the pass composites,
+    ivec3 owned_hi;      int pad5;          // [owned_lo, owned_hi) per axis
 };
 layout(std140, set = 0, binding = 3) uniform Params {
     ParamsData data;
@@ -82,7 +91,8 @@ layout(push_constant) uniform Tile {
 
 layout(set = 0, binding = 0, VOXEL_FORMAT) uniform readonly image3D volume;
 layout(set = 0, binding = 1, rgba32f) uniform readonly image1D transfer_table;
-layout(set = 0, binding = 2, rgba32f) uniform writeonly image2D out_image;
+// Read too by BRICKED passes, which continue from it.
+layout(set = 0, binding = 2, rgba32f) uniform image2D out_image;
 // Not `writeonly`: naga rejects write-only storage buffers.
 layout(std430, set = 0, binding = 4) buffer SampleCounts {
     uint sample_counts[];
@@ -182,23 +192,32 @@ const ivec3 NO_CELL = ivec3(-1);
 float sample_volume(vec3 v, inout Cell cell) {
     vec3 c = clamp(v, vec3(0.0), vec3(params.dims - 1));
 #if HARDWARE_INTERPOLATION
-    // The filter's texel centres lie at (i + 0.5) / dims: the same clamped
+    // The filter's texel centres lie at (i + 0.5) / size: the same clamped
     // position, with the device's weights (a few fractional bits).
+#if BRICKED
+    vec3 u = (c - vec3(params.volume_origin) + 0.5) / vec3(params.volume_size);
+#else
     vec3 u = (c + 0.5) / vec3(params.dims);
+#endif
     return textureLod(sampler3D(volume_texture, volume_sampler), u, 0.0).r;
 #else
     ivec3 i = min(ivec3(c), params.dims - 2);
     vec3 f = c - vec3(i);
     if (any(notEqual(i, cell.index))) {
         cell.index = i;
-        cell.z0 = vec4(imageLoad(volume, i).r,
-                       imageLoad(volume, i + ivec3(1, 0, 0)).r,
-                       imageLoad(volume, i + ivec3(0, 1, 0)).r,
-                       imageLoad(volume, i + ivec3(1, 1, 0)).r);
-        cell.z1 = vec4(imageLoad(volume, i + ivec3(0, 0, 1)).r,
-                       imageLoad(volume, i + ivec3(1, 0, 1)).r,
-                       imageLoad(volume, i + ivec3(0, 1, 1)).r,
-                       imageLoad(volume, i + ivec3(1, 1, 1)).r);
+#if BRICKED
+        ivec3 at = i - params.volume_origin; // the brick's own texels
+#else
+        ivec3 at = i;
+#endif
+        cell.z0 = vec4(imageLoad(volume, at).r,
+                       imageLoad(volume, at + ivec3(1, 0, 0)).r,
+                       imageLoad(volume, at + ivec3(0, 1, 0)).r,
+                       imageLoad(volume, at + ivec3(1, 1, 0)).r);
+        cell.z1 = vec4(imageLoad(volume, at + ivec3(0, 0, 1)).r,
+                       imageLoad(volume, at + ivec3(1, 0, 1)).r,
+                       imageLoad(volume, at + ivec3(0, 1, 1)).r,
+                       imageLoad(volume, at + ivec3(1, 1, 1)).r);
     }
     float c00 = cell.z0.x + f.x * (cell.z0.y - cell.z0.x);
     float c10 = cell.z0.z + f.x * (cell.z0.w - cell.z0.z);
@@ -277,13 +296,15 @@ vec4 sample_ray(Ray ray, float t_start, int j, inout Cell cell) {
     return lit(classify(sample_volume(v, cell)), v, ray.dir);
 }
 
-#if SKIP_EMPTY
 // The cell (its lowest voxel) of the sample at voxel coordinates v: the
 // 2x2x2 voxels sample_volume reads. The leap tests the brick grid and the
-// clear-cell bits at the cell of each segment's unit sample.
+// clear-cell bits at the cell of each segment's unit sample, and a segment
+// belongs to the brick that holds that cell.
 ivec3 cell_of(vec3 v) {
     return min(ivec3(clamp(v, vec3(0.0), vec3(params.dims - 1))), params.dims - 2);
 }
+
+#if SKIP_EMPTY
 
 // How many voxel segments from segment k on composite nothing: 0 when the
 // brick of `cell`, the cell of segment k's unit sample (at voxel coordinates
@@ -359,6 +380,60 @@ ivec2 segment_layout(vec2 span) {
     return ivec2(segments, min(n, int(last_samples) + 1));
 }
 
+#if BRICKED
+// Whether the unit sample of segment k has passed `plane` along `axis`: its
+// cell is at or above the plane on a ray going up the axis, below it on one
+// going down.
+bool past_plane(Ray ray, float t_start, int k, int axis, int plane) {
+    int c = cell_of(sample_position(ray, t_start, k * OVERSAMPLE))[axis];
+    return ray.dir[axis] > 0.0 ? c >= plane : c < plane;
+}
+
+// The first segment (0..=segments) whose unit sample has passed `plane`
+// along `axis` (ray.dir[axis] != 0). Every step of sample_position rounds
+// monotonically, so along a ray the cells of the unit samples are monotone
+// in k and `past_plane` holds from one segment on: an estimate from the
+// plane's distance along the ray, then exact steps to that segment.
+int first_past(Ray ray, float t_start, int segments, int axis, int plane) {
+    float world = params.box_min[axis] + float(plane) / params.inv_spacing[axis];
+    float t = (world - ray.origin[axis]) * ray.inv_dir[axis];
+    float estimate = floor((t - t_start) * params.inv_unit_step);
+    int k = int(clamp(estimate, 0.0, float(segments)));
+    while (k > 0 && past_plane(ray, t_start, k - 1, axis, plane)) {
+        --k;
+    }
+    while (k < segments && !past_plane(ray, t_start, k, axis, plane)) {
+        ++k;
+    }
+    return k;
+}
+
+// The segments [first, end) of the ray that this pass's brick owns: those
+// whose unit sample's cell lies in [owned_lo, owned_hi). A brick is a box of
+// cells, so they are one run of k; the bricks before it in visibility order
+// own the segments before (src/partition.rs).
+ivec2 owned_segments(Ray ray, float t_start, int segments) {
+    int first = 0;
+    int end = segments;
+    for (int axis = 0; axis < 3; ++axis) {
+        int lo = params.owned_lo[axis];
+        int hi = params.owned_hi[axis];
+        float d = ray.dir[axis];
+        if (d == 0.0) {
+            // The ray keeps one cell along the axis.
+            int c = cell_of(sample_position(ray, t_start, 0))[axis];
+            if (c < lo || c >= hi) {
+                return ivec2(0, 0);
+            }
+        } else {
+            first = max(first, first_past(ray, t_start, segments, axis, d > 0.0 ? lo : hi));
+            end = min(end, first_past(ray, t_start, segments, axis, d > 0.0 ? hi : lo));
+        }
+    }
+    return ivec2(first, max(first, end));
+}
+#endif
+
 // Segments: the ray from its box entry is cut into voxel-length segments;
 // segment k holds samples j = kN .. kN + N - 1, and its first sample (j = kN) is
 // the unit sample, at the very position unit sampling (N = 1) takes. The last
@@ -378,19 +453,33 @@ ivec2 segment_layout(vec2 span) {
 // (src/skip/clear_cells.rs): one bit read instead of N samples. A segment in
 // a cell that is not clear is sampled whole: the leap takes no sample, since
 // an `if` there runs for all lanes of a SIMD vector whenever one takes it.
-vec4 march(Ray ray, uvec2 pixel, out uint samples) {
+// With BRICKED the pass takes only the segments its brick owns, from the
+// colour, opacity and samples `before` the bricks in front of it left (a ray
+// they ended stays ended), and leaves the background to the host.
+vec4 march(Ray ray, uvec2 pixel, vec4 before, inout uint samples) {
     int n = OVERSAMPLE;
     precise vec2 span = intersect_box(ray);
 #if JITTER
     span.x += jitter_offset(pixel) * params.unit_step;
 #endif
-    vec3 color = vec3(0.0);
-    float alpha = 0.0;
-    samples = 0u;
+    vec3 color = before.rgb;
+    float alpha = before.a;
+#if BRICKED
+    if (alpha >= params.termination) {
+        return before;
+    }
+#endif
     if (span.x <= span.y) {
         ivec2 cut = segment_layout(span);
         int segments = cut.x;
         int last_count = cut.y;
+        int k = 0;
+        int end = segments;
+#if BRICKED
+        ivec2 owned = owned_segments(ray, span.x, segments);
+        k = owned.x;
+        end = owned.y;
+#endif
         float inv_n = 1.0 / float(n);
 #if SKIP_EMPTY
         vec3 segment_voxels = ray.dir * (float(n) * params.sample_step) * params.inv_spacing;
@@ -398,15 +487,22 @@ vec4 march(Ray ray, uvec2 pixel, out uint samples) {
 #endif
         Cell cell; // the cell the ray's samples last read
         cell.index = NO_CELL;
-        int k = 0;
-        while (k < segments) {
+        while (k < end) {
 #if SKIP_EMPTY
-            while (k < segments) {
+            while (k < end) {
                 // Segment k's unit sample's position, where the leap tests.
                 vec3 v = sample_position(ray, span.x, k * n);
-                ivec3 cell = cell_of(v);
-                int leap = empty_segments(cell, v, segment_voxels, segment_rate);
-                if (leap == 0 && clear_cell(cell)) {
+#if BRICKED
+                // The brick's own grid and bits, over its voxels (positions
+                // and cells from volume_origin on: exact differences).
+                vec3 at = v - vec3(params.volume_origin);
+                ivec3 at_cell = cell_of(v) - params.volume_origin;
+#else
+                vec3 at = v;
+                ivec3 at_cell = cell_of(v);
+#endif
+                int leap = empty_segments(at_cell, at, segment_voxels, segment_rate);
+                if (leap == 0 && clear_cell(at_cell)) {
                     leap = 1; // the segment composites nothing
                 }
                 if (leap == 0) {
@@ -414,7 +510,7 @@ vec4 march(Ray ray, uvec2 pixel, out uint samples) {
                 }
                 k += leap;
             }
-            if (k >= segments) {
+            if (k >= end) {
                 break;
             }
 #endif
@@ -491,7 +587,11 @@ vec4 march(Ray ray, uvec2 pixel, out uint samples) {
             }
         }
     }
+#if BRICKED
+    return vec4(color, alpha); // premultiplied: the host adds the background once
+#else
     return vec4(color + (1.0 - alpha) * params.background, alpha);
+#endif
 }
 
 #if PROBE
@@ -542,12 +642,16 @@ void main() {
         return;
     }
     Ray ray = camera_ray(pixel);
-    uint samples;
+    uint index = pixel.y * params.image_size.x + pixel.x - tile.counts_base;
+    uint samples = 0u;
 #if PROBE
     vec4 result = probe_march(ray, samples);
+#elif BRICKED
+    samples = sample_counts[index];
+    vec4 result = march(ray, pixel, imageLoad(out_image, ivec2(pixel)), samples);
 #else
-    vec4 result = march(ray, pixel, samples);
+    vec4 result = march(ray, pixel, vec4(0.0), samples);
 #endif
     imageStore(out_image, ivec2(pixel), result);
-    sample_counts[pixel.y * params.image_size.x + pixel.x - tile.counts_base] = samples;
+    sample_counts[index] = samples;
 }

@@ -19,6 +19,7 @@ pub mod image;
 pub mod metrics;
 pub mod params;
 pub mod paraview;
+pub mod partition;
 pub mod scene;
 pub mod scene_file;
 pub mod shader;

@@ -6,6 +6,7 @@ use bytemuck::{Pod, Zeroable};
 
 use crate::scene::Scene;
 use crate::transfer::TABLE_SIZE;
+use crate::volume::Grid;
 use crate::Result;
 
 /// The shader's uniform block `Params` (shaders/raycast.comp, std140: every
@@ -69,19 +70,43 @@ pub struct RaycastParams {
     pub inv_forward: [f32; 3],
     /// std140 padding.
     pub pad1: f32,
+    /// BRICKED: the voxel of the volume image's first texel (a brick holds
+    /// part of the volume; 0 for a whole volume).
+    pub volume_origin: [i32; 3],
+    /// std140 padding.
+    pub pad2: i32,
+    /// Voxels along x, y, z of the bound volume image (`dims` for a whole
+    /// volume).
+    pub volume_size: [i32; 3],
+    /// std140 padding.
+    pub pad3: i32,
+    /// BRICKED: the first cell per axis whose segments the pass composites
+    /// (src/partition.rs: a segment belongs to the cell of its unit sample).
+    pub owned_lo: [i32; 3],
+    /// std140 padding.
+    pub pad4: i32,
+    /// BRICKED: one past the last such cell per axis.
+    pub owned_hi: [i32; 3],
+    /// std140 padding.
+    pub pad5: i32,
 }
 
 impl RaycastParams {
     /// The constants for a scene (validated here).
     pub fn new(scene: &Scene) -> Result<Self> {
+        Self::with_grid(scene, scene.volume.grid())
+    }
+
+    /// The constants for `scene`'s camera, transfer function and sampling
+    /// over a volume of shape `volume` (a bricked render's whole volume).
+    pub fn with_grid(scene: &Scene, volume: Grid) -> Result<Self> {
         scene.validate()?;
-        let volume = &scene.volume;
         let camera = &scene.camera;
         let basis = camera.basis();
         let extent = volume.extent();
-        let spacing = volume.spacing();
+        let spacing = volume.spacing;
         let unit_step = volume.unit_step();
-        let norm = volume.voxel_type().normalisation() as f64;
+        let norm = volume.voxel_type.normalisation() as f64;
         let [lo, hi] = scene.transfer.window;
         Ok(RaycastParams {
             eye: basis.eye.into(),
@@ -100,7 +125,7 @@ impl RaycastParams {
             tf_last: (TABLE_SIZE - 1) as f32,
             background: camera.background,
             pad0: 0.0,
-            dims: volume.dims().map(|d| d as i32),
+            dims: volume.dims.map(|d| d as i32),
             brick_shift: 0,
             image_size: [camera.width, camera.height],
             pixel_scale: [2.0 / camera.width as f32, 2.0 / camera.height as f32],
@@ -111,6 +136,14 @@ impl RaycastParams {
             }),
             inv_forward: basis.forward.recip().into(),
             pad1: 0.0,
+            volume_origin: [0; 3],
+            pad2: 0,
+            volume_size: volume.dims.map(|d| d as i32),
+            pad3: 0,
+            owned_lo: [0; 3],
+            pad4: 0,
+            owned_hi: volume.dims.map(|d| d as i32 - 1),
+            pad5: 0,
         })
     }
 }
@@ -148,6 +181,14 @@ mod tests {
             "shading" => offset_of!(RaycastParams, shading),
             "inv_forward" => offset_of!(RaycastParams, inv_forward),
             "pad1" => offset_of!(RaycastParams, pad1),
+            "volume_origin" => offset_of!(RaycastParams, volume_origin),
+            "pad2" => offset_of!(RaycastParams, pad2),
+            "volume_size" => offset_of!(RaycastParams, volume_size),
+            "pad3" => offset_of!(RaycastParams, pad3),
+            "owned_lo" => offset_of!(RaycastParams, owned_lo),
+            "pad4" => offset_of!(RaycastParams, pad4),
+            "owned_hi" => offset_of!(RaycastParams, owned_hi),
+            "pad5" => offset_of!(RaycastParams, pad5),
             other => panic!("the shader's Params has a member `{other}` that RaycastParams lacks"),
         }
     }
@@ -157,8 +198,8 @@ mod tests {
     fn layout_matches_the_shader() {
         let (members, size) = crate::shader::tests::params_layout();
         assert_eq!(size_of::<RaycastParams>(), size as usize);
-        // 25 fields on the Rust side: the shader must name every one of them.
-        assert_eq!(members.len(), 25);
+        // 33 fields on the Rust side: the shader must name every one of them.
+        assert_eq!(members.len(), 33);
         for (name, offset) in &members {
             assert_eq!(rust_offset(name), *offset as usize, "member {name}");
         }

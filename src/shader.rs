@@ -63,6 +63,10 @@ pub struct RaycastVariant {
     /// Per-segment methods keep 2 floats a sample and classify again when
     /// they composite (`Tuning::compact_segments`; the same image).
     pub compact_segments: bool,
+    /// One pass per brick of a partitioned volume (src/partition.rs): the
+    /// volume image holds one brick, and the pass composites the segments it
+    /// owns, continuing from the image the bricks before it left.
+    pub bricked: bool,
 }
 
 impl RaycastVariant {
@@ -83,6 +87,7 @@ impl RaycastVariant {
                                 probe: false,
                                 interpolation: Interpolation::Exact,
                                 compact_segments: false,
+                                bricked: false,
                             });
                         }
                     }
@@ -104,6 +109,7 @@ impl RaycastVariant {
                         probe: false,
                         interpolation: Interpolation::Exact,
                         compact_segments: true,
+                        bricked: false,
                     });
                 }
             }
@@ -118,8 +124,37 @@ impl RaycastVariant {
                     probe: false,
                     interpolation: Interpolation::Hardware,
                     compact_segments: false,
+                    bricked: false,
                 });
             }
+            // Bricked passes of every correction, with and without lighting's
+            // gradient, and one with jitter and without skipping.
+            for correction in Correction::ALL {
+                for lighting in [false, true] {
+                    all.push(RaycastVariant {
+                        voxel_type,
+                        correction,
+                        lighting,
+                        jitter: false,
+                        skip_empty: true,
+                        probe: false,
+                        interpolation: Interpolation::Exact,
+                        compact_segments: false,
+                        bricked: true,
+                    });
+                }
+            }
+            all.push(RaycastVariant {
+                voxel_type,
+                correction: Correction::Polyfit,
+                lighting: false,
+                jitter: true,
+                skip_empty: false,
+                probe: false,
+                interpolation: Interpolation::Exact,
+                compact_segments: false,
+                bricked: true,
+            });
             all.push(RaycastVariant::probe(voxel_type));
         }
         all
@@ -137,6 +172,7 @@ impl RaycastVariant {
             probe: true,
             interpolation: Interpolation::Exact,
             compact_segments: false,
+            bricked: false,
         }
     }
 
@@ -162,6 +198,7 @@ impl RaycastVariant {
                 flag(self.interpolation == Interpolation::Hardware),
             ),
             ("COMPACT_SEGMENTS", flag(self.compact_segments)),
+            ("BRICKED", flag(self.bricked)),
         ];
         match self.correction.method::<f32>().scheme {
             Scheme::Uncorrected | Scheme::Baked => defines.push(("PER_SEGMENT", flag(false))),
@@ -425,14 +462,16 @@ pub(crate) mod tests {
         let corrections = Correction::ALL.len();
         // Lighting, jitter and skipping on and off; compact segments for
         // the per-segment methods and hardware interpolation, with lighting
-        // and without; and the probe.
+        // and without; bricked passes of every correction with lighting and
+        // without, and one with jitter; and the probe.
         let per_segment = Correction::ALL
             .iter()
             .filter(|c| c.is_per_segment())
             .count();
         assert_eq!(
             all.len(),
-            VoxelType::ALL.len() * (corrections * 2 * 2 * 2 + 2 * per_segment + 2 + 1)
+            VoxelType::ALL.len()
+                * (corrections * 2 * 2 * 2 + 2 * per_segment + 2 + corrections * 2 + 1 + 1)
         );
         for variant in all {
             raycast(variant).unwrap();
@@ -454,6 +493,7 @@ pub(crate) mod tests {
             probe: false,
             interpolation: Interpolation::Exact,
             compact_segments: false,
+            bricked: false,
         };
         let module = validate(&twin("raycast.comp", &variant.defines()));
         let global = module
@@ -499,6 +539,7 @@ pub(crate) mod tests {
                 probe: false,
                 interpolation: Interpolation::Exact,
                 compact_segments: false,
+                bricked: false,
             };
             let found = inventory(&raycast(variant).unwrap());
             let has = |name: &str| found.functions.iter().any(|f| f == name);

@@ -9,8 +9,10 @@ use rayon::prelude::*;
 use crate::camera::Projection;
 use crate::image::Image;
 use crate::params::RaycastParams;
+use crate::partition::{Brick, Partition};
 use crate::scene::Scene;
 use crate::skip::{ClearCells, Skipping, BRICK_SIZE};
+use crate::volume::{Volume, VolumeSource};
 use crate::Result;
 pub use raycast::{Arithmetic, Reads};
 use raycast::{Params, Raycaster, Spec};
@@ -62,15 +64,7 @@ impl<R: Real> Bound<R> {
         }
         Ok(Bound {
             params: Params::of(&constants),
-            spec: Spec {
-                oversample: scene.sampling.oversample as usize,
-                correction: scene.sampling.correction,
-                perspective: scene.camera.projection == Projection::Perspective,
-                lighting: scene.lighting.is_some(),
-                jitter: scene.sampling.jitter.is_some(),
-                skip_empty: scene.sampling.skip_empty,
-                compact_segments: false,
-            },
+            spec: Spec::of(scene),
             volume: voxels.map_normalised(0..voxels.len(), R::of),
             table: table.iter().map(|e| e.map(R::of)).collect(),
             empty_space,
@@ -97,6 +91,41 @@ impl<R: Real> Bound<R> {
         }
     }
 
+    /// One brick of a bricked render (src/partition.rs) of `scene`, whose
+    /// volume's shape `params` were made for: `voxels`, the brick's, bound
+    /// as the BRICKED shader binds them, with skipping structures of their own.
+    pub fn for_brick(
+        scene: &Scene,
+        params: &RaycastParams,
+        brick: &Brick,
+        voxels: &Volume,
+    ) -> Result<Self> {
+        let mut constants = *params;
+        brick.describe(&mut constants);
+        let table = scene.table();
+        let (mut empty_space, mut clear_cells) = (Vec::new(), None);
+        let sampling = &scene.sampling;
+        if sampling.skip_empty {
+            let skipping = Skipping::of(voxels, sampling.correction, BRICK_SIZE)?;
+            let maps = skipping.build(voxels, &table, &mut constants);
+            empty_space = maps.empty_space.distances().to_vec();
+            clear_cells = Some(maps.clear_cells);
+        }
+        let values = voxels.voxels();
+        Ok(Bound {
+            params: Params::of(&constants),
+            spec: Spec {
+                bricked: true,
+                ..Spec::of(scene)
+            },
+            volume: values.map_normalised(0..values.len(), R::of),
+            table: table.iter().map(|e| e.map(R::of)).collect(),
+            empty_space,
+            clear_cells,
+            size: constants.image_size,
+        })
+    }
+
     /// Image width and height.
     pub fn size(&self) -> [u32; 2] {
         self.size
@@ -120,6 +149,68 @@ impl<R: Real> Bound<R> {
             caster.march_counted(ray, pixel)
         })
     }
+}
+
+impl Spec {
+    /// The variant of an unbricked `scene`.
+    fn of(scene: &Scene) -> Spec {
+        Spec {
+            oversample: scene.sampling.oversample as usize,
+            correction: scene.sampling.correction,
+            perspective: scene.camera.projection == Projection::Perspective,
+            lighting: scene.lighting.is_some(),
+            jitter: scene.sampling.jitter.is_some(),
+            skip_empty: scene.sampling.skip_empty,
+            compact_segments: false,
+            bricked: false,
+        }
+    }
+}
+
+/// Renders `scene`'s camera, transfer function and sampling over the volume
+/// of `source` brick by brick (`partition`'s bricks of it), in visibility
+/// order, each pass continuing from the last (BRICKED, as the GPU's bricked
+/// render): the image of the whole volume, with at most one brick's voxels
+/// in memory.
+pub fn render_bricked<R: Real>(
+    scene: &Scene,
+    source: &dyn VolumeSource,
+    partition: &Partition,
+) -> Result<CpuFrame> {
+    let grid = source.grid();
+    let params = RaycastParams::with_grid(scene, grid)?;
+    let [width, height] = params.image_size;
+    let mut state = vec![([R::zero(); 4], 0u32); (width * height) as usize];
+    for i in partition.visibility_order(&params, scene.camera.projection) {
+        let brick = &partition.bricks()[i];
+        let voxels = source.read_box(brick.origin, brick.size)?;
+        let bound = Bound::<R>::for_brick(scene, &params, brick, &voxels)?;
+        drop(voxels);
+        let caster = bound.raycaster();
+        state.par_iter_mut().enumerate().for_each(|(i, before)| {
+            let pixel = [i as u32 % width, i as u32 / width];
+            *before = caster.march_from(&caster.camera_ray(pixel), pixel, *before);
+        });
+    }
+    let bg = params.background.map(R::of);
+    let (pixels, sample_counts) = state
+        .into_iter()
+        .map(|([r, g, b, a], samples)| {
+            // The shader's last step of `march`: the background once, behind.
+            let rest = R::one() - a;
+            let rgba = [r + rest * bg[0], g + rest * bg[1], b + rest * bg[2], a];
+            (rgba.map(R::as_f32), samples)
+        })
+        .unzip();
+    Ok(CpuFrame {
+        image: Image {
+            width,
+            height,
+            pixels,
+        },
+        sample_counts,
+        reads: Reads::default(),
+    })
 }
 
 /// Renders a scene on the CPU in precision R.

@@ -34,6 +34,10 @@ pub struct Params<R> {
     pub jitter_seed: u32,
     pub shading: [R; 4],
     pub inv_forward: V3<R>,
+    pub volume_origin: [i32; 3],
+    pub volume_size: [i32; 3],
+    pub owned_lo: [i32; 3],
+    pub owned_hi: [i32; 3],
 }
 
 impl<R: Real> Params<R> {
@@ -63,6 +67,10 @@ impl<R: Real> Params<R> {
             jitter_seed: p.jitter_seed,
             shading: p.shading.map(R::of),
             inv_forward: V3::of(p.inv_forward),
+            volume_origin: p.volume_origin,
+            volume_size: p.volume_size,
+            owned_lo: p.owned_lo,
+            owned_hi: p.owned_hi,
         }
     }
 }
@@ -84,6 +92,9 @@ pub struct Spec {
     pub skip_empty: bool,
     /// COMPACT_SEGMENTS (the same image; only the reads differ).
     pub compact_segments: bool,
+    /// BRICKED: the volume is one brick, and `march_from` composites only
+    /// the segments it owns.
+    pub bricked: bool,
 }
 
 /// The order in which the CPU evaluates the shader's arithmetic.
@@ -233,10 +244,13 @@ impl<R: Real> Raycaster<'_, R> {
         }
     }
 
-    /// `imageLoad(volume, i).r`.
+    /// `imageLoad(volume, i).r` (BRICKED: at `i - volume_origin`, the
+    /// brick's own texels).
     fn load(&self, i: [i32; 3]) -> R {
-        let [nx, ny, _] = self.params.dims;
-        self.volume[(i[0] + nx * (i[1] + ny * i[2])) as usize]
+        let [nx, ny, _] = self.params.volume_size;
+        let o = self.params.volume_origin;
+        let at = [i[0] - o[0], i[1] - o[1], i[2] - o[2]];
+        self.volume[(at[0] + nx * (at[1] + ny * at[2])) as usize]
     }
 
     /// The ray through the centre of a pixel; image rows go down, screen y goes up.
@@ -574,11 +588,83 @@ impl<R: Real> Raycaster<'_, R> {
         self.clear_cells.is_some_and(|cells| cells.is_clear(i))
     }
 
+    /// Whether the unit sample of segment k has passed `plane` along `axis`
+    /// (BRICKED; the shader's `past_plane`).
+    fn past_plane(&self, ray: &Ray<R>, t_start: R, k: usize, axis: usize, plane: i32) -> bool {
+        let n = self.spec.oversample;
+        let c = self.cell_of(self.sample_position(ray, t_start, k * n))[axis];
+        match ray.dir.axis(axis) > R::zero() {
+            true => c >= plane,
+            false => c < plane,
+        }
+    }
+
+    /// The first segment (0..=segments) whose unit sample has passed `plane`
+    /// along `axis` (the shader's `first_past`): an estimate, then exact steps.
+    fn first_past(
+        &self,
+        ray: &Ray<R>,
+        t_start: R,
+        segments: usize,
+        axis: usize,
+        plane: i32,
+    ) -> usize {
+        let p = &self.params;
+        let world = p.box_min.axis(axis) + R::of_int(plane as i64) / p.inv_spacing.axis(axis);
+        let t = (world - ray.origin.axis(axis)) * ray.inv_dir.axis(axis);
+        let estimate = ((t - t_start) * p.inv_unit_step).floor();
+        let mut k = clamp(estimate, R::zero(), R::of_int(segments as i64)).trunc_i32() as usize;
+        while k > 0 && self.past_plane(ray, t_start, k - 1, axis, plane) {
+            k -= 1;
+        }
+        while k < segments && !self.past_plane(ray, t_start, k, axis, plane) {
+            k += 1;
+        }
+        k
+    }
+
+    /// The segments `first..end` of the ray that the brick owns: those whose
+    /// unit sample's cell lies in `owned_lo..owned_hi` (the shader's
+    /// `owned_segments`).
+    pub fn owned_segments(&self, ray: &Ray<R>, t_start: R, segments: usize) -> (usize, usize) {
+        let p = &self.params;
+        let (mut first, mut end) = (0, segments);
+        for axis in 0..3 {
+            let (lo, hi) = (p.owned_lo[axis], p.owned_hi[axis]);
+            let d = ray.dir.axis(axis);
+            if d == R::zero() {
+                // The ray keeps one cell along the axis.
+                let c = self.cell_of(self.sample_position(ray, t_start, 0))[axis];
+                if c < lo || c >= hi {
+                    return (0, 0);
+                }
+            } else {
+                let (enter, leave) = if d > R::zero() { (lo, hi) } else { (hi, lo) };
+                first = first.max(self.first_past(ray, t_start, segments, axis, enter));
+                end = end.min(self.first_past(ray, t_start, segments, axis, leave));
+            }
+        }
+        (first, end.max(first))
+    }
+
     /// One pixel: composited colour over the background, accumulated opacity,
     /// and the number of samples taken. Segments, partial last segments and
     /// early termination as described in shaders/raycast.comp (`march`).
     pub fn march(&self, ray: &Ray<R>, pixel: [u32; 2]) -> ([R; 4], u32) {
         let (rgba, samples, _) = self.march_observed(ray, pixel, |_| {});
+        (rgba, samples)
+    }
+
+    /// A BRICKED pass over one pixel: the brick's segments composited on
+    /// `before` (premultiplied colour and opacity, and samples, that the
+    /// bricks in front of it left); premultiplied, without the background.
+    pub fn march_from(
+        &self,
+        ray: &Ray<R>,
+        pixel: [u32; 2],
+        before: ([R; 4], u32),
+    ) -> ([R; 4], u32) {
+        let (rgba, samples, _) = self.march_pass(ray, pixel, before, |_| {});
         (rgba, samples)
     }
 
@@ -593,16 +679,30 @@ impl<R: Real> Raycaster<'_, R> {
         &self,
         ray: &Ray<R>,
         pixel: [u32; 2],
+        observe: impl FnMut(R),
+    ) -> ([R; 4], u32, Reads) {
+        self.march_pass(ray, pixel, ([R::zero(); 4], 0), observe)
+    }
+
+    /// The shader's `march`, from `before` (zero but for BRICKED passes).
+    fn march_pass(
+        &self,
+        ray: &Ray<R>,
+        pixel: [u32; 2],
+        before: ([R; 4], u32),
         mut observe: impl FnMut(R),
     ) -> ([R; 4], u32, Reads) {
         let n = self.spec.oversample;
         // The variant's correction (the shader's PER_SEGMENT, SEGMENT_FACTOR
         // and SAMPLE_CORRECTION).
         let scheme = self.spec.correction.method::<R>().scheme;
-        let mut color = V3::new(R::zero(), R::zero(), R::zero());
-        let mut alpha = R::zero();
-        let mut samples = 0u32;
+        let ([r, g, b, a], mut samples) = before;
+        let mut color = V3::new(r, g, b);
+        let mut alpha = a;
         let mut cache = RayCache::new(); // the cell the ray's samples last read
+        if self.spec.bricked && alpha >= self.params.termination {
+            return (before.0, samples, cache.reads);
+        }
         if let Some(SegmentLayout {
             t_enter,
             segments,
@@ -622,16 +722,28 @@ impl<R: Real> Raycaster<'_, R> {
             let mut segment = [[R::zero(); 4]; MAX_OVERSAMPLE as usize];
             let mut segment_alpha = [R::zero(); MAX_OVERSAMPLE as usize];
             let mut segment_x = [R::zero(); MAX_OVERSAMPLE as usize]; // COMPACT_SEGMENTS
-            let mut k = 0;
-            while k < segments {
+            let (mut k, end) = match self.spec.bricked {
+                true => self.owned_segments(ray, t_enter, segments),
+                false => (0, segments),
+            };
+            while k < end {
                 if self.spec.skip_empty {
                     // Leap over empty segments (their samples would all be transparent).
-                    while k < segments {
+                    while k < end {
                         // Segment k's unit sample's position, where the leap tests.
                         let v = self.sample_position(ray, t_enter, k * n);
-                        let cell = self.cell_of(v);
-                        let mut leap = self.empty_segments(cell, v, segment_voxels, segment_rate);
-                        if leap == 0 && self.clear_cell(cell) {
+                        // BRICKED: the brick's own grid and bits (from volume_origin on).
+                        let o = self.params.volume_origin;
+                        let at = v - V3::new(
+                            R::of_int(o[0] as i64),
+                            R::of_int(o[1] as i64),
+                            R::of_int(o[2] as i64),
+                        );
+                        let c = self.cell_of(v);
+                        let at_cell = [c[0] - o[0], c[1] - o[1], c[2] - o[2]];
+                        let mut leap =
+                            self.empty_segments(at_cell, at, segment_voxels, segment_rate);
+                        if leap == 0 && self.clear_cell(at_cell) {
                             leap = 1; // the segment composites nothing
                         }
                         if leap == 0 {
@@ -639,7 +751,7 @@ impl<R: Real> Raycaster<'_, R> {
                         }
                         k += leap;
                     }
-                    if k >= segments {
+                    if k >= end {
                         break;
                     }
                 }
@@ -713,6 +825,10 @@ impl<R: Real> Raycaster<'_, R> {
                     break;
                 }
             }
+        }
+        if self.spec.bricked {
+            // Premultiplied: the background is added once, after the last brick.
+            return ([color.x, color.y, color.z, alpha], samples, cache.reads);
         }
         let bg = self.params.background;
         let rest = R::one() - alpha;

@@ -141,6 +141,21 @@ pub struct FramePlan {
     /// The value of every other pixel (their sample counts are 0); used only
     /// where `rect` is not the whole image.
     pub fill: [f32; 4],
+    /// Where set, the frame is one pass of several over the same image
+    /// (BRICKED: a brick each), which continue from one another.
+    pub pass: Option<Pass>,
+}
+
+/// Where a pass lies among the passes of a frame: the first clears the whole
+/// image to `FramePlan::fill` and the sample counts to 0 (the shader reads
+/// them), the others continue from what the one before left, and only the
+/// last reads the image back.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Pass {
+    /// The first pass of the frame.
+    pub first: bool,
+    /// The last pass of the frame.
+    pub last: bool,
 }
 
 impl FramePlan {
@@ -152,14 +167,23 @@ impl FramePlan {
             permute_rows: true,
             rect: PixelRect::full(size),
             fill: [0.0; 4],
+            pass: None,
         }
     }
+}
+
+/// Device memory a frame of `size` pixels takes for its own targets (output
+/// image, sample counts, readback, uniforms), besides its inputs.
+pub fn target_bytes(size: [u32; 2], uniform_len: u64) -> u64 {
+    let pixels = size[0] as u64 * size[1] as u64;
+    pixels * (16 + 4 + 20) + uniform_len.div_ceil(16) * 16
 }
 
 /// One rendered frame, read back to the host.
 #[derive(Debug, Clone)]
 pub struct Frame {
-    /// RGBA, row-major, y down, width * height.
+    /// RGBA, row-major, y down, width * height (empty for a pass that is
+    /// not the last, which reads nothing back; so are the counts).
     pub pixels: Vec<[f32; 4]>,
     /// Samples taken per pixel, width * height.
     pub sample_counts: Vec<u32>,
@@ -393,15 +417,18 @@ pub(crate) fn render(
         permute_rows,
         rect,
         fill,
+        pass,
     } = plan;
     let full = PixelRect::full(size);
+    let (begins, ends) = pass.map_or((true, true), |p| (p.first, p.last));
     if rect.x[1] > size[0] || rect.y[1] > size[1] {
         return Err(Error::input(format!(
             "the pixels to render, {rect:?}, leave the {}x{} image",
             size[0], size[1]
         )));
     }
-    let clear = rect != full;
+    // A pass's shader reads the image, so the first pass clears all of it.
+    let clear = (rect != full && begins) || pass.is_some_and(|p| p.first);
     let rect = if rect.is_empty() {
         PixelRect::EMPTY
     } else {
@@ -492,8 +519,10 @@ pub(crate) fn render(
         let started = Instant::now();
         commands.submit(|d, cb| {
             recording.timestamps.reset(d, cb);
-            if first {
-                recording.begin_output(d, cb, clears);
+            match (first, begins) {
+                (true, true) => recording.begin_output(d, cb, clears),
+                (true, false) => recording.continue_output(d, cb),
+                (false, _) => {}
             }
             if clears {
                 recording.clear(d, cb, fill, dispatch.is_none());
@@ -503,7 +532,7 @@ pub(crate) fn render(
             if let Some(tile) = &dispatch {
                 recording.dispatch(d, cb, tile, !clears);
             }
-            if last {
+            if last && ends {
                 recording.read_back(d, cb);
             }
         })?;
@@ -531,9 +560,11 @@ pub(crate) fn render(
         + inputs.empty_space.map_or(0, |e| e.device_bytes())
         + inputs.clear_cells.map_or(0, |c| c.device_bytes());
     let (pixels, counts_offset) = (t.pixels(), t.counts_offset());
+    // A pass before the last reads nothing back.
+    let count = if ends { pixels } else { 0 };
     Ok(Frame {
-        pixels: t.readback.read(0, pixels)?,
-        sample_counts: t.readback.read(counts_offset, pixels)?,
+        pixels: t.readback.read(0, count)?,
+        sample_counts: t.readback.read(counts_offset, count)?,
         gpu_ms,
         device_bytes: inputs_bytes + t.device_bytes(),
         tiles,
@@ -584,6 +615,17 @@ impl Recording<'_> {
         );
     }
 
+    /// A later pass's barrier: the pass before it wrote the image and the
+    /// sample counts (in GENERAL), which this one's shader reads and writes.
+    fn continue_output(&self, d: &ash::Device, cb: vk::CommandBuffer) {
+        let stages = (S::HOST | S::COMPUTE_SHADER, S::COMPUTE_SHADER);
+        let access = (
+            A::HOST_WRITE | A::SHADER_WRITE,
+            A::UNIFORM_READ | A::SHADER_READ | A::SHADER_WRITE,
+        );
+        barrier(d, cb, stages, access, &[]);
+    }
+
     /// Clears the image to `fill` and the sample counts to 0: what a ray
     /// without samples leaves (the background, opacity 0). Starts the GPU
     /// time, and ends it too where `ends_timing` (nothing is dispatched).
@@ -593,7 +635,11 @@ impl Recording<'_> {
         let color = vk::ClearColorValue { float32: fill };
         unsafe { d.cmd_clear_color_image(cb, out.image, L::GENERAL, &color, &[out.range()]) };
         unsafe { d.cmd_fill_buffer(cb, samples, 0, vk::WHOLE_SIZE, 0) };
-        let written = (A::TRANSFER_WRITE, A::SHADER_WRITE | A::TRANSFER_READ);
+        // SHADER_READ: a pass's shader reads what the clear wrote.
+        let written = (
+            A::TRANSFER_WRITE,
+            A::SHADER_READ | A::SHADER_WRITE | A::TRANSFER_READ,
+        );
         barrier(
             d,
             cb,

@@ -248,6 +248,7 @@ fn variants() -> Vec<RaycastVariant> {
                     false => Interpolation::Exact,
                 },
                 compact_segments: !skip_empty,
+                bricked: skip_empty,
             });
         }
     }

@@ -14,6 +14,7 @@
 //! timestamps); `pipeline` (the shader interfaces and pipelines); `context`
 //! (instance and device); `options`.
 
+pub mod bricked;
 pub mod raycast;
 
 mod commands;
@@ -44,7 +45,8 @@ pub use context::{
 };
 use frame::Targets;
 pub use frame::{
-    ClearCellsImage, EmptySpaceImage, Frame, FrameInputs, FramePlan, TableImage, VolumeImage,
+    target_bytes, ClearCellsImage, EmptySpaceImage, Frame, FrameInputs, FramePlan, Pass,
+    TableImage, VolumeImage,
 };
 pub use kernel::{Kernel, KernelOutput};
 pub use options::{parse_timeout, DeviceSelector, GpuOptions, Validation, DEFAULT_FENCE_TIMEOUT};

@@ -9,6 +9,7 @@ use std::collections::{BTreeMap, BTreeSet};
 
 /// Every file of `src/gpu`, by module name (`mod` for `mod.rs`).
 const SOURCES: &[(&str, &str)] = &[
+    ("bricked", include_str!("bricked.rs")),
     ("commands", include_str!("commands.rs")),
     ("context", include_str!("context.rs")),
     ("frame", include_str!("frame.rs")),

@@ -17,7 +17,8 @@ use crate::{Error, Result};
 pub(crate) enum Access {
     /// `readonly`.
     Read,
-    /// `writeonly`.
+    /// `writeonly` (no table's binding is: reflection in the tests names it).
+    #[cfg_attr(not(test), allow(dead_code))]
     Write,
     /// Neither qualifier.
     ReadWrite,
@@ -147,7 +148,8 @@ pub(crate) const OUTPUT: Binding = Binding {
             glsl: "rgba32f",
             format: vk::Format::R32G32B32A32_SFLOAT,
         },
-        access: Access::Write,
+        // Read too by BRICKED passes, which continue from it.
+        access: Access::ReadWrite,
     },
     only_with: None,
     holds: "the rendered image, RGBA per pixel",

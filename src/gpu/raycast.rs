@@ -70,6 +70,7 @@ pub fn variant(scene: &Scene) -> RaycastVariant {
         probe: false,
         interpolation: scene.sampling.interpolation,
         compact_segments: false,
+        bricked: false,
     }
 }
 
@@ -521,6 +522,7 @@ impl PreparedScene {
             permute_rows: self.tuning.permute_rows.unwrap_or(gpu.info().is_cpu()),
             rect: self.rect,
             fill: [r, g, b, 0.0], // `march` without samples: the background, opacity 0
+            pass: None,
         };
         let frame = gpu.dispatch_tiled(&self.pipeline, inputs, uniforms, size, plan)?;
         Ok(GpuFrame {

@@ -21,6 +21,7 @@ pub use bricks::{BrickRanges, EmptySpace, BRICK_SIZE};
 pub use clear_cells::{ClearCells, Reach};
 pub use screen_rect::PixelRect;
 
+use crate::correction::Correction;
 use crate::params::RaycastParams;
 use crate::scene::Scene;
 use crate::volume::Volume;
@@ -52,9 +53,13 @@ impl Skipping {
     /// The brick ranges (bricks of `brick_size` cells per axis) and the reach
     /// that `scene`'s volume and correction need.
     pub fn new(scene: &Scene, brick_size: u32) -> Result<Self> {
-        let correction = scene.sampling.correction;
+        Self::of(&scene.volume, scene.sampling.correction, brick_size)
+    }
+
+    /// `new` for `volume` (a brick's) and `correction`.
+    pub fn of(volume: &Volume, correction: Correction, brick_size: u32) -> Result<Self> {
         Ok(Skipping {
-            ranges: BrickRanges::for_correction(&scene.volume, brick_size, correction)?,
+            ranges: BrickRanges::for_correction(volume, brick_size, correction)?,
             reach: Reach::for_correction(correction),
         })
     }

@@ -222,7 +222,49 @@ fn box_edges() -> impl Iterator<Item = (usize, usize)> {
 /// faces clamp into the border cells, so a box that reaches a face reaches
 /// past it (up to the volume box, where rays end).
 fn occupied_box(params: &RaycastParams, [first, end]: [[u32; 3]; 2]) -> Option<[DVec3; 2]> {
-    let size = f64::from(1u32 << params.brick_shift.clamp(0, 30));
+    let size = 1u32 << params.brick_shift.clamp(0, 30);
+    cells_box(params, [first.map(|b| b * size), end.map(|b| b * size)])
+}
+
+/// The pixels of a frame of `params` whose rays can take a unit sample in
+/// one of the cells `first..end` (per axis) of the whole volume: a brick's
+/// (src/partition.rs), and of those, where `grid` (the brick's own, over its
+/// voxels from `params.volume_origin` on) is set, only the occupied ones.
+/// Every other pixel's ray composites nothing of the brick.
+pub fn cells_rect(
+    params: &RaycastParams,
+    [first, end]: [[u32; 3]; 2],
+    grid: Option<&EmptySpace>,
+    perspective: bool,
+) -> PixelRect {
+    let (mut first, mut end) = (first, end);
+    if let Some(grid) = grid {
+        let Some([lo, hi]) = grid.occupied_bounds() else {
+            return PixelRect::EMPTY;
+        };
+        let size = 1u32 << params.brick_shift.clamp(0, 30);
+        for a in 0..3 {
+            let origin = params.volume_origin[a].max(0) as u32;
+            first[a] = first[a].max(origin + lo[a] * size);
+            end[a] = end[a].min(origin + hi[a] * size);
+        }
+    }
+    if (0..3).any(|a| first[a] >= end[a]) {
+        return PixelRect::EMPTY;
+    }
+    if params.dims.iter().any(|&d| d < 2) {
+        return PixelRect::full(params.image_size);
+    }
+    match cells_box(params, [first, end]) {
+        Some(world_box) => project(params, world_box, perspective),
+        None => PixelRect::full(params.image_size),
+    }
+}
+
+/// The world box that holds every unit-sample position whose cell lies in
+/// `first..end` per axis, widened by VOXEL_MARGIN and clipped to the volume
+/// box (see `occupied_box`).
+fn cells_box(params: &RaycastParams, [first, end]: [[u32; 3]; 2]) -> Option<[DVec3; 2]> {
     let (box_min, box_max) = (dvec(params.box_min), dvec(params.box_max));
     let (mut lo, mut hi) = (box_min, box_max);
     for axis in 0..3 {
@@ -231,10 +273,10 @@ fn occupied_box(params: &RaycastParams, [first, end]: [[u32; 3]; 2]) -> Option<[
             return None;
         }
         let last_cell = f64::from(params.dims[axis] - 2);
-        // Brick b holds the cells b size .. (b + 1) size - 1, that is clamped
-        // coordinates [b size, (b + 1) size), the last cell up to dims - 1.
-        let from = f64::from(first[axis]) * size;
-        let to = f64::from(end[axis]) * size;
+        // The cells first .. end - 1 are clamped coordinates [first, end),
+        // the last cell up to dims - 1.
+        let from = f64::from(first[axis]);
+        let to = f64::from(end[axis]);
         let world = |v: f64| box_min[axis] + v / inv_spacing;
         if first[axis] > 0 {
             lo[axis] = lo[axis].max(world(from - VOXEL_MARGIN));

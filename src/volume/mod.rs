@@ -41,10 +41,12 @@ impl VoxelType {
 
 mod nrrd;
 mod raw;
+mod source;
 mod synthetic;
 
 pub use nrrd::{read_nrrd, read_nrrd_bytes};
 pub use raw::{read_raw, RawLayout};
+pub use source::{Grid, VolumeSource};
 pub use synthetic::{marschner_lobb, marschner_lobb_as, marschner_lobb_value};
 
 use crate::{Error, Result};

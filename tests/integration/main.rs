@@ -9,6 +9,7 @@ mod common;
 
 mod anisotropic;
 mod bad_input;
+mod bricks;
 mod cli;
 mod corrections;
 mod examples;

@@ -1,0 +1,347 @@
+//! Bricked frames on one device: a volume too large for one 3D image or for
+//! a memory budget, split by `crate::partition`, rendered one brick at a
+//! time in visibility order (BRICKED passes, each continuing from the image
+//! the last left), with one brick's voxels on the device and in host memory
+//! at a time. The image equals the unbricked one: every ray keeps the whole
+//! volume's segments, each brick composites those it owns, and the passes
+//! run in the order the ray meets them.
+
+use super::raycast::{device_variant, spec_constants, Tuning};
+use super::{target_bytes, FrameInputs, FramePlan, Gpu, Pass, Pipeline, TableImage};
+use crate::camera::Projection;
+use crate::correction::MAX_OVERSAMPLE;
+use crate::image::Image;
+use crate::params::RaycastParams;
+use crate::partition::{brick_bytes, Brick, BrickLimits, Partition};
+use crate::scene::{Sampling, Scene};
+use crate::shader::{self, RaycastVariant};
+use crate::skip::screen_rect::cells_rect;
+use crate::skip::{PixelRect, SkipMaps, Skipping};
+use crate::volume::{Grid, Volume, VolumeSource};
+use crate::{Error, Result};
+
+/// What one brick's pass took, for `render --json`.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct BrickReport {
+    /// The brick (`Partition::bricks` order).
+    pub index: usize,
+    /// Its cells, first and one past the last per axis.
+    pub cells: [[u32; 3]; 2],
+    /// The voxels it holds, ghosts included.
+    pub voxels: [u32; 3],
+    /// Device memory of its volume image and skipping structures.
+    pub device_bytes: u64,
+    /// Reading its voxels from the source.
+    pub read_ms: f64,
+    /// Uploading them, with its skipping structures built and uploaded.
+    pub upload_ms: f64,
+    /// Its pass, wall clock (submission to fence).
+    pub render_ms: f64,
+    /// Its pass on the device (timestamps), where the queue has them.
+    pub gpu_ms: Option<f64>,
+    /// Pixels its pass rendered (the rest cannot see its cells).
+    pub pixels: u64,
+}
+
+/// A bricked frame: the image, the samples per pixel and what each brick took.
+#[derive(Debug, Clone)]
+pub struct BrickedFrame {
+    /// The image, the background composited behind the last brick.
+    pub image: Image,
+    /// Samples per pixel, row-major, summed over the bricks.
+    pub sample_counts: Vec<u32>,
+    /// The passes, in visibility order.
+    pub bricks: Vec<BrickReport>,
+    /// The most device memory the frame held at once: the largest brick's
+    /// with the table and the frame's targets.
+    pub peak_device_bytes: u64,
+    /// Dispatch time summed over the passes, where the queue has timestamps.
+    pub gpu_ms: Option<f64>,
+}
+
+/// The module of a bricked pass for `scene` on `gpu`.
+pub fn bricked_variant(gpu: &Gpu, scene: &Scene, source: &dyn VolumeSource) -> RaycastVariant {
+    let mut variant = device_variant(gpu, scene, &Tuning::default());
+    variant.voxel_type = source.grid().voxel_type;
+    variant.bricked = true;
+    variant
+}
+
+/// The limits a brick of `scene` on `gpu` must keep within: the device's
+/// longest 3D image side and, from `budget` (bytes of device memory for the
+/// whole frame), what the table and the frame's targets leave; without a
+/// budget, the device's largest allocation.
+pub fn brick_limits(gpu: &Gpu, scene: &Scene, budget: Option<u64>) -> Result<BrickLimits> {
+    let limits = &gpu.info().limits;
+    let size = [scene.camera.width, scene.camera.height];
+    let fixed = target_bytes(size, std::mem::size_of::<RaycastParams>() as u64)
+        + scene.table().len() as u64 * 16;
+    let max_bytes = match budget {
+        None => limits.max_memory_allocation_size,
+        Some(budget) => budget.checked_sub(fixed).filter(|&b| b > 0).ok_or_else(|| {
+            Error::input(format!(
+                "memory budget {budget} bytes is below the {fixed} bytes the {}x{} frame takes itself (its output image, sample counts, readback and table), before any brick",
+                size[0], size[1]
+            ))
+        })?,
+    };
+    Ok(BrickLimits {
+        max_side: limits.max_image_dimension_3d,
+        max_bytes,
+    })
+}
+
+/// Whether a volume of `source`'s shape needs bricks on `gpu` under `budget`:
+/// it is longer than the device's 3D images or larger than the limits allow.
+pub fn needs_bricks(
+    gpu: &Gpu,
+    scene: &Scene,
+    source: &dyn VolumeSource,
+    budget: Option<u64>,
+) -> Result<bool> {
+    let grid = source.grid();
+    let limits = brick_limits(gpu, scene, budget)?;
+    let voxels = grid.dims.iter().map(|&d| d as u64).product();
+    Ok(grid.dims.iter().any(|&d| d > limits.max_side)
+        || brick_bytes(voxels, grid.voxel_type) > limits.max_bytes)
+}
+
+/// A scene prepared for bricked frames: its partition, pipeline and table
+/// (the bricks' voxels are read and uploaded by each frame).
+pub struct BrickedScene {
+    grid: Grid,
+    sampling: Sampling,
+    projection: Projection,
+    /// The transfer-function table, as bound (the bricks' skipping reads it).
+    table_entries: Vec<[f32; 4]>,
+    partition: Partition,
+    pipeline: Pipeline,
+    table: TableImage,
+    params: RaycastParams,
+    order: Vec<usize>,
+    tuning: Tuning,
+}
+
+impl BrickedScene {
+    /// Partitions `source`'s volume for `gpu` under `budget` (device bytes
+    /// for the whole frame; `None`: the device's limits alone) and builds the
+    /// pipeline and the table for `scene`'s transfer function, camera and
+    /// sampling (its own volume is not used).
+    pub fn new(
+        gpu: &Gpu,
+        scene: &Scene,
+        source: &dyn VolumeSource,
+        budget: Option<u64>,
+    ) -> Result<Self> {
+        let limits = brick_limits(gpu, scene, budget)?;
+        let ghost = Partition::ghost(scene.lighting.is_some());
+        let grid = source.grid();
+        let partition = Partition::new(grid.dims, grid.voxel_type, ghost, limits)?;
+        Self::with_partition(gpu, scene, source, partition)
+    }
+
+    /// `new` with a partition of the caller's.
+    pub fn with_partition(
+        gpu: &Gpu,
+        scene: &Scene,
+        source: &dyn VolumeSource,
+        partition: Partition,
+    ) -> Result<Self> {
+        let grid = source.grid();
+        if partition.dims() != grid.dims {
+            return Err(Error::input("the partition is of another volume"));
+        }
+        if scene.sampling.oversample > MAX_OVERSAMPLE {
+            return Err(Error::input(format!(
+                "oversampling {} exceeds the GPU's {MAX_OVERSAMPLE} (larger N renders with --backend cpu or cpu-f64)",
+                scene.sampling.oversample
+            )));
+        }
+        let params = RaycastParams::with_grid(scene, grid)?;
+        let tuning = Tuning::default();
+        let variant = bricked_variant(gpu, scene, source);
+        let spirv = shader::raycast(variant)?;
+        let spec = spec_constants(scene, tuning.workgroup);
+        let pipeline =
+            gpu.raycast_pipeline(&spirv, &spec, tuning.workgroup, variant.interpolation)?;
+        let table_entries = scene.table();
+        let table = gpu.upload_table(&table_entries)?;
+        let order = partition.visibility_order(&params, scene.camera.projection);
+        Ok(BrickedScene {
+            grid,
+            sampling: scene.sampling,
+            projection: scene.camera.projection,
+            table_entries,
+            partition,
+            pipeline,
+            table,
+            params,
+            order,
+            tuning,
+        })
+    }
+
+    /// The partition.
+    pub fn partition(&self) -> &Partition {
+        &self.partition
+    }
+
+    /// The bricks in the order every ray meets them.
+    pub fn order(&self) -> &[usize] {
+        &self.order
+    }
+
+    /// One frame: each brick read from `source` (the volume `new` was given),
+    /// uploaded with its skipping structures and rendered in a pass of its
+    /// own over the pixels that can see it, front to back; the background
+    /// composited on the host after the last.
+    pub fn frame(&self, gpu: &Gpu, source: &dyn VolumeSource) -> Result<BrickedFrame> {
+        if source.grid() != self.grid {
+            return Err(Error::input(
+                "the source is not the volume the bricked scene was made for",
+            ));
+        }
+        let size = self.params.image_size;
+        let perspective = self.projection == Projection::Perspective;
+        let fixed = target_bytes(size, std::mem::size_of::<RaycastParams>() as u64)
+            + self.table.device_bytes();
+        let mut reports = Vec::with_capacity(self.order.len());
+        let mut last = None;
+        let mut gpu_ms = Some(0.0);
+        let mut peak = 0;
+        for (pass, &index) in self.order.iter().enumerate() {
+            let brick = &self.partition.bricks()[index];
+            let mut clock = std::time::Instant::now();
+            let voxels = source.read_box(brick.origin, brick.size)?;
+            let read_ms = lap(&mut clock);
+            let (params, resident, rect) = self.upload(gpu, brick, &voxels, perspective)?;
+            drop(voxels);
+            let upload_ms = lap(&mut clock);
+            let inputs = FrameInputs {
+                volume: &resident.volume,
+                table: &self.table,
+                empty_space: resident.skipping.as_ref().map(|s| &s.0),
+                clear_cells: resident.skipping.as_ref().map(|s| &s.1),
+            };
+            let plan = FramePlan {
+                tile_rows: u32::MAX,
+                target_ms: None,
+                permute_rows: self.tuning.permute_rows.unwrap_or(gpu.info().is_cpu()),
+                rect,
+                fill: [0.0; 4], // nothing composited yet: premultiplied zero
+                pass: Some(Pass {
+                    first: pass == 0,
+                    last: pass + 1 == self.order.len(),
+                }),
+            };
+            let frame = gpu.dispatch_tiled(
+                &self.pipeline,
+                inputs,
+                bytemuck::bytes_of(&params),
+                size,
+                plan,
+            )?;
+            let render_ms = lap(&mut clock);
+            let device_bytes = resident.device_bytes();
+            peak = peak.max(fixed + device_bytes);
+            gpu_ms = gpu_ms.zip(frame.gpu_ms).map(|(a, b)| a + b);
+            reports.push(BrickReport {
+                index,
+                cells: brick.cells,
+                voxels: brick.size,
+                device_bytes,
+                read_ms,
+                upload_ms,
+                render_ms,
+                gpu_ms: frame.gpu_ms,
+                pixels: rect.pixels(),
+            });
+            last = Some(frame);
+        }
+        let Some(frame) = last else {
+            return Err(Error::input("a partition without bricks"));
+        };
+        // The shader's last step of `march`, once for every pixel: the
+        // background behind what the bricks composited.
+        let bg = self.params.background;
+        let pixels = frame
+            .pixels
+            .iter()
+            .map(|&[r, g, b, a]| {
+                let rest = 1.0 - a;
+                [r + rest * bg[0], g + rest * bg[1], b + rest * bg[2], a]
+            })
+            .collect();
+        Ok(BrickedFrame {
+            image: Image {
+                width: size[0],
+                height: size[1],
+                pixels,
+            },
+            sample_counts: frame.sample_counts,
+            bricks: reports,
+            peak_device_bytes: peak,
+            gpu_ms,
+        })
+    }
+
+    /// Uploads one brick's voxels and (with skipping) its own structures;
+    /// its pass's constants and the pixels that can see it.
+    fn upload(
+        &self,
+        gpu: &Gpu,
+        brick: &Brick,
+        voxels: &Volume,
+        perspective: bool,
+    ) -> Result<(RaycastParams, Resident, PixelRect)> {
+        let mut params = self.params;
+        brick.describe(&mut params);
+        let bytes = voxels.voxels().as_le_bytes();
+        let interpolation = self.sampling.interpolation;
+        let volume =
+            gpu.upload_volume_as(brick.size, voxels.voxel_type(), &bytes, interpolation)?;
+        drop(bytes);
+        let sampling = &self.sampling;
+        let mut skipping = None;
+        let mut grid = None;
+        if sampling.skip_empty {
+            let structures = Skipping::of(voxels, sampling.correction, self.tuning.brick_size)?;
+            let SkipMaps {
+                empty_space,
+                clear_cells,
+            } = structures.build(voxels, &self.table_entries, &mut params);
+            let image = gpu.upload_empty_space(empty_space.dims(), empty_space.distances())?;
+            let cells = gpu.upload_clear_cells(clear_cells.dims(), clear_cells.words())?;
+            skipping = Some((image, cells));
+            grid = Some(empty_space);
+        }
+        let rect = match self.tuning.cull {
+            true => cells_rect(&params, brick.cells, grid.as_ref(), perspective),
+            false => PixelRect::full(params.image_size),
+        };
+        Ok((params, Resident { volume, skipping }, rect))
+    }
+}
+
+/// One brick's images on the device, while its pass renders.
+struct Resident {
+    volume: super::VolumeImage,
+    skipping: Option<(super::EmptySpaceImage, super::ClearCellsImage)>,
+}
+
+impl Resident {
+    fn device_bytes(&self) -> u64 {
+        self.volume.device_bytes()
+            + self
+                .skipping
+                .as_ref()
+                .map_or(0, |(e, c)| e.device_bytes() + c.device_bytes())
+    }
+}
+
+/// Milliseconds since `start`, and restarts it.
+fn lap(start: &mut std::time::Instant) -> f64 {
+    let ms = start.elapsed().as_secs_f64() * 1e3;
+    *start = std::time::Instant::now();
+    ms
+}

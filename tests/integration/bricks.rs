@@ -1,0 +1,187 @@
+//! Bricked renders (src/partition.rs, src/gpu/bricked.rs) against the
+//! unbricked image: the CPU port bit for bit, the GPU within 1e-6 (on
+//! lavapipe bit for bit too), a volume longer than the device's 3D images
+//! against the CPU reference.
+
+use crate::common::{self, scenes};
+use voxcast::gpu::bricked::BrickedScene;
+use voxcast::metrics::difference;
+use voxcast::partition::{BrickLimits, Partition};
+use voxcast::volume::{Volume, Voxels};
+use voxcast::{cpu, gpu, Camera, Correction, Lighting, Projection, Scene, TransferFunction};
+
+/// The bound of a bricked render against the unbricked one: composition
+/// order is the only change, and on devices with the CPU's arithmetic
+/// (lavapipe) not even that moves a bit. 1e-6 leaves room for a device that
+/// fuses the host's background step differently (a few ulp of 1).
+const BRICKED_BOUND: f64 = 1e-6;
+
+/// A partition of `scene`'s volume into at least `bricks` bricks.
+fn partition(scene: &Scene, bricks: usize) -> Partition {
+    let v = &scene.volume;
+    let ghost = Partition::ghost(scene.lighting.is_some());
+    let total: u64 = v.dims().iter().map(|&d| d as u64).product();
+    // The budget halves until the bricks (with their ghosts) are enough.
+    let mut max_bytes = 2 * total * v.voxel_type().size() as u64;
+    loop {
+        let limits = BrickLimits {
+            max_side: 4096,
+            max_bytes,
+        };
+        let p = Partition::new(v.dims(), v.voxel_type(), ghost, limits).unwrap();
+        if p.bricks().len() >= bricks {
+            return p;
+        }
+        max_bytes /= 2;
+    }
+}
+
+/// Every method, N in {1, 5, 16}, both projections, lighting on and off.
+fn cases(base: &Scene) -> Vec<(String, Scene)> {
+    let mut cases = Vec::new();
+    for correction in Correction::ALL {
+        for n in [1, 5, 16] {
+            for projection in [Projection::Perspective, Projection::Orthographic] {
+                for lighting in [None, Some(Lighting::default())] {
+                    let mut scene = base.clone();
+                    scene.sampling.correction = correction;
+                    scene.sampling.oversample = n;
+                    scene.camera.projection = projection;
+                    scene.lighting = lighting;
+                    let label = format!(
+                        "{correction} x{n} {projection:?} {}",
+                        if lighting.is_some() { "lit" } else { "unlit" }
+                    );
+                    cases.push((label, scene));
+                }
+            }
+        }
+    }
+    cases
+}
+
+/// Marschner-Lobb on 33x29x24 voxels (anisotropic), 40x36 pixels.
+fn small_scene() -> Scene {
+    let mut scene = scenes::marschner_lobb_scene(24, 40);
+    let v = voxcast::volume::marschner_lobb(33).unwrap();
+    let cropped = voxcast::volume::VolumeSource::read_box(&v, [0, 2, 5], [33, 29, 24]).unwrap();
+    let spacing = [1.0, 1.25, 1.5];
+    let voxels = cropped.voxels().clone();
+    scene.volume = Volume::new([33, 29, 24], spacing, voxels).unwrap();
+    scene.camera = Camera::orbit(
+        scene.volume.extent(),
+        30.0,
+        45.0,
+        Projection::Perspective,
+        40,
+        36,
+    );
+    scene
+}
+
+/// The CPU port's bricked render equals its unbricked one bit for bit, in
+/// every case, from outside and from inside the volume, with jitter.
+#[test]
+fn cpu_bricks_give_the_unbricked_image_bit_for_bit() {
+    let base = small_scene();
+    let mut all = cases(&base);
+    let mut inside = base.clone();
+    inside.camera.eye = glam::Vec3::new(3.0, -2.0, 1.0); // within the box
+    inside.sampling.jitter = Some(7);
+    all.push(("eye inside, jitter".into(), inside));
+    let mut failures = Vec::new();
+    for (label, scene) in &all {
+        let bricks = partition(scene, 8);
+        let whole = cpu::render::<f32>(scene).unwrap();
+        let bricked = cpu::render_bricked::<f32>(scene, &scene.volume, &bricks).unwrap();
+        if whole.image.pixels != bricked.image.pixels
+            || whole.sample_counts != bricked.sample_counts
+        {
+            let d = difference(&whole.image, &bricked.image).unwrap();
+            failures.push(format!("{label}: {d:?}"));
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+/// The engine in 8 or more bricks on the GPU equals its unbricked render on
+/// the GPU: every method, N in {1, 5, 16}, both projections, lighting on
+/// and off, within BRICKED_BOUND (and on lavapipe with the same samples).
+#[test]
+fn gpu_bricks_give_the_unbricked_image() {
+    let gpu = common::gpu();
+    let lavapipe = common::is_lavapipe(&gpu);
+    let base = scenes::engine(48);
+    let mut failures = Vec::new();
+    let mut worst = (0.0f64, String::new());
+    for (label, scene) in cases(&base) {
+        let bricks = partition(&scene, 8);
+        let whole = gpu::raycast::render(&gpu, &scene).unwrap();
+        let prepared = BrickedScene::with_partition(&gpu, &scene, &scene.volume, bricks).unwrap();
+        let bricked = prepared.frame(&gpu, &scene.volume).unwrap();
+        common::assert_no_validation_errors(&gpu);
+        let d = difference(&whole.image, &bricked.image).unwrap();
+        if d.max() > worst.0 {
+            worst = (d.max(), label.clone());
+        }
+        if d.max() > BRICKED_BOUND {
+            failures.push(format!("{label}: {d:?}"));
+        }
+        if lavapipe && whole.sample_counts != bricked.sample_counts {
+            failures.push(format!("{label}: the sample counts differ"));
+        }
+    }
+    println!("worst bricked difference: {:e} ({})", worst.0, worst.1);
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+/// A volume longer than the device's 3D images (4200 voxels on lavapipe's
+/// 4096) renders in bricks and equals the CPU reference.
+#[test]
+fn a_volume_longer_than_the_device_renders_in_bricks() {
+    let gpu = common::gpu();
+    let max = gpu.info().limits.max_image_dimension_3d;
+    let dims = [max + 104, 16, 16];
+    let count = (dims[0] * dims[1] * dims[2]) as usize;
+    let voxels: Vec<u8> = (0..count)
+        .map(|i| {
+            let (x, y, z) = (
+                i % dims[0] as usize,
+                i / dims[0] as usize % 16,
+                i / (dims[0] as usize * 16),
+            );
+            ((x / 7 + y * 3 + z * 5) % 256) as u8
+        })
+        .collect();
+    let volume = Volume::new(dims, [1.0; 3], Voxels::U8(voxels)).unwrap();
+    let camera = Camera::orbit(
+        volume.extent(),
+        20.0,
+        30.0,
+        Projection::Orthographic,
+        96,
+        32,
+    );
+    let scene = Scene {
+        transfer: TransferFunction::preset("ramp", [0.0, 255.0]).unwrap(),
+        volume,
+        camera,
+        sampling: Default::default(),
+        lighting: None,
+    };
+    assert!(
+        gpu::raycast::render(&gpu, &scene).is_err(),
+        "one image cannot hold it"
+    );
+    let prepared = BrickedScene::new(&gpu, &scene, &scene.volume, None).unwrap();
+    assert!(prepared.partition().bricks().len() >= 2);
+    let bricked = prepared.frame(&gpu, &scene.volume).unwrap();
+    common::assert_no_validation_errors(&gpu);
+    let reference = cpu::render::<f32>(&scene).unwrap();
+    let d = difference(&bricked.image, &reference.image).unwrap();
+    let bound = common::bounds::gpu_against_cpu(&gpu);
+    assert!(
+        d.max() <= bound.max_abs && d.mean() <= bound.mean_abs,
+        "{d:?} against {bound:?}"
+    );
+}
