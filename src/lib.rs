@@ -34,6 +34,6 @@ pub use camera::{Camera, Projection};
 pub use correction::Correction;
 pub use error::{Error, Result};
 pub use image::Image;
-pub use scene::{Interpolation, Lighting, Sampling, Scene};
+pub use scene::{Interpolation, Lighting, Sampling, Scene, Settings};
 pub use transfer::TransferFunction;
 pub use volume::{Volume, VoxelType, Voxels};

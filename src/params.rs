@@ -4,7 +4,7 @@
 
 use bytemuck::{Pod, Zeroable};
 
-use crate::scene::Scene;
+use crate::scene::{Scene, Settings};
 use crate::transfer::TABLE_SIZE;
 use crate::volume::Grid;
 use crate::Result;
@@ -94,12 +94,12 @@ pub struct RaycastParams {
 impl RaycastParams {
     /// The constants for a scene (validated here).
     pub fn new(scene: &Scene) -> Result<Self> {
-        Self::with_grid(scene, scene.volume.grid())
+        Self::with_grid(&scene.settings(), scene.volume.grid())
     }
 
     /// The constants for `scene`'s camera, transfer function and sampling
     /// over a volume of shape `volume` (a bricked render's whole volume).
-    pub fn with_grid(scene: &Scene, volume: Grid) -> Result<Self> {
+    pub fn with_grid(scene: &Settings, volume: Grid) -> Result<Self> {
         scene.validate()?;
         let camera = &scene.camera;
         let basis = camera.basis();

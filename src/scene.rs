@@ -156,45 +156,91 @@ impl Scene {
 
     /// Checks everything a renderer relies on.
     pub fn validate(&self) -> Result<()> {
-        self.camera.validate()?;
-        let s = &self.sampling;
-        // Per-segment corrections keep a segment in a private array.
-        let max = if s.correction.is_per_segment() {
-            MAX_OVERSAMPLE
-        } else {
-            MAX_OVERSAMPLE_PER_SAMPLE
-        };
-        if !(1..=max).contains(&s.oversample) {
-            return Err(Error::input(format!(
-                "oversampling {} is outside 1..={max} for the {} correction",
-                s.oversample, s.correction
-            )));
-        }
-        if let Some(l) = &self.lighting {
-            let coefficients = [l.ambient, l.diffuse, l.specular];
-            if coefficients.iter().any(|c| !(c.is_finite() && *c >= 0.0))
-                || !(l.shininess.is_finite() && l.shininess > 0.0)
-            {
-                return Err(Error::input(format!(
-                    "lighting coefficients must be finite and non-negative and the shininess positive, got {l:?}"
-                )));
-            }
-        }
-        if !(s.termination > 0.0 && s.termination.is_finite()) {
-            return Err(Error::input(format!(
-                "early-termination opacity {} must be positive (above 1 turns it off)",
-                s.termination
-            )));
-        }
-        Ok(())
+        validate(&self.camera, &self.sampling, self.lighting.as_ref())
     }
 
     /// The transfer-function table the renderers use: pre-corrected for a
     /// method baked into it (`table`), plain otherwise.
     pub fn table(&self) -> Vec<[f32; 4]> {
-        match self.sampling.correction.is_baked() {
-            true => self.transfer.corrected_table(self.sampling.oversample),
-            false => self.transfer.table(),
+        table(&self.transfer, &self.sampling)
+    }
+
+    /// Everything but the volume.
+    pub fn settings(&self) -> Settings {
+        Settings {
+            transfer: self.transfer.clone(),
+            camera: self.camera.clone(),
+            sampling: self.sampling,
+            lighting: self.lighting,
         }
+    }
+}
+
+/// Everything a frame depends on but the voxels: what a bricked render
+/// (`crate::partition`) takes beside a volume it reads a brick at a time.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Settings {
+    /// Colour and opacity per value.
+    pub transfer: TransferFunction,
+    /// The camera and its film.
+    pub camera: Camera,
+    /// N, correction, early termination, jitter.
+    pub sampling: Sampling,
+    /// Shading; `None` composites the transfer function's colours as they are.
+    pub lighting: Option<Lighting>,
+}
+
+impl Settings {
+    /// Checks everything a renderer relies on (`Scene::validate`).
+    pub fn validate(&self) -> Result<()> {
+        validate(&self.camera, &self.sampling, self.lighting.as_ref())
+    }
+
+    /// The transfer-function table the renderers use (`Scene::table`).
+    pub fn table(&self) -> Vec<[f32; 4]> {
+        table(&self.transfer, &self.sampling)
+    }
+}
+
+/// Checks a scene's camera, sampling and lighting.
+fn validate(camera: &Camera, s: &Sampling, lighting: Option<&Lighting>) -> Result<()> {
+    camera.validate()?;
+    // Per-segment corrections keep a segment in a private array.
+    let max = if s.correction.is_per_segment() {
+        MAX_OVERSAMPLE
+    } else {
+        MAX_OVERSAMPLE_PER_SAMPLE
+    };
+    if !(1..=max).contains(&s.oversample) {
+        return Err(Error::input(format!(
+            "oversampling {} is outside 1..={max} for the {} correction",
+            s.oversample, s.correction
+        )));
+    }
+    if let Some(l) = lighting {
+        let coefficients = [l.ambient, l.diffuse, l.specular];
+        if coefficients.iter().any(|c| !(c.is_finite() && *c >= 0.0))
+            || !(l.shininess.is_finite() && l.shininess > 0.0)
+        {
+            return Err(Error::input(format!(
+                    "lighting coefficients must be finite and non-negative and the shininess positive, got {l:?}"
+                )));
+        }
+    }
+    if !(s.termination > 0.0 && s.termination.is_finite()) {
+        return Err(Error::input(format!(
+            "early-termination opacity {} must be positive (above 1 turns it off)",
+            s.termination
+        )));
+    }
+    Ok(())
+}
+
+/// The table of `transfer` for `sampling`: pre-corrected for a method baked
+/// into it (`table`), plain otherwise.
+fn table(transfer: &TransferFunction, sampling: &Sampling) -> Vec<[f32; 4]> {
+    match sampling.correction.is_baked() {
+        true => transfer.corrected_table(sampling.oversample),
+        false => transfer.table(),
     }
 }

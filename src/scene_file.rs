@@ -34,11 +34,13 @@ use crate::camera::{Camera, Projection};
 use crate::correction::Correction;
 use crate::paraview;
 use crate::scene::{
-    Interpolation, Lighting, Sampling, Scene, DEFAULT_AZIMUTH, DEFAULT_ELEVATION,
+    Interpolation, Lighting, Sampling, Scene, Settings, DEFAULT_AZIMUTH, DEFAULT_ELEVATION,
     DEFAULT_IMAGE_SIZE, DEFAULT_VOLUME_SIDE,
 };
 use crate::transfer::TransferFunction;
-use crate::volume::{marschner_lobb, read_volume, RawLayout, Volume, VoxelType};
+use crate::volume::{
+    marschner_lobb, read_volume, Grid, RawLayout, Volume, VolumeFile, VolumeSource, VoxelType,
+};
 use crate::{Error, Result};
 
 /// The largest scene file voxcast reads (scene files are a few hundred bytes).
@@ -87,6 +89,30 @@ pub struct VolumeSection {
     /// Raw values at the transfer function's ends (default: the data's range;
     /// the built-in signal: [0, 1] in its type's units).
     pub window: Option<[f64; 2]>,
+    /// Device memory per process, bytes or a size with units ("256MiB"):
+    /// the volume renders in bricks that fit it, read from its file a brick
+    /// at a time (src/partition.rs).
+    pub memory_budget: Option<MemoryBudget>,
+}
+
+/// `memory_budget`: a number of bytes, or a size with units.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(untagged)]
+pub enum MemoryBudget {
+    /// Bytes.
+    Bytes(u64),
+    /// "256MiB", "1 GiB", "4096".
+    Size(String),
+}
+
+impl MemoryBudget {
+    /// Bytes.
+    pub fn bytes(&self) -> Result<u64> {
+        match self {
+            MemoryBudget::Bytes(b) => Ok(*b),
+            MemoryBudget::Size(text) => crate::partition::parse_budget(text),
+        }
+    }
 }
 
 /// `[transfer]`: exactly one way of giving the transfer function.
@@ -248,7 +274,7 @@ impl SceneFile {
         if v.path.is_some() || v.marschner_lobb_size.is_some() {
             self.volume = VolumeSection::default();
         }
-        take!(volume: path, dims, voxel_type, spacing, big_endian, marschner_lobb_size, window);
+        take!(volume: path, dims, voxel_type, spacing, big_endian, marschner_lobb_size, window, memory_budget);
         if over.transfer != TransferSection::default() {
             self.transfer = over.transfer;
         }
@@ -290,12 +316,56 @@ impl SceneFile {
     /// Builds and validates the scene (reads the volume and any preset file).
     pub fn build(&self, defaults: Defaults) -> Result<Scene> {
         let (volume, default_window) = self.volume()?;
+        let settings = self.settings(defaults, volume.grid(), || Ok(default_window))?;
+        Ok(Scene {
+            volume,
+            transfer: settings.transfer,
+            camera: settings.camera,
+            sampling: settings.sampling,
+            lighting: settings.lighting,
+        })
+    }
+
+    /// The memory budget, in bytes, where one is given.
+    pub fn memory_budget(&self) -> Result<Option<u64>> {
+        self.volume
+            .memory_budget
+            .as_ref()
+            .map(MemoryBudget::bytes)
+            .transpose()
+    }
+
+    /// The volume file opened for reading a brick at a time, and the
+    /// scene's settings for it (its default window from one pass over the
+    /// file, where none is given); `None` for the built-in volume, which
+    /// has no file.
+    pub fn build_streamed(&self, defaults: Defaults) -> Result<Option<(VolumeFile, Settings)>> {
+        let Some(path) = &self.volume.path else {
+            return Ok(None);
+        };
+        let file = VolumeFile::open(path, self.raw_layout(path)?.as_ref())?;
+        let settings = self.settings(defaults, file.grid(), || {
+            let (lo, hi) = file.range()?;
+            Ok(usable_window(lo, hi))
+        })?;
+        Ok(Some((file, settings)))
+    }
+
+    /// Everything but the voxels, for a volume of shape `grid` whose
+    /// default window `default_window` gives (called only where no window
+    /// is set).
+    fn settings(
+        &self,
+        defaults: Defaults,
+        grid: Grid,
+        default_window: impl FnOnce() -> Result<[f64; 2]>,
+    ) -> Result<Settings> {
         let window = match self.volume.window {
             Some(window) => window,
-            None => default_window,
+            None => default_window()?,
         };
         let transfer = self.transfer(window, self.volume.path.is_none())?;
-        let camera = self.camera(&volume, defaults)?;
+        let camera = self.camera(grid.extent(), defaults)?;
         let sampling = self.sampling(defaults)?;
         let lighting = match &self.lighting {
             Some(l) if l.enabled != Some(false) => {
@@ -309,15 +379,35 @@ impl SceneFile {
             }
             _ => None,
         };
-        let scene = Scene {
-            volume,
+        let settings = Settings {
             transfer,
             camera,
             sampling,
             lighting,
         };
-        scene.validate()?;
-        Ok(scene)
+        settings.validate()?;
+        Ok(settings)
+    }
+
+    /// A raw volume's layout from the section's keys; `None` for NRRD files,
+    /// which describe themselves.
+    fn raw_layout(&self, path: &Path) -> Result<Option<RawLayout>> {
+        let v = &self.volume;
+        let voxel_type: Option<VoxelType> = v.voxel_type.as_deref().map(str::parse).transpose()?;
+        match (v.dims, voxel_type) {
+            (Some(dims), Some(voxel_type)) => Ok(Some(RawLayout {
+                dims,
+                voxel_type,
+                spacing: v.spacing.unwrap_or([1.0; 3]),
+                big_endian: v.big_endian.unwrap_or(false),
+            })),
+            (None, None) if v.spacing.is_none() && v.big_endian.is_none() => Ok(None),
+            _ => Err(Error::input(format!(
+                "{}: a raw volume needs both its dims (--dims XxYxZ) and its type (--type uint8|uint16|int8|int16|float32); \
+                 a NRRD file describes itself",
+                path.display()
+            ))),
+        }
     }
 
     /// The volume and its default window.
@@ -342,27 +432,9 @@ impl SceneFile {
                 "give either a volume path or the built-in volume's size, not both",
             ));
         }
-        let raw = match (v.dims, voxel_type) {
-            (Some(dims), Some(voxel_type)) => Some(RawLayout {
-                dims,
-                voxel_type,
-                spacing: v.spacing.unwrap_or([1.0; 3]),
-                big_endian: v.big_endian.unwrap_or(false),
-            }),
-            (None, None) if v.spacing.is_none() && v.big_endian.is_none() => None,
-            _ => {
-                return Err(Error::input(format!(
-                    "{}: a raw volume needs both its dims (--dims XxYxZ) and its type (--type uint8|uint16|int8|int16|float32); \
-                     a NRRD file describes itself",
-                    path.display()
-                )))
-            }
-        };
-        let volume = read_volume(path, raw.as_ref())?;
+        let volume = read_volume(path, self.raw_layout(path)?.as_ref())?;
         let (lo, hi) = volume.voxels().range();
-        // A constant volume still gets a usable window.
-        let window = if hi > lo { [lo, hi] } else { [lo, lo + 1.0] };
-        Ok((volume, window))
+        Ok((volume, usable_window(lo, hi)))
     }
 
     fn transfer(&self, window: [f64; 2], built_in: bool) -> Result<TransferFunction> {
@@ -405,7 +477,7 @@ impl SceneFile {
         }
     }
 
-    fn camera(&self, volume: &Volume, defaults: Defaults) -> Result<Camera> {
+    fn camera(&self, extent: [f32; 3], defaults: Defaults) -> Result<Camera> {
         let c = &self.camera;
         let projection = match c.projection.as_deref() {
             None | Some("perspective") => Projection::Perspective,
@@ -419,7 +491,7 @@ impl SceneFile {
         let [width, height] = c.size.unwrap_or(defaults.size);
         let orbit = c.azimuth.is_some() || c.elevation.is_some() || c.distance.is_some();
         let mut camera = Camera::orbit(
-            volume.extent(),
+            extent,
             c.azimuth.unwrap_or(DEFAULT_AZIMUTH),
             c.elevation.unwrap_or(DEFAULT_ELEVATION),
             projection,
@@ -509,6 +581,16 @@ impl SceneFile {
             skip_empty: s.skip_empty.unwrap_or(true),
             interpolation,
         })
+    }
+}
+
+/// A volume's default window, its value range: a constant volume still
+/// gets a usable one.
+fn usable_window(lo: f64, hi: f64) -> [f64; 2] {
+    if hi > lo {
+        [lo, hi]
+    } else {
+        [lo, lo + 1.0]
     }
 }
 

@@ -8,6 +8,7 @@ macro_rules! out {
     };
 }
 
+mod bricked;
 mod check;
 mod scaling;
 mod scene_args;
@@ -24,7 +25,8 @@ use serde_json::json;
 
 use scene_args::SceneArgs;
 use voxcast::gpu::{self, DeviceSelector, Gpu, GpuOptions};
-use voxcast::{cpu, metrics, Scene};
+use voxcast::volume::Grid;
+use voxcast::{cpu, metrics, Scene, Settings};
 
 /// Headless Vulkan volume ray caster with oversampling and opacity correction.
 #[derive(Parser)]
@@ -255,6 +257,9 @@ pub(crate) fn check_validation(gpu: &Gpu) -> Result<()> {
 
 fn render(args: RenderArgs) -> Result<ExitCode> {
     let file = args.scene.file()?;
+    if let Some(budget) = file.memory_budget()? {
+        return bricked::render(&args, bricked::Source::File(Box::new(file)), Some(budget));
+    }
     // Named in errors that come after the volume is read (a device limit).
     let volume_name = file.volume.path.as_ref().map_or_else(
         || "the built-in volume".to_string(),
@@ -281,6 +286,12 @@ fn render(args: RenderArgs) -> Result<ExitCode> {
     let (image, samples, device_bytes, device) = match args.backend {
         Backend::Gpu => {
             let gpu = args.device.open()?;
+            let settings = scene.settings();
+            if !args.probe && gpu::bricked::needs_bricks(&gpu, &settings, &scene.volume, None)? {
+                // Longer than the device's 3D images, or past one allocation.
+                drop(gpu);
+                return bricked::render(&args, bricked::Source::Loaded(scene), None);
+            }
             let prepare_started = Instant::now();
             let tuning = gpu::raycast::Tuning {
                 cull: !args.no_cull,
@@ -681,12 +692,16 @@ fn devices(args: DevicesArgs) -> Result<ExitCode> {
 
 /// The scene's settings as reported in JSON.
 pub(crate) fn settings_json(scene: &Scene) -> serde_json::Value {
-    let v = &scene.volume;
+    settings_json_of(&scene.settings(), scene.volume.grid())
+}
+
+/// `settings_json` of `scene` over a volume of shape `v`.
+pub(crate) fn settings_json_of(scene: &Settings, v: Grid) -> serde_json::Value {
     let c = &scene.camera;
     json!({
-        "volume_dims": v.dims(),
-        "voxel_type": v.voxel_type().name(),
-        "spacing": v.spacing(),
+        "volume_dims": v.dims,
+        "voxel_type": v.voxel_type.name(),
+        "spacing": v.spacing,
         "window": scene.transfer.window,
         "projection": c.projection,
         "size": [c.width, c.height],

@@ -8,8 +8,8 @@ use anyhow::{bail, Context, Result};
 use clap::Args;
 
 use voxcast::scene_file::{
-    CameraSection, Defaults, LightingSection, SamplingSection, SceneFile, TransferSection,
-    VolumeSection,
+    CameraSection, Defaults, LightingSection, MemoryBudget, SamplingSection, SceneFile,
+    TransferSection, VolumeSection,
 };
 use voxcast::{Correction, Interpolation, Projection, Scene};
 
@@ -55,6 +55,10 @@ pub struct SceneArgs {
     /// Raw values mapped to the transfer function's ends (default: the data's range).
     #[arg(long, value_name = "LO,HI", allow_hyphen_values = true)]
     window: Option<String>,
+    /// Device memory per process (bytes, or with KiB, MiB, GiB): the volume
+    /// renders in bricks that fit, read from its file a brick at a time.
+    #[arg(long, value_name = "SIZE")]
+    memory_budget: Option<String>,
     /// Camera projection [default: perspective].
     #[arg(long, value_enum)]
     projection: Option<Projection>,
@@ -175,6 +179,7 @@ impl SceneArgs {
                     .as_deref()
                     .map(|t| parse_list(t, ',', "--window"))
                     .transpose()?,
+                memory_budget: self.memory_budget.clone().map(MemoryBudget::Size),
             },
             transfer: TransferSection {
                 preset: self.tf.clone().filter(|t| !t.contains(':')),

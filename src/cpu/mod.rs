@@ -10,7 +10,7 @@ use crate::camera::Projection;
 use crate::image::Image;
 use crate::params::RaycastParams;
 use crate::partition::{Brick, Partition};
-use crate::scene::Scene;
+use crate::scene::{Scene, Settings};
 use crate::skip::{ClearCells, Skipping, BRICK_SIZE};
 use crate::volume::{Volume, VolumeSource};
 use crate::Result;
@@ -64,7 +64,7 @@ impl<R: Real> Bound<R> {
         }
         Ok(Bound {
             params: Params::of(&constants),
-            spec: Spec::of(scene),
+            spec: Spec::of(&scene.settings()),
             volume: voxels.map_normalised(0..voxels.len(), R::of),
             table: table.iter().map(|e| e.map(R::of)).collect(),
             empty_space,
@@ -95,7 +95,7 @@ impl<R: Real> Bound<R> {
     /// volume's shape `params` were made for: `voxels`, the brick's, bound
     /// as the BRICKED shader binds them, with skipping structures of their own.
     pub fn for_brick(
-        scene: &Scene,
+        scene: &Settings,
         params: &RaycastParams,
         brick: &Brick,
         voxels: &Volume,
@@ -152,8 +152,8 @@ impl<R: Real> Bound<R> {
 }
 
 impl Spec {
-    /// The variant of an unbricked `scene`.
-    fn of(scene: &Scene) -> Spec {
+    /// The variant of an unbricked frame of `scene`.
+    fn of(scene: &Settings) -> Spec {
         Spec {
             oversample: scene.sampling.oversample as usize,
             correction: scene.sampling.correction,
@@ -173,7 +173,7 @@ impl Spec {
 /// render): the image of the whole volume, with at most one brick's voxels
 /// in memory.
 pub fn render_bricked<R: Real>(
-    scene: &Scene,
+    scene: &Settings,
     source: &dyn VolumeSource,
     partition: &Partition,
 ) -> Result<CpuFrame> {

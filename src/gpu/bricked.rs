@@ -6,14 +6,14 @@
 //! volume's segments, each brick composites those it owns, and the passes
 //! run in the order the ray meets them.
 
-use super::raycast::{device_variant, spec_constants, Tuning};
+use super::raycast::{device_variant_of, spec_constants_of, variant_of, Tuning};
 use super::{target_bytes, FrameInputs, FramePlan, Gpu, Pass, Pipeline, TableImage};
 use crate::camera::Projection;
 use crate::correction::MAX_OVERSAMPLE;
 use crate::image::Image;
 use crate::params::RaycastParams;
 use crate::partition::{brick_bytes, Brick, BrickLimits, Partition};
-use crate::scene::{Sampling, Scene};
+use crate::scene::{Sampling, Settings};
 use crate::shader::{self, RaycastVariant};
 use crate::skip::screen_rect::cells_rect;
 use crate::skip::{PixelRect, SkipMaps, Skipping};
@@ -59,19 +59,20 @@ pub struct BrickedFrame {
     pub gpu_ms: Option<f64>,
 }
 
-/// The module of a bricked pass for `scene` on `gpu`.
-pub fn bricked_variant(gpu: &Gpu, scene: &Scene, source: &dyn VolumeSource) -> RaycastVariant {
-    let mut variant = device_variant(gpu, scene, &Tuning::default());
-    variant.voxel_type = source.grid().voxel_type;
-    variant.bricked = true;
-    variant
+/// The module of a bricked pass for `scene` on `gpu` over `source`.
+pub fn bricked_variant(gpu: &Gpu, scene: &Settings, source: &dyn VolumeSource) -> RaycastVariant {
+    let base = variant_of(scene, source.grid().voxel_type);
+    RaycastVariant {
+        bricked: true,
+        ..device_variant_of(gpu, base, &Tuning::default())
+    }
 }
 
 /// The limits a brick of `scene` on `gpu` must keep within: the device's
 /// longest 3D image side and, from `budget` (bytes of device memory for the
 /// whole frame), what the table and the frame's targets leave; without a
 /// budget, the device's largest allocation.
-pub fn brick_limits(gpu: &Gpu, scene: &Scene, budget: Option<u64>) -> Result<BrickLimits> {
+pub fn brick_limits(gpu: &Gpu, scene: &Settings, budget: Option<u64>) -> Result<BrickLimits> {
     let limits = &gpu.info().limits;
     let size = [scene.camera.width, scene.camera.height];
     let fixed = target_bytes(size, std::mem::size_of::<RaycastParams>() as u64)
@@ -95,7 +96,7 @@ pub fn brick_limits(gpu: &Gpu, scene: &Scene, budget: Option<u64>) -> Result<Bri
 /// it is longer than the device's 3D images or larger than the limits allow.
 pub fn needs_bricks(
     gpu: &Gpu,
-    scene: &Scene,
+    scene: &Settings,
     source: &dyn VolumeSource,
     budget: Option<u64>,
 ) -> Result<bool> {
@@ -129,7 +130,7 @@ impl BrickedScene {
     /// sampling (its own volume is not used).
     pub fn new(
         gpu: &Gpu,
-        scene: &Scene,
+        scene: &Settings,
         source: &dyn VolumeSource,
         budget: Option<u64>,
     ) -> Result<Self> {
@@ -143,7 +144,7 @@ impl BrickedScene {
     /// `new` with a partition of the caller's.
     pub fn with_partition(
         gpu: &Gpu,
-        scene: &Scene,
+        scene: &Settings,
         source: &dyn VolumeSource,
         partition: Partition,
     ) -> Result<Self> {
@@ -161,7 +162,7 @@ impl BrickedScene {
         let tuning = Tuning::default();
         let variant = bricked_variant(gpu, scene, source);
         let spirv = shader::raycast(variant)?;
-        let spec = spec_constants(scene, tuning.workgroup);
+        let spec = spec_constants_of(scene, tuning.workgroup);
         let pipeline =
             gpu.raycast_pipeline(&spirv, &spec, tuning.workgroup, variant.interpolation)?;
         let table_entries = scene.table();

@@ -13,11 +13,12 @@ use crate::camera::Projection;
 use crate::correction::{Correction, MAX_OVERSAMPLE};
 use crate::image::Image;
 use crate::params::RaycastParams;
-use crate::scene::Scene;
+use crate::scene::{Scene, Settings};
 use crate::shader::{self, RaycastVariant};
 use crate::skip::bricks::OpaqueEntries;
 use crate::skip::screen_rect::rendered_rect;
 use crate::skip::{EmptySpace, PixelRect, SkipMaps, Skipping, BRICK_SIZE};
+use crate::volume::VoxelType;
 use crate::{Error, Result};
 
 /// Workgroup shape (pixels), chosen by measurement on lavapipe (README,
@@ -54,21 +55,27 @@ pub enum Submissions {
 
 /// The module a scene needs: only the features it uses are compiled in.
 pub fn variant(scene: &Scene) -> RaycastVariant {
+    variant_of(&scene.settings(), scene.volume.voxel_type())
+}
+
+/// The module `settings` need over a volume of `voxel_type`.
+pub fn variant_of(settings: &Settings, voxel_type: VoxelType) -> RaycastVariant {
+    let sampling = &settings.sampling;
     // At N = 1 every correction is the identity (bit for bit, tested): the
     // `none` module does the same work without a per-segment method's
     // bookkeeping (measured 1.7x the frame time of `none` at x1).
-    let correction = match scene.sampling.oversample {
+    let correction = match sampling.oversample {
         1 => Correction::None,
-        _ => scene.sampling.correction,
+        _ => sampling.correction,
     };
     RaycastVariant {
-        voxel_type: scene.volume.voxel_type(),
+        voxel_type,
         correction,
-        lighting: scene.lighting.is_some(),
-        jitter: scene.sampling.jitter.is_some(),
-        skip_empty: scene.sampling.skip_empty,
+        lighting: settings.lighting.is_some(),
+        jitter: sampling.jitter.is_some(),
+        skip_empty: sampling.skip_empty,
         probe: false,
-        interpolation: scene.sampling.interpolation,
+        interpolation: sampling.interpolation,
         compact_segments: false,
         bricked: false,
     }
@@ -88,7 +95,11 @@ pub enum Rebuild {
 /// The module a scene needs on `gpu` with `tuning`: `variant`, with
 /// compact segments where the tuning or the device asks for them.
 pub fn device_variant(gpu: &Gpu, scene: &Scene, tuning: &Tuning) -> RaycastVariant {
-    let base = variant(scene);
+    device_variant_of(gpu, variant(scene), tuning)
+}
+
+/// `base` on `gpu` with `tuning` (see `device_variant`).
+pub fn device_variant_of(gpu: &Gpu, base: RaycastVariant, tuning: &Tuning) -> RaycastVariant {
     let compact = tuning.compact_segments.unwrap_or(!gpu.info().is_cpu());
     RaycastVariant {
         compact_segments: compact && base.correction.is_per_segment(),
@@ -108,11 +119,16 @@ fn perspective(scene: &Scene) -> bool {
 /// The specialization constants of a scene's pipeline with a workgroup shape
 /// (`WORKGROUP` unless a `Tuning` says otherwise).
 pub fn spec_constants(scene: &Scene, workgroup: [u32; 2]) -> Vec<(u32, u32)> {
-    let perspective = perspective(scene);
+    spec_constants_of(&scene.settings(), workgroup)
+}
+
+/// `spec_constants` of `settings`.
+pub fn spec_constants_of(settings: &Settings, workgroup: [u32; 2]) -> Vec<(u32, u32)> {
+    let perspective = settings.camera.projection == Projection::Perspective;
     vec![
         (SpecId::WorkgroupX as u32, workgroup[0]),
         (SpecId::WorkgroupY as u32, workgroup[1]),
-        (SpecId::Oversample as u32, scene.sampling.oversample),
+        (SpecId::Oversample as u32, settings.sampling.oversample),
         (SpecId::Perspective as u32, perspective as u32),
     ]
 }

@@ -42,11 +42,13 @@ impl VoxelType {
 mod nrrd;
 mod raw;
 mod source;
+mod stream;
 mod synthetic;
 
 pub use nrrd::{read_nrrd, read_nrrd_bytes};
 pub use raw::{read_raw, RawLayout};
 pub use source::{Grid, VolumeSource};
+pub use stream::{cache_dir, VolumeFile};
 pub use synthetic::{marschner_lobb, marschner_lobb_as, marschner_lobb_value};
 
 use crate::{Error, Result};

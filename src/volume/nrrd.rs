@@ -150,6 +150,139 @@ fn read_from<R: BufRead + Seek>(
     Volume::new(header.dims, header.spacing, voxels).map_err(|e| bad(e.to_string()))
 }
 
+/// Where a NRRD file's voxels lie, for reading them a brick at a time
+/// (`super::stream`) instead of all at once.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct Located {
+    pub dims: [u32; 3],
+    pub voxel_type: VoxelType,
+    pub spacing: [f32; 3],
+    pub big_endian: bool,
+    /// The file that holds the voxels (the header's own, or its data file),
+    /// and its name in messages.
+    pub data_path: std::path::PathBuf,
+    pub label: String,
+    /// Raw: the byte where the voxels start. Gzip: where the compressed
+    /// stream starts (after any line skip); the byte skip applies to the
+    /// decompressed stream.
+    pub start: u64,
+    pub gzip: Option<u64>,
+}
+
+/// Reads a NRRD header and finds its voxels without reading them: the
+/// checks of `read_nrrd` on the header and on the data's size (raw data
+/// must be exactly as long as the header says; gzip data is checked when it
+/// is decompressed).
+pub(crate) fn locate(path: &Path) -> Result<Located> {
+    let shown = path.display().to_string();
+    let bad = |e: String| Error::input(format!("{shown}: {e}"));
+    let mut head = Vec::new();
+    open_regular(path, &shown)?
+        .take(HEADER_CAP as u64 + 1)
+        .read_to_end(&mut head)
+        .map_err(|source| io_error(&shown, source))?;
+    let (text, data_start) = split_header(&head).map_err(bad)?;
+    let header = parse_header(&text).map_err(bad)?;
+    let count = checked_voxel_count(header.dims).map_err(|e| bad(e.to_string()))?;
+    let expected = count * header.voxel_type.size() as u64;
+    let (data_path, label, start) = match (&header.data_file, data_start) {
+        (Some(name), _) => {
+            let data_path = path.parent().unwrap_or(Path::new(".")).join(name);
+            let label = format!("{shown}: data file {}", data_path.display());
+            (data_path, label, 0)
+        }
+        (None, Some(start)) => (path.to_path_buf(), shown.clone(), start as u64),
+        (None, None) => {
+            return Err(bad(
+                "the header ends without the blank line that starts attached data, and names no 'data file'".into(),
+            ))
+        }
+    };
+    let mut data = BufReader::new(open_regular(&data_path, &label)?);
+    let io = |source| io_error(&label, source);
+    let file_len = data.seek(SeekFrom::End(0)).map_err(io)?;
+    data.seek(SeekFrom::Start(start)).map_err(io)?;
+    let mut pos = start;
+    for _ in 0..header.line_skip {
+        let skipped = data.skip_until(b'\n').map_err(io)?;
+        if skipped == 0 {
+            return Err(Error::input(format!(
+                "{label}: 'line skip: {}' goes past the end of the file",
+                header.line_skip
+            )));
+        }
+        pos += skipped as u64;
+    }
+    let (start, gzip) = match header.encoding {
+        Encoding::Gzip => (pos, Some(header.byte_skip as u64)),
+        Encoding::Raw => {
+            let (data_start, held) = match header.byte_skip {
+                -1 => (
+                    file_len.saturating_sub(expected),
+                    file_len.saturating_sub(pos),
+                ),
+                skip => {
+                    let s = pos.saturating_add(skip as u64);
+                    (s, file_len.saturating_sub(s))
+                }
+            };
+            if held < expected || (held > expected && header.byte_skip != -1) {
+                return Err(Error::input(format!(
+                    "{label}: header claims {expected} bytes of voxels, file holds {held}"
+                )));
+            }
+            (data_start, None)
+        }
+    };
+    Ok(Located {
+        dims: header.dims,
+        voxel_type: header.voxel_type,
+        spacing: header.spacing,
+        big_endian: header.big_endian,
+        data_path,
+        label,
+        start,
+        gzip,
+    })
+}
+
+/// Decompresses `located`'s gzip data (at most `expected` bytes after the
+/// byte skip) into `out`, checking that the stream holds exactly that many.
+pub(crate) fn decompress_into(
+    located: &Located,
+    expected: u64,
+    out: &mut impl io::Write,
+) -> Result<()> {
+    let label = &located.label;
+    let skip = located.gzip.unwrap_or(0);
+    let mut file = BufReader::new(open_regular(&located.data_path, label)?);
+    file.seek(SeekFrom::Start(located.start))
+        .map_err(|source| io_error(label, source))?;
+    let mut gz = GzipMembers::new(file);
+    let skipped = io::copy(&mut (&mut gz).take(skip), &mut io::sink())
+        .map_err(|e| gzip_error(label, e, "while skipping 'byte skip'"))?;
+    if skipped < skip {
+        return Err(Error::input(format!(
+            "{label}: gzip data is truncated: 'byte skip: {skip}' goes past the end of the stream"
+        )));
+    }
+    let copied = io::copy(&mut (&mut gz).take(expected), out)
+        .map_err(|e| gzip_error(label, e, "while decompressing"))?;
+    if copied < expected {
+        return Err(Error::input(format!(
+            "{label}: gzip data is truncated: header claims {expected} bytes, the stream holds {copied}"
+        )));
+    }
+    let mut more = [0u8; 1];
+    match gz.read(&mut more) {
+        Ok(0) => Ok(()),
+        Ok(_) => Err(Error::input(format!(
+            "{label}: the gzip stream holds more data than the header claims ({expected} bytes)"
+        ))),
+        Err(e) => Err(gzip_error(label, e, "at the end of the stream")),
+    }
+}
+
 /// A header value as shown in a message: at most 60 characters, with
 /// control characters, non-ASCII ones and the replacement character of an
 /// invalid byte escaped, so a binary or endless line stays readable; a value

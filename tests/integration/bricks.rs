@@ -93,7 +93,8 @@ fn cpu_bricks_give_the_unbricked_image_bit_for_bit() {
     for (label, scene) in &all {
         let bricks = partition(scene, 8);
         let whole = cpu::render::<f32>(scene).unwrap();
-        let bricked = cpu::render_bricked::<f32>(scene, &scene.volume, &bricks).unwrap();
+        let bricked =
+            cpu::render_bricked::<f32>(&scene.settings(), &scene.volume, &bricks).unwrap();
         if whole.image.pixels != bricked.image.pixels
             || whole.sample_counts != bricked.sample_counts
         {
@@ -117,7 +118,8 @@ fn gpu_bricks_give_the_unbricked_image() {
     for (label, scene) in cases(&base) {
         let bricks = partition(&scene, 8);
         let whole = gpu::raycast::render(&gpu, &scene).unwrap();
-        let prepared = BrickedScene::with_partition(&gpu, &scene, &scene.volume, bricks).unwrap();
+        let prepared =
+            BrickedScene::with_partition(&gpu, &scene.settings(), &scene.volume, bricks).unwrap();
         let bricked = prepared.frame(&gpu, &scene.volume).unwrap();
         common::assert_no_validation_errors(&gpu);
         let d = difference(&whole.image, &bricked.image).unwrap();
@@ -173,7 +175,7 @@ fn a_volume_longer_than_the_device_renders_in_bricks() {
         gpu::raycast::render(&gpu, &scene).is_err(),
         "one image cannot hold it"
     );
-    let prepared = BrickedScene::new(&gpu, &scene, &scene.volume, None).unwrap();
+    let prepared = BrickedScene::new(&gpu, &scene.settings(), &scene.volume, None).unwrap();
     assert!(prepared.partition().bricks().len() >= 2);
     let bricked = prepared.frame(&gpu, &scene.volume).unwrap();
     common::assert_no_validation_errors(&gpu);
