@@ -25,12 +25,16 @@
 
 use crate::camera::Projection;
 use crate::params::RaycastParams;
-use crate::volume::VoxelType;
 use crate::{Error, Result};
 
 /// The fewest cells a brick keeps along an axis that is split: smaller
 /// bricks would hold more ghost voxels than their own.
 pub const MIN_BRICK_CELLS: u32 = 8;
+
+/// The most bricks a partition makes: past it a budget is too small for
+/// the volume to be worth the passes (each pass costs a submission and a
+/// read of every pixel it covers).
+pub const MAX_BRICKS: usize = 4096;
 
 /// One brick: the cells whose segments it owns, and the voxels it holds.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
@@ -80,13 +84,8 @@ pub struct BrickLimits {
     pub max_bytes: u64,
 }
 
-/// The device memory a brick of `voxels` voxels of `voxel_type` takes with
-/// its empty-space skipping: its image, and the clear-cell bits (an eighth
-/// of a byte per cell) and the empty-space grid (a byte per 512 cells),
-/// bounded by the voxel count.
-pub fn brick_bytes(voxels: u64, voxel_type: VoxelType) -> u64 {
-    voxels * voxel_type.size() as u64 + voxels.div_ceil(8) + voxels.div_ceil(512)
-}
+/// The memory a brick of `size` voxels takes, as a renderer counts it.
+pub type BrickBytes<'a> = &'a dyn Fn([u32; 3]) -> Result<u64>;
 
 /// A volume's cells split into bricks.
 #[derive(Debug, Clone)]
@@ -104,16 +103,12 @@ impl Partition {
         1 + lighting as u32
     }
 
-    /// Splits the cells of a `dims` volume of `voxel_type` by a k-d
-    /// partition, the longest axis (in cells) in halves first, until every
-    /// brick with its `ghost` voxels fits `limits`. An error where a brick of
-    /// MIN_BRICK_CELLS a side (or the volume's own) still does not.
-    pub fn new(
-        dims: [u32; 3],
-        voxel_type: VoxelType,
-        ghost: u32,
-        limits: BrickLimits,
-    ) -> Result<Self> {
+    /// Splits the cells of a `dims` volume by a k-d partition, the longest
+    /// axis (in cells) in halves first, until every brick with its `ghost`
+    /// voxels fits `limits`, its memory as `bytes` counts it. An error where
+    /// a brick of MIN_BRICK_CELLS a side (or the volume's own) still does not,
+    /// or where it would take more than MAX_BRICKS bricks.
+    pub fn new(dims: [u32; 3], ghost: u32, limits: BrickLimits, bytes: BrickBytes) -> Result<Self> {
         if dims.iter().any(|&d| d < 2) {
             return Err(Error::input(format!(
                 "volume size {}x{}x{}: every axis needs at least 2 voxels",
@@ -127,7 +122,7 @@ impl Partition {
             root: Node::Brick(0),
         };
         let all = [[0; 3], dims.map(|d| d - 1)];
-        partition.root = partition.split(all, voxel_type, limits)?;
+        partition.root = partition.split(all, limits, bytes)?;
         Ok(partition)
     }
 
@@ -163,13 +158,24 @@ impl Partition {
     fn split(
         &mut self,
         cells: [[u32; 3]; 2],
-        voxel_type: VoxelType,
         limits: BrickLimits,
+        bytes: BrickBytes,
     ) -> Result<Node> {
         let brick = self.brick(cells);
-        let fits = brick.size.iter().all(|&s| s <= limits.max_side)
-            && brick_bytes(brick.voxels(), voxel_type) <= limits.max_bytes;
+        // Sides first: a device is asked only about images it can make.
+        let sides_fit = brick.size.iter().all(|&s| s <= limits.max_side);
+        let brick_bytes = match sides_fit {
+            true => bytes(brick.size)?,
+            false => u64::MAX,
+        };
+        let fits = sides_fit && brick_bytes <= limits.max_bytes;
         if fits {
+            if self.bricks.len() == MAX_BRICKS {
+                return Err(Error::input(format!(
+                    "the volume would take more than {MAX_BRICKS} bricks of at most {} bytes: raise --memory-budget",
+                    limits.max_bytes
+                )));
+            }
             self.bricks.push(brick);
             return Ok(Node::Brick(self.bricks.len() - 1));
         }
@@ -178,13 +184,12 @@ impl Partition {
         let axis = (0..3).fold(0, |best, a| if extent[a] > extent[best] { a } else { best });
         if extent[axis] < 2 * MIN_BRICK_CELLS {
             return Err(Error::input(format!(
-                "a brick of {}x{}x{} voxels (its cells and {} ghost voxels a side) takes {} bytes and {} voxels a side, past the limit of {} bytes and {} voxels: raise --memory-budget",
+                "a brick of {}x{}x{} voxels (its cells and {} ghost voxels a side) takes {} bytes, past the limit of {} bytes (and {} voxels a side): raise --memory-budget",
                 brick.size[0],
                 brick.size[1],
                 brick.size[2],
                 self.ghost,
-                brick_bytes(brick.voxels(), voxel_type),
-                brick.size.iter().max().unwrap_or(&0),
+                brick_bytes,
                 limits.max_bytes,
                 limits.max_side
             )));
@@ -196,8 +201,8 @@ impl Partition {
         Ok(Node::Split {
             axis,
             plane,
-            below: Box::new(self.split(lower, voxel_type, limits)?),
-            above: Box::new(self.split(upper, voxel_type, limits)?),
+            below: Box::new(self.split(lower, limits, bytes)?),
+            above: Box::new(self.split(upper, limits, bytes)?),
         })
     }
 
@@ -278,17 +283,22 @@ mod tests {
         }
     }
 
+    /// A byte a voxel (uint8 voxels, no more).
+    fn uint8(size: [u32; 3]) -> Result<u64> {
+        Ok(size.iter().map(|&s| s as u64).product())
+    }
+
     /// The bricks' cells tile the volume's cells exactly once, and each
     /// brick holds its cells' voxels with the ghosts (clamped to the volume).
     #[test]
     fn bricks_tile_the_cells_and_hold_their_ghosts() {
         let dims = [67, 40, 33];
         for ghost in [1, 2] {
-            let p = Partition::new(dims, VoxelType::U8, ghost, limits(4096, 20_000)).unwrap();
+            let p = Partition::new(dims, ghost, limits(4096, 20_000), &uint8).unwrap();
             assert!(p.bricks().len() >= 8, "{} bricks", p.bricks().len());
             let mut owner = vec![0u32; 66 * 39 * 32];
             for b in p.bricks() {
-                assert!(brick_bytes(b.voxels(), VoxelType::U8) <= 20_000);
+                assert!(b.voxels() <= 20_000);
                 for z in b.cells[0][2]..b.cells[1][2] {
                     for y in b.cells[0][1]..b.cells[1][1] {
                         for x in b.cells[0][0]..b.cells[1][0] {
@@ -310,11 +320,19 @@ mod tests {
     /// the smallest brick is refused with the sizes.
     #[test]
     fn sides_split_and_small_budgets_are_refused() {
-        let p = Partition::new([4200, 16, 16], VoxelType::U8, 1, limits(4096, u64::MAX)).unwrap();
+        let p = Partition::new([4200, 16, 16], 1, limits(4096, u64::MAX), &uint8).unwrap();
         assert_eq!(p.bricks().len(), 2);
         assert!(p.bricks().iter().all(|b| b.size[0] <= 4096));
-        let e = Partition::new([64, 64, 64], VoxelType::U16, 1, limits(4096, 1000)).unwrap_err();
+        let e = Partition::new([64, 64, 64], 1, limits(4096, 1000), &uint8).unwrap_err();
         assert!(e.to_string().contains("raise --memory-budget"), "{e}");
+    }
+
+    /// A budget that would cut a volume into more than MAX_BRICKS bricks is
+    /// refused rather than rendered in thousands of passes.
+    #[test]
+    fn too_many_bricks_are_refused() {
+        let e = Partition::new([2049, 2049, 2], 1, limits(4096, 700), &uint8).unwrap_err();
+        assert!(e.to_string().contains("more than 4096 bricks"), "{e}");
     }
 
     #[test]

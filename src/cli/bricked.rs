@@ -140,20 +140,19 @@ fn cpu_partition(
     let state = pixels * (4 * real + 4);
     let max_bytes = match budget {
         None => u64::MAX,
-        Some(budget) => {
-            let left = budget.checked_sub(state).filter(|&b| b > 0).with_context(|| {
-                format!("memory budget {budget} bytes is below the {state} bytes of the frame itself")
-            })?;
-            let size = grid.voxel_type.size() as u64;
-            left / (size + real) * size
-        }
+        Some(budget) => budget.checked_sub(state).filter(|&b| b > 0).with_context(|| {
+            format!("memory budget {budget} bytes is below the {state} bytes the frame takes itself, before any brick")
+        })?,
     };
+    // A brick's voxels in their type, and as the renderer's floats.
+    let per_voxel = grid.voxel_type.size() as u64 + real;
+    let bytes = |size: [u32; 3]| Ok(size.iter().map(|&s| s as u64).product::<u64>() * per_voxel);
     let limits = BrickLimits {
         max_side: MAX_DIM,
         max_bytes,
     };
     let ghost = Partition::ghost(settings.lighting.is_some());
-    Ok(Partition::new(grid.dims, grid.voxel_type, ghost, limits)?)
+    Ok(Partition::new(grid.dims, ghost, limits, &bytes)?)
 }
 
 /// One pass's figures.

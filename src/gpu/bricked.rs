@@ -12,7 +12,7 @@ use crate::camera::Projection;
 use crate::correction::MAX_OVERSAMPLE;
 use crate::image::Image;
 use crate::params::RaycastParams;
-use crate::partition::{brick_bytes, Brick, BrickLimits, Partition};
+use crate::partition::{Brick, BrickLimits, Partition};
 use crate::scene::{Sampling, Settings};
 use crate::shader::{self, RaycastVariant};
 use crate::skip::screen_rect::cells_rect;
@@ -92,6 +92,20 @@ pub fn brick_limits(gpu: &Gpu, scene: &Settings, budget: Option<u64>) -> Result<
     })
 }
 
+/// The device memory of a brick of `size` voxels of `source`'s type for
+/// `scene` on `gpu`: its image and skipping structures, as the driver counts
+/// them.
+fn brick_bytes(
+    gpu: &Gpu,
+    scene: &Settings,
+    source: &dyn VolumeSource,
+    size: [u32; 3],
+) -> Result<u64> {
+    let sampling = &scene.sampling;
+    let skip = sampling.skip_empty.then_some(Tuning::default().brick_size);
+    gpu.volume_bytes(size, source.grid().voxel_type, sampling.interpolation, skip)
+}
+
 /// Whether a volume of `source`'s shape needs bricks on `gpu` under `budget`:
 /// it is longer than the device's 3D images or larger than the limits allow.
 pub fn needs_bricks(
@@ -100,11 +114,10 @@ pub fn needs_bricks(
     source: &dyn VolumeSource,
     budget: Option<u64>,
 ) -> Result<bool> {
-    let grid = source.grid();
+    let dims = source.grid().dims;
     let limits = brick_limits(gpu, scene, budget)?;
-    let voxels = grid.dims.iter().map(|&d| d as u64).product();
-    Ok(grid.dims.iter().any(|&d| d > limits.max_side)
-        || brick_bytes(voxels, grid.voxel_type) > limits.max_bytes)
+    Ok(dims.iter().any(|&d| d > limits.max_side)
+        || brick_bytes(gpu, scene, source, dims)? > limits.max_bytes)
 }
 
 /// A scene prepared for bricked frames: its partition, pipeline and table
@@ -137,7 +150,8 @@ impl BrickedScene {
         let limits = brick_limits(gpu, scene, budget)?;
         let ghost = Partition::ghost(scene.lighting.is_some());
         let grid = source.grid();
-        let partition = Partition::new(grid.dims, grid.voxel_type, ghost, limits)?;
+        let bytes = |size| brick_bytes(gpu, scene, source, size);
+        let partition = Partition::new(grid.dims, ghost, limits, &bytes)?;
         Self::with_partition(gpu, scene, source, partition)
     }
 

@@ -531,6 +531,11 @@ pub(crate) fn render(
             // submission finishes before the next starts (the host waits).
             if let Some(tile) = &dispatch {
                 recording.dispatch(d, cb, tile, !clears);
+            } else if !clears {
+                // A pass that sees nothing (BRICKED: a brick no pixel sees)
+                // still times its submission, at no time.
+                recording.timestamps.start(d, cb, S::COMPUTE_SHADER);
+                recording.timestamps.end(d, cb, S::COMPUTE_SHADER);
             }
             if last && ends {
                 recording.read_back(d, cb);

@@ -201,6 +201,44 @@ impl Gpu {
         })
     }
 
+    /// The device memory `upload_volume_as` takes for a volume of `dims`
+    /// voxels of `voxel_type` with `interpolation`, and (with `skip_empty`)
+    /// its empty-space grid of `brick_size` cells a brick and its clear-cell
+    /// bits: the driver's figures, asked without allocating.
+    pub fn volume_bytes(
+        &self,
+        dims: [u32; 3],
+        voxel_type: VoxelType,
+        interpolation: Interpolation,
+        skip: Option<u32>,
+    ) -> Result<u64> {
+        let usage = vk::ImageUsageFlags::STORAGE | vk::ImageUsageFlags::TRANSFER_DST;
+        let extent = |[width, height, depth]: [u32; 3]| vk::Extent3D {
+            width,
+            height,
+            depth,
+        };
+        let sampled = match interpolation {
+            Interpolation::Hardware => vk::ImageUsageFlags::SAMPLED,
+            Interpolation::Exact => vk::ImageUsageFlags::empty(),
+        };
+        let format = pipeline::voxel_format(voxel_type);
+        let mut bytes =
+            Image::required_bytes(&self.ctx, format, extent(dims), usage | sampled, "volume")?;
+        if let Some(brick_size) = skip {
+            let grid = dims.map(|d| crate::skip::bricks::bricks_along(d, brick_size));
+            let words = crate::skip::clear_cells::word_dims(dims.map(|d| d - 1));
+            let formats = [
+                (const { pipeline::EMPTY_SPACE.fixed_format() }, grid),
+                (const { pipeline::CLEAR_CELLS.fixed_format() }, words),
+            ];
+            for (format, dims) in formats {
+                bytes += Image::required_bytes(&self.ctx, format, extent(dims), usage, "grid")?;
+            }
+        }
+        Ok(bytes)
+    }
+
     /// Uploads an empty-space grid: `distances` x-fastest, one byte per brick
     /// of a grid of `dims` bricks.
     pub fn upload_empty_space(&self, dims: [u32; 3], distances: &[u8]) -> Result<EmptySpaceImage> {

@@ -346,6 +346,35 @@ impl Image {
         &self.ctx
     }
 
+    /// The device memory an image `new` would make takes (the driver's
+    /// figure, padding and tiling included), from an image created and
+    /// destroyed without memory.
+    pub fn required_bytes(
+        ctx: &Arc<Context>,
+        format: vk::Format,
+        extent: vk::Extent3D,
+        usage: vk::ImageUsageFlags,
+        what: &str,
+    ) -> Result<u64> {
+        let d = &ctx.device;
+        let info = vk::ImageCreateInfo::default()
+            .image_type(vk::ImageType::TYPE_3D)
+            .format(format)
+            .extent(extent)
+            .mip_levels(1)
+            .array_layers(1)
+            .samples(vk::SampleCountFlags::TYPE_1)
+            .tiling(vk::ImageTiling::OPTIMAL)
+            .usage(usage)
+            .sharing_mode(vk::SharingMode::EXCLUSIVE)
+            .initial_layout(vk::ImageLayout::UNDEFINED);
+        let image = unsafe { d.create_image(&info, None) }
+            .vk_context(&format!("creating {what} ({extent:?}, {format:?})"))?;
+        let req = unsafe { d.get_image_memory_requirements(image) };
+        unsafe { d.destroy_image(image, None) };
+        Ok(req.size)
+    }
+
     /// A barrier for the whole image.
     pub fn barrier(
         &self,

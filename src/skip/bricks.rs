@@ -53,7 +53,7 @@ pub struct BrickRanges {
 }
 
 /// The bricks of `brick_size` cells along an axis of `voxels` voxels.
-fn bricks_along(voxels: u32, brick_size: u32) -> u32 {
+pub fn bricks_along(voxels: u32, brick_size: u32) -> u32 {
     voxels.saturating_sub(1).max(1).div_ceil(brick_size)
 }
 

@@ -44,7 +44,7 @@ pub struct ClearCells {
 }
 
 /// Words along x, y, z for `cells` cells (4x4x2 cells to a word).
-fn word_dims(cells: [u32; 3]) -> [u32; 3] {
+pub(crate) fn word_dims(cells: [u32; 3]) -> [u32; 3] {
     [
         cells[0].div_ceil(4),
         cells[1].div_ceil(4),

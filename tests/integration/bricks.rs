@@ -3,11 +3,11 @@
 //! lavapipe bit for bit too), a volume longer than the device's 3D images
 //! against the CPU reference.
 
-use crate::common::{self, scenes};
+use crate::common::{self, files, scenes};
 use voxcast::gpu::bricked::BrickedScene;
 use voxcast::metrics::difference;
 use voxcast::partition::{BrickLimits, Partition};
-use voxcast::volume::{Volume, Voxels};
+use voxcast::volume::{RawLayout, Volume, VolumeFile, VolumeSource, VoxelType, Voxels};
 use voxcast::{cpu, gpu, Camera, Correction, Lighting, Projection, Scene, TransferFunction};
 
 /// The bound of a bricked render against the unbricked one: composition
@@ -22,13 +22,14 @@ fn partition(scene: &Scene, bricks: usize) -> Partition {
     let ghost = Partition::ghost(scene.lighting.is_some());
     let total: u64 = v.dims().iter().map(|&d| d as u64).product();
     // The budget halves until the bricks (with their ghosts) are enough.
-    let mut max_bytes = 2 * total * v.voxel_type().size() as u64;
+    let mut max_bytes = 2 * total;
     loop {
         let limits = BrickLimits {
             max_side: 4096,
             max_bytes,
         };
-        let p = Partition::new(v.dims(), v.voxel_type(), ghost, limits).unwrap();
+        let bytes = |size: [u32; 3]| Ok(size.iter().map(|&s| s as u64).product::<u64>());
+        let p = Partition::new(v.dims(), ghost, limits, &bytes).unwrap();
         if p.bricks().len() >= bricks {
             return p;
         }
@@ -185,5 +186,150 @@ fn a_volume_longer_than_the_device_renders_in_bricks() {
     assert!(
         d.max() <= bound.max_abs && d.mean() <= bound.mean_abs,
         "{d:?} against {bound:?}"
+    );
+}
+
+/// Runs the binary with a scratch cache for decompressed volumes.
+fn voxcast(args: &[&str]) -> std::process::Output {
+    std::process::Command::new(env!("CARGO_BIN_EXE_voxcast"))
+        .args(args)
+        .env("VOXCAST_CACHE_DIR", files::scratch_dir("bricks-cache"))
+        .output()
+        .expect("the voxcast binary runs")
+}
+
+fn scratch(name: &str) -> std::path::PathBuf {
+    files::scratch_dir("bricks").join(name)
+}
+
+fn stderr(out: &std::process::Output) -> String {
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+/// The largest difference between two PNGs' channels, in 8-bit steps.
+fn png_difference(a: &std::path::Path, b: &std::path::Path) -> u8 {
+    let (a, b) = (
+        image::open(a).unwrap().to_rgb8(),
+        image::open(b).unwrap().to_rgb8(),
+    );
+    assert_eq!(a.dimensions(), b.dimensions());
+    a.as_raw()
+        .iter()
+        .zip(b.as_raw())
+        .map(|(x, y)| x.abs_diff(*y))
+        .max()
+        .unwrap_or(0)
+}
+
+/// `render --memory-budget` streams the engine (gzip NRRD: through the
+/// cache) in 8 or more bricks within the budget, and writes the unbricked
+/// image with the same samples; the CPU backend too.
+#[test]
+fn render_with_a_memory_budget_writes_the_unbricked_image() {
+    let engine = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/data/engine.nrrd");
+    let common = ["render", "--volume", engine, "--size", "64x64", "--json"];
+    let run = |extra: &[&str], png: &str| {
+        let out_path = scratch(png);
+        let mut args = common.to_vec();
+        args.extend_from_slice(extra);
+        args.extend_from_slice(&["--out", out_path.to_str().unwrap()]);
+        let out = voxcast(&args);
+        assert!(out.status.success(), "{extra:?}: {}", stderr(&out));
+        let json: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        (out_path, json)
+    };
+    let (whole, whole_json) = run(&[], "whole.png");
+    let budget = 3u64 << 20;
+    let (bricked, json) = run(&["--memory-budget", "3MiB"], "bricked.png");
+    let bricks = &json["bricks"];
+    assert!(bricks["count"].as_u64().unwrap() >= 8, "{bricks}");
+    assert!(
+        bricks["peak_device_bytes"].as_u64().unwrap() <= budget,
+        "{bricks}"
+    );
+    assert_eq!(json["samples"], whole_json["samples"]);
+    assert!(json["peak_host_bytes"].as_u64().is_some());
+    assert_eq!(png_difference(&whole, &bricked), 0);
+    let (on_cpu, _) = run(&["--memory-budget", "3MiB", "--backend", "cpu"], "cpu.png");
+    assert!(png_difference(&whole, &on_cpu) <= 1);
+}
+
+/// Budgets that no brick fits, or no size at all, and a raw file shorter
+/// than its --dims: a clear message, a non-zero exit, and no PNG.
+#[test]
+fn bad_budgets_and_short_files_are_refused_before_any_output() {
+    let short = scratch("short.raw");
+    std::fs::write(&short, vec![7u8; 32 * 32 * 31]).unwrap();
+    let engine = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/data/engine.nrrd");
+    // At 64x64 pixels the frame itself takes 180496 bytes (target_bytes and
+    // the table): 177 KiB leaves less than the smallest brick.
+    let cases: [(&[&str], &str); 4] = [
+        (
+            &["--volume", engine, "--memory-budget", "1KiB"],
+            "before any brick",
+        ),
+        (
+            &["--volume", engine, "--memory-budget", "177KiB"],
+            "raise --memory-budget",
+        ),
+        (
+            &["--volume", engine, "--memory-budget", "lots"],
+            "is not a size",
+        ),
+        (
+            &[
+                "--volume",
+                short.to_str().unwrap(),
+                "--dims",
+                "32x32x32",
+                "--type",
+                "uint8",
+                "--memory-budget",
+                "1GiB",
+            ],
+            "shorter than its header or --dims",
+        ),
+    ];
+    for (i, (flags, words)) in cases.iter().enumerate() {
+        let png = scratch(&format!("refused-{i}.png"));
+        let _ = std::fs::remove_file(&png);
+        let mut args = vec!["render", "--size", "64x64", "--out", png.to_str().unwrap()];
+        args.extend_from_slice(flags);
+        let out = voxcast(&args);
+        let message = stderr(&out);
+        assert_eq!(out.status.code(), Some(1), "{flags:?}: {message}");
+        assert!(message.contains(words), "{flags:?}: {message}");
+        assert!(!message.contains("panicked"), "{message}");
+        assert!(!png.exists(), "{flags:?} wrote {}", png.display());
+    }
+}
+
+/// A file cut short after it was opened: the brick that reads past its end
+/// is an error that names the file and the byte, not a crash.
+#[test]
+fn a_file_cut_short_while_streaming_is_an_error() {
+    let path = scratch("cut.raw");
+    std::fs::write(&path, vec![3u8; 16 * 16 * 16]).unwrap();
+    let layout = RawLayout {
+        dims: [16; 3],
+        voxel_type: VoxelType::U8,
+        spacing: [1.0; 3],
+        big_endian: false,
+    };
+    let file = VolumeFile::open(&path, Some(&layout)).unwrap();
+    assert!(file.read_box([0; 3], [16, 16, 8]).is_ok());
+    std::fs::OpenOptions::new()
+        .write(true)
+        .open(&path)
+        .unwrap()
+        .set_len(16 * 16 * 12)
+        .unwrap();
+    let e = file
+        .read_box([0, 0, 8], [16, 16, 8])
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("cut.raw") && e.contains("ended before byte"),
+        "{e}"
     );
 }
