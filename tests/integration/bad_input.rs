@@ -800,7 +800,7 @@ fn committed_files_are_refused() {
 /// that is past voxcast's own 16384 (NVIDIA reports 16384), an axis of 16384
 /// must render instead.
 #[test]
-fn a_volume_beyond_the_device_limit_names_the_file_and_the_limit() {
+fn a_volume_beyond_voxcasts_limit_is_refused_and_one_beyond_the_devices_renders_in_bricks() {
     let path = scratch("wide.raw", &noise(16385 * 2 * 2));
     let shown = path.to_str().unwrap();
     let out = scratch_dir().join("wide.png");
@@ -852,10 +852,10 @@ fn a_volume_beyond_the_device_limit_names_the_file_and_the_limit() {
         assert!(out.exists());
         return;
     }
-    assert_eq!(run.code, Some(1), "{}", run.stderr);
-    assert!(run.stderr.contains("maxImageDimension3D"), "{}", run.stderr);
-    assert!(run.stderr.contains(shown), "{}", run.stderr);
-    assert!(!out.exists());
+    // Past the device's 3D images: the volume renders in bricks.
+    assert_eq!(run.code, Some(0), "{}", run.stderr);
+    assert!(run.stderr.contains("2 bricks"), "{}", run.stderr);
+    assert!(out.exists());
 }
 
 /// The contrast cases: tiny valid files of the signed types, a multi-byte

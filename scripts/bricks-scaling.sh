@@ -1,0 +1,32 @@
+#!/usr/bin/env bash
+# Frame time against brick count: the engine CT (256^3 uint8) at 256x256,
+# x5 polyfit, unbricked and with memory budgets that cut it into about 1,
+# 8, 64 and 512 bricks, on the default device. Per run: the median frame
+# (frames 2..5) and, summed over the passes of the last frame, the bricks'
+# read, upload (with their skipping structures) and GPU times. Prints a
+# Markdown table. Usage: bash scripts/bricks-scaling.sh [VOLUME]
+set -euo pipefail
+cd "$(dirname "$0")/.."
+# Timings without the validation layer's checks (VOXCAST_VALIDATION=1 keeps them).
+export VOXCAST_VALIDATION=${VOXCAST_VALIDATION:-0}
+volume=${1:-../shared/data/engine.nrrd}
+cargo build --release --quiet --bin voxcast
+run() {
+  target/release/voxcast render --volume "$volume" --size 256x256 --frames 5 --json \
+    --out target/bricks-scaling.png "$@" 2>/dev/null
+}
+row='import json, sys
+d = json.load(sys.stdin)
+b = d.get("bricks")
+if b is None:
+    print(f"| unbricked | 1 | {d[\"median_frame_ms\"]:.1f} | - | - | {d[\"median_gpu_ms\"] or 0:.1f} | {d[\"device_bytes\"]} |")
+else:
+    p = b["passes"]
+    s = lambda k: sum(x[k] or 0 for x in p)
+    print(f"| {sys.argv[1]} | {b[\"count\"]} | {d[\"median_frame_ms\"]:.1f} | {s(\"read_ms\"):.1f} | {s(\"upload_ms\"):.1f} | {s(\"gpu_ms\"):.1f} | {b[\"peak_device_bytes\"]} |")'
+echo "| memory budget | bricks | frame ms | read ms | upload ms | GPU ms | peak device bytes |"
+echo "|---|---|---|---|---|---|---|"
+run | python3 -c "$row" unbricked
+for budget in 64MiB 6MiB 1200KiB 600KiB; do
+  run --memory-budget "$budget" | python3 -c "$row" "$budget"
+done
