@@ -37,7 +37,7 @@ print(json.dumps({
     "memory_budget": b.get("memory_budget"),
     "peak_device_bytes": b.get("peak_device_bytes") or d.get("device_bytes"),
     "peak_host_bytes": d["peak_host_bytes"],
-    # The last frame's passes: reading, uploading (with skipping), rendering.
+    # The passes of the last frame: reading, uploading (with skipping), rendering.
     **{k: round(sum(p[k] or 0 for p in b.get("passes", [])), 1)
        for k in ("read_ms", "upload_ms", "gpu_ms")},
 }))'

@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Frame time against brick count: the engine CT (256^3 uint8) at 256x256,
-# x5 polyfit, unbricked and with memory budgets that cut it into about 1,
-# 8, 64 and 512 bricks, on the default device. Per run: the median frame
+# x5 polyfit, unbricked and with memory budgets from one brick to about a
+# hundred (the frame itself takes 2.6 MB at this size), on the default device. Per run: the median frame
 # (frames 2..5) and, summed over the passes of the last frame, the bricks'
 # read, upload (with their skipping structures) and GPU times. Prints a
 # Markdown table. Usage: bash scripts/bricks-scaling.sh [VOLUME]
@@ -19,14 +19,15 @@ row='import json, sys
 d = json.load(sys.stdin)
 b = d.get("bricks")
 if b is None:
-    print(f"| unbricked | 1 | {d[\"median_frame_ms\"]:.1f} | - | - | {d[\"median_gpu_ms\"] or 0:.1f} | {d[\"device_bytes\"]} |")
+    cells = ["unbricked", 1, d["median_frame_ms"], "-", "-", d["median_gpu_ms"] or 0, d["device_bytes"]]
 else:
     p = b["passes"]
     s = lambda k: sum(x[k] or 0 for x in p)
-    print(f"| {sys.argv[1]} | {b[\"count\"]} | {d[\"median_frame_ms\"]:.1f} | {s(\"read_ms\"):.1f} | {s(\"upload_ms\"):.1f} | {s(\"gpu_ms\"):.1f} | {b[\"peak_device_bytes\"]} |")'
+    cells = [sys.argv[1], b["count"], d["median_frame_ms"], s("read_ms"), s("upload_ms"), s("gpu_ms"), b["peak_device_bytes"]]
+print("| " + " | ".join(f"{c:.1f}" if isinstance(c, float) else str(c) for c in cells) + " |")'
 echo "| memory budget | bricks | frame ms | read ms | upload ms | GPU ms | peak device bytes |"
 echo "|---|---|---|---|---|---|---|"
 run | python3 -c "$row" unbricked
-for budget in 64MiB 6MiB 1200KiB 600KiB; do
+for budget in 64MiB 8MiB 4MiB 3MiB; do
   run --memory-budget "$budget" | python3 -c "$row" "$budget"
 done

@@ -74,86 +74,65 @@ impl RaycastVariant {
     pub fn all() -> Vec<RaycastVariant> {
         let mut all = Vec::new();
         for voxel_type in VoxelType::ALL {
+            // Skipping, exact interpolation, unlit, no jitter.
+            let plain = RaycastVariant {
+                voxel_type,
+                correction: Correction::Polyfit,
+                lighting: false,
+                jitter: false,
+                skip_empty: true,
+                probe: false,
+                interpolation: Interpolation::Exact,
+                compact_segments: false,
+                bricked: false,
+            };
             for correction in Correction::ALL {
                 for lighting in [false, true] {
                     for jitter in [false, true] {
                         for skip_empty in [false, true] {
                             all.push(RaycastVariant {
-                                voxel_type,
                                 correction,
                                 lighting,
                                 jitter,
                                 skip_empty,
-                                probe: false,
-                                interpolation: Interpolation::Exact,
-                                compact_segments: false,
-                                bricked: false,
+                                ..plain
                             });
                         }
                     }
                 }
-            }
-            // Compact segments for the per-segment methods, with and without
-            // lighting's gradient.
-            for correction in Correction::ALL {
-                if !correction.is_per_segment() {
-                    continue;
-                }
+                // Compact segments for the per-segment methods, and bricked
+                // passes of every method, with and without lighting's gradient.
                 for lighting in [false, true] {
+                    if correction.is_per_segment() {
+                        all.push(RaycastVariant {
+                            correction,
+                            lighting,
+                            compact_segments: true,
+                            ..plain
+                        });
+                    }
                     all.push(RaycastVariant {
-                        voxel_type,
                         correction,
                         lighting,
-                        jitter: false,
-                        skip_empty: true,
-                        probe: false,
-                        interpolation: Interpolation::Exact,
-                        compact_segments: true,
-                        bricked: false,
+                        bricked: true,
+                        ..plain
                     });
                 }
             }
             // The device's filter, with and without lighting's gradient.
             for lighting in [false, true] {
                 all.push(RaycastVariant {
-                    voxel_type,
-                    correction: Correction::Polyfit,
                     lighting,
-                    jitter: false,
-                    skip_empty: true,
-                    probe: false,
                     interpolation: Interpolation::Hardware,
-                    compact_segments: false,
-                    bricked: false,
+                    ..plain
                 });
             }
-            // Bricked passes of every correction, with and without lighting's
-            // gradient, and one with jitter and without skipping.
-            for correction in Correction::ALL {
-                for lighting in [false, true] {
-                    all.push(RaycastVariant {
-                        voxel_type,
-                        correction,
-                        lighting,
-                        jitter: false,
-                        skip_empty: true,
-                        probe: false,
-                        interpolation: Interpolation::Exact,
-                        compact_segments: false,
-                        bricked: true,
-                    });
-                }
-            }
+            // A bricked pass with jitter and without skipping.
             all.push(RaycastVariant {
-                voxel_type,
-                correction: Correction::Polyfit,
-                lighting: false,
                 jitter: true,
                 skip_empty: false,
-                probe: false,
-                interpolation: Interpolation::Exact,
-                compact_segments: false,
                 bricked: true,
+                ..plain
             });
             all.push(RaycastVariant::probe(voxel_type));
         }

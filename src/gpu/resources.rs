@@ -277,6 +277,26 @@ pub(crate) struct Image {
     pub device_bytes: u64,
 }
 
+/// How `Image` creates its images: one level, one layer, optimal tiling.
+fn image_info(
+    image_type: vk::ImageType,
+    format: vk::Format,
+    extent: vk::Extent3D,
+    usage: vk::ImageUsageFlags,
+) -> vk::ImageCreateInfo<'static> {
+    vk::ImageCreateInfo::default()
+        .image_type(image_type)
+        .format(format)
+        .extent(extent)
+        .mip_levels(1)
+        .array_layers(1)
+        .samples(vk::SampleCountFlags::TYPE_1)
+        .tiling(vk::ImageTiling::OPTIMAL)
+        .usage(usage)
+        .sharing_mode(vk::SharingMode::EXCLUSIVE)
+        .initial_layout(vk::ImageLayout::UNDEFINED)
+}
+
 impl Image {
     pub fn new(
         ctx: &Arc<Context>,
@@ -295,17 +315,7 @@ impl Image {
             extent,
             device_bytes: 0,
         };
-        let info = vk::ImageCreateInfo::default()
-            .image_type(image_type)
-            .format(format)
-            .extent(extent)
-            .mip_levels(1)
-            .array_layers(1)
-            .samples(vk::SampleCountFlags::TYPE_1)
-            .tiling(vk::ImageTiling::OPTIMAL)
-            .usage(usage)
-            .sharing_mode(vk::SharingMode::EXCLUSIVE)
-            .initial_layout(vk::ImageLayout::UNDEFINED);
+        let info = image_info(image_type, format, extent, usage);
         let limits = image_format_limits(ctx, &info, what)?;
         let (e, max) = (extent, limits.max_extent);
         if e.width > max.width || e.height > max.height || e.depth > max.depth {
@@ -357,17 +367,7 @@ impl Image {
         what: &str,
     ) -> Result<u64> {
         let d = &ctx.device;
-        let info = vk::ImageCreateInfo::default()
-            .image_type(vk::ImageType::TYPE_3D)
-            .format(format)
-            .extent(extent)
-            .mip_levels(1)
-            .array_layers(1)
-            .samples(vk::SampleCountFlags::TYPE_1)
-            .tiling(vk::ImageTiling::OPTIMAL)
-            .usage(usage)
-            .sharing_mode(vk::SharingMode::EXCLUSIVE)
-            .initial_layout(vk::ImageLayout::UNDEFINED);
+        let info = image_info(vk::ImageType::TYPE_3D, format, extent, usage);
         let image = unsafe { d.create_image(&info, None) }
             .vk_context(&format!("creating {what} ({extent:?}, {format:?})"))?;
         let req = unsafe { d.get_image_memory_requirements(image) };

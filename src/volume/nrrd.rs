@@ -199,40 +199,10 @@ pub(crate) fn locate(path: &Path) -> Result<Located> {
         }
     };
     let mut data = BufReader::new(open_regular(&data_path, &label)?);
-    let io = |source| io_error(&label, source);
-    let file_len = data.seek(SeekFrom::End(0)).map_err(io)?;
-    data.seek(SeekFrom::Start(start)).map_err(io)?;
-    let mut pos = start;
-    for _ in 0..header.line_skip {
-        let skipped = data.skip_until(b'\n').map_err(io)?;
-        if skipped == 0 {
-            return Err(Error::input(format!(
-                "{label}: 'line skip: {}' goes past the end of the file",
-                header.line_skip
-            )));
-        }
-        pos += skipped as u64;
-    }
+    let (pos, file_len) = skip_lines(&mut data, start, &header, &label)?;
     let (start, gzip) = match header.encoding {
         Encoding::Gzip => (pos, Some(header.byte_skip as u64)),
-        Encoding::Raw => {
-            let (data_start, held) = match header.byte_skip {
-                -1 => (
-                    file_len.saturating_sub(expected),
-                    file_len.saturating_sub(pos),
-                ),
-                skip => {
-                    let s = pos.saturating_add(skip as u64);
-                    (s, file_len.saturating_sub(s))
-                }
-            };
-            if held < expected || (held > expected && header.byte_skip != -1) {
-                return Err(Error::input(format!(
-                    "{label}: header claims {expected} bytes of voxels, file holds {held}"
-                )));
-            }
-            (data_start, None)
-        }
+        Encoding::Raw => (raw_start(pos, file_len, &header, expected, &label)?, None),
     };
     Ok(Located {
         dims: header.dims,
@@ -244,6 +214,54 @@ pub(crate) fn locate(path: &Path) -> Result<Located> {
         start,
         gzip,
     })
+}
+
+/// Skips the header's `line skip` lines of data from `start`: the position
+/// after them, and the file's length.
+fn skip_lines<R: BufRead + Seek>(
+    reader: &mut R,
+    start: u64,
+    header: &Header,
+    label: &str,
+) -> Result<(u64, u64)> {
+    let io = |source| io_error(label, source);
+    let file_len = reader.seek(SeekFrom::End(0)).map_err(io)?;
+    reader.seek(SeekFrom::Start(start)).map_err(io)?;
+    let mut pos = start;
+    for _ in 0..header.line_skip {
+        let skipped = reader.skip_until(b'\n').map_err(io)?;
+        if skipped == 0 {
+            return Err(Error::input(format!(
+                "{label}: 'line skip: {}' goes past the end of the file",
+                header.line_skip
+            )));
+        }
+        pos += skipped as u64;
+    }
+    Ok((pos, file_len))
+}
+
+/// Where raw voxels start in a file of `file_len` bytes whose data (after
+/// any line skip) starts at `pos`; an error unless it holds exactly the
+/// `expected` bytes (byte skip -1: at least them, the voxels last).
+fn raw_start(pos: u64, file_len: u64, header: &Header, expected: u64, label: &str) -> Result<u64> {
+    let (data_start, held) = match header.byte_skip {
+        -1 => (
+            file_len.saturating_sub(expected),
+            file_len.saturating_sub(pos),
+        ),
+        skip => {
+            let s = pos.saturating_add(skip as u64);
+            (s, file_len.saturating_sub(s))
+        }
+    };
+    // byte skip -1 allows junk between the header and the voxels; otherwise exact.
+    if held < expected || (held > expected && header.byte_skip != -1) {
+        return Err(Error::input(format!(
+            "{label}: header claims {expected} bytes of voxels, file holds {held}"
+        )));
+    }
+    Ok(data_start)
 }
 
 /// Decompresses `located`'s gzip data (at most `expected` bytes after the
@@ -665,36 +683,10 @@ fn read_data<R: BufRead + Seek>(
 ) -> Result<Vec<u8>> {
     let io = |source| io_error(label, source);
     let bad = |e: String| Error::input(format!("{label}: {e}"));
-    let file_len = reader.seek(SeekFrom::End(0)).map_err(io)?;
-    reader.seek(SeekFrom::Start(start)).map_err(io)?;
-    let mut pos = start;
-    for _ in 0..header.line_skip {
-        let skipped = reader.skip_until(b'\n').map_err(io)?;
-        if skipped == 0 {
-            return Err(bad(format!(
-                "'line skip: {}' goes past the end of the file",
-                header.line_skip
-            )));
-        }
-        pos += skipped as u64;
-    }
+    let (pos, file_len) = skip_lines(&mut reader, start, header, label)?;
     match header.encoding {
         Encoding::Raw => {
-            let (data_start, held) = if header.byte_skip == -1 {
-                (
-                    file_len.saturating_sub(expected),
-                    file_len.saturating_sub(pos),
-                )
-            } else {
-                let s = pos.saturating_add(header.byte_skip as u64);
-                (s, file_len.saturating_sub(s))
-            };
-            // byte skip -1 allows junk between the header and the voxels; otherwise exact.
-            if held < expected || (held > expected && header.byte_skip != -1) {
-                return Err(bad(format!(
-                    "header claims {expected} bytes of voxels, file holds {held}"
-                )));
-            }
+            let data_start = raw_start(pos, file_len, header, expected, label)?;
             reader.seek(SeekFrom::Start(data_start)).map_err(io)?;
             // The file holds them (checked above), so this is no claim alone.
             let (bytes, error) = read_capped(reader.take(expected), expected, expected, label)?;
