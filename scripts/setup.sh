@@ -1,11 +1,14 @@
 #!/usr/bin/env bash
 # Installs what a fresh Debian machine lacks to build and run voxcast: the
 # Vulkan loader, Mesa's lavapipe (a CPU Vulkan driver) and the Khronos
-# validation layer. Quiet, and only what is missing. Needs root (or sudo).
+# validation layer; for the `mpi` feature, OpenMPI and libclang (the `mpi`
+# crate generates its bindings with it). Quiet, and only what is missing.
+# Needs root (or sudo).
 set -euo pipefail
 
 # fonts-dejavu-core: the font of the study's trade plot.
-packages=(libvulkan1 mesa-vulkan-drivers vulkan-validationlayers fonts-dejavu-core)
+packages=(libvulkan1 mesa-vulkan-drivers vulkan-validationlayers fonts-dejavu-core
+  openmpi-bin libopenmpi-dev libclang-dev)
 missing=()
 for p in "${packages[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")

@@ -22,6 +22,22 @@ impl Image {
         self.pixels[(y * self.width + x) as usize]
     }
 
+    /// A digest of the float pixels' bits (64-bit FNV-1a, in hex): two
+    /// renders with the same digest made the same image bit for bit, which
+    /// a PNG's 8 bits cannot tell.
+    pub fn digest(&self) -> String {
+        let mut hash: u64 = 0xcbf2_9ce4_8422_2325;
+        for byte in self
+            .pixels
+            .iter()
+            .flatten()
+            .flat_map(|c| c.to_bits().to_le_bytes())
+        {
+            hash = (hash ^ byte as u64).wrapping_mul(0x0000_0100_0000_01b3);
+        }
+        format!("{hash:016x}")
+    }
+
     /// 8-bit RGB (the colour is already over the background), rounded, clamped.
     pub fn to_rgb8(&self) -> image::RgbImage {
         let bytes = self

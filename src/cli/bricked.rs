@@ -25,6 +25,24 @@ pub(super) enum Source {
     File(Box<SceneFile>),
 }
 
+impl Source {
+    /// The scene's settings, and its volume to read bricks from: a file's
+    /// header only (its default window from one pass over it), the built-in
+    /// volume generated, a loaded scene's as it is.
+    pub(super) fn open(self) -> Result<(Settings, Box<dyn VolumeSource>)> {
+        Ok(match self {
+            Source::Loaded(scene) => (scene.settings(), Box::new(scene.volume)),
+            Source::File(file) => match file.build_streamed(Defaults::RENDER)? {
+                Some((volume, settings)) => (settings, Box::new(volume)),
+                None => {
+                    let scene = file.build(Defaults::RENDER)?;
+                    (scene.settings(), Box::new(scene.volume))
+                }
+            },
+        })
+    }
+}
+
 /// Renders `source` in bricks under `budget` (device bytes per process;
 /// `None`: the device's limits alone) as `args` say, writes the PNG and
 /// (with --json) a line with the bricks' figures.
@@ -33,16 +51,7 @@ pub(super) fn render(args: &RenderArgs, source: Source, budget: Option<u64>) -> 
         bail!("the probe renders whole volumes only: drop --memory-budget, or --probe");
     }
     let read_started = Instant::now();
-    let (settings, volume): (Settings, Box<dyn VolumeSource>) = match source {
-        Source::Loaded(scene) => (scene.settings(), Box::new(scene.volume)),
-        Source::File(file) => match file.build_streamed(Defaults::RENDER)? {
-            Some((volume, settings)) => (settings, Box::new(volume)),
-            None => {
-                let scene = file.build(Defaults::RENDER)?;
-                (scene.settings(), Box::new(scene.volume))
-            }
-        },
-    };
+    let (settings, volume) = source.open()?;
     let read_ms = read_started.elapsed().as_secs_f64() * 1e3;
     let volume = volume.as_ref();
     let grid = volume.grid();
@@ -111,6 +120,7 @@ pub(super) fn render(args: &RenderArgs, source: Source, budget: Option<u64>) -> 
             "frame_ms": frame_ms,
             "median_frame_ms": median(steady),
             "samples": samples,
+            "image_digest": image.digest(),
             "bricks": json!({
                 "count": bricks,
                 "memory_budget": budget,

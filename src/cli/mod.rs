@@ -10,6 +10,8 @@ macro_rules! out {
 
 mod bricked;
 mod check;
+#[cfg(feature = "mpi")]
+mod ranks;
 mod scaling;
 mod scene_args;
 mod study;
@@ -257,7 +259,14 @@ pub(crate) fn check_validation(gpu: &Gpu) -> Result<()> {
 
 fn render(args: RenderArgs) -> Result<ExitCode> {
     let file = args.scene.file()?;
-    if let Some(budget) = file.memory_budget()? {
+    let budget = file.memory_budget()?;
+    if launched_by_mpi() {
+        #[cfg(feature = "mpi")]
+        return ranks::render(&args, bricked::Source::File(Box::new(file)), budget);
+        #[cfg(not(feature = "mpi"))]
+        bail!("started by mpirun, but this voxcast was built without MPI: build it with `cargo build --release --features mpi`");
+    }
+    if let Some(budget) = budget {
         return bricked::render(&args, bricked::Source::File(Box::new(file)), Some(budget));
     }
     // Named in errors that come after the volume is read (a device limit).
@@ -436,6 +445,7 @@ fn render(args: RenderArgs) -> Result<ExitCode> {
             "median_frame_ms": median_frame_ms,
             "median_gpu_ms": median_gpu_ms,
             "samples": samples,
+            "image_digest": image.digest(),
             "rendered_pixels": rendered_pixels,
             "bands": bands,
             "device_bytes": device_bytes,
@@ -453,6 +463,15 @@ fn render(args: RenderArgs) -> Result<ExitCode> {
         out!("{line}");
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// Whether an MPI launcher started this process with others (OpenMPI's and
+/// PMI's environment): then `render` runs as one rank of them.
+fn launched_by_mpi() -> bool {
+    ["OMPI_COMM_WORLD_SIZE", "PMI_SIZE", "PMIX_SIZE"]
+        .iter()
+        .filter_map(|name| std::env::var(name).ok())
+        .any(|size| size.parse::<u32>().is_ok_and(|k| k > 1))
 }
 
 /// The process's peak resident memory (VmHWM, Linux only): the volume, the

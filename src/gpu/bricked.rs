@@ -12,7 +12,7 @@ use crate::camera::Projection;
 use crate::correction::MAX_OVERSAMPLE;
 use crate::image::Image;
 use crate::params::RaycastParams;
-use crate::partition::{Brick, BrickLimits, Partition};
+use crate::partition::{Brick, BrickLimits, Partition, MIN_BRICK_CELLS};
 use crate::scene::{Sampling, Settings};
 use crate::shader::{self, RaycastVariant};
 use crate::skip::screen_rect::cells_rect;
@@ -41,6 +41,29 @@ pub struct BrickReport {
     pub gpu_ms: Option<f64>,
     /// Pixels its pass rendered (the rest cannot see its cells).
     pub pixels: u64,
+}
+
+/// What the passes of a frame leave, before the background: premultiplied
+/// colour and opacity per pixel, and the samples taken.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FrameState {
+    /// RGBA, row-major, premultiplied, without the background.
+    pub pixels: Vec<[f32; 4]>,
+    /// Samples per pixel, row-major.
+    pub sample_counts: Vec<u32>,
+}
+
+/// Some passes of a frame (`BrickedScene::passes`).
+#[derive(Debug, Clone)]
+pub struct Passes {
+    /// What they leave.
+    pub state: FrameState,
+    /// Each pass's figures, in visibility order.
+    pub bricks: Vec<BrickReport>,
+    /// The most device memory held at once.
+    pub peak_device_bytes: u64,
+    /// Dispatch time summed over the passes, where the queue has timestamps.
+    pub gpu_ms: Option<f64>,
 }
 
 /// A bricked frame: the image, the samples per pixel and what each brick took.
@@ -147,11 +170,36 @@ impl BrickedScene {
         source: &dyn VolumeSource,
         budget: Option<u64>,
     ) -> Result<Self> {
-        let limits = brick_limits(gpu, scene, budget)?;
+        Self::with_at_least(gpu, scene, source, budget, 1)
+    }
+
+    /// `new` with at least `count` bricks (one per process of a distributed
+    /// render): the budget's bricks, the largest split further until there
+    /// are enough; an error where the volume has too few cells for them.
+    pub fn with_at_least(
+        gpu: &Gpu,
+        scene: &Settings,
+        source: &dyn VolumeSource,
+        budget: Option<u64>,
+        count: usize,
+    ) -> Result<Self> {
+        let mut limits = brick_limits(gpu, scene, budget)?;
         let ghost = Partition::ghost(scene.lighting.is_some());
         let grid = source.grid();
         let bytes = |size| brick_bytes(gpu, scene, source, size);
-        let partition = Partition::new(grid.dims, ghost, limits, &bytes)?;
+        let mut partition = Partition::new(grid.dims, ghost, limits, &bytes)?;
+        while partition.bricks().len() < count {
+            let sizes: Result<Vec<u64>> =
+                partition.bricks().iter().map(|b| bytes(b.size)).collect();
+            let largest = sizes?.into_iter().max().unwrap_or(0);
+            limits.max_bytes = largest.saturating_sub(1);
+            partition = Partition::new(grid.dims, ghost, limits, &bytes).map_err(|_| {
+                Error::input(format!(
+                    "{count} processes, but the volume's cells make only {} brick(s) of at least {MIN_BRICK_CELLS} cells a side: run fewer",
+                    partition.bricks().len()
+                ))
+            })?;
+        }
         Self::with_partition(gpu, scene, source, partition)
     }
 
@@ -211,20 +259,52 @@ impl BrickedScene {
     /// own over the pixels that can see it, front to back; the background
     /// composited on the host after the last.
     pub fn frame(&self, gpu: &Gpu, source: &dyn VolumeSource) -> Result<BrickedFrame> {
+        let passes = self.passes(gpu, source, 0..self.order.len(), None)?;
+        Ok(BrickedFrame {
+            image: self.finish(&passes.state),
+            sample_counts: passes.state.sample_counts,
+            bricks: passes.bricks,
+            peak_device_bytes: passes.peak_device_bytes,
+            gpu_ms: passes.gpu_ms,
+        })
+    }
+
+    /// The passes of the bricks at `steps` of the visibility order (`order`),
+    /// front to back, continuing from `before` (what the passes of the
+    /// steps before left, in another process; `None`: from the start, the
+    /// first step's). The image is not finished: see `finish`.
+    pub fn passes(
+        &self,
+        gpu: &Gpu,
+        source: &dyn VolumeSource,
+        steps: std::ops::Range<usize>,
+        before: Option<&FrameState>,
+    ) -> Result<Passes> {
         if source.grid() != self.grid {
             return Err(Error::input(
                 "the source is not the volume the bricked scene was made for",
             ));
         }
+        if steps.is_empty() || steps.end > self.order.len() {
+            return Err(Error::input(format!(
+                "passes {steps:?} of a frame of {} bricks",
+                self.order.len()
+            )));
+        }
         let size = self.params.image_size;
+        let uniform_len = std::mem::size_of::<RaycastParams>();
+        if let Some(state) = before {
+            gpu.write_frame_state(size, uniform_len, &state.pixels, &state.sample_counts)?;
+        }
         let perspective = self.projection == Projection::Perspective;
-        let fixed = target_bytes(size, std::mem::size_of::<RaycastParams>() as u64)
-            + self.table.device_bytes();
-        let mut reports = Vec::with_capacity(self.order.len());
+        let fixed = target_bytes(size, uniform_len as u64) + self.table.device_bytes();
+        let mut reports = Vec::with_capacity(steps.len());
         let mut last = None;
         let mut gpu_ms = Some(0.0);
         let mut peak = 0;
-        for (pass, &index) in self.order.iter().enumerate() {
+        let (first_step, end) = (steps.start, steps.end);
+        for step in steps {
+            let index = self.order[step];
             let brick = &self.partition.bricks()[index];
             let mut clock = std::time::Instant::now();
             let voxels = source.read_box(brick.origin, brick.size)?;
@@ -245,8 +325,8 @@ impl BrickedScene {
                 rect,
                 fill: [0.0; 4], // nothing composited yet: premultiplied zero
                 pass: Some(Pass {
-                    first: pass == 0,
-                    last: pass + 1 == self.order.len(),
+                    first: step == first_step && before.is_none(),
+                    last: step + 1 == end,
                 }),
             };
             let frame = gpu.dispatch_tiled(
@@ -276,10 +356,23 @@ impl BrickedScene {
         let Some(frame) = last else {
             return Err(Error::input("a partition without bricks"));
         };
-        // The shader's last step of `march`, once for every pixel: the
-        // background behind what the bricks composited.
+        Ok(Passes {
+            state: FrameState {
+                pixels: frame.pixels,
+                sample_counts: frame.sample_counts,
+            },
+            bricks: reports,
+            peak_device_bytes: peak,
+            gpu_ms,
+        })
+    }
+
+    /// The image of a frame whose every pass has run: the shader's last step
+    /// of `march`, once for every pixel, the background behind what the
+    /// bricks composited.
+    pub fn finish(&self, state: &FrameState) -> Image {
         let bg = self.params.background;
-        let pixels = frame
+        let pixels = state
             .pixels
             .iter()
             .map(|&[r, g, b, a]| {
@@ -287,17 +380,12 @@ impl BrickedScene {
                 [r + rest * bg[0], g + rest * bg[1], b + rest * bg[2], a]
             })
             .collect();
-        Ok(BrickedFrame {
-            image: Image {
-                width: size[0],
-                height: size[1],
-                pixels,
-            },
-            sample_counts: frame.sample_counts,
-            bricks: reports,
-            peak_device_bytes: peak,
-            gpu_ms,
-        })
+        let [width, height] = self.params.image_size;
+        Image {
+            width,
+            height,
+            pixels,
+        }
     }
 
     /// Uploads one brick's voxels and (with skipping) its own structures;

@@ -576,6 +576,75 @@ pub(crate) fn render(
     })
 }
 
+/// Writes a frame's state, `pixels` (RGBA) and `counts` of a `size` frame,
+/// into the targets a frame of `uniform_len` uniform bytes renders into, so
+/// that a pass that does not begin the frame (`Pass::first` false)
+/// continues from it: what another process's passes left (src/cli/ranks.rs).
+pub(crate) fn write_state(
+    commands: &mut Commands,
+    targets: &mut Option<Targets>,
+    size: [u32; 2],
+    uniform_len: usize,
+    pixels: &[[f32; 4]],
+    counts: &[u32],
+) -> Result<()> {
+    let ctx = commands.ctx().clone();
+    let count = size[0] as usize * size[1] as usize;
+    if pixels.len() != count || counts.len() != count {
+        return Err(Error::input(format!(
+            "a {}x{} frame's state needs {count} pixels and counts, got {} and {}",
+            size[0],
+            size[1],
+            pixels.len(),
+            counts.len()
+        )));
+    }
+    let padded = (uniform_len as u64).div_ceil(16) * 16;
+    let reuse = matches!(targets, Some(t) if t.size == size && t.uniforms.size == padded);
+    if !reuse {
+        *targets = None;
+        *targets = Some(Targets::new(&ctx, size, padded)?);
+    }
+    let Some(t) = targets.as_mut() else {
+        return Err(Error::input("frame targets missing"));
+    };
+    super::resources::upload(
+        &ctx,
+        commands,
+        &t.output,
+        bytemuck::cast_slice(pixels),
+        "frame state",
+    )?;
+    let bytes: &[u8] = bytemuck::cast_slice(counts);
+    let usage = vk::BufferUsageFlags::TRANSFER_SRC;
+    let mut staging = Buffer::new(
+        &ctx,
+        bytes.len() as u64,
+        usage,
+        super::resources::UPLOAD,
+        "staging buffer for sample counts",
+    )?;
+    staging.write(bytes)?;
+    let copy = vk::BufferCopy {
+        src_offset: 0,
+        dst_offset: 0,
+        size: bytes.len() as u64,
+    };
+    let (from, to) = (staging.buffer, t.samples.buffer);
+    commands.submit(|d, cb| {
+        barrier(
+            d,
+            cb,
+            (S::HOST, S::TRANSFER),
+            (A::HOST_WRITE, A::TRANSFER_READ),
+            &[],
+        );
+        unsafe { d.cmd_copy_buffer(cb, from, to, &[copy]) };
+        let written = (A::TRANSFER_WRITE, A::SHADER_READ | A::SHADER_WRITE);
+        barrier(d, cb, (S::TRANSFER, S::COMPUTE_SHADER), written, &[]);
+    })
+}
+
 /// What each submission of a frame records with.
 struct Recording<'a> {
     targets: &'a Targets,

@@ -444,6 +444,20 @@ impl Gpu {
         frame::render(commands, targets, pipeline, inputs, uniforms, size, plan)
     }
 
+    /// Writes a frame's state (RGBA pixels and sample counts of a `size`
+    /// frame with `uniform_len` bytes of uniforms), for a frame plan whose
+    /// first pass continues from it (`Pass { first: false, .. }`).
+    pub fn write_frame_state(
+        &self,
+        size: [u32; 2],
+        uniform_len: usize,
+        pixels: &[[f32; 4]],
+        counts: &[u32],
+    ) -> Result<()> {
+        let QueueState { commands, targets } = &mut *self.state();
+        frame::write_state(commands, targets, size, uniform_len, pixels, counts)
+    }
+
     /// Creates a kernel (see `Kernel`). `spec`: (constant_id, u32) pairs; the shader
     /// declares `layout(local_size_x_id = 0) in;` (1-D) and id 0 is filled from
     /// `workgroup` when missing (if given, it must equal `workgroup`). Ids other

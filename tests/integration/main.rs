@@ -18,5 +18,7 @@ mod fuzz_corpus;
 mod gpu_matches_cpu;
 mod nrrd;
 mod properties;
+#[cfg(feature = "mpi")]
+mod ranks;
 mod speed;
 mod variants;
