@@ -15,7 +15,7 @@ use voxcast::gpu::bricked::{BrickReport, BrickedScene};
 use voxcast::partition::{BrickLimits, Partition};
 use voxcast::scene_file::{Defaults, SceneFile};
 use voxcast::volume::{VolumeSource, MAX_DIM};
-use voxcast::{cpu, Scene, Settings};
+use voxcast::{cpu, Image, Scene, Settings};
 
 /// Where the bricks come from: the scene's volume, in memory, or its file.
 pub(super) enum Source {
@@ -94,14 +94,7 @@ pub(super) fn render(args: &RenderArgs, source: Source, budget: Option<u64>) -> 
         }
     };
     let wall_ms = started.elapsed().as_secs_f64() * 1e3;
-    let samples: u64 = sample_counts.iter().map(|&s| s as u64).sum();
-    image.save_png(&args.out)?; // only once the whole frame is rendered
-    eprintln!(
-        "voxcast: wrote {} ({}x{}, {samples} samples, {bricks} bricks)",
-        args.out.display(),
-        image.width,
-        image.height,
-    );
+    let samples = write_png(&image, &sample_counts, args, &format!("{bricks} bricks"))?;
     if args.json {
         let steady = if frame_ms.len() > 1 {
             &frame_ms[1..]
@@ -134,6 +127,22 @@ pub(super) fn render(args: &RenderArgs, source: Source, budget: Option<u64>) -> 
         out!("{line}");
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// Writes the PNG (only once the whole frame is rendered) and says so,
+/// with the samples `counts` add up to (returned) and `what` rendered it.
+pub(super) fn write_png(
+    image: &Image,
+    counts: &[u32],
+    args: &RenderArgs,
+    what: &str,
+) -> Result<u64> {
+    image.save_png(&args.out)?;
+    let samples = counts.iter().map(|&s| s as u64).sum();
+    let [width, height] = [image.width, image.height];
+    let out = args.out.display();
+    eprintln!("voxcast: wrote {out} ({width}x{height}, {samples} samples, {what})");
+    Ok(samples)
 }
 
 /// The CPU renderer's bricks: its budget holds each brick's voxels in their

@@ -168,14 +168,8 @@ fn render_rank(
     }
     let wall_ms = started.elapsed().as_secs_f64() * 1e3;
     let image = scene.finish(&state);
-    image.save_png(&args.out)?; // only once the whole frame is rendered
-    let samples: u64 = state.sample_counts.iter().map(|&s| s as u64).sum();
-    eprintln!(
-        "voxcast: wrote {} ({}x{}, {samples} samples, {bricks} bricks on {ranks} ranks)",
-        args.out.display(),
-        image.width,
-        image.height,
-    );
+    let what = format!("{bricks} bricks on {ranks} ranks");
+    let samples = bricked::write_png(&image, &state.sample_counts, args, &what)?;
     if args.json {
         let line = json!({
             "command": "render",
