@@ -35,8 +35,10 @@ use mpi::traits::*;
 use serde_json::json;
 
 use super::bricked;
-use super::{check_validation, peak_host_bytes, settings_json_of, Backend, RenderArgs};
-use voxcast::gpu::bricked::{BrickedScene, FrameState};
+use super::{check_validation, median, peak_host_bytes, settings_json_of, Backend, RenderArgs};
+use voxcast::gpu::bricked::{BrickReport, BrickedScene, FrameState};
+use voxcast::gpu::Gpu;
+use voxcast::volume::VolumeSource;
 
 /// The message tag of the frame state, and of a rank's figures.
 const STATE: i32 = 1;
@@ -75,8 +77,8 @@ fn render_rank(
     world: &mpi::topology::SimpleCommunicator,
 ) -> Result<ExitCode> {
     let (rank, ranks) = (world.rank(), world.size() as usize);
-    if args.backend != Backend::Gpu || args.probe || args.frames != 1 {
-        bail!("with mpirun, render takes the GPU backend, one frame and no --probe");
+    if args.backend != Backend::Gpu || args.probe {
+        bail!("with mpirun, render takes the GPU backend and no --probe");
     }
     let (settings, volume) = source.open()?;
     let volume = volume.as_ref();
@@ -99,44 +101,20 @@ fn render_rank(
     if fewest != most {
         bail!("the ranks' devices split the volume differently ({fewest} to {most} bricks): give them one --memory-budget that all of them can hold");
     }
-    let order = scene.order().to_vec();
-    let step_owner = |step: usize| owner(order[step], bricks, ranks);
-    let started = Instant::now();
-    let (mut sent_bytes, mut messages, mut passes_ms) = (0u64, 0u64, 0.0f64);
-    let mut reports = Vec::new();
-    let mut last_state = None;
-    let mut step = 0;
-    while step < bricks {
-        if step_owner(step) != rank {
-            step += 1;
-            continue;
-        }
-        // This rank's run of steps, from the state the rank in front left.
-        let run = step..(step..bricks)
-            .find(|&s| step_owner(s) != rank)
-            .unwrap_or(bricks);
-        let before = match run.start {
-            0 => None,
-            s => Some(receive_state(world, step_owner(s - 1))?),
-        };
-        let clock = Instant::now();
-        let passes = scene.passes(&gpu, volume, run.clone(), before.as_ref())?;
-        passes_ms += clock.elapsed().as_secs_f64() * 1e3;
-        reports.extend(passes.bricks);
-        let next = match run.end {
-            end if end == bricks => 0, // the finished state goes to rank 0
-            end => step_owner(end),
-        };
-        if next != rank {
-            let bytes = state_bytes(&passes.state);
-            world.process_at_rank(next).send_with_tag(&bytes[..], STATE);
-            sent_bytes += bytes.len() as u64;
-            messages += 1;
-        } else {
-            last_state = Some(passes.state);
-        }
-        step = run.end;
+    let mut frame_ms = Vec::with_capacity(args.frames as usize);
+    let mut last = None;
+    for _ in 0..args.frames {
+        let started = Instant::now();
+        last = Some(chain(world, &scene, &gpu, volume)?);
+        frame_ms.push(started.elapsed().as_secs_f64() * 1e3);
     }
+    let Chain {
+        state,
+        reports,
+        sent_bytes,
+        messages,
+        passes_ms,
+    } = last.context("at least one frame")?;
     check_validation(&gpu)?;
     let figures = json!({
         "rank": rank,
@@ -150,23 +128,18 @@ fn render_rank(
         "messages": messages,
         "peak_host_bytes": peak_host_bytes(),
     });
-    if rank != 0 {
+    let Some(state) = state else {
         let text = figures.to_string();
         world
             .process_at_rank(0)
             .send_with_tag(text.as_bytes(), FIGURES);
         return Ok(ExitCode::SUCCESS);
-    }
-    let state = match last_state {
-        Some(state) => state,
-        None => receive_state(world, step_owner(bricks - 1))?,
     };
     let mut per_rank = vec![figures];
     for r in 1..ranks as i32 {
         let (text, _) = world.process_at_rank(r).receive_vec_with_tag::<u8>(FIGURES);
         per_rank.push(serde_json::from_slice(&text).context("a rank's figures")?);
     }
-    let wall_ms = started.elapsed().as_secs_f64() * 1e3;
     let image = scene.finish(&state);
     let what = format!("{bricks} bricks on {ranks} ranks");
     let samples = bricked::write_png(&image, &state.sample_counts, args, &what)?;
@@ -177,7 +150,8 @@ fn render_rank(
             "ranks": ranks,
             "compositing": "front-to-back chain",
             "settings": settings_json_of(&settings, volume.grid()),
-            "wall_ms": wall_ms,
+            "frame_ms": frame_ms,
+            "median_frame_ms": median(if frame_ms.len() > 1 { &frame_ms[1..] } else { &frame_ms[..] }),
             "samples": samples,
             "image_digest": image.digest(),
             "bricks": json!({ "count": bricks, "memory_budget": budget }),
@@ -187,6 +161,74 @@ fn render_rank(
         out!("{line}");
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// What one frame's chain left on a rank.
+struct Chain {
+    /// The finished state, on rank 0.
+    state: Option<FrameState>,
+    /// The passes this rank ran.
+    reports: Vec<BrickReport>,
+    sent_bytes: u64,
+    messages: u64,
+    passes_ms: f64,
+}
+
+/// One frame: this rank's runs of the visibility order, each from the
+/// state the rank in front left, passed on to the rank behind; the last
+/// state to rank 0.
+fn chain(
+    world: &mpi::topology::SimpleCommunicator,
+    scene: &BrickedScene,
+    gpu: &Gpu,
+    volume: &dyn VolumeSource,
+) -> Result<Chain> {
+    let (rank, ranks) = (world.rank(), world.size() as usize);
+    let order = scene.order();
+    let bricks = order.len();
+    let step_owner = |step: usize| owner(order[step], bricks, ranks);
+    let mut done = Chain {
+        state: None,
+        reports: Vec::new(),
+        sent_bytes: 0,
+        messages: 0,
+        passes_ms: 0.0,
+    };
+    let mut step = 0;
+    while step < bricks {
+        if step_owner(step) != rank {
+            step += 1;
+            continue;
+        }
+        let run = step..(step..bricks)
+            .find(|&s| step_owner(s) != rank)
+            .unwrap_or(bricks);
+        let before = match run.start {
+            0 => None,
+            s => Some(receive_state(world, step_owner(s - 1))?),
+        };
+        let clock = Instant::now();
+        let passes = scene.passes(gpu, volume, run.clone(), before.as_ref())?;
+        done.passes_ms += clock.elapsed().as_secs_f64() * 1e3;
+        done.reports.extend(passes.bricks);
+        let next = match run.end {
+            end if end == bricks => 0, // the finished state goes to rank 0
+            end => step_owner(end),
+        };
+        if next != rank {
+            let bytes = state_bytes(&passes.state);
+            world.process_at_rank(next).send_with_tag(&bytes[..], STATE);
+            done.sent_bytes += bytes.len() as u64;
+            done.messages += 1;
+        } else {
+            done.state = Some(passes.state);
+        }
+        step = run.end;
+    }
+    if rank == 0 && done.state.is_none() {
+        done.state = Some(receive_state(world, step_owner(bricks - 1))?);
+    }
+    Ok(done)
 }
 
 /// A frame state as the bytes of one message: the pixels, then the counts.
