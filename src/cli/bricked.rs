@@ -186,5 +186,6 @@ fn pass_json(r: &BrickReport) -> serde_json::Value {
         "render_ms": r.render_ms,
         "gpu_ms": r.gpu_ms,
         "pixels": r.pixels,
+        "resident": r.resident,
     })
 }

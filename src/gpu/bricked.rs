@@ -41,6 +41,9 @@ pub struct BrickReport {
     pub gpu_ms: Option<f64>,
     /// Pixels its pass rendered (the rest cannot see its cells).
     pub pixels: u64,
+    /// It was on the device already, kept from an earlier frame (nothing
+    /// read or uploaded).
+    pub resident: bool,
 }
 
 /// What the passes of a frame leave, before the background: premultiplied
@@ -157,6 +160,21 @@ pub struct BrickedScene {
     params: RaycastParams,
     order: Vec<usize>,
     tuning: Tuning,
+    /// Bricks kept on the device between frames (the same transfer
+    /// function), by index, with their pass's constants and pixels.
+    resident: std::cell::RefCell<std::collections::HashMap<usize, Kept>>,
+    /// The device bytes resident bricks may take, leaving room for one
+    /// more brick streamed through (the budget less the frame's own).
+    resident_limit: u64,
+    /// The device bytes of the largest brick, as the driver counts them.
+    largest_brick: u64,
+}
+
+/// A brick kept on the device: its images, its pass's constants, its pixels.
+struct Kept {
+    resident: Resident,
+    params: RaycastParams,
+    rect: PixelRect,
 }
 
 impl BrickedScene {
@@ -184,6 +202,7 @@ impl BrickedScene {
         count: usize,
     ) -> Result<Self> {
         let mut limits = brick_limits(gpu, scene, budget)?;
+        let resident_limit = limits.max_bytes;
         let ghost = Partition::ghost(scene.lighting.is_some());
         let grid = source.grid();
         let bytes = |size| brick_bytes(gpu, scene, source, size);
@@ -200,10 +219,13 @@ impl BrickedScene {
                 ))
             })?;
         }
-        Self::with_partition(gpu, scene, source, partition)
+        let mut bricked = Self::with_partition(gpu, scene, source, partition)?;
+        bricked.resident_limit = bricked.resident_limit.min(resident_limit);
+        Ok(bricked)
     }
 
-    /// `new` with a partition of the caller's.
+    /// `new` with a partition of the caller's (bricks stay resident within
+    /// the device's memory, less the frame's own).
     pub fn with_partition(
         gpu: &Gpu,
         scene: &Settings,
@@ -230,6 +252,14 @@ impl BrickedScene {
         let table_entries = scene.table();
         let table = gpu.upload_table(&table_entries)?;
         let order = partition.visibility_order(&params, scene.camera.projection);
+        let size = [scene.camera.width, scene.camera.height];
+        let fixed =
+            target_bytes(size, std::mem::size_of::<RaycastParams>() as u64) + table.device_bytes();
+        let heap = gpu.info().limits.device_local_heap_bytes;
+        let mut largest_brick = 0;
+        for brick in partition.bricks() {
+            largest_brick = largest_brick.max(brick_bytes(gpu, scene, source, brick.size)?);
+        }
         Ok(BrickedScene {
             grid,
             sampling: scene.sampling,
@@ -241,6 +271,9 @@ impl BrickedScene {
             params,
             order,
             tuning,
+            resident: Default::default(),
+            resident_limit: heap.saturating_sub(fixed),
+            largest_brick,
         })
     }
 
@@ -303,15 +336,34 @@ impl BrickedScene {
         let mut gpu_ms = Some(0.0);
         let mut peak = 0;
         let (first_step, end) = (steps.start, steps.end);
+        let mut kept = self.resident.borrow_mut();
         for step in steps {
             let index = self.order[step];
             let brick = &self.partition.bricks()[index];
             let mut clock = std::time::Instant::now();
-            let voxels = source.read_box(brick.origin, brick.size)?;
-            let read_ms = lap(&mut clock);
-            let (params, resident, rect) = self.upload(gpu, brick, &voxels, perspective)?;
-            drop(voxels);
-            let upload_ms = lap(&mut clock);
+            let (mut read_ms, mut upload_ms, mut streamed) = (0.0, 0.0, None);
+            if !kept.contains_key(&index) {
+                let voxels = source.read_box(brick.origin, brick.size)?;
+                read_ms = lap(&mut clock);
+                let (params, resident, rect) = self.upload(gpu, brick, &voxels, perspective)?;
+                drop(voxels);
+                upload_ms = lap(&mut clock);
+                streamed = Some(Kept {
+                    resident,
+                    params,
+                    rect,
+                });
+            }
+            let was_kept = streamed.is_none();
+            let Kept {
+                resident,
+                params,
+                rect,
+            } = match &streamed {
+                Some(brick) => brick,
+                None => &kept[&index],
+            };
+            let (params, rect) = (*params, *rect);
             let inputs = FrameInputs {
                 volume: &resident.volume,
                 table: &self.table,
@@ -338,7 +390,16 @@ impl BrickedScene {
             )?;
             let render_ms = lap(&mut clock);
             let device_bytes = resident.device_bytes();
-            peak = peak.max(fixed + device_bytes);
+            let kept_bytes: u64 = kept.values().map(|k| k.resident.device_bytes()).sum();
+            let transient = if streamed.is_some() { device_bytes } else { 0 };
+            peak = peak.max(fixed + kept_bytes + transient);
+            // Kept for the next frames where the bricks kept and one more
+            // streamed through still fit.
+            if let Some(brick) = streamed.take() {
+                if kept_bytes + device_bytes + self.largest_brick <= self.resident_limit {
+                    kept.insert(index, brick);
+                }
+            }
             gpu_ms = gpu_ms.zip(frame.gpu_ms).map(|(a, b)| a + b);
             reports.push(BrickReport {
                 index,
@@ -350,6 +411,7 @@ impl BrickedScene {
                 render_ms,
                 gpu_ms: frame.gpu_ms,
                 pixels: rect.pixels(),
+                resident: was_kept,
             });
             last = Some(frame);
         }

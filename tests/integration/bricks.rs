@@ -179,6 +179,15 @@ fn a_volume_longer_than_the_device_renders_in_bricks() {
     let prepared = BrickedScene::new(&gpu, &scene.settings(), &scene.volume, None).unwrap();
     assert!(prepared.partition().bricks().len() >= 2);
     let bricked = prepared.frame(&gpu, &scene.volume).unwrap();
+    // Both bricks fit the device: the second frame renders them as kept.
+    let again = prepared.frame(&gpu, &scene.volume).unwrap();
+    assert!(
+        again.bricks.iter().all(|b| b.resident),
+        "{:?}",
+        again.bricks
+    );
+    assert_eq!(again.image, bricked.image);
+    assert_eq!(again.sample_counts, bricked.sample_counts);
     common::assert_no_validation_errors(&gpu);
     let reference = cpu::render::<f32>(&scene).unwrap();
     let d = difference(&bricked.image, &reference.image).unwrap();
