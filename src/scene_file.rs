@@ -340,12 +340,22 @@ impl SceneFile {
     /// file, where none is given); `None` for the built-in volume, which
     /// has no file.
     pub fn build_streamed(&self, defaults: Defaults) -> Result<Option<(VolumeFile, Settings)>> {
+        self.build_streamed_with(defaults, VolumeFile::range)
+    }
+
+    /// `build_streamed` with the file's value range from `range` (where no
+    /// window is set): a distributed render's ranks each read their share.
+    pub fn build_streamed_with(
+        &self,
+        defaults: Defaults,
+        range: impl FnOnce(&VolumeFile) -> Result<(f64, f64)>,
+    ) -> Result<Option<(VolumeFile, Settings)>> {
         let Some(path) = &self.volume.path else {
             return Ok(None);
         };
         let file = VolumeFile::open(path, self.raw_layout(path)?.as_ref())?;
         let settings = self.settings(defaults, file.grid(), || {
-            let (lo, hi) = file.range()?;
+            let (lo, hi) = range(&file)?;
             Ok(usable_window(lo, hi))
         })?;
         Ok(Some((file, settings)))

@@ -14,7 +14,7 @@ use super::{check_validation, median, peak_host_bytes, settings_json_of, Backend
 use voxcast::gpu::bricked::{BrickReport, BrickedScene};
 use voxcast::partition::{BrickLimits, Partition};
 use voxcast::scene_file::{Defaults, SceneFile};
-use voxcast::volume::{VolumeSource, MAX_DIM};
+use voxcast::volume::{VolumeFile, VolumeSource, MAX_DIM};
 use voxcast::{cpu, Image, Scene, Settings};
 
 /// Where the bricks come from: the scene's volume, in memory, or its file.
@@ -30,9 +30,17 @@ impl Source {
     /// header only (its default window from one pass over it), the built-in
     /// volume generated, a loaded scene's as it is.
     pub(super) fn open(self) -> Result<(Settings, Box<dyn VolumeSource>)> {
+        self.open_with(VolumeFile::range)
+    }
+
+    /// `open`, a file's value range from `range` where no window is set.
+    pub(super) fn open_with(
+        self,
+        range: impl FnOnce(&VolumeFile) -> voxcast::Result<(f64, f64)>,
+    ) -> Result<(Settings, Box<dyn VolumeSource>)> {
         Ok(match self {
             Source::Loaded(scene) => (scene.settings(), Box::new(scene.volume)),
-            Source::File(file) => match file.build_streamed(Defaults::RENDER)? {
+            Source::File(file) => match file.build_streamed_with(Defaults::RENDER, range)? {
                 Some((volume, settings)) => (settings, Box::new(volume)),
                 None => {
                     let scene = file.build(Defaults::RENDER)?;

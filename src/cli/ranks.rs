@@ -80,7 +80,18 @@ fn render_rank(
     if args.backend != Backend::Gpu || args.probe {
         bail!("with mpirun, render takes the GPU backend and no --probe");
     }
-    let (settings, volume) = source.open()?;
+    // The default window: each rank reads its share of the slices, and the
+    // ranks agree on the whole range.
+    let (settings, volume) = source.open_with(|file| {
+        let nz = file.grid().dims[2] as usize;
+        let share = (rank as usize * nz / ranks) as u32..((rank as usize + 1) * nz / ranks) as u32;
+        let (lo, hi) = file.range_of(share)?;
+        let (mut low, mut high) = (0f64, 0f64);
+        use mpi::collective::SystemOperation;
+        world.all_reduce_into(&lo, &mut low, SystemOperation::min());
+        world.all_reduce_into(&hi, &mut high, SystemOperation::max());
+        Ok((low, high))
+    })?;
     let volume = volume.as_ref();
     let gpu = args.device.open()?;
     let scene = BrickedScene::with_at_least(&gpu, &settings, volume, budget, ranks)

@@ -129,13 +129,20 @@ impl VolumeFile {
     /// The smallest and largest raw value, from one pass over the file a
     /// slice at a time (a streamed volume's default window).
     pub fn range(&self) -> Result<(f64, f64)> {
+        self.range_of(0..self.grid.dims[2])
+    }
+
+    /// `range` over the slices `slices` only (one process's share of a
+    /// distributed pass; empty: the empty range, +inf to -inf).
+    pub fn range_of(&self, slices: std::ops::Range<u32>) -> Result<(f64, f64)> {
         let [nx, ny, nz] = self.grid.dims;
+        let slices = slices.start.min(nz)..slices.end.min(nz);
         // Slabs of about 16 MiB.
         let slice = nx as u64 * ny as u64 * self.grid.voxel_type.size() as u64;
         let slab = ((16 << 20) / slice.max(1)).clamp(1, nz as u64) as u32;
         let mut range = (f64::INFINITY, f64::NEG_INFINITY);
-        for z in (0..nz).step_by(slab as usize) {
-            let depth = slab.min(nz - z);
+        for z in slices.clone().step_by(slab as usize) {
+            let depth = slab.min(slices.end - z);
             let (lo, hi) = self.read_voxels([0, 0, z], [nx, ny, depth])?.range();
             range = (range.0.min(lo), range.1.max(hi));
         }
