@@ -194,6 +194,18 @@ impl VolumeSource for VolumeFile {
 
     fn read_box(&self, origin: [u32; 3], size: [u32; 3]) -> Result<Volume> {
         let voxels = self.read_voxels(origin, size)?;
+        // A non-finite float voxel, named by its place in the whole volume.
+        if let Voxels::F32(values) = &voxels {
+            if let Some(i) = values.iter().position(|v| !v.is_finite()) {
+                let (sx, sy) = (size[0] as usize, size[1] as usize);
+                let at = [i % sx, i / sx % sy, i / (sx * sy)];
+                let voxel: [usize; 3] = std::array::from_fn(|a| origin[a] as usize + at[a]);
+                return Err(Error::input(format!(
+                    "{}: voxel {voxel:?} is {}; voxcast refuses NaN and infinite voxels",
+                    self.label, values[i]
+                )));
+            }
+        }
         Volume::new(size, self.grid.spacing, voxels).map_err(|e| {
             Error::input(format!(
                 "{}: the brick at voxel {origin:?}: {e}",

@@ -263,16 +263,36 @@ fn render_with_a_memory_budget_writes_the_unbricked_image() {
     assert!(png_difference(&whole, &on_cpu) <= 1);
 }
 
-/// Budgets that no brick fits, or no size at all, and a raw file shorter
-/// than its --dims: a clear message, a non-zero exit, and no PNG.
+/// Budgets that no brick fits, or no size at all, a raw file shorter than
+/// its --dims, and a NaN voxel streamed: a clear message, a non-zero exit,
+/// and no PNG.
 #[test]
 fn bad_budgets_and_short_files_are_refused_before_any_output() {
     let short = scratch("short.raw");
     std::fs::write(&short, vec![7u8; 32 * 32 * 31]).unwrap();
+    // A float volume with a NaN at voxel (5, 6, 7), past the first slab.
+    let nan = scratch("nan.raw");
+    let mut floats = vec![0.5f32; 16 * 16 * 16];
+    floats[(7 * 16 + 6) * 16 + 5] = f32::NAN;
+    let bytes: Vec<u8> = floats.iter().flat_map(|f| f.to_le_bytes()).collect();
+    std::fs::write(&nan, bytes).unwrap();
     let engine = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/data/engine.nrrd");
     // At 64x64 pixels the frame itself takes 180496 bytes (target_bytes and
     // the table): 177 KiB leaves less than the smallest brick.
-    let cases: [(&[&str], &str); 4] = [
+    let nan_flags = [
+        "--volume",
+        nan.to_str().unwrap(),
+        "--dims",
+        "16x16x16",
+        "--type",
+        "float32",
+        "--window",
+        "0,1",
+        "--memory-budget",
+        "64MiB",
+    ];
+    let cases: [(&[&str], &str); 5] = [
+        (&nan_flags, "voxel [5, 6, 7] is NaN"),
         (
             &["--volume", engine, "--memory-budget", "1KiB"],
             "before any brick",
