@@ -126,21 +126,6 @@ impl Partition {
         Ok(partition)
     }
 
-    /// The whole volume as one brick (no ghosts are needed: it holds every voxel).
-    pub fn whole(dims: [u32; 3]) -> Self {
-        let cells = [[0; 3], dims.map(|d| d.saturating_sub(1))];
-        Partition {
-            dims,
-            ghost: 0,
-            bricks: vec![Brick {
-                cells,
-                origin: [0; 3],
-                size: dims,
-            }],
-            root: Node::Brick(0),
-        }
-    }
-
     /// The brick of `cells` with its ghosts, clamped to the volume.
     fn brick(&self, cells: [[u32; 3]; 2]) -> Brick {
         let origin: [u32; 3] = std::array::from_fn(|a| cells[0][a].saturating_sub(self.ghost));

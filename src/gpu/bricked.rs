@@ -6,7 +6,7 @@
 //! volume's segments, each brick composites those it owns, and the passes
 //! run in the order the ray meets them.
 
-use super::raycast::{device_variant_of, spec_constants_of, variant_of, Tuning};
+use super::raycast::{device_variant_of, spec_constants_of, variant_of, DeviceSkipping, Tuning};
 use super::{target_bytes, FrameInputs, FramePlan, Gpu, Pass, Pipeline, TableImage};
 use crate::camera::Projection;
 use crate::correction::MAX_OVERSAMPLE;
@@ -16,7 +16,7 @@ use crate::partition::{Brick, BrickLimits, Partition, MIN_BRICK_CELLS};
 use crate::scene::{Sampling, Settings};
 use crate::shader::{self, RaycastVariant};
 use crate::skip::screen_rect::cells_rect;
-use crate::skip::{PixelRect, SkipMaps, Skipping};
+use crate::skip::PixelRect;
 use crate::volume::{Grid, Volume, VolumeSource};
 use crate::{Error, Result};
 
@@ -168,6 +168,8 @@ pub struct BrickedScene {
     resident_limit: u64,
     /// The device bytes of the largest brick, as the driver counts them.
     largest_brick: u64,
+    /// The device bytes of the frame's own targets and the table.
+    fixed_bytes: u64,
 }
 
 /// A brick kept on the device: its images, its pass's constants, its pixels.
@@ -273,6 +275,7 @@ impl BrickedScene {
             tuning,
             resident: Default::default(),
             resident_limit: heap.saturating_sub(fixed),
+            fixed_bytes: fixed,
             largest_brick,
         })
     }
@@ -330,7 +333,6 @@ impl BrickedScene {
             gpu.write_frame_state(size, uniform_len, &state.pixels, &state.sample_counts)?;
         }
         let perspective = self.projection == Projection::Perspective;
-        let fixed = target_bytes(size, uniform_len as u64) + self.table.device_bytes();
         let mut reports = Vec::with_capacity(steps.len());
         let mut last = None;
         let mut gpu_ms = Some(0.0);
@@ -367,8 +369,8 @@ impl BrickedScene {
             let inputs = FrameInputs {
                 volume: &resident.volume,
                 table: &self.table,
-                empty_space: resident.skipping.as_ref().map(|s| &s.0),
-                clear_cells: resident.skipping.as_ref().map(|s| &s.1),
+                empty_space: resident.skipping.as_ref().map(|s| &s.grid),
+                clear_cells: resident.skipping.as_ref().map(|s| &s.cells),
             };
             let plan = FramePlan {
                 tile_rows: u32::MAX,
@@ -392,7 +394,7 @@ impl BrickedScene {
             let device_bytes = resident.device_bytes();
             let kept_bytes: u64 = kept.values().map(|k| k.resident.device_bytes()).sum();
             let transient = if streamed.is_some() { device_bytes } else { 0 };
-            peak = peak.max(fixed + kept_bytes + transient);
+            peak = peak.max(self.fixed_bytes + kept_bytes + transient);
             // Kept for the next frames where the bricks kept and one more
             // streamed through still fit.
             if let Some(brick) = streamed.take() {
@@ -467,21 +469,22 @@ impl BrickedScene {
             gpu.upload_volume_as(brick.size, voxels.voxel_type(), &bytes, interpolation)?;
         drop(bytes);
         let sampling = &self.sampling;
-        let mut skipping = None;
-        let mut grid = None;
-        if sampling.skip_empty {
-            let structures = Skipping::of(voxels, sampling.correction, self.tuning.brick_size)?;
-            let SkipMaps {
-                empty_space,
-                clear_cells,
-            } = structures.build(voxels, &self.table_entries, &mut params);
-            let image = gpu.upload_empty_space(empty_space.dims(), empty_space.distances())?;
-            let cells = gpu.upload_clear_cells(clear_cells.dims(), clear_cells.words())?;
-            skipping = Some((image, cells));
-            grid = Some(empty_space);
-        }
+        let skipping = match sampling.skip_empty {
+            true => Some(DeviceSkipping::new(
+                gpu,
+                voxels,
+                sampling.correction,
+                &self.table_entries,
+                &mut params,
+                self.tuning.brick_size,
+            )?),
+            false => None,
+        };
         let rect = match self.tuning.cull {
-            true => cells_rect(&params, brick.cells, grid.as_ref(), perspective),
+            true => {
+                let grid = skipping.as_ref().map(|s| &s.empty_space);
+                cells_rect(&params, brick.cells, grid, perspective)
+            }
             false => PixelRect::full(params.image_size),
         };
         Ok((params, Resident { volume, skipping }, rect))
@@ -491,7 +494,7 @@ impl BrickedScene {
 /// One brick's images on the device, while its pass renders.
 struct Resident {
     volume: super::VolumeImage,
-    skipping: Option<(super::EmptySpaceImage, super::ClearCellsImage)>,
+    skipping: Option<DeviceSkipping>,
 }
 
 impl Resident {
@@ -500,7 +503,7 @@ impl Resident {
             + self
                 .skipping
                 .as_ref()
-                .map_or(0, |(e, c)| e.device_bytes() + c.device_bytes())
+                .map_or(0, |s| s.grid.device_bytes() + s.cells.device_bytes())
     }
 }
 

@@ -258,6 +258,24 @@ impl Targets {
         })
     }
 
+    /// The targets kept in `targets` where they have this size and uniform
+    /// length, else new ones (the old ones freed first).
+    fn ensure<'a>(
+        targets: &'a mut Option<Targets>,
+        ctx: &Arc<Context>,
+        size: [u32; 2],
+        uniform_len: u64,
+    ) -> Result<&'a mut Targets> {
+        let reuse = matches!(targets, Some(t) if t.size == size && t.uniforms.size == uniform_len);
+        if !reuse {
+            *targets = None;
+        }
+        match targets {
+            Some(t) => Ok(t),
+            None => Ok(targets.insert(Targets::new(ctx, size, uniform_len)?)),
+        }
+    }
+
     /// Pixels in the image.
     fn pixels(&self) -> usize {
         self.size[0] as usize * self.size[1] as usize
@@ -442,14 +460,7 @@ pub(crate) fn render(
     let max_rows = self::tile_rows(range_rows, pipeline.workgroup, size[1]);
     let mut rows = self::tile_rows(tile_rows.min(max_rows), pipeline.workgroup, size[1]);
     let padded = check(&ctx, pipeline, uniforms.len(), size, max_rows)?;
-    let reuse = matches!(targets, Some(t) if t.size == size && t.uniforms.size == padded);
-    if !reuse {
-        *targets = None; // free the old ones before allocating new ones
-        *targets = Some(Targets::new(&ctx, size, padded)?);
-    }
-    let Some(t) = targets.as_mut() else {
-        return Err(Error::input("frame targets missing"));
-    };
+    let t = Targets::ensure(targets, &ctx, size, padded)?;
     let mut bytes = uniforms.to_vec();
     bytes.resize(padded as usize, 0);
     t.uniforms.write(&bytes)?;
@@ -600,14 +611,7 @@ pub(crate) fn write_state(
         )));
     }
     let padded = (uniform_len as u64).div_ceil(16) * 16;
-    let reuse = matches!(targets, Some(t) if t.size == size && t.uniforms.size == padded);
-    if !reuse {
-        *targets = None;
-        *targets = Some(Targets::new(&ctx, size, padded)?);
-    }
-    let Some(t) = targets.as_mut() else {
-        return Err(Error::input("frame targets missing"));
-    };
+    let t = Targets::ensure(targets, &ctx, size, padded)?;
     super::resources::upload(
         &ctx,
         commands,

@@ -18,7 +18,7 @@ use crate::shader::{self, RaycastVariant};
 use crate::skip::bricks::OpaqueEntries;
 use crate::skip::screen_rect::rendered_rect;
 use crate::skip::{EmptySpace, PixelRect, SkipMaps, Skipping, BRICK_SIZE};
-use crate::volume::VoxelType;
+use crate::volume::{Volume, VoxelType};
 use crate::{Error, Result};
 
 /// Workgroup shape (pixels), chosen by measurement on lavapipe (README,
@@ -228,33 +228,34 @@ fn submission_plan(
 
 /// Empty-space skipping on the device: what the volume keeps for new
 /// transfer functions, and the empty-space grid and the clear-cell bits.
-struct DeviceSkipping {
+pub(super) struct DeviceSkipping {
     skipping: Skipping,
-    grid: EmptySpaceImage,
-    cells: ClearCellsImage,
+    pub(super) grid: EmptySpaceImage,
+    pub(super) cells: ClearCellsImage,
     /// What the structures on the device were built for, and their grid: a
     /// transfer function that changes no table entry's transparency (new
     /// colours, other non-zero opacities) keeps them.
     built_for: OpaqueEntries,
-    empty_space: EmptySpace,
+    pub(super) empty_space: EmptySpace,
 }
 
 impl DeviceSkipping {
-    /// Builds (`Skipping::build`) and uploads the structures for `scene`
-    /// under its transfer-function `table`; writes the grid's shape into
-    /// `params`.
-    fn new(
+    /// Builds (`Skipping::build`) and uploads the structures of `volume`
+    /// (a scene's, or a brick's) for `correction` under the
+    /// transfer-function `table`; writes the grid's shape into `params`.
+    pub(super) fn new(
         gpu: &Gpu,
-        scene: &Scene,
+        volume: &Volume,
+        correction: Correction,
         table: &[[f32; 4]],
         params: &mut RaycastParams,
         brick_size: u32,
     ) -> Result<Self> {
-        let skipping = Skipping::new(scene, brick_size)?;
+        let skipping = Skipping::of(volume, correction, brick_size)?;
         let SkipMaps {
             empty_space,
             clear_cells,
-        } = skipping.build(&scene.volume, table, params);
+        } = skipping.build(volume, table, params);
         let grid = gpu.upload_empty_space(empty_space.dims(), empty_space.distances())?;
         let cells = gpu.upload_clear_cells(clear_cells.dims(), clear_cells.words())?;
         Ok(DeviceSkipping {
@@ -400,8 +401,14 @@ impl PreparedScene {
             let skipping = match variant.skip_empty {
                 true => {
                     let brick_size = tuning.brick_size;
-                    let s =
-                        DeviceSkipping::new(gpu, scene, &table_entries, &mut params, brick_size)?;
+                    let s = DeviceSkipping::new(
+                        gpu,
+                        &scene.volume,
+                        scene.sampling.correction,
+                        &table_entries,
+                        &mut params,
+                        brick_size,
+                    )?;
                     Some(s)
                 }
                 false => None,
