@@ -183,6 +183,13 @@ struct RenderArgs {
     /// the CPU backends count theirs over the whole frame anyway).
     #[arg(long)]
     count_reads: bool,
+    /// With mpirun: the frame's state passes from rank to rank in N bands of
+    /// rows, so that the ranks render different bands at once (default: 4
+    /// bands a rank, where each rank's bricks stay on its device; 1: the
+    /// whole image at a time, one rank after another).
+    #[arg(long, value_name = "N",
+          value_parser = clap::value_parser!(u32).range(1..=65_536))]
+    bands: Option<u32>,
     /// Render the probe instead: the same rays, every sample's 8 volume
     /// loads and their maximum, no classification, compositing, skipping or
     /// early termination (a limit to measure the ray caster's samples per
@@ -265,6 +272,9 @@ fn render(args: RenderArgs) -> Result<ExitCode> {
         return ranks::render(&args, bricked::Source::File(Box::new(file)), budget);
         #[cfg(not(feature = "mpi"))]
         bail!("started by mpirun, but this voxcast was built without MPI: build it with `cargo build --release --features mpi`");
+    }
+    if args.bands.is_some() {
+        bail!("--bands is for ranks started by mpirun");
     }
     if let Some(budget) = budget {
         return bricked::render(&args, bricked::Source::File(Box::new(file)), Some(budget));

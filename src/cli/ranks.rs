@@ -40,9 +40,11 @@ use voxcast::gpu::bricked::{BrickReport, BrickedScene, FrameState};
 use voxcast::gpu::Gpu;
 use voxcast::volume::VolumeSource;
 
-/// The message tag of the frame state, and of a rank's figures.
+/// The message tags: a band's state passed along the chain, a band's
+/// finished state for rank 0, a rank's figures.
 const STATE: i32 = 1;
-const FIGURES: i32 = 2;
+const FINAL: i32 = 2;
+const FIGURES: i32 = 3;
 
 /// Renders as one rank of the MPI job; an error ends the whole job.
 pub(super) fn render(
@@ -54,14 +56,52 @@ pub(super) fn render(
         bail!("MPI was initialised already");
     };
     let world = universe.world();
-    let (rank, size) = (world.rank(), world.size());
     match render_rank(args, source, budget, &world) {
         Ok(code) => Ok(code),
-        Err(error) => {
-            eprintln!("voxcast: error (rank {rank} of {size}): {error:#}");
-            world.abort(1)
-        }
+        Err(error) => fail(&world, &error),
     }
+}
+
+/// Prints this rank's error with its rank and ends every rank of the job.
+fn fail(world: &mpi::topology::SimpleCommunicator, error: &anyhow::Error) -> ! {
+    eprintln!(
+        "voxcast: error (rank {} of {}): {error:#}",
+        world.rank(),
+        world.size()
+    );
+    world.abort(1)
+}
+
+/// Bands of rows a frame's state passes in: `asked`, else 4 a rank (the
+/// pipeline's fill and drain then take a quarter of a rank's time) where
+/// every rank keeps its bricks on its device, else 1 (a band each would
+/// stream every brick once a band). The ranks agree on it.
+fn band_count(
+    asked: Option<u32>,
+    scene: &BrickedScene,
+    ranks: usize,
+    world: &mpi::topology::SimpleCommunicator,
+) -> Result<u32> {
+    if let Some(count) = asked {
+        return Ok(count);
+    }
+    let order = scene.order();
+    let rank = world.rank();
+    let mine = order
+        .iter()
+        .copied()
+        .filter(|&brick| owner(brick, order.len(), ranks) == rank);
+    let keeps = u32::from(scene.keeps(mine));
+    let mut all_keep = 0u32;
+    world.all_reduce_into(
+        &keeps,
+        &mut all_keep,
+        mpi::collective::SystemOperation::min(),
+    );
+    Ok(match (ranks, all_keep) {
+        (1, _) | (_, 0) => 1,
+        _ => 4 * ranks as u32,
+    })
 }
 
 /// Which rank owns brick `index` of `bricks`: K contiguous runs of the
@@ -112,15 +152,20 @@ fn render_rank(
     if fewest != most {
         bail!("the ranks' devices split the volume differently ({fewest} to {most} bricks): give them one --memory-budget that all of them can hold");
     }
+    let height = settings.camera.height;
+    let bands = bands(height, band_count(args.bands, &scene, ranks, world)?);
     let mut frame_ms = Vec::with_capacity(args.frames as usize);
     let mut last = None;
     for _ in 0..args.frames {
+        // Each frame starts together: its time is one frame's latency.
+        world.barrier();
         let started = Instant::now();
-        last = Some(chain(world, &scene, &gpu, volume)?);
+        last = Some(chain(world, &scene, &gpu, volume, &bands)?);
         frame_ms.push(started.elapsed().as_secs_f64() * 1e3);
     }
     let Chain {
         state,
+        runs,
         reports,
         sent_bytes,
         messages,
@@ -130,7 +175,9 @@ fn render_rank(
     let figures = json!({
         "rank": rank,
         "device": gpu.info().name,
-        "bricks": reports.len(),
+        "bricks": reports.iter().map(|r| r.index).collect::<std::collections::BTreeSet<_>>().len(),
+        "runs": runs,
+        "passes": reports.len(),
         "passes_ms": passes_ms,
         "read_ms": reports.iter().map(|r| r.read_ms).sum::<f64>(),
         "upload_ms": reports.iter().map(|r| r.upload_ms).sum::<f64>(),
@@ -160,6 +207,7 @@ fn render_rank(
             "backend": "gpu",
             "ranks": ranks,
             "compositing": "front-to-back chain",
+            "bands": bands.len(),
             "settings": settings_json_of(&settings, volume.grid()),
             "frame_ms": frame_ms,
             "median_frame_ms": median(if frame_ms.len() > 1 { &frame_ms[1..] } else { &frame_ms[..] }),
@@ -178,66 +226,132 @@ fn render_rank(
 struct Chain {
     /// The finished state, on rank 0.
     state: Option<FrameState>,
-    /// The passes this rank ran.
+    /// The runs of the visibility order this rank owns.
+    runs: usize,
+    /// The passes this rank ran (of every band).
     reports: Vec<BrickReport>,
     sent_bytes: u64,
     messages: u64,
     passes_ms: f64,
 }
 
-/// One frame: this rank's runs of the visibility order, each from the
-/// state the rank in front left, passed on to the rank behind; the last
-/// state to rank 0.
+/// A run of the visibility order's steps that one rank owns.
+struct Run {
+    steps: std::ops::Range<usize>,
+    owner: i32,
+}
+
+/// The visibility order of `scene` cut into runs of one owner each.
+fn runs(scene: &BrickedScene, ranks: usize) -> Vec<Run> {
+    let order = scene.order();
+    let step_owner = |step: usize| owner(order[step], order.len(), ranks);
+    let mut runs: Vec<Run> = Vec::new();
+    for step in 0..order.len() {
+        match runs.last_mut() {
+            Some(run) if run.owner == step_owner(step) => run.steps.end = step + 1,
+            _ => runs.push(Run {
+                steps: step..step + 1,
+                owner: step_owner(step),
+            }),
+        }
+    }
+    runs
+}
+
+/// The image's rows cut into `count` bands as equal as they divide.
+fn bands(height: u32, count: u32) -> Vec<[u32; 2]> {
+    let count = count.clamp(1, height.max(1)) as u64;
+    let cut = |i: u64| (i * height as u64 / count) as u32;
+    (0..count).map(|i| [cut(i), cut(i + 1)]).collect()
+}
+
+/// One frame: for each band of rows in turn, this rank's runs of the
+/// visibility order, each from the band's state the rank in front left,
+/// passed on to the rank behind; each band's last state to rank 0. While a
+/// rank renders band b, the rank in front renders band b + 1: the ranks
+/// work at once, a pipeline over the bands.
+///
+/// Every rank takes its (band, run) tasks in the same order, band first, so
+/// a task waits only on an earlier one, and sends are immediate (none waits
+/// for its receiver): the chain cannot deadlock.
 fn chain(
     world: &mpi::topology::SimpleCommunicator,
     scene: &BrickedScene,
     gpu: &Gpu,
     volume: &dyn VolumeSource,
+    bands: &[[u32; 2]],
 ) -> Result<Chain> {
-    let (rank, ranks) = (world.rank(), world.size() as usize);
-    let order = scene.order();
-    let bricks = order.len();
-    let step_owner = |step: usize| owner(order[step], bricks, ranks);
+    let rank = world.rank();
+    let runs = runs(scene, world.size() as usize);
+    let mine: Vec<usize> = (0..runs.len()).filter(|&j| runs[j].owner == rank).collect();
+    // What this rank sends, kept until every send has completed.
+    let outgoing: Vec<std::cell::OnceCell<Vec<u8>>> = (0..bands.len() * mine.len())
+        .map(|_| Default::default())
+        .collect();
     let mut done = Chain {
         state: None,
+        runs: mine.len(),
         reports: Vec::new(),
         sent_bytes: 0,
         messages: 0,
         passes_ms: 0.0,
     };
-    let mut step = 0;
-    while step < bricks {
-        if step_owner(step) != rank {
-            step += 1;
-            continue;
-        }
-        let run = step..(step..bricks)
-            .find(|&s| step_owner(s) != rank)
-            .unwrap_or(bricks);
-        let before = match run.start {
-            0 => None,
-            s => Some(receive_state(world, step_owner(s - 1))?),
+    let mut finals = Vec::with_capacity(bands.len());
+    mpi::request::scope(|scope| {
+        let mut sends = Vec::with_capacity(outgoing.len());
+        let mut tasks = || -> Result<()> {
+            for (b, &rows) in bands.iter().enumerate() {
+                for (k, &j) in mine.iter().enumerate() {
+                    let before = match j {
+                        0 => None,
+                        _ => Some(receive_state(world, runs[j - 1].owner, STATE)?),
+                    };
+                    let clock = Instant::now();
+                    let steps = runs[j].steps.clone();
+                    let passes = scene.passes(gpu, volume, steps, rows, before.as_ref())?;
+                    done.passes_ms += clock.elapsed().as_secs_f64() * 1e3;
+                    done.reports.extend(passes.bricks);
+                    let (next, tag) = match runs.get(j + 1) {
+                        Some(run) => (run.owner, STATE),
+                        None => (0, FINAL), // the band's finished state goes to rank 0
+                    };
+                    if next == rank {
+                        finals.push(passes.state); // rank 0 owns the last run
+                        continue;
+                    }
+                    let bytes =
+                        outgoing[b * mine.len() + k].get_or_init(|| state_bytes(&passes.state));
+                    let to = world.process_at_rank(next);
+                    sends.push(to.immediate_send_with_tag(scope, &bytes[..], tag));
+                    done.sent_bytes += bytes.len() as u64;
+                    done.messages += 1;
+                }
+            }
+            Ok(())
         };
-        let clock = Instant::now();
-        let passes = scene.passes(gpu, volume, run.clone(), before.as_ref())?;
-        done.passes_ms += clock.elapsed().as_secs_f64() * 1e3;
-        done.reports.extend(passes.bricks);
-        let next = match run.end {
-            end if end == bricks => 0, // the finished state goes to rank 0
-            end => step_owner(end),
-        };
-        if next != rank {
-            let bytes = state_bytes(&passes.state);
-            world.process_at_rank(next).send_with_tag(&bytes[..], STATE);
-            done.sent_bytes += bytes.len() as u64;
-            done.messages += 1;
-        } else {
-            done.state = Some(passes.state);
+        if let Err(error) = tasks() {
+            fail(world, &error); // the sends in flight end with the job
         }
-        step = run.end;
-    }
-    if rank == 0 && done.state.is_none() {
-        done.state = Some(receive_state(world, step_owner(bricks - 1))?);
+        for send in sends {
+            send.wait_without_status();
+        }
+    });
+    if rank == 0 {
+        let last_owner = runs.last().map_or(0, |run| run.owner);
+        if last_owner != 0 {
+            for _ in bands {
+                finals.push(receive_state(world, last_owner, FINAL)?);
+            }
+        }
+        let mut state = FrameState {
+            pixels: Vec::new(),
+            sample_counts: Vec::new(),
+        };
+        for band in finals {
+            state.pixels.extend(band.pixels);
+            state.sample_counts.extend(band.sample_counts);
+        }
+        done.state = Some(state);
     }
     Ok(done)
 }
@@ -249,11 +363,13 @@ fn state_bytes(state: &FrameState) -> Vec<u8> {
     bytes
 }
 
-/// The frame state rank `from` sends.
-fn receive_state(world: &mpi::topology::SimpleCommunicator, from: i32) -> Result<FrameState> {
-    let (bytes, _) = world
-        .process_at_rank(from)
-        .receive_vec_with_tag::<u8>(STATE);
+/// The frame state (of a band of rows) rank `from` sends with `tag`.
+fn receive_state(
+    world: &mpi::topology::SimpleCommunicator,
+    from: i32,
+    tag: i32,
+) -> Result<FrameState> {
+    let (bytes, _) = world.process_at_rank(from).receive_vec_with_tag::<u8>(tag);
     if bytes.len() % 20 != 0 {
         bail!("rank {from} sent a frame state of {} bytes", bytes.len());
     }

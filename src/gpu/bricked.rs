@@ -166,7 +166,9 @@ pub struct BrickedScene {
     /// The device bytes resident bricks may take, leaving room for one
     /// more brick streamed through (the budget less the frame's own).
     resident_limit: u64,
-    /// The device bytes of the largest brick, as the driver counts them.
+    /// The device bytes of each brick, as the driver counts them.
+    brick_bytes: Vec<u64>,
+    /// The largest of them.
     largest_brick: u64,
     /// The device bytes of the frame's own targets and the table.
     fixed_bytes: u64,
@@ -258,10 +260,12 @@ impl BrickedScene {
         let fixed =
             target_bytes(size, std::mem::size_of::<RaycastParams>() as u64) + table.device_bytes();
         let heap = gpu.info().limits.device_local_heap_bytes;
-        let mut largest_brick = 0;
-        for brick in partition.bricks() {
-            largest_brick = largest_brick.max(brick_bytes(gpu, scene, source, brick.size)?);
-        }
+        let sizes = partition
+            .bricks()
+            .iter()
+            .map(|b| brick_bytes(gpu, scene, source, b.size));
+        let brick_bytes = sizes.collect::<Result<Vec<u64>>>()?;
+        let largest_brick = brick_bytes.iter().copied().max().unwrap_or(0);
         Ok(BrickedScene {
             grid,
             sampling: scene.sampling,
@@ -276,6 +280,7 @@ impl BrickedScene {
             resident: Default::default(),
             resident_limit: heap.saturating_sub(fixed),
             fixed_bytes: fixed,
+            brick_bytes,
             largest_brick,
         })
     }
@@ -290,12 +295,21 @@ impl BrickedScene {
         &self.order
     }
 
+    /// Whether `bricks` (indices), once streamed, all stay on the device for
+    /// the next passes: then passes over bands of rows read and upload each
+    /// brick once, not once a band.
+    pub fn keeps(&self, bricks: impl IntoIterator<Item = usize>) -> bool {
+        let total: u64 = bricks.into_iter().map(|b| self.brick_bytes[b]).sum();
+        total + self.largest_brick <= self.resident_limit
+    }
+
     /// One frame: each brick read from `source` (the volume `new` was given),
     /// uploaded with its skipping structures and rendered in a pass of its
     /// own over the pixels that can see it, front to back; the background
     /// composited on the host after the last.
     pub fn frame(&self, gpu: &Gpu, source: &dyn VolumeSource) -> Result<BrickedFrame> {
-        let passes = self.passes(gpu, source, 0..self.order.len(), None)?;
+        let rows = [0, self.params.image_size[1]];
+        let passes = self.passes(gpu, source, 0..self.order.len(), rows, None)?;
         Ok(BrickedFrame {
             image: self.finish(&passes.state),
             sample_counts: passes.state.sample_counts,
@@ -306,14 +320,17 @@ impl BrickedScene {
     }
 
     /// The passes of the bricks at `steps` of the visibility order (`order`),
-    /// front to back, continuing from `before` (what the passes of the
-    /// steps before left, in another process; `None`: from the start, the
-    /// first step's). The image is not finished: see `finish`.
+    /// front to back, over the image's rows `rows[0]..rows[1]` (a band of
+    /// them, or all), continuing from `before` (what the passes of the steps
+    /// before left in those rows, in another process; `None`: from the
+    /// start, the first step's). The state they leave is of those rows, and
+    /// not finished: see `finish`.
     pub fn passes(
         &self,
         gpu: &Gpu,
         source: &dyn VolumeSource,
         steps: std::ops::Range<usize>,
+        rows: [u32; 2],
         before: Option<&FrameState>,
     ) -> Result<Passes> {
         if source.grid() != self.grid {
@@ -329,8 +346,23 @@ impl BrickedScene {
         }
         let size = self.params.image_size;
         let uniform_len = std::mem::size_of::<RaycastParams>();
+        // A band's passes from the start continue from an empty band: the
+        // first pass's clear is of the whole image.
+        let empty;
+        let before = match before {
+            None if rows != [0, size[1]] => {
+                let pixels = size[0] as usize * rows[1].saturating_sub(rows[0]) as usize;
+                empty = FrameState {
+                    pixels: vec![[0.0; 4]; pixels],
+                    sample_counts: vec![0; pixels],
+                };
+                Some(&empty)
+            }
+            before => before,
+        };
         if let Some(state) = before {
-            gpu.write_frame_state(size, uniform_len, &state.pixels, &state.sample_counts)?;
+            let (pixels, counts) = (&state.pixels, &state.sample_counts);
+            gpu.write_frame_state((size, rows), uniform_len, pixels, counts)?;
         }
         let perspective = self.projection == Projection::Perspective;
         let mut reports = Vec::with_capacity(steps.len());
@@ -381,6 +413,7 @@ impl BrickedScene {
                 pass: Some(Pass {
                     first: step == first_step && before.is_none(),
                     last: step + 1 == end,
+                    rows,
                 }),
             };
             let frame = gpu.dispatch_tiled(
@@ -412,7 +445,7 @@ impl BrickedScene {
                 upload_ms,
                 render_ms,
                 gpu_ms: frame.gpu_ms,
-                pixels: rect.pixels(),
+                pixels: rect.within_rows(rows).pixels(),
                 resident: was_kept,
             });
             last = Some(frame);

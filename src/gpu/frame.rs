@@ -156,6 +156,10 @@ pub struct Pass {
     pub first: bool,
     /// The last pass of the frame.
     pub last: bool,
+    /// The band of rows the passes cover, first and one past the last: each
+    /// renders its `FramePlan::rect`'s pixels in them only, and the last
+    /// reads back only them (`Frame::pixels` holds these rows).
+    pub rows: [u32; 2],
 }
 
 impl FramePlan {
@@ -182,10 +186,11 @@ pub fn target_bytes(size: [u32; 2], uniform_len: u64) -> u64 {
 /// One rendered frame, read back to the host.
 #[derive(Debug, Clone)]
 pub struct Frame {
-    /// RGBA, row-major, y down, width * height (empty for a pass that is
-    /// not the last, which reads nothing back; so are the counts).
+    /// RGBA, row-major, y down, width * height (a pass's: its rows only;
+    /// empty for a pass that is not the last, which reads nothing back; so
+    /// are the counts).
     pub pixels: Vec<[f32; 4]>,
-    /// Samples taken per pixel, width * height.
+    /// Samples taken per pixel, width * height (a pass's: its rows).
     pub sample_counts: Vec<u32>,
     /// Dispatch time from GPU timestamps, summed over the tiles; None if the
     /// queue has none.
@@ -439,12 +444,15 @@ pub(crate) fn render(
     } = plan;
     let full = PixelRect::full(size);
     let (begins, ends) = pass.map_or((true, true), |p| (p.first, p.last));
-    if rect.x[1] > size[0] || rect.y[1] > size[1] {
+    let rows = pass.map_or([0, size[1]], |p| p.rows);
+    if rect.x[1] > size[0] || rect.y[1] > size[1] || rows[0] >= rows[1] || rows[1] > size[1] {
         return Err(Error::input(format!(
-            "the pixels to render, {rect:?}, leave the {}x{} image",
+            "the pixels to render, {rect:?} in rows {rows:?}, leave the {}x{} image",
             size[0], size[1]
         )));
     }
+    let band = rows;
+    let rect = rect.within_rows(band);
     // A pass's shader reads the image, so the first pass clears all of it.
     let clear = (rect != full && begins) || pass.is_some_and(|p| p.first);
     let rect = if rect.is_empty() {
@@ -549,7 +557,7 @@ pub(crate) fn render(
                 recording.timestamps.end(d, cb, S::COMPUTE_SHADER);
             }
             if last && ends {
-                recording.read_back(d, cb);
+                recording.read_back(d, cb, band);
             }
         })?;
         let wall_ms = started.elapsed().as_secs_f64() * 1e3;
@@ -575,35 +583,46 @@ pub(crate) fn render(
         + table.image.device_bytes
         + inputs.empty_space.map_or(0, |e| e.device_bytes())
         + inputs.clear_cells.map_or(0, |c| c.device_bytes());
-    let (pixels, counts_offset) = (t.pixels(), t.counts_offset());
     // A pass before the last reads nothing back.
-    let count = if ends { pixels } else { 0 };
+    let band_pixels = (band[1] - band[0]) as usize * size[0] as usize;
+    let count = if ends { band_pixels } else { 0 };
+    let first_pixel = band[0] as u64 * size[0] as u64;
     Ok(Frame {
-        pixels: t.readback.read(0, count)?,
-        sample_counts: t.readback.read(counts_offset, count)?,
+        pixels: t.readback.read(first_pixel * 16, count)?,
+        sample_counts: t
+            .readback
+            .read(t.counts_offset() + first_pixel * 4, count)?,
         gpu_ms,
         device_bytes: inputs_bytes + t.device_bytes(),
         tiles,
     })
 }
 
-/// Writes a frame's state, `pixels` (RGBA) and `counts` of a `size` frame,
-/// into the targets a frame of `uniform_len` uniform bytes renders into, so
-/// that a pass that does not begin the frame (`Pass::first` false)
-/// continues from it: what another process's passes left (src/cli/ranks.rs).
+/// Writes a frame's state, `pixels` (RGBA) and `counts` of rows
+/// `rows[0]..rows[1]` of a `size` frame, into the targets a frame of
+/// `uniform_len` uniform bytes renders into, so that a pass that does not
+/// begin the frame (`Pass::first` false) over those rows continues from it:
+/// what another process's passes left (src/cli/ranks.rs). The image's other
+/// rows are left undefined: passes over a band read only its rows.
 pub(crate) fn write_state(
     commands: &mut Commands,
     targets: &mut Option<Targets>,
-    size: [u32; 2],
+    (size, rows): ([u32; 2], [u32; 2]),
     uniform_len: usize,
     pixels: &[[f32; 4]],
     counts: &[u32],
 ) -> Result<()> {
     let ctx = commands.ctx().clone();
-    let count = size[0] as usize * size[1] as usize;
+    if rows[0] >= rows[1] || rows[1] > size[1] {
+        return Err(Error::input(format!(
+            "rows {rows:?} of a {}x{} frame",
+            size[0], size[1]
+        )));
+    }
+    let count = size[0] as usize * (rows[1] - rows[0]) as usize;
     if pixels.len() != count || counts.len() != count {
         return Err(Error::input(format!(
-            "a {}x{} frame's state needs {count} pixels and counts, got {} and {}",
+            "rows {rows:?} of a {}x{} frame's state need {count} pixels and counts, got {} and {}",
             size[0],
             size[1],
             pixels.len(),
@@ -612,40 +631,49 @@ pub(crate) fn write_state(
     }
     let padded = (uniform_len as u64).div_ceil(16) * 16;
     let t = Targets::ensure(targets, &ctx, size, padded)?;
-    super::resources::upload(
-        &ctx,
-        commands,
-        &t.output,
-        bytemuck::cast_slice(pixels),
-        "frame state",
-    )?;
-    let bytes: &[u8] = bytemuck::cast_slice(counts);
+    // One staging buffer: the pixels, then the counts.
+    let (colour, samples): (&[u8], &[u8]) =
+        (bytemuck::cast_slice(pixels), bytemuck::cast_slice(counts));
     let usage = vk::BufferUsageFlags::TRANSFER_SRC;
     let mut staging = Buffer::new(
         &ctx,
-        bytes.len() as u64,
+        (colour.len() + samples.len()) as u64,
         usage,
         super::resources::UPLOAD,
-        "staging buffer for sample counts",
+        "staging buffer for a frame state",
     )?;
-    staging.write(bytes)?;
+    staging.write(&[colour, samples].concat())?;
+    let first_pixel = rows[0] as u64 * size[0] as u64;
     let copy = vk::BufferCopy {
-        src_offset: 0,
-        dst_offset: 0,
-        size: bytes.len() as u64,
+        src_offset: colour.len() as u64,
+        dst_offset: first_pixel * 4,
+        size: samples.len() as u64,
     };
-    let (from, to) = (staging.buffer, t.samples.buffer);
+    let region = [t.output.region_of_rows(0, rows)];
+    let (from, to, out) = (staging.buffer, t.samples.buffer, &t.output);
     commands.submit(|d, cb| {
+        let dst = L::TRANSFER_DST_OPTIMAL;
+        // TRANSFER/COMPUTE in the first scope: the previous frame's copies,
+        // clears and shaders are done with the image and the counts.
+        let earlier = A::SHADER_WRITE | A::TRANSFER_WRITE;
+        let to_dst = out.barrier((earlier, A::TRANSFER_WRITE), (L::UNDEFINED, dst));
+        let before = (S::HOST | S::TRANSFER | S::COMPUTE_SHADER, S::TRANSFER);
+        let access = (
+            A::HOST_WRITE | earlier,
+            A::TRANSFER_READ | A::TRANSFER_WRITE,
+        );
+        barrier(d, cb, before, access, &[to_dst]);
+        unsafe { d.cmd_copy_buffer_to_image(cb, from, out.image, dst, &region) };
+        unsafe { d.cmd_copy_buffer(cb, from, to, &[copy]) };
+        let written = (A::TRANSFER_WRITE, A::SHADER_READ | A::SHADER_WRITE);
+        let to_general = out.barrier(written, (dst, L::GENERAL));
         barrier(
             d,
             cb,
-            (S::HOST, S::TRANSFER),
-            (A::HOST_WRITE, A::TRANSFER_READ),
-            &[],
+            (S::TRANSFER, S::COMPUTE_SHADER),
+            written,
+            &[to_general],
         );
-        unsafe { d.cmd_copy_buffer(cb, from, to, &[copy]) };
-        let written = (A::TRANSFER_WRITE, A::SHADER_READ | A::SHADER_WRITE);
-        barrier(d, cb, (S::TRANSFER, S::COMPUTE_SHADER), written, &[]);
     })
 }
 
@@ -756,9 +784,10 @@ impl Recording<'_> {
         self.timestamps.end(d, cb, S::COMPUTE_SHADER);
     }
 
-    /// The last submission's copies of the image and the sample counts into
-    /// the readback buffer, made visible to the host.
-    fn read_back(&self, d: &ash::Device, cb: vk::CommandBuffer) {
+    /// The last submission's copies of the image's and the sample counts'
+    /// `rows` into the readback buffer (where the whole image's would lie),
+    /// made visible to the host.
+    fn read_back(&self, d: &ash::Device, cb: vk::CommandBuffer, rows: [u32; 2]) {
         let t = self.targets;
         let out = &t.output;
         // The shader's writes, and the clear's where nothing was dispatched.
@@ -768,12 +797,13 @@ impl Recording<'_> {
         let stages = (S::COMPUTE_SHADER | S::TRANSFER, S::TRANSFER);
         barrier(d, cb, stages, read, &[to_src]);
         let readback = t.readback.buffer;
-        let region = [out.region(0)];
+        let first_pixel = rows[0] as u64 * t.size[0] as u64;
+        let region = [out.region_of_rows(first_pixel * 16, rows)];
         unsafe { d.cmd_copy_image_to_buffer(cb, out.image, src, readback, &region) };
         let copy = vk::BufferCopy {
-            src_offset: 0,
-            dst_offset: t.counts_offset(),
-            size: t.pixels() as u64 * 4,
+            src_offset: first_pixel * 4,
+            dst_offset: t.counts_offset() + first_pixel * 4,
+            size: (rows[1] - rows[0]) as u64 * t.size[0] as u64 * 4,
         };
         unsafe { d.cmd_copy_buffer(cb, t.samples.buffer, readback, &[copy]) };
         let host = (A::TRANSFER_WRITE, A::HOST_READ);

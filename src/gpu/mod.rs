@@ -444,18 +444,19 @@ impl Gpu {
         frame::render(commands, targets, pipeline, inputs, uniforms, size, plan)
     }
 
-    /// Writes a frame's state (RGBA pixels and sample counts of a `size`
-    /// frame with `uniform_len` bytes of uniforms), for a frame plan whose
-    /// first pass continues from it (`Pass { first: false, .. }`).
+    /// Writes a frame's state (RGBA pixels and sample counts of rows
+    /// `rows[0]..rows[1]` of a `size` frame with `uniform_len` bytes of
+    /// uniforms), for a frame plan whose first pass over those rows
+    /// continues from it (`Pass { first: false, rows, .. }`).
     pub fn write_frame_state(
         &self,
-        size: [u32; 2],
+        (size, rows): ([u32; 2], [u32; 2]),
         uniform_len: usize,
         pixels: &[[f32; 4]],
         counts: &[u32],
     ) -> Result<()> {
         let QueueState { commands, targets } = &mut *self.state();
-        frame::write_state(commands, targets, size, uniform_len, pixels, counts)
+        frame::write_state(commands, targets, (size, rows), uniform_len, pixels, counts)
     }
 
     /// Creates a kernel (see `Kernel`). `spec`: (constant_id, u32) pairs; the shader

@@ -404,6 +404,21 @@ impl Image {
             .image_subresource(LAYERS)
             .image_extent(self.extent)
     }
+
+    /// A copy region covering rows `rows[0]..rows[1]` of a 2D image, tightly
+    /// packed at `offset` in the buffer.
+    pub fn region_of_rows(&self, offset: u64, rows: [u32; 2]) -> vk::BufferImageCopy {
+        self.region(offset)
+            .image_offset(vk::Offset3D {
+                x: 0,
+                y: rows[0] as i32,
+                z: 0,
+            })
+            .image_extent(vk::Extent3D {
+                height: rows[1] - rows[0],
+                ..self.extent
+            })
+    }
 }
 
 impl Drop for Image {

@@ -77,6 +77,15 @@ impl PixelRect {
     pub fn pixels(&self) -> u64 {
         u64::from(self.width()) * u64::from(self.height())
     }
+
+    /// Its pixels in rows `rows[0]..rows[1]` (empty where it has none there).
+    pub fn within_rows(&self, rows: [u32; 2]) -> Self {
+        let y = [self.y[0].max(rows[0]), self.y[1].min(rows[1])];
+        match y[0] < y[1] && !self.is_empty() {
+            true => PixelRect { x: self.x, y },
+            false => PixelRect::EMPTY,
+        }
+    }
 }
 
 /// The pixels a frame of `params` renders: with culling, those whose rays

@@ -264,8 +264,8 @@ fn render_with_a_memory_budget_writes_the_unbricked_image() {
 }
 
 /// Budgets that no brick fits, or no size at all, a raw file shorter than
-/// its --dims, and a NaN voxel streamed: a clear message, a non-zero exit,
-/// and no PNG.
+/// its --dims, a NaN voxel streamed, and bands without ranks: a clear
+/// message, a non-zero exit, and no PNG.
 #[test]
 fn bad_budgets_and_short_files_are_refused_before_any_output() {
     let short = scratch("short.raw");
@@ -291,8 +291,12 @@ fn bad_budgets_and_short_files_are_refused_before_any_output() {
         "--memory-budget",
         "64MiB",
     ];
-    let cases: [(&[&str], &str); 5] = [
+    let cases: [(&[&str], &str); 6] = [
         (&nan_flags, "voxel [5, 6, 7] is NaN"),
+        (
+            &["--volume", engine, "--bands", "4"],
+            "for ranks started by mpirun",
+        ),
         (
             &["--volume", engine, "--memory-budget", "1KiB"],
             "before any brick",

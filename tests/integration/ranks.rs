@@ -65,21 +65,25 @@ fn json(out: &Output) -> serde_json::Value {
 }
 
 /// Four ranks give the one-process image bit for bit: the engine in
-/// perspective, orthographic and lit, and under a budget of 8 bricks.
+/// perspective, orthographic and lit (bricks kept on the devices: the state
+/// passes in 16 bands), and under a budget of 8 bricks (streamed: 1 band).
 #[test]
 fn four_ranks_give_the_one_process_image() {
-    let cases: [&[&str]; 3] = [
-        &[],
-        &[
-            "--projection",
-            "orthographic",
-            "--lighting",
-            "--correction",
-            "table",
-        ],
-        &["--memory-budget", "3MiB", "--oversample", "16"],
+    let cases: [(&[&str], u64); 3] = [
+        (&[], 16),
+        (
+            &[
+                "--projection",
+                "orthographic",
+                "--lighting",
+                "--correction",
+                "table",
+            ],
+            16,
+        ),
+        (&["--memory-budget", "3MiB", "--oversample", "16"], 1),
     ];
-    for (i, extra) in cases.iter().enumerate() {
+    for (i, (extra, bands)) in cases.iter().enumerate() {
         let png = scratch(&format!("ranks-{i}.png"));
         let mut args = vec!["render", "--volume", engine(), "--size", "64x64", "--json"];
         args.extend_from_slice(extra);
@@ -93,6 +97,7 @@ fn four_ranks_give_the_one_process_image() {
             &[&args[..], &["--out", png.to_str().unwrap()]].concat(),
         ));
         assert_eq!(four["ranks"], 4, "{four}");
+        assert_eq!(four["bands"], *bands, "{four}");
         assert_eq!(
             four["image_digest"], one["image_digest"],
             "{extra:?}: {four}"
@@ -110,6 +115,51 @@ fn four_ranks_give_the_one_process_image() {
             started.elapsed().as_secs_f64()
         );
     }
+}
+
+/// Three ranks in 7 bands, from a view where ranks own several runs of the
+/// visibility order (the state leaves a rank and comes back): the
+/// one-process image bit for bit.
+#[test]
+fn ranks_owning_several_runs_give_the_one_process_image() {
+    let png = scratch("runs.png");
+    let single = scratch("runs-one.png");
+    let args = [
+        "render",
+        "--volume",
+        engine(),
+        "--size",
+        "64x64",
+        "--memory-budget",
+        "3MiB",
+        "--projection",
+        "orthographic",
+        "--azimuth",
+        "120",
+        "--elevation",
+        "-45",
+        "--json",
+    ];
+    let one = json(&voxcast(
+        &[&args[..], &["--out", single.to_str().unwrap()]].concat(),
+    ));
+    let three = json(&mpirun(
+        &[(3, &[])],
+        &[&args[..], &["--bands", "7", "--out", png.to_str().unwrap()]].concat(),
+    ));
+    assert_eq!(three["bands"], 7, "{three}");
+    assert_eq!(three["image_digest"], one["image_digest"], "{three}");
+    assert_eq!(three["samples"], one["samples"]);
+    let runs: Vec<u64> = three["per_rank"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| r["runs"].as_u64().unwrap())
+        .collect();
+    assert!(
+        runs.iter().any(|&r| r >= 2),
+        "no rank owns two runs: {runs:?}"
+    );
 }
 
 /// A rank without a driver, and more ranks than a small volume has bricks:
