@@ -49,6 +49,61 @@ impl Image {
         image::RgbImage::from_raw(self.width, self.height, bytes).expect("size matches")
     }
 
+    /// Writes the float image as NumPy's .npy: float32, height x width x 4
+    /// (RGBA), the top row first, as `pixels` holds it. Written to a file
+    /// beside `path` and renamed, so no half-written file is left.
+    pub fn save_npy(&self, path: &Path) -> Result<()> {
+        use npyz::WriterBuilder;
+        let io = |cause: std::io::Error| Error::Io {
+            path: path.display().to_string(),
+            cause,
+        };
+        let partial = path.with_extension("npy.partial");
+        let write = || -> std::io::Result<()> {
+            let file = std::io::BufWriter::new(std::fs::File::create(&partial)?);
+            let shape = [self.height as u64, self.width as u64, 4];
+            let mut writer = npyz::WriteOptions::new()
+                .default_dtype()
+                .shape(&shape)
+                .writer(file)
+                .begin_nd()?;
+            writer.extend(self.pixels.iter().flatten().copied())?;
+            writer.finish()?;
+            std::fs::rename(&partial, path)
+        };
+        write().map_err(|cause| {
+            let _ = std::fs::remove_file(&partial);
+            io(cause)
+        })
+    }
+
+    /// Reads an image `save_npy` wrote (float32, height x width x 4).
+    pub fn load_npy(path: &Path) -> Result<Image> {
+        let fail = |why: String| Error::input(format!("{}: {why}", path.display()));
+        let bytes = std::fs::read(path).map_err(|cause| Error::Io {
+            path: path.display().to_string(),
+            cause,
+        })?;
+        let file = npyz::NpyFile::new(&bytes[..]).map_err(|e| fail(e.to_string()))?;
+        let (height, width) = match file.shape() {
+            &[h, w, 4] if file.order() == npyz::Order::C => (h, w),
+            shape => return Err(fail(format!("shape {shape:?} is not height x width x 4"))),
+        };
+        let (Ok(height), Ok(width)) = (u32::try_from(height), u32::try_from(width)) else {
+            return Err(fail(format!("{height}x{width} pixels")));
+        };
+        let values: Vec<f32> = file.into_vec().map_err(|e| fail(e.to_string()))?;
+        let pixels = values
+            .chunks_exact(4)
+            .map(|c| [c[0], c[1], c[2], c[3]])
+            .collect();
+        Ok(Image {
+            width,
+            height,
+            pixels,
+        })
+    }
+
     /// Writes an 8-bit RGB PNG.
     pub fn save_png(&self, path: &Path) -> Result<()> {
         self.to_rgb8().save(path).map_err(|e| Error::Io {

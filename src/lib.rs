@@ -8,6 +8,7 @@
 
 pub mod camera;
 pub mod compare;
+pub mod composite;
 pub mod correction;
 pub mod correction_bench;
 pub mod cpu;

@@ -22,6 +22,11 @@
 //!   other. Orthographic rays start on the side the view direction leaves;
 //!   perspective rays all start at the eye, so the side of the eye's cell
 //!   decides for every pixel at once.
+//! - **Regions.** For K processes the tree's first splits cut the cells into
+//!   K regions (`Partition::in_regions`), each then split into bricks: a
+//!   region's bricks are one subtree, so they come one after another in
+//!   every visibility order, and a process holding a region renders one
+//!   run of the order and composites one layer of the image.
 
 use crate::camera::Projection;
 use crate::params::RaycastParams;
@@ -93,6 +98,8 @@ pub struct Partition {
     dims: [u32; 3],
     ghost: u32,
     bricks: Vec<Brick>,
+    /// The region of each brick.
+    regions: Vec<usize>,
     root: Node,
 }
 
@@ -109,6 +116,25 @@ impl Partition {
     /// a brick of MIN_BRICK_CELLS a side (or the volume's own) still does not,
     /// or where it would take more than MAX_BRICKS bricks.
     pub fn new(dims: [u32; 3], ghost: u32, limits: BrickLimits, bytes: BrickBytes) -> Result<Self> {
+        Self::in_regions(dims, ghost, limits, bytes, 1)
+    }
+
+    /// `new`, the cells first cut into `regions` regions (one a process):
+    /// the longest axis at the plane that leaves half the regions (rounded
+    /// down) on the side below, in proportion to their count, then each side
+    /// in turn; each region is then split as `new` splits. Regions are
+    /// numbered in the tree's order, those below a plane first. An error
+    /// where a region would be thinner than MIN_BRICK_CELLS.
+    pub fn in_regions(
+        dims: [u32; 3],
+        ghost: u32,
+        limits: BrickLimits,
+        bytes: BrickBytes,
+        regions: usize,
+    ) -> Result<Self> {
+        if regions == 0 {
+            return Err(Error::input("a partition into no regions"));
+        }
         if dims.iter().any(|&d| d < 2) {
             return Err(Error::input(format!(
                 "volume size {}x{}x{}: every axis needs at least 2 voxels",
@@ -119,11 +145,51 @@ impl Partition {
             dims,
             ghost,
             bricks: Vec::new(),
+            regions: Vec::new(),
             root: Node::Brick(0),
         };
         let all = [[0; 3], dims.map(|d| d - 1)];
-        partition.root = partition.split(all, limits, bytes)?;
+        partition.root = partition.cut(all, 0..regions, limits, bytes)?;
         Ok(partition)
+    }
+
+    /// The subtree of `cells`, cut into the regions `regions` first.
+    fn cut(
+        &mut self,
+        cells: [[u32; 3]; 2],
+        regions: std::ops::Range<usize>,
+        limits: BrickLimits,
+        bytes: BrickBytes,
+    ) -> Result<Node> {
+        if regions.len() == 1 {
+            let first = self.bricks.len();
+            let node = self.split(cells, limits, bytes)?;
+            self.regions.resize(self.bricks.len(), regions.start);
+            debug_assert!(self.regions[first..].iter().all(|&r| r == regions.start));
+            return Ok(node);
+        }
+        let extent: [u32; 3] = std::array::from_fn(|a| cells[1][a] - cells[0][a]);
+        let axis = longest(extent);
+        let below = regions.len() / 2;
+        let plane =
+            cells[0][axis] + (extent[axis] as u64 * below as u64 / regions.len() as u64) as u32;
+        let thinnest = (plane - cells[0][axis]).min(cells[1][axis] - plane);
+        if thinnest < MIN_BRICK_CELLS {
+            return Err(Error::input(format!(
+                "{} processes, but the volume's {}x{}x{} voxels cut into that many regions leave one thinner than {MIN_BRICK_CELLS} cells: run fewer",
+                regions.end, self.dims[0], self.dims[1], self.dims[2]
+            )));
+        }
+        let (mut lower, mut upper) = (cells, cells);
+        lower[1][axis] = plane;
+        upper[0][axis] = plane;
+        let middle = regions.start + below;
+        Ok(Node::Split {
+            axis,
+            plane,
+            below: Box::new(self.cut(lower, regions.start..middle, limits, bytes)?),
+            above: Box::new(self.cut(upper, middle..regions.end, limits, bytes)?),
+        })
     }
 
     /// The brick of `cells` with its ghosts, clamped to the volume.
@@ -165,8 +231,7 @@ impl Partition {
             return Ok(Node::Brick(self.bricks.len() - 1));
         }
         let extent: [u32; 3] = std::array::from_fn(|a| cells[1][a] - cells[0][a]);
-        // The longest axis first (the first of equals).
-        let axis = (0..3).fold(0, |best, a| if extent[a] > extent[best] { a } else { best });
+        let axis = longest(extent);
         if extent[axis] < 2 * MIN_BRICK_CELLS {
             return Err(Error::input(format!(
                 "a brick of {}x{}x{} voxels (its cells and {} ghost voxels a side) takes {} bytes, past the limit of {} bytes (and {} voxels a side): raise --memory-budget",
@@ -194,6 +259,19 @@ impl Partition {
     /// The bricks, in the order the partition made them.
     pub fn bricks(&self) -> &[Brick] {
         &self.bricks
+    }
+
+    /// The region of brick `index` (`in_regions`; 0 for `new`'s).
+    pub fn region_of(&self, index: usize) -> usize {
+        self.regions[index]
+    }
+
+    /// The regions in the order every ray meets them, front to back, given
+    /// the bricks' `visibility_order`.
+    pub fn region_order(&self, brick_order: &[usize]) -> Vec<usize> {
+        let mut order: Vec<usize> = brick_order.iter().map(|&b| self.regions[b]).collect();
+        order.dedup();
+        order
     }
 
     /// The volume's size in voxels.
@@ -234,6 +312,11 @@ impl Partition {
         }
         order
     }
+}
+
+/// The longest axis of `extent` (the first of equals).
+fn longest(extent: [u32; 3]) -> usize {
+    (0..3).fold(0, |best, a| if extent[a] > extent[best] { a } else { best })
 }
 
 /// The cell of the eye, as the shader's `cell_of` computes a sample's (f32,
@@ -318,6 +401,30 @@ mod tests {
     fn too_many_bricks_are_refused() {
         let e = Partition::new([2049, 2049, 2], 1, limits(4096, 700), &uint8).unwrap_err();
         assert!(e.to_string().contains("more than 4096 bricks"), "{e}");
+    }
+
+    /// Regions tile the cells with whole bricks: a region's bricks come one
+    /// after another in every visibility order, and too many regions for
+    /// the cells are refused.
+    #[test]
+    fn regions_are_runs_of_every_visibility_order() {
+        let dims = [67, 40, 33];
+        for regions in [1, 2, 3, 4, 5] {
+            let p = Partition::in_regions(dims, 1, limits(4096, 9_000), &uint8, regions).unwrap();
+            let mut params: RaycastParams = bytemuck::Zeroable::zeroed();
+            params.dims = dims.map(|d| d as i32);
+            params.inv_spacing = [1.0; 3];
+            for forward in [[1.0, -1.0, 0.5], [-1.0, 1.0, -0.5], [0.3, 0.2, -1.0]] {
+                params.forward = forward;
+                let order = p.visibility_order(&params, Projection::Orthographic);
+                let runs = p.region_order(&order);
+                let mut sorted = runs.clone();
+                sorted.sort();
+                assert_eq!(sorted, (0..regions).collect::<Vec<_>>(), "{runs:?}");
+            }
+        }
+        let e = Partition::in_regions([20, 20, 20], 1, limits(4096, u64::MAX), &uint8, 3);
+        assert!(e.unwrap_err().to_string().contains("run fewer"));
     }
 
     #[test]

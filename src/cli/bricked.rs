@@ -137,7 +137,8 @@ pub(super) fn render(args: &RenderArgs, source: Source, budget: Option<u64>) -> 
     Ok(ExitCode::SUCCESS)
 }
 
-/// Writes the PNG (only once the whole frame is rendered) and says so,
+/// Writes the PNG and any float image (only once the whole frame is
+/// rendered) and says so,
 /// with the samples `counts` add up to (returned) and `what` rendered it.
 pub(super) fn write_png(
     image: &Image,
@@ -145,7 +146,7 @@ pub(super) fn write_png(
     args: &RenderArgs,
     what: &str,
 ) -> Result<u64> {
-    image.save_png(&args.out)?;
+    super::save_images(image, args)?;
     let samples = counts.iter().map(|&s| s as u64).sum();
     let [width, height] = [image.width, image.height];
     let out = args.out.display();

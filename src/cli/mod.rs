@@ -152,6 +152,20 @@ impl BenchDeviceArgs {
     }
 }
 
+/// How the ranks composite their layers (src/cli/ranks.rs).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
+enum Compositing {
+    /// Binary swap where the scene has no early termination and the ranks
+    /// are a power of two; the chain otherwise.
+    #[default]
+    Auto,
+    /// Front to back through the ranks, in bands of rows: one process's
+    /// image bit for bit.
+    Chain,
+    /// Binary swap: the layers at once, then log2 K rounds of trades.
+    BinarySwap,
+}
+
 #[derive(clap::Args)]
 struct RenderArgs {
     #[command(flatten)]
@@ -164,6 +178,10 @@ struct RenderArgs {
     /// Output PNG.
     #[arg(long, default_value = "voxcast.png")]
     out: PathBuf,
+    /// Also the float image, as NumPy's .npy (float32, height x width x 4,
+    /// RGBA, top row first): the values the PNG rounds, for comparisons.
+    #[arg(long, value_name = "FILE.npy")]
+    out_float: Option<PathBuf>,
     /// Print one line of JSON on stdout: device, settings, timings, samples, bytes.
     #[arg(long)]
     json: bool,
@@ -190,6 +208,9 @@ struct RenderArgs {
     #[arg(long, value_name = "N",
           value_parser = clap::value_parser!(u32).range(1..=65_536))]
     bands: Option<u32>,
+    /// With mpirun: how the ranks composite their layers of the image.
+    #[arg(long, value_enum, default_value_t = Compositing::Auto)]
+    compositing: Compositing,
     /// Render the probe instead: the same rays, every sample's 8 volume
     /// loads and their maximum, no classification, compositing, skipping or
     /// early termination (a limit to measure the ray caster's samples per
@@ -264,6 +285,15 @@ pub(crate) fn check_validation(gpu: &Gpu) -> Result<()> {
     Ok(())
 }
 
+/// Writes a render's PNG and, where asked, its float image.
+fn save_images(image: &voxcast::image::Image, args: &RenderArgs) -> Result<()> {
+    image.save_png(&args.out)?;
+    if let Some(path) = &args.out_float {
+        image.save_npy(path)?;
+    }
+    Ok(())
+}
+
 fn render(args: RenderArgs) -> Result<ExitCode> {
     let file = args.scene.file()?;
     let budget = file.memory_budget()?;
@@ -273,8 +303,8 @@ fn render(args: RenderArgs) -> Result<ExitCode> {
         #[cfg(not(feature = "mpi"))]
         bail!("started by mpirun, but this voxcast was built without MPI: build it with `cargo build --release --features mpi`");
     }
-    if args.bands.is_some() {
-        bail!("--bands is for ranks started by mpirun");
+    if args.bands.is_some() || args.compositing != Compositing::Auto {
+        bail!("--bands and --compositing are for ranks started by mpirun");
     }
     if let Some(budget) = budget {
         return bricked::render(&args, bricked::Source::File(Box::new(file)), Some(budget));
@@ -396,7 +426,7 @@ fn render(args: RenderArgs) -> Result<ExitCode> {
     };
     let median_frame_ms = steady(&frame_ms);
     let median_gpu_ms = frame_gpu_ms.as_deref().map(steady);
-    image.save_png(&args.out)?;
+    save_images(&image, &args)?;
     let timing = match (frames, median_gpu_ms) {
         (1, Some(ms)) => format!(", GPU {ms:.3} ms"),
         (1, None) => String::new(),

@@ -2,49 +2,108 @@
 //! bricks split among K processes, each reading and rendering only its own
 //! on its own device, and the image equal to one process's.
 //!
-//! Every rank makes the same partition (at least K bricks) and owns a run of
-//! K's share of them in the partition's order, which is a k-d tree's leaf
-//! order, so a rank's bricks lie together. The frame's state (premultiplied
-//! colour, opacity and samples per pixel) passes front to back along the
-//! visibility order: the rank owning the next bricks receives it, runs their
-//! passes continuing from it, and sends it on; the last sends it to rank 0,
-//! which composites the background and writes the outputs.
+//! Every rank makes the same partition, its cells first cut into K regions
+//! (`Partition::in_regions`), and owns one: its bricks are one run of the
+//! visibility order, one layer of the image. The ranks composite the layers
+//! in one of two ways (`--compositing`; `auto` picks):
 //!
-//! Why a front-to-back chain and not binary swap or radix-k: those blend
-//! partial images that each rank rendered from an empty ray, after the fact.
-//! A back rank cannot know where the ranks in front reached the
-//! early-termination opacity, so it would composite segments that one
-//! process stops before (up to 1 - termination in a pixel: 0.01 at the
-//! default), and the over operator's order of operations differs from the
-//! ray's. The chain gives the one-process image bit for bit, with early
-//! termination and empty-space skipping across ranks. Its price is that
-//! the ranks' passes run one after another: the ranks hold the volume
-//! between them (memory scales with K), not its rendering time, and each
-//! pass of the state costs one image of messages.
+//! - **Binary swap**, where the scene has no early termination, K is a
+//!   power of two and the image too short for the chain's bands (below).
+//!   Every rank renders its layer from an empty ray, all at
+//!   once; log2 K rounds of trading half the rows they share with a partner
+//!   composite them (`voxcast::composite`), and rank 0 gathers the rows
+//!   each ended with. A rank sends (1 - 1/K) of an image, and 1/K more to
+//!   rank 0, in log2 K + 1 messages. The over operator groups a ray's
+//!   samples otherwise than the ray does, so the image differs from one
+//!   process's by rounding: by a quarter or less of that image's own f32
+//!   error against the f64 reference (tests/integration/ranks.rs; figures
+//!   in docs/bricks.md).
+//! - **A front-to-back chain** otherwise. A back rank's layer rendered from
+//!   an empty ray cannot stop where one process stops the ray, at the
+//!   early-termination opacity (up to 1 - termination, 0.01 at the
+//!   default, in a pixel). So the frame's state (premultiplied colour,
+//!   opacity and samples) passes along the region order: a rank continues
+//!   the rays from what the rank in front left and passes them on, the last
+//!   to rank 0. The image is one process's bit for bit. The state passes in
+//!   bands of rows (`--bands`), so that while a rank renders band b the
+//!   rank in front renders band b + 1: a pipeline, whose fill and drain
+//!   cost (K - 1) bands. A rank sends one image, in a message a band. With
+//!   4 bands a rank the pipeline costs a quarter of a rank's time; where
+//!   those bands would be thinner than 16 rows (an image under 64 K rows),
+//!   `auto` takes binary swap if it can.
+//!
+//! Why not radix-k: it generalises binary swap to rounds of k partners (any
+//! K; fewer rounds of more messages). Binary swap takes 8 rounds at K = 256,
+//! and the chain takes every K that is not a power of two.
 //!
 //! A rank that fails (no device, an unreadable file, a brick too large)
 //! prints its error with its rank and aborts the job: every rank ends,
 //! non-zero, and none waits for a message that will not come.
 
+use std::cell::OnceCell;
 use std::io::Write;
 use std::process::ExitCode;
 use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
+use mpi::collective::SystemOperation;
+use mpi::topology::SimpleCommunicator;
 use mpi::traits::*;
 use serde_json::json;
 
 use super::bricked;
-use super::{check_validation, median, peak_host_bytes, settings_json_of, Backend, RenderArgs};
-use voxcast::gpu::bricked::{BrickReport, BrickedScene, FrameState};
+use super::{
+    check_validation, median, peak_host_bytes, settings_json_of, Backend, Compositing, RenderArgs,
+};
+use voxcast::composite::{binary_swap_rounds, binary_swap_rows, over, rows_of};
+use voxcast::gpu::bricked::{BrickReport, BrickedScene, FrameState, Passes};
 use voxcast::gpu::Gpu;
 use voxcast::volume::VolumeSource;
 
-/// The message tags: a band's state passed along the chain, a band's
-/// finished state for rank 0, a rank's figures.
+/// The message tags: a band's state passed along the chain, a finished
+/// band or share of rows for rank 0, half the rows of a swap, a rank's
+/// figures.
 const STATE: i32 = 1;
 const FINAL: i32 = 2;
-const FIGURES: i32 = 3;
+const SWAP: i32 = 3;
+const FIGURES: i32 = 4;
+
+impl Compositing {
+    fn name(self) -> &'static str {
+        match self {
+            Compositing::Auto => "auto",
+            Compositing::Chain => "front-to-back chain",
+            Compositing::BinarySwap => "binary swap",
+        }
+    }
+
+    /// What `self` is for a frame of `height` rows whose rays stop at
+    /// opacity `termination`, on `ranks` ranks: `auto` keeps the chain (one
+    /// process's image bit for bit) unless its 4 bands a rank would be
+    /// thinner than MIN_BAND_ROWS and binary swap can give the image (no
+    /// early termination, a power of two ranks). An error where binary swap
+    /// was asked and cannot.
+    fn resolve(self, height: u32, termination: f32, ranks: usize) -> Result<Compositing> {
+        let terminates = termination <= 1.0;
+        let swappable = !terminates && ranks.is_power_of_two() && ranks > 1;
+        let thin_bands = height / (4 * ranks as u32) < MIN_BAND_ROWS;
+        match self {
+            Compositing::Auto if swappable && thin_bands => Ok(Compositing::BinarySwap),
+            Compositing::Auto => Ok(Compositing::Chain),
+            Compositing::BinarySwap if terminates => bail!(
+                "binary swap composites layers rendered from empty rays, which cannot stop where one process stops them at the early-termination opacity {termination}: give --termination 2 (none), or --compositing chain"
+            ),
+            Compositing::BinarySwap if !ranks.is_power_of_two() => {
+                bail!("binary swap takes a power of two ranks, not {ranks}: --compositing chain takes any")
+            }
+            chosen => Ok(chosen),
+        }
+    }
+}
+
+/// The thinnest band `auto` lets the chain pass: thinner passes leave a
+/// GPU's workgroups idle, and each band costs a message a rank.
+const MIN_BAND_ROWS: u32 = 16;
 
 /// Renders as one rank of the MPI job; an error ends the whole job.
 pub(super) fn render(
@@ -63,7 +122,7 @@ pub(super) fn render(
 }
 
 /// Prints this rank's error with its rank and ends every rank of the job.
-fn fail(world: &mpi::topology::SimpleCommunicator, error: &anyhow::Error) -> ! {
+fn fail(world: &SimpleCommunicator, error: &anyhow::Error) -> ! {
     eprintln!(
         "voxcast: error (rank {} of {}): {error:#}",
         world.rank(),
@@ -72,49 +131,73 @@ fn fail(world: &mpi::topology::SimpleCommunicator, error: &anyhow::Error) -> ! {
     world.abort(1)
 }
 
-/// Bands of rows a frame's state passes in: `asked`, else 4 a rank (the
+/// This rank's place in a frame: the regions (ranks) front to back, and
+/// the steps of the visibility order its own region's bricks take.
+struct Layers {
+    order: Vec<usize>,
+    steps: std::ops::Range<usize>,
+}
+
+impl Layers {
+    fn of(scene: &BrickedScene, rank: usize) -> Result<Layers> {
+        let partition = scene.partition();
+        let bricks = scene.order();
+        let mine = |step: &usize| partition.region_of(bricks[*step]) == rank;
+        let first = (0..bricks.len())
+            .find(mine)
+            .context("a region without bricks")?;
+        let count = (0..bricks.len()).filter(mine).count();
+        Ok(Layers {
+            order: partition.region_order(bricks),
+            steps: first..first + count,
+        })
+    }
+
+    /// Where `rank`'s layer lies in the order, from the front.
+    fn place(&self, rank: usize) -> usize {
+        self.order
+            .iter()
+            .position(|&r| r == rank)
+            .expect("every rank has a region")
+    }
+}
+
+/// Bands of rows the chain passes the state in: `asked`, else 4 a rank (the
 /// pipeline's fill and drain then take a quarter of a rank's time) where
 /// every rank keeps its bricks on its device, else 1 (a band each would
 /// stream every brick once a band). The ranks agree on it.
 fn band_count(
     asked: Option<u32>,
     scene: &BrickedScene,
-    ranks: usize,
-    world: &mpi::topology::SimpleCommunicator,
+    layers: &Layers,
+    world: &SimpleCommunicator,
 ) -> Result<u32> {
     if let Some(count) = asked {
         return Ok(count);
     }
-    let order = scene.order();
-    let rank = world.rank();
-    let mine = order
-        .iter()
-        .copied()
-        .filter(|&brick| owner(brick, order.len(), ranks) == rank);
-    let keeps = u32::from(scene.keeps(mine));
+    let bricks = scene.order()[layers.steps.clone()].iter().copied();
+    let keeps = u32::from(scene.keeps(bricks));
     let mut all_keep = 0u32;
-    world.all_reduce_into(
-        &keeps,
-        &mut all_keep,
-        mpi::collective::SystemOperation::min(),
-    );
+    world.all_reduce_into(&keeps, &mut all_keep, SystemOperation::min());
+    let ranks = world.size() as u32;
     Ok(match (ranks, all_keep) {
         (1, _) | (_, 0) => 1,
-        _ => 4 * ranks as u32,
+        _ => 4 * ranks,
     })
 }
 
-/// Which rank owns brick `index` of `bricks`: K contiguous runs of the
-/// partition's order, as equal as they divide.
-fn owner(index: usize, bricks: usize, ranks: usize) -> i32 {
-    (index * ranks / bricks) as i32
+/// The image's rows cut into `count` bands as equal as they divide.
+fn bands(height: u32, count: u32) -> Vec<[u32; 2]> {
+    let count = count.clamp(1, height.max(1)) as u64;
+    let cut = |i: u64| (i * height as u64 / count) as u32;
+    (0..count).map(|i| [cut(i), cut(i + 1)]).collect()
 }
 
 fn render_rank(
     args: &RenderArgs,
     source: bricked::Source,
     budget: Option<u64>,
-    world: &mpi::topology::SimpleCommunicator,
+    world: &SimpleCommunicator,
 ) -> Result<ExitCode> {
     let (rank, ranks) = (world.rank(), world.size() as usize);
     if args.backend != Backend::Gpu || args.probe {
@@ -134,7 +217,10 @@ fn render_rank(
     })?;
     let volume = volume.as_ref();
     let gpu = args.device.open()?;
-    let scene = BrickedScene::with_at_least(&gpu, &settings, volume, budget, ranks)
+    let compositing =
+        args.compositing
+            .resolve(settings.camera.height, settings.sampling.termination, ranks)?;
+    let scene = BrickedScene::in_regions(&gpu, &settings, volume, budget, ranks)
         .with_context(|| format!("bricks for {}", gpu.info().name))?;
     let bricks = scene.partition().bricks().len();
     // Every rank must have made the same partition (the same device limits).
@@ -152,20 +238,32 @@ fn render_rank(
     if fewest != most {
         bail!("the ranks' devices split the volume differently ({fewest} to {most} bricks): give them one --memory-budget that all of them can hold");
     }
-    let height = settings.camera.height;
-    let bands = bands(height, band_count(args.bands, &scene, ranks, world)?);
+    let layers = Layers::of(&scene, rank as usize)?;
+    let size = [settings.camera.width, settings.camera.height];
+    let bands = match compositing {
+        Compositing::BinarySwap => {
+            if args.bands.is_some() {
+                bail!("--bands is for --compositing chain");
+            }
+            Vec::new()
+        }
+        _ => bands(size[1], band_count(args.bands, &scene, &layers, world)?),
+    };
     let mut frame_ms = Vec::with_capacity(args.frames as usize);
     let mut last = None;
     for _ in 0..args.frames {
         // Each frame starts together: its time is one frame's latency.
         world.barrier();
         let started = Instant::now();
-        last = Some(chain(world, &scene, &gpu, volume, &bands)?);
+        let inputs = (&scene, &gpu, volume, &layers);
+        last = Some(match compositing {
+            Compositing::BinarySwap => binary_swap(world, inputs, size)?,
+            _ => chain(world, inputs, &bands)?,
+        });
         frame_ms.push(started.elapsed().as_secs_f64() * 1e3);
     }
-    let Chain {
+    let RankFrame {
         state,
-        runs,
         reports,
         sent_bytes,
         messages,
@@ -176,7 +274,6 @@ fn render_rank(
         "rank": rank,
         "device": gpu.info().name,
         "bricks": reports.iter().map(|r| r.index).collect::<std::collections::BTreeSet<_>>().len(),
-        "runs": runs,
         "passes": reports.len(),
         "passes_ms": passes_ms,
         "read_ms": reports.iter().map(|r| r.read_ms).sum::<f64>(),
@@ -206,7 +303,7 @@ fn render_rank(
             "command": "render",
             "backend": "gpu",
             "ranks": ranks,
-            "compositing": "front-to-back chain",
+            "compositing": compositing.name(),
             "bands": bands.len(),
             "settings": settings_json_of(&settings, volume.grid()),
             "frame_ms": frame_ms,
@@ -222,12 +319,10 @@ fn render_rank(
     Ok(ExitCode::SUCCESS)
 }
 
-/// What one frame's chain left on a rank.
-struct Chain {
+/// What one frame left on a rank.
+struct RankFrame {
     /// The finished state, on rank 0.
     state: Option<FrameState>,
-    /// The runs of the visibility order this rank owns.
-    runs: usize,
     /// The passes this rank ran (of every band).
     reports: Vec<BrickReport>,
     sent_bytes: u64,
@@ -235,97 +330,78 @@ struct Chain {
     passes_ms: f64,
 }
 
-/// A run of the visibility order's steps that one rank owns.
-struct Run {
-    steps: std::ops::Range<usize>,
-    owner: i32,
-}
-
-/// The visibility order of `scene` cut into runs of one owner each.
-fn runs(scene: &BrickedScene, ranks: usize) -> Vec<Run> {
-    let order = scene.order();
-    let step_owner = |step: usize| owner(order[step], order.len(), ranks);
-    let mut runs: Vec<Run> = Vec::new();
-    for step in 0..order.len() {
-        match runs.last_mut() {
-            Some(run) if run.owner == step_owner(step) => run.steps.end = step + 1,
-            _ => runs.push(Run {
-                steps: step..step + 1,
-                owner: step_owner(step),
-            }),
+impl RankFrame {
+    fn new() -> Self {
+        RankFrame {
+            state: None,
+            reports: Vec::new(),
+            sent_bytes: 0,
+            messages: 0,
+            passes_ms: 0.0,
         }
     }
-    runs
+
+    /// Runs `passes`, timed and reported.
+    fn run(&mut self, passes: impl FnOnce() -> voxcast::Result<Passes>) -> Result<FrameState> {
+        let clock = Instant::now();
+        let passes = passes()?;
+        self.passes_ms += clock.elapsed().as_secs_f64() * 1e3;
+        self.reports.extend(passes.bricks);
+        Ok(passes.state)
+    }
+
+    /// Counts a message of `bytes` sent.
+    fn sent(&mut self, bytes: &[u8]) {
+        self.sent_bytes += bytes.len() as u64;
+        self.messages += 1;
+    }
 }
 
-/// The image's rows cut into `count` bands as equal as they divide.
-fn bands(height: u32, count: u32) -> Vec<[u32; 2]> {
-    let count = count.clamp(1, height.max(1)) as u64;
-    let cut = |i: u64| (i * height as u64 / count) as u32;
-    (0..count).map(|i| [cut(i), cut(i + 1)]).collect()
-}
+/// What a rank renders a frame from: the scene, its device, the volume and
+/// its layer.
+type Inputs<'a> = (&'a BrickedScene, &'a Gpu, &'a dyn VolumeSource, &'a Layers);
 
-/// One frame: for each band of rows in turn, this rank's runs of the
-/// visibility order, each from the band's state the rank in front left,
-/// passed on to the rank behind; each band's last state to rank 0. While a
-/// rank renders band b, the rank in front renders band b + 1: the ranks
-/// work at once, a pipeline over the bands.
+/// One frame by the chain: for each band of rows in turn, this rank's run
+/// of the visibility order, from the band's state the rank in front left,
+/// passed on to the rank behind; each band's last state to rank 0.
 ///
-/// Every rank takes its (band, run) tasks in the same order, band first, so
-/// a task waits only on an earlier one, and sends are immediate (none waits
-/// for its receiver): the chain cannot deadlock.
+/// Sends are immediate (none waits for its receiver) and every rank takes
+/// the bands in the same order, so a band waits only on an earlier task:
+/// the chain cannot deadlock.
 fn chain(
-    world: &mpi::topology::SimpleCommunicator,
-    scene: &BrickedScene,
-    gpu: &Gpu,
-    volume: &dyn VolumeSource,
+    world: &SimpleCommunicator,
+    (scene, gpu, volume, layers): Inputs,
     bands: &[[u32; 2]],
-) -> Result<Chain> {
-    let rank = world.rank();
-    let runs = runs(scene, world.size() as usize);
-    let mine: Vec<usize> = (0..runs.len()).filter(|&j| runs[j].owner == rank).collect();
-    // What this rank sends, kept until every send has completed.
-    let outgoing: Vec<std::cell::OnceCell<Vec<u8>>> = (0..bands.len() * mine.len())
-        .map(|_| Default::default())
-        .collect();
-    let mut done = Chain {
-        state: None,
-        runs: mine.len(),
-        reports: Vec::new(),
-        sent_bytes: 0,
-        messages: 0,
-        passes_ms: 0.0,
+) -> Result<RankFrame> {
+    let rank = world.rank() as usize;
+    let place = layers.place(rank);
+    let from = place.checked_sub(1).map(|p| layers.order[p] as i32);
+    let (to, tag) = match layers.order.get(place + 1) {
+        Some(&next) => (next as i32, STATE),
+        None => (0, FINAL), // the band's finished state goes to rank 0
     };
+    // What this rank sends, kept until every send has completed.
+    let outgoing: Vec<OnceCell<Vec<u8>>> = bands.iter().map(|_| OnceCell::new()).collect();
+    let mut done = RankFrame::new();
     let mut finals = Vec::with_capacity(bands.len());
     mpi::request::scope(|scope| {
-        let mut sends = Vec::with_capacity(outgoing.len());
+        let mut sends = Vec::with_capacity(bands.len());
         let mut tasks = || -> Result<()> {
             for (b, &rows) in bands.iter().enumerate() {
-                for (k, &j) in mine.iter().enumerate() {
-                    let before = match j {
-                        0 => None,
-                        _ => Some(receive_state(world, runs[j - 1].owner, STATE)?),
-                    };
-                    let clock = Instant::now();
-                    let steps = runs[j].steps.clone();
-                    let passes = scene.passes(gpu, volume, steps, rows, before.as_ref())?;
-                    done.passes_ms += clock.elapsed().as_secs_f64() * 1e3;
-                    done.reports.extend(passes.bricks);
-                    let (next, tag) = match runs.get(j + 1) {
-                        Some(run) => (run.owner, STATE),
-                        None => (0, FINAL), // the band's finished state goes to rank 0
-                    };
-                    if next == rank {
-                        finals.push(passes.state); // rank 0 owns the last run
-                        continue;
-                    }
-                    let bytes =
-                        outgoing[b * mine.len() + k].get_or_init(|| state_bytes(&passes.state));
-                    let to = world.process_at_rank(next);
-                    sends.push(to.immediate_send_with_tag(scope, &bytes[..], tag));
-                    done.sent_bytes += bytes.len() as u64;
-                    done.messages += 1;
+                let before = match from {
+                    Some(from) => Some(receive_state(world, from, STATE)?),
+                    None => None,
+                };
+                let steps = layers.steps.clone();
+                let state = done.run(|| scene.passes(gpu, volume, steps, rows, before.as_ref()))?;
+                if to == world.rank() {
+                    finals.push(state); // rank 0 holds the last layer
+                    continue;
                 }
+                let bytes = outgoing[b].get_or_init(|| state_bytes(&state));
+                let process = world.process_at_rank(to);
+                sends.push(process.immediate_send_with_tag(scope, &bytes[..], tag));
+                done.sent(bytes);
             }
             Ok(())
         };
@@ -337,23 +413,78 @@ fn chain(
         }
     });
     if rank == 0 {
-        let last_owner = runs.last().map_or(0, |run| run.owner);
-        if last_owner != 0 {
+        let last = *layers.order.last().context("no layers")? as i32;
+        if last != 0 {
             for _ in bands {
-                finals.push(receive_state(world, last_owner, FINAL)?);
+                finals.push(receive_state(world, last, FINAL)?);
             }
         }
-        let mut state = FrameState {
-            pixels: Vec::new(),
-            sample_counts: Vec::new(),
-        };
-        for band in finals {
-            state.pixels.extend(band.pixels);
-            state.sample_counts.extend(band.sample_counts);
-        }
-        done.state = Some(state);
+        done.state = Some(concatenate(finals));
     }
     Ok(done)
+}
+
+/// One frame by binary swap: this rank's layer of every row from an empty
+/// ray, the rounds of `binary_swap_rounds` (each trades half the rows held
+/// with the partner and composites the half kept, the layer in front over
+/// the one behind), and the rows each rank ended with gathered on rank 0.
+fn binary_swap(
+    world: &SimpleCommunicator,
+    (scene, gpu, volume, layers): Inputs,
+    [width, height]: [u32; 2],
+) -> Result<RankFrame> {
+    let (rank, ranks) = (world.rank() as usize, world.size() as usize);
+    let mut done = RankFrame::new();
+    let steps = layers.steps.clone();
+    let all = [0, height];
+    let mut state = done.run(|| scene.passes(gpu, volume, steps, all, None))?;
+    let mut held = all;
+    for round in binary_swap_rounds(rank, ranks, height)? {
+        let partner = world.process_at_rank(round.partner as i32);
+        let given = state_bytes(&rows_of(&state, width, held, round.give));
+        let theirs = mpi::request::scope(|scope| {
+            let send = partner.immediate_send_with_tag(scope, &given[..], SWAP);
+            let theirs = receive_state(world, round.partner as i32, SWAP);
+            send.wait_without_status();
+            theirs
+        })?;
+        done.sent(&given);
+        let mine = rows_of(&state, width, held, round.keep);
+        state = match layers.place(rank) < layers.place(round.partner) {
+            true => over(&mine, &theirs)?,
+            false => over(&theirs, &mine)?,
+        };
+        held = round.keep;
+    }
+    if rank != 0 {
+        let bytes = state_bytes(&state);
+        world.process_at_rank(0).send_with_tag(&bytes[..], FINAL);
+        done.sent(&bytes);
+        return Ok(done);
+    }
+    // Rank 0 ends with the first rows; the others' follow in rank order of
+    // their rows.
+    let mut shares = vec![(held, state)];
+    for r in 1..ranks {
+        let rows = binary_swap_rows(r, ranks, height)?;
+        shares.push((rows, receive_state(world, r as i32, FINAL)?));
+    }
+    shares.sort_by_key(|(rows, _)| rows[0]);
+    done.state = Some(concatenate(shares.into_iter().map(|(_, s)| s).collect()));
+    Ok(done)
+}
+
+/// Bands of rows, top to bottom, as one state.
+fn concatenate(bands: Vec<FrameState>) -> FrameState {
+    let mut state = FrameState {
+        pixels: Vec::new(),
+        sample_counts: Vec::new(),
+    };
+    for band in bands {
+        state.pixels.extend(band.pixels);
+        state.sample_counts.extend(band.sample_counts);
+    }
+    state
 }
 
 /// A frame state as the bytes of one message: the pixels, then the counts.
@@ -364,11 +495,7 @@ fn state_bytes(state: &FrameState) -> Vec<u8> {
 }
 
 /// The frame state (of a band of rows) rank `from` sends with `tag`.
-fn receive_state(
-    world: &mpi::topology::SimpleCommunicator,
-    from: i32,
-    tag: i32,
-) -> Result<FrameState> {
+fn receive_state(world: &SimpleCommunicator, from: i32, tag: i32) -> Result<FrameState> {
     let (bytes, _) = world.process_at_rank(from).receive_vec_with_tag::<u8>(tag);
     if bytes.len() % 20 != 0 {
         bail!("rank {from} sent a frame state of {} bytes", bytes.len());

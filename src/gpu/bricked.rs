@@ -12,7 +12,7 @@ use crate::camera::Projection;
 use crate::correction::MAX_OVERSAMPLE;
 use crate::image::Image;
 use crate::params::RaycastParams;
-use crate::partition::{Brick, BrickLimits, Partition, MIN_BRICK_CELLS};
+use crate::partition::{Brick, BrickLimits, Partition};
 use crate::scene::{Sampling, Settings};
 use crate::shader::{self, RaycastVariant};
 use crate::skip::screen_rect::cells_rect;
@@ -192,39 +192,26 @@ impl BrickedScene {
         source: &dyn VolumeSource,
         budget: Option<u64>,
     ) -> Result<Self> {
-        Self::with_at_least(gpu, scene, source, budget, 1)
+        Self::in_regions(gpu, scene, source, budget, 1)
     }
 
-    /// `new` with at least `count` bricks (one per process of a distributed
-    /// render): the budget's bricks, the largest split further until there
-    /// are enough; an error where the volume has too few cells for them.
-    pub fn with_at_least(
+    /// `new` with the cells first cut into `regions` regions, one a process
+    /// of a distributed render (`Partition::in_regions`); an error where the
+    /// volume has too few cells for them.
+    pub fn in_regions(
         gpu: &Gpu,
         scene: &Settings,
         source: &dyn VolumeSource,
         budget: Option<u64>,
-        count: usize,
+        regions: usize,
     ) -> Result<Self> {
-        let mut limits = brick_limits(gpu, scene, budget)?;
-        let resident_limit = limits.max_bytes;
+        let limits = brick_limits(gpu, scene, budget)?;
         let ghost = Partition::ghost(scene.lighting.is_some());
-        let grid = source.grid();
         let bytes = |size| brick_bytes(gpu, scene, source, size);
-        let mut partition = Partition::new(grid.dims, ghost, limits, &bytes)?;
-        while partition.bricks().len() < count {
-            let sizes: Result<Vec<u64>> =
-                partition.bricks().iter().map(|b| bytes(b.size)).collect();
-            let largest = sizes?.into_iter().max().unwrap_or(0);
-            limits.max_bytes = largest.saturating_sub(1);
-            partition = Partition::new(grid.dims, ghost, limits, &bytes).map_err(|_| {
-                Error::input(format!(
-                    "{count} processes, but the volume's cells make only {} brick(s) of at least {MIN_BRICK_CELLS} cells a side: run fewer",
-                    partition.bricks().len()
-                ))
-            })?;
-        }
+        let dims = source.grid().dims;
+        let partition = Partition::in_regions(dims, ghost, limits, &bytes, regions)?;
         let mut bricked = Self::with_partition(gpu, scene, source, partition)?;
-        bricked.resident_limit = bricked.resident_limit.min(resident_limit);
+        bricked.resident_limit = bricked.resident_limit.min(limits.max_bytes);
         Ok(bricked)
     }
 

@@ -295,7 +295,7 @@ fn bad_budgets_and_short_files_are_refused_before_any_output() {
         (&nan_flags, "voxel [5, 6, 7] is NaN"),
         (
             &["--volume", engine, "--bands", "4"],
-            "for ranks started by mpirun",
+            "are for ranks started by mpirun",
         ),
         (
             &["--volume", engine, "--memory-budget", "1KiB"],

@@ -46,6 +46,54 @@ fn default_render_writes_the_rings_in_under_ten_seconds() {
     assert!(lit > 512 * 512 / 10, "only {lit} lit pixels");
 }
 
+/// `--out-float` writes the float image as .npy: it reads back with the
+/// digest `--json` reports (the same bits), in the PNG's shape, and the PNG
+/// is it rounded to 8 bits (within half of 1/255, and 1/255 at most).
+#[test]
+fn out_float_writes_the_image_the_png_rounds() {
+    let (png, npy) = (scratch("float.png"), scratch("float.npy"));
+    let out = voxcast(&[
+        "render",
+        "--size",
+        "40x24",
+        "--json",
+        "--out",
+        png.to_str().unwrap(),
+        "--out-float",
+        npy.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let json: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let float = voxcast::image::Image::load_npy(&npy).unwrap();
+    assert_eq!((float.width, float.height), (40, 24));
+    assert_eq!(json["image_digest"], float.digest().as_str());
+    let rgb = image::open(&png).unwrap().to_rgb8();
+    let worst = float
+        .pixels
+        .iter()
+        .zip(rgb.pixels())
+        .flat_map(|(f, p)| {
+            (0..3).map(move |c| (f[c].clamp(0.0, 1.0) - p.0[c] as f32 / 255.0).abs())
+        })
+        .fold(0f32, f32::max);
+    assert!(worst <= 0.5 / 255.0 + 1e-6, "{worst}");
+    let bad = voxcast(&[
+        "render",
+        "--size",
+        "8x8",
+        "--out",
+        scratch("float-bad.png").to_str().unwrap(),
+        "--out-float",
+        "/nonexistent/dir/x.npy",
+    ]);
+    assert_eq!(bad.status.code(), Some(1), "{}", stderr(&bad));
+    assert!(
+        stderr(&bad).contains("/nonexistent/dir/x.npy"),
+        "{}",
+        stderr(&bad)
+    );
+}
+
 #[test]
 fn json_reports_device_timing_samples_and_bytes() {
     let png = scratch("json.png");

@@ -1,6 +1,7 @@
 //! `mpirun -np K voxcast render` (the `mpi` feature; OpenMPI from
 //! scripts/setup.sh): the image of K ranks, every one on lavapipe, is the
-//! one-process image bit for bit (the float images' digests), and a failing
+//! one-process image bit for bit (the float images' digests) by the chain,
+//! and within a quarter of the f32 image's own error by binary swap; a failing
 //! rank or too many ranks end the job with the message, never a hang.
 
 use std::process::{Command, Output};
@@ -117,13 +118,12 @@ fn four_ranks_give_the_one_process_image() {
     }
 }
 
-/// Three ranks in 7 bands, from a view where ranks own several runs of the
-/// visibility order (the state leaves a rank and comes back): the
-/// one-process image bit for bit.
+/// Three ranks (not a power of two) in 7 uneven bands, from below: the
+/// chain gives the one-process image bit for bit.
 #[test]
-fn ranks_owning_several_runs_give_the_one_process_image() {
-    let png = scratch("runs.png");
-    let single = scratch("runs-one.png");
+fn three_ranks_in_seven_bands_give_the_one_process_image() {
+    let png = scratch("bands.png");
+    let single = scratch("bands-one.png");
     let args = [
         "render",
         "--volume",
@@ -147,23 +147,66 @@ fn ranks_owning_several_runs_give_the_one_process_image() {
         &[(3, &[])],
         &[&args[..], &["--bands", "7", "--out", png.to_str().unwrap()]].concat(),
     ));
+    assert_eq!(three["compositing"], "front-to-back chain", "{three}");
     assert_eq!(three["bands"], 7, "{three}");
     assert_eq!(three["image_digest"], one["image_digest"], "{three}");
     assert_eq!(three["samples"], one["samples"]);
-    let runs: Vec<u64> = three["per_rank"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|r| r["runs"].as_u64().unwrap())
-        .collect();
-    assert!(
-        runs.iter().any(|&r| r >= 2),
-        "no rank owns two runs: {runs:?}"
-    );
 }
 
-/// A rank without a driver, and more ranks than a small volume has bricks:
-/// every rank ends, non-zero, with the failing rank's message; no PNG.
+/// `args`, then `more`, then `--out-float path`.
+fn with_float<'a>(args: &[&'a str], more: &[&'a str], path: &'a std::path::Path) -> Vec<&'a str> {
+    [args, more, &["--out-float", path.to_str().unwrap()]].concat()
+}
+
+/// Without early termination, on an image too short for the chain's bands,
+/// four ranks composite by binary swap. The over operator groups a ray's
+/// sums otherwise than the ray, so the image is not one process's bit for
+/// bit; the bound is the renderer's own rounding: the f32 image's
+/// difference from the f64 CPU reference's, of which binary swap's may be a
+/// quarter at most (measured on lavapipe: 31 and 5.6 times smaller in these
+/// cases; the factor leaves room for other devices' rounding).
+#[test]
+fn binary_swap_differs_from_one_process_by_a_quarter_of_its_f32_error() {
+    let cases: [&[&str]; 2] = [
+        &[],
+        &[
+            "--projection",
+            "orthographic",
+            "--lighting",
+            "--oversample",
+            "16",
+        ],
+    ];
+    for (i, extra) in cases.iter().enumerate() {
+        let float = |name: &str| scratch(&format!("swap-{i}-{name}.npy"));
+        let png = scratch(&format!("swap-{i}.png"));
+        let mut args = vec!["render", "--volume", engine(), "--size", "96x96"];
+        args.extend_from_slice(&["--termination", "2", "--json"]);
+        args.extend_from_slice(&["--out", png.to_str().unwrap()]);
+        args.extend_from_slice(extra);
+        let (one, f64_cpu, four) = (float("one"), float("f64"), float("four"));
+        json(&voxcast(&with_float(&args, &[], &one)));
+        json(&voxcast(&with_float(
+            &args,
+            &["--backend", "cpu-f64"],
+            &f64_cpu,
+        )));
+        let swap = json(&mpirun(&[(4, &[])], &with_float(&args, &[], &four)));
+        assert_eq!(swap["compositing"], "binary swap", "{swap}");
+        let load = |path: &std::path::Path| voxcast::image::Image::load_npy(path).unwrap();
+        let (one, f64_cpu, four) = (load(&one), load(&f64_cpu), load(&four));
+        let swap_error = voxcast::metrics::difference(&four, &one).unwrap().max();
+        let f32_error = voxcast::metrics::difference(&one, &f64_cpu).unwrap().max();
+        println!("{extra:?}: binary swap {swap_error:.3e} from one process, whose f32 image is {f32_error:.3e} from f64");
+        assert!(
+            swap_error * 4.0 <= f32_error,
+            "{swap_error} against {f32_error}"
+        );
+    }
+}
+
+/// A rank without a driver, more ranks than a small volume has regions,
+/// binary swap asked with early termination or for 3 ranks: every rank ends, non-zero, with the failing rank's message; no PNG.
 #[test]
 fn a_failing_rank_ends_the_job_with_its_message() {
     let tiny = scratch("tiny.raw");
@@ -180,13 +223,20 @@ fn a_failing_rank_ends_the_job_with_its_message() {
         "--type",
         "uint8",
     ];
-    let cases: [(Ranks, Vec<&str>, &str); 2] = [
+    let swap = ["--volume", engine(), "--compositing", "binary-swap"];
+    let cases: [(Ranks, Vec<&str>, &str); 4] = [
         (
             vec![(1, &[]), (1, no_driver)],
             vec!["--volume", engine()],
             "found no driver",
         ),
         (vec![(2, &[])], tiny_args.to_vec(), "run fewer"),
+        (vec![(2, &[])], swap.to_vec(), "--termination 2"),
+        (
+            vec![(3, &[])],
+            [&swap[..], &["--termination", "2"]].concat(),
+            "power of two",
+        ),
     ];
     for (i, (ranks, flags, words)) in cases.iter().enumerate() {
         let png = scratch(&format!("failed-{i}.png"));
