@@ -92,6 +92,18 @@ impl Camera {
         }
     }
 
+    /// The camera turned `degrees` about its up axis through its target
+    /// (counter-clockwise seen from above): a turntable's frame. Only the
+    /// eye moves; the target, up vector and film stay.
+    pub fn turned(&self, degrees: f32) -> Camera {
+        let axis = self.up.normalize_or_zero();
+        let rotation = glam::Quat::from_axis_angle(axis, degrees.to_radians());
+        Camera {
+            eye: self.target + rotation * (self.eye - self.target),
+            ..self.clone()
+        }
+    }
+
     /// Checks sizes and geometry: image sides in 1..=MAX_IMAGE_SIDE, finite
     /// vectors, eye != target, up not along the view, field of view in (0, 180).
     pub fn validate(&self) -> Result<()> {
@@ -158,5 +170,30 @@ impl Camera {
             up: up * half_height,
             forward,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Turning keeps the eye's distance and height along up, a full turn
+    /// comes back to the eye, and a quarter turn is the orbit 90 degrees on.
+    #[test]
+    fn turning_orbits_the_eye_about_up() {
+        let orbit = |azimuth| Camera::orbit([2.0; 3], azimuth, 45.0, Projection::Perspective, 8, 8);
+        let camera = orbit(30.0);
+        for degrees in [0.0, 10.0, 90.0, 200.0, 360.0] {
+            let turned = camera.turned(degrees);
+            let (a, b) = (camera.eye - camera.target, turned.eye - turned.target);
+            assert!((a.length() - b.length()).abs() < 1e-4);
+            assert!((a.dot(camera.up) - b.dot(camera.up)).abs() < 1e-4);
+        }
+        assert!((camera.turned(360.0).eye - camera.eye).length() < 1e-4);
+        let (quarter, expected) = (camera.turned(90.0).eye, orbit(120.0).eye);
+        assert!(
+            (quarter - expected).length() < 1e-3,
+            "{quarter} against {expected}"
+        );
     }
 }

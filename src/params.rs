@@ -4,6 +4,7 @@
 
 use bytemuck::{Pod, Zeroable};
 
+use crate::camera::Camera;
 use crate::scene::{Scene, Settings};
 use crate::transfer::TABLE_SIZE;
 use crate::volume::Grid;
@@ -102,20 +103,19 @@ impl RaycastParams {
     pub fn with_grid(scene: &Settings, volume: Grid) -> Result<Self> {
         scene.validate()?;
         let camera = &scene.camera;
-        let basis = camera.basis();
         let extent = volume.extent();
         let spacing = volume.spacing;
         let unit_step = volume.unit_step();
         let norm = volume.voxel_type.normalisation() as f64;
         let [lo, hi] = scene.transfer.window;
-        Ok(RaycastParams {
-            eye: basis.eye.into(),
+        let mut params = RaycastParams {
+            eye: [0.0; 3], // `aim` sets the camera's fields
             unit_step,
-            right: basis.right.into(),
+            right: [0.0; 3],
             sample_step: unit_step / scene.sampling.oversample as f32,
-            up: basis.up.into(),
+            up: [0.0; 3],
             inv_unit_step: 1.0 / unit_step,
-            forward: basis.forward.into(),
+            forward: [0.0; 3],
             termination: scene.sampling.termination,
             box_min: extent.map(|e| -0.5 * e),
             tf_scale: (norm / (hi - lo)) as f32,
@@ -123,18 +123,18 @@ impl RaycastParams {
             tf_offset: (-lo / (hi - lo)) as f32,
             inv_spacing: spacing.map(|s| 1.0 / s),
             tf_last: (TABLE_SIZE - 1) as f32,
-            background: camera.background,
+            background: [0.0; 3],
             pad0: 0.0,
             dims: volume.dims.map(|d| d as i32),
             brick_shift: 0,
-            image_size: [camera.width, camera.height],
-            pixel_scale: [2.0 / camera.width as f32, 2.0 / camera.height as f32],
+            image_size: [0; 2],
+            pixel_scale: [0.0; 2],
             brick_dims: [0; 3],
             jitter_seed: scene.sampling.jitter.unwrap_or(0),
             shading: scene.lighting.map_or([0.0; 4], |l| {
                 [l.ambient, l.diffuse, l.specular, l.shininess]
             }),
-            inv_forward: basis.forward.recip().into(),
+            inv_forward: [0.0; 3],
             pad1: 0.0,
             volume_origin: [0; 3],
             pad2: 0,
@@ -144,7 +144,23 @@ impl RaycastParams {
             pad4: 0,
             owned_hi: volume.dims.map(|d| d as i32 - 1),
             pad5: 0,
-        })
+        };
+        params.aim(camera);
+        Ok(params)
+    }
+
+    /// Writes `camera`'s fields: its basis, film size and background (the
+    /// rest, volume, transfer function and sampling, stay).
+    pub fn aim(&mut self, camera: &Camera) {
+        let basis = camera.basis();
+        self.eye = basis.eye.into();
+        self.right = basis.right.into();
+        self.up = basis.up.into();
+        self.forward = basis.forward.into();
+        self.inv_forward = basis.forward.recip().into();
+        self.background = camera.background;
+        self.image_size = [camera.width, camera.height];
+        self.pixel_scale = [2.0 / camera.width as f32, 2.0 / camera.height as f32];
     }
 }
 

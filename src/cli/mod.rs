@@ -10,6 +10,7 @@ macro_rules! out {
 
 mod bricked;
 mod check;
+mod orbit;
 #[cfg(feature = "mpi")]
 mod ranks;
 mod scaling;
@@ -201,6 +202,13 @@ struct RenderArgs {
     /// the CPU backends count theirs over the whole frame anyway).
     #[arg(long)]
     count_reads: bool,
+    /// A turntable: K frames evenly around the scene's up axis through its
+    /// target, from one prepared scene, into `--out DIR/` (frame-0000.png,
+    /// ...) or `--out FILE.gif` (one looping animation); reports frames per
+    /// second.
+    #[arg(long, value_name = "K",
+          value_parser = clap::value_parser!(u32).range(1..=3600))]
+    orbit: Option<u32>,
     /// With mpirun: the frame's state passes from rank to rank in N bands of
     /// rows, so that the ranks render different bands at once (default: 4
     /// bands a rank, where each rank's bricks stay on its device; 1: the
@@ -297,6 +305,13 @@ fn save_images(image: &voxcast::image::Image, args: &RenderArgs) -> Result<()> {
 fn render(args: RenderArgs) -> Result<ExitCode> {
     let file = args.scene.file()?;
     let budget = file.memory_budget()?;
+    if let Some(turns) = args.orbit {
+        if launched_by_mpi() || budget.is_some() {
+            bail!("--orbit renders on one device: without mpirun and --memory-budget");
+        }
+        let scene = file.build(voxcast::scene_file::Defaults::RENDER)?;
+        return orbit::render(&args, scene, turns);
+    }
     if launched_by_mpi() {
         #[cfg(feature = "mpi")]
         return ranks::render(&args, bricked::Source::File(Box::new(file)), budget);

@@ -9,7 +9,7 @@ use super::{
     ClearCellsImage, EmptySpaceImage, ExecutableStatistics, FrameInputs, FramePlan, Gpu, Pipeline,
     TableImage, VolumeImage,
 };
-use crate::camera::Projection;
+use crate::camera::{Camera, Projection};
 use crate::correction::{Correction, MAX_OVERSAMPLE};
 use crate::image::Image;
 use crate::params::RaycastParams;
@@ -493,6 +493,26 @@ impl PreparedScene {
             self.tuning.submissions,
         );
         self.params = params;
+        Ok(())
+    }
+
+    /// Replaces the camera with `camera`, whose projection and image size
+    /// must be this one's (the pipeline's constant and the frame's targets):
+    /// only the constants and the culled rectangle change; the volume, the
+    /// table, the skipping structures and the pipeline are kept.
+    pub fn set_camera(&mut self, camera: &Camera) -> Result<()> {
+        camera.validate()?;
+        let size = [camera.width, camera.height];
+        let perspective = camera.projection == Projection::Perspective;
+        let was_perspective = self.spec.contains(&(SpecId::Perspective as u32, 1));
+        if size != self.params.image_size || perspective != was_perspective {
+            return Err(Error::input(
+                "set_camera needs a camera of the same projection and image size",
+            ));
+        }
+        self.params.aim(camera);
+        let empty_space = self.skipping.as_ref().map(|s| &s.empty_space);
+        self.rect = rendered_rect(&self.params, perspective, self.tuning.cull, empty_space);
         Ok(())
     }
 

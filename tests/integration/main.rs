@@ -17,6 +17,7 @@ mod extremes;
 mod fuzz_corpus;
 mod gpu_matches_cpu;
 mod nrrd;
+mod orbit;
 mod properties;
 #[cfg(feature = "mpi")]
 mod ranks;
