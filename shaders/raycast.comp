@@ -29,7 +29,10 @@
 //                      (src/partition.rs, src/gpu/bricked.rs): the volume
 //                      image holds the brick's voxels, and the pass composites
 //                      the segments the brick owns, continuing from what the
-//                      passes before it left in the output image.
+//                      passes before it left in the output image;
+//   PROJECTION         where defined: an intensity projection instead of
+//                      `march`, the name of its function, with
+//   PROJECTION_MODE    1 maximum, 2 minimum, 3 average.
 // Only the code a variant uses is compiled in. Numbers that shape no code
 // (N, projection, workgroup) are specialization constants.
 #extension GL_GOOGLE_include_directive : require
@@ -456,6 +459,7 @@ ivec2 owned_segments(Ray ray, float t_start, int segments) {
 // With BRICKED the pass takes only the segments its brick owns, from the
 // colour, opacity and samples `before` the bricks in front of it left (a ray
 // they ended stays ended), and leaves the background to the host.
+#ifndef PROJECTION
 vec4 march(Ray ray, uvec2 pixel, vec4 before, inout uint samples) {
     int n = OVERSAMPLE;
     precise vec2 span = intersect_box(ray);
@@ -593,6 +597,65 @@ vec4 march(Ray ray, uvec2 pixel, vec4 before, inout uint samples) {
     return vec4(color + (1.0 - alpha) * params.background, alpha);
 #endif
 }
+#endif
+
+#ifdef PROJECTION
+// An intensity projection, VTK's MaximumIntensity (PROJECTION_MODE 1),
+// MinimumIntensity (2) or AverageIntensity (3) blend mode, named
+// maximum_intensity, minimum_intensity or average_intensity: the same rays
+// and samples as `march` (jitter too), the largest, smallest or mean window
+// coordinate u = value * tf_scale + tf_offset (unclamped) of all of them,
+// and the transfer function at u (clamped to the table) over the
+// background. Nothing is composited, so no correction applies. The ray
+// stops early only where that is exact: a maximum at the table's top, a
+// minimum at its bottom, where the clamp makes further samples change
+// nothing; an average takes every sample.
+vec4 PROJECTION(Ray ray, uvec2 pixel, out uint samples) {
+    int n = OVERSAMPLE;
+    precise vec2 span = intersect_box(ray);
+#if JITTER
+    span.x += jitter_offset(pixel) * params.unit_step;
+#endif
+    samples = 0u;
+    if (span.x > span.y) {
+        return vec4(params.background, 0.0);
+    }
+    ivec2 cut = segment_layout(span);
+    int total = (cut.x - 1) * n + cut.y;
+#if PROJECTION_MODE == 1
+    float u = -3.0e38;
+#elif PROJECTION_MODE == 2
+    float u = 3.0e38;
+#else
+    float u = 0.0;
+#endif
+    Cell cell; // the cell the ray's samples last read
+    cell.index = NO_CELL;
+    for (int j = 0; j < total; ++j) {
+        vec3 v = sample_position(ray, span.x, j);
+        float w = sample_volume(v, cell) * params.tf_scale + params.tf_offset;
+        ++samples;
+#if PROJECTION_MODE == 1
+        u = max(u, w);
+        if (u >= 1.0) {
+            break;
+        }
+#elif PROJECTION_MODE == 2
+        u = min(u, w);
+        if (u <= 0.0) {
+            break;
+        }
+#else
+        u += w;
+#endif
+    }
+#if PROJECTION_MODE == 3
+    u /= float(samples);
+#endif
+    vec4 rgba = classify_at(clamp(u, 0.0, 1.0) * params.tf_last);
+    return vec4(rgba.a * rgba.rgb + (1.0 - rgba.a) * params.background, rgba.a);
+}
+#endif
 
 #if PROBE
 // The probe, a limit to measure `march` against (src/gpu/raycast.rs,
@@ -646,6 +709,8 @@ void main() {
     uint samples = 0u;
 #if PROBE
     vec4 result = probe_march(ray, samples);
+#elif defined(PROJECTION)
+    vec4 result = PROJECTION(ray, pixel, samples);
 #elif BRICKED
     samples = sample_counts[index];
     vec4 result = march(ray, pixel, imageLoad(out_image, ivec2(pixel)), samples);

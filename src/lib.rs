@@ -35,6 +35,6 @@ pub use camera::{Camera, Projection};
 pub use correction::Correction;
 pub use error::{Error, Result};
 pub use image::Image;
-pub use scene::{Interpolation, Lighting, Sampling, Scene, Settings};
+pub use scene::{Blend, Interpolation, Lighting, Sampling, Scene, Settings};
 pub use transfer::TransferFunction;
 pub use volume::{Volume, VoxelType, Voxels};

@@ -31,6 +31,57 @@ pub struct Sampling {
     /// How the volume is reconstructed between voxels (GPU only: the CPU
     /// reference is always exact).
     pub interpolation: Interpolation,
+    /// How a ray's samples make its pixel: composited front to back, or one
+    /// of the intensity projections (`Blend`).
+    pub blend: Blend,
+}
+
+/// How a ray's samples make its pixel. The projections follow VTK's
+/// MaximumIntensity, MinimumIntensity and AverageIntensity blend modes: the
+/// pixel is the transfer function's colour and opacity at the largest,
+/// smallest or mean window coordinate of the ray's samples,
+/// `u = (value - window[0]) / (window[1] - window[0])` (unclamped; the
+/// table clamps it to [0, 1] when it looks the pixel up), over the
+/// background. They take no
+/// opacity correction (they composite nothing), no lighting and no
+/// empty-space skipping; N still sets the samples.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, clap::ValueEnum, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Blend {
+    /// Front-to-back compositing with the opacity correction.
+    #[default]
+    Composite,
+    /// The largest value along the ray (a MIP).
+    Maximum,
+    /// The smallest value along the ray.
+    Minimum,
+    /// The mean of the ray's samples.
+    Average,
+}
+
+impl Blend {
+    /// Every mode.
+    pub const ALL: [Blend; 4] = [
+        Blend::Composite,
+        Blend::Maximum,
+        Blend::Minimum,
+        Blend::Average,
+    ];
+
+    /// The name in scene files and on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Blend::Composite => "composite",
+            Blend::Maximum => "maximum",
+            Blend::Minimum => "minimum",
+            Blend::Average => "average",
+        }
+    }
+
+    /// An intensity projection (not compositing).
+    pub fn is_projection(self) -> bool {
+        self != Blend::Composite
+    }
 }
 
 /// How a sample's value is reconstructed from the 8 voxels around it.
@@ -75,6 +126,7 @@ impl Default for Sampling {
             jitter: None,
             skip_empty: true,
             interpolation: Interpolation::Exact,
+            blend: Blend::Composite,
         }
     }
 }
@@ -191,6 +243,18 @@ pub struct Settings {
 }
 
 impl Settings {
+    /// Whether these settings can render in bricks: a bricked pass continues
+    /// a composited ray, and the projections carry no such state yet.
+    pub fn check_bricks(&self) -> Result<()> {
+        match self.sampling.blend.is_projection() {
+            true => Err(Error::input(format!(
+                "the {} projection renders a volume that fits one device: bricks (--memory-budget, mpirun, a volume past the device's limits) composite",
+                self.sampling.blend.name()
+            ))),
+            false => Ok(()),
+        }
+    }
+
     /// Checks everything a renderer relies on (`Scene::validate`).
     pub fn validate(&self) -> Result<()> {
         validate(&self.camera, &self.sampling, self.lighting.as_ref())
@@ -225,6 +289,20 @@ fn validate(camera: &Camera, s: &Sampling, lighting: Option<&Lighting>) -> Resul
             return Err(Error::input(format!(
                     "lighting coefficients must be finite and non-negative and the shininess positive, got {l:?}"
                 )));
+        }
+    }
+    if s.blend.is_projection() {
+        if lighting.is_some() {
+            return Err(Error::input(format!(
+                "lighting shades composited samples; the {} projection takes none",
+                s.blend.name()
+            )));
+        }
+        if s.correction != Correction::None {
+            return Err(Error::input(format!(
+                "the {} projection composites nothing, so it takes no opacity correction (correction none)",
+                s.blend.name()
+            )));
         }
     }
     if !(s.termination > 0.0 && s.termination.is_finite()) {

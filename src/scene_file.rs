@@ -34,7 +34,7 @@ use crate::camera::{Camera, Projection};
 use crate::correction::Correction;
 use crate::paraview;
 use crate::scene::{
-    Interpolation, Lighting, Sampling, Scene, Settings, DEFAULT_AZIMUTH, DEFAULT_ELEVATION,
+    Blend, Interpolation, Lighting, Sampling, Scene, Settings, DEFAULT_AZIMUTH, DEFAULT_ELEVATION,
     DEFAULT_IMAGE_SIZE, DEFAULT_VOLUME_SIDE,
 };
 use crate::transfer::TransferFunction;
@@ -184,6 +184,8 @@ pub struct SamplingSection {
     pub skip_empty: Option<bool>,
     /// exact (default) or hardware: the device's trilinear filter.
     pub interpolation: Option<String>,
+    /// composite (default), maximum, minimum or average (`crate::scene::Blend`).
+    pub blend: Option<String>,
 }
 
 /// `[lighting]`: present means on; unset coefficients keep their defaults.
@@ -290,7 +292,7 @@ impl SceneFile {
             (self.camera.eye, self.camera.target, self.camera.up) = (None, None, None);
         }
         take!(camera: projection, azimuth, elevation, distance, eye, target, up, fov, view_height, size, background);
-        take!(sampling: oversample, correction, termination, jitter, jitter_seed, skip_empty, interpolation);
+        take!(sampling: oversample, correction, termination, jitter, jitter_seed, skip_empty, interpolation, blend);
         match (self.lighting.as_mut(), over.lighting) {
             (_, None) => {}
             (None, Some(l)) => self.lighting = Some(l),
@@ -552,7 +554,20 @@ impl SceneFile {
 
     fn sampling(&self, defaults: Defaults) -> Result<Sampling> {
         let s = &self.sampling;
+        let blend = match &s.blend {
+            None => Blend::default(),
+            Some(name) => Blend::ALL
+                .into_iter()
+                .find(|b| b.name() == name)
+                .ok_or_else(|| {
+                    Error::input(format!(
+                        "unknown blend '{name}' (expected composite, maximum, minimum or average)"
+                    ))
+                })?,
+        };
         let correction = match &s.correction {
+            // The projections composite nothing: no correction.
+            None if blend.is_projection() => Correction::None,
             None => Sampling::default().correction,
             Some(name) => Correction::ALL
                 .into_iter()
@@ -590,6 +605,7 @@ impl SceneFile {
             jitter,
             skip_empty: s.skip_empty.unwrap_or(true),
             interpolation,
+            blend,
         })
     }
 }

@@ -23,7 +23,7 @@ use crate::correction::{
     pow2, Correction, Scheme, EXACT_MAX_ITERATIONS, MAX_OVERSAMPLE, POW_TARGET_RESCALE,
 };
 use crate::cpu::real::Real;
-use crate::scene::Interpolation;
+use crate::scene::{Blend, Interpolation};
 use crate::skip::LEAP_MARGIN;
 use crate::volume::VoxelType;
 use crate::{Error, Result};
@@ -67,6 +67,9 @@ pub struct RaycastVariant {
     /// volume image holds one brick, and the pass composites the segments it
     /// owns, continuing from the image the bricks before it left.
     pub bricked: bool,
+    /// Compositing, or an intensity projection (`PROJECTION`: no correction,
+    /// lighting or skipping code).
+    pub blend: Blend,
 }
 
 impl RaycastVariant {
@@ -85,6 +88,7 @@ impl RaycastVariant {
                 interpolation: Interpolation::Exact,
                 compact_segments: false,
                 bricked: false,
+                blend: Blend::Composite,
             };
             for correction in Correction::ALL {
                 for lighting in [false, true] {
@@ -135,6 +139,18 @@ impl RaycastVariant {
                 ..plain
             });
             all.push(RaycastVariant::probe(voxel_type));
+            // The projections, with and without jitter.
+            for blend in Blend::ALL.into_iter().filter(|b| b.is_projection()) {
+                for jitter in [false, true] {
+                    all.push(RaycastVariant {
+                        correction: Correction::None,
+                        skip_empty: false,
+                        jitter,
+                        blend,
+                        ..plain
+                    });
+                }
+            }
         }
         all
     }
@@ -152,6 +168,7 @@ impl RaycastVariant {
             interpolation: Interpolation::Exact,
             compact_segments: false,
             bricked: false,
+            blend: Blend::Composite,
         }
     }
 
@@ -179,6 +196,18 @@ impl RaycastVariant {
             ("COMPACT_SEGMENTS", flag(self.compact_segments)),
             ("BRICKED", flag(self.bricked)),
         ];
+        // A projection's function and mode (see `PROJECTION` in
+        // shaders/raycast.comp).
+        let projection = match self.blend {
+            Blend::Composite => None,
+            Blend::Maximum => Some(("maximum_intensity", 1)),
+            Blend::Minimum => Some(("minimum_intensity", 2)),
+            Blend::Average => Some(("average_intensity", 3)),
+        };
+        if let Some((function, mode)) = projection {
+            defines.push(("PROJECTION", function.to_string()));
+            defines.push(("PROJECTION_MODE", mode.to_string()));
+        }
         match self.correction.method::<f32>().scheme {
             Scheme::Uncorrected | Scheme::Baked => defines.push(("PER_SEGMENT", flag(false))),
             Scheme::PerSample { glsl, .. } => {
@@ -442,7 +471,8 @@ pub(crate) mod tests {
         // Lighting, jitter and skipping on and off; compact segments for
         // the per-segment methods and hardware interpolation, with lighting
         // and without; bricked passes of every correction with lighting and
-        // without, and one with jitter; and the probe.
+        // without, and one with jitter; the probe; and the three
+        // projections with jitter and without.
         let per_segment = Correction::ALL
             .iter()
             .filter(|c| c.is_per_segment())
@@ -450,7 +480,7 @@ pub(crate) mod tests {
         assert_eq!(
             all.len(),
             VoxelType::ALL.len()
-                * (corrections * 2 * 2 * 2 + 2 * per_segment + 2 + corrections * 2 + 1 + 1)
+                * (corrections * 2 * 2 * 2 + 2 * per_segment + 2 + corrections * 2 + 1 + 1 + 3 * 2)
         );
         for variant in all {
             raycast(variant).unwrap();
@@ -473,6 +503,7 @@ pub(crate) mod tests {
             interpolation: Interpolation::Exact,
             compact_segments: false,
             bricked: false,
+            blend: crate::scene::Blend::Composite,
         };
         let module = validate(&twin("raycast.comp", &variant.defines()));
         let global = module
@@ -519,6 +550,7 @@ pub(crate) mod tests {
                 interpolation: Interpolation::Exact,
                 compact_segments: false,
                 bricked: false,
+                blend: crate::scene::Blend::Composite,
             };
             let found = inventory(&raycast(variant).unwrap());
             let has = |name: &str| found.functions.iter().any(|f| f == name);

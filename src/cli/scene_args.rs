@@ -11,7 +11,7 @@ use voxcast::scene_file::{
     CameraSection, Defaults, LightingSection, MemoryBudget, SamplingSection, SceneFile,
     TransferSection, VolumeSection,
 };
-use voxcast::{Correction, Interpolation, Projection, Scene};
+use voxcast::{Blend, Correction, Interpolation, Projection, Scene};
 
 /// Scene flags: a scene file, and volume, transfer function, camera and
 /// sampling flags that override it. Unset, everything keeps the built-in
@@ -119,6 +119,11 @@ pub struct SceneArgs {
     /// only) [default: exact].
     #[arg(long, value_enum)]
     interpolation: Option<Interpolation>,
+    /// How a ray's samples make its pixel: composited, or the transfer
+    /// function at their maximum, minimum or mean value (no correction,
+    /// lighting or skipping) [default: composite].
+    #[arg(long, value_enum)]
+    blend: Option<Blend>,
 }
 
 impl SceneArgs {
@@ -223,6 +228,7 @@ impl SceneArgs {
                 jitter_seed: self.jitter,
                 skip_empty: self.no_skip_empty.then_some(false),
                 interpolation: self.interpolation.map(|i| i.name().to_string()),
+                blend: self.blend.map(|b| b.name().to_string()),
             },
             lighting: match (self.lighting, self.no_lighting) {
                 (true, _) => Some(LightingSection {

@@ -160,9 +160,11 @@ impl Spec {
             perspective: scene.camera.projection == Projection::Perspective,
             lighting: scene.lighting.is_some(),
             jitter: scene.sampling.jitter.is_some(),
-            skip_empty: scene.sampling.skip_empty,
+            // The projections sample every segment (as the GPU's module).
+            skip_empty: scene.sampling.skip_empty && !scene.sampling.blend.is_projection(),
             compact_segments: false,
             bricked: false,
+            blend: scene.sampling.blend,
         }
     }
 }
@@ -177,6 +179,7 @@ pub fn render_bricked<R: Real>(
     source: &dyn VolumeSource,
     partition: &Partition,
 ) -> Result<CpuFrame> {
+    scene.check_bricks()?;
     let grid = source.grid();
     let params = RaycastParams::with_grid(scene, grid)?;
     let [width, height] = params.image_size;

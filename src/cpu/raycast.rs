@@ -6,6 +6,7 @@
 use super::real::{Real, V3};
 use crate::correction::{composite, Correction, Scheme, MAX_OVERSAMPLE};
 use crate::params::RaycastParams;
+use crate::scene::Blend;
 use crate::skip::{ClearCells, LEAP_MARGIN};
 
 /// The shader's uniform block, in precision R.
@@ -95,6 +96,8 @@ pub struct Spec {
     /// BRICKED: the volume is one brick, and `march_from` composites only
     /// the segments it owns.
     pub bricked: bool,
+    /// PROJECTION: an intensity projection (`project`) instead of `march`.
+    pub blend: Blend,
 }
 
 /// The order in which the CPU evaluates the shader's arithmetic.
@@ -668,9 +671,68 @@ impl<R: Real> Raycaster<'_, R> {
         (rgba, samples)
     }
 
-    /// `march`, with the image reads the ray made.
+    /// `march` (or, for a projection, `project`), with the image reads the
+    /// ray made.
     pub fn march_counted(&self, ray: &Ray<R>, pixel: [u32; 2]) -> ([R; 4], u32, Reads) {
-        self.march_observed(ray, pixel, |_| {})
+        match self.spec.blend.is_projection() {
+            true => self.project(ray, pixel),
+            false => self.march_observed(ray, pixel, |_| {}),
+        }
+    }
+
+    /// An intensity projection (the shader's PROJECTION function): the
+    /// largest, smallest or mean window coordinate of every sample of the
+    /// ray, the same samples as `march`'s, and the transfer function there
+    /// over the background; a maximum stops at the table's top and a
+    /// minimum at its bottom, where further samples change nothing.
+    pub fn project(&self, ray: &Ray<R>, pixel: [u32; 2]) -> ([R; 4], u32, Reads) {
+        let n = self.spec.oversample;
+        let p = &self.params;
+        let mut cache = RayCache::new();
+        let bg = p.background;
+        let Some(layout) = self.segment_layout(ray, pixel) else {
+            return ([bg.x, bg.y, bg.z, R::zero()], 0, cache.reads);
+        };
+        let total = (layout.segments - 1) * n + layout.last_count;
+        let mut u = match self.spec.blend {
+            Blend::Maximum => R::of(-3.0e38),
+            Blend::Minimum => R::of(3.0e38),
+            _ => R::zero(),
+        };
+        let mut samples = 0u32;
+        for j in 0..total {
+            let v = self.sample_position(ray, layout.t_enter, j);
+            let w =
+                self.sample_volume(v, &mut cache.cell, &mut cache.reads) * p.tf_scale + p.tf_offset;
+            samples += 1;
+            match self.spec.blend {
+                Blend::Maximum => {
+                    u = u.max(w);
+                    if u >= R::one() {
+                        break;
+                    }
+                }
+                Blend::Minimum => {
+                    u = u.min(w);
+                    if u <= R::zero() {
+                        break;
+                    }
+                }
+                _ => u = u + w,
+            }
+        }
+        if self.spec.blend == Blend::Average {
+            u = u / R::of_int(samples as i64);
+        }
+        let rgba = self.classify_at(clamp(u, R::zero(), R::one()) * p.tf_last, &mut cache);
+        let rest = R::one() - rgba[3];
+        let out = [
+            rgba[3] * rgba[0] + rest * bg.x,
+            rgba[3] * rgba[1] + rest * bg.y,
+            rgba[3] * rgba[2] + rest * bg.z,
+            rgba[3],
+        ];
+        (out, samples, cache.reads)
     }
 
     /// `march_counted`, calling `observe` with the accumulated opacity after

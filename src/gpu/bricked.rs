@@ -223,6 +223,7 @@ impl BrickedScene {
         source: &dyn VolumeSource,
         partition: Partition,
     ) -> Result<Self> {
+        scene.check_bricks()?;
         let grid = source.grid();
         if partition.dims() != grid.dims {
             return Err(Error::input("the partition is of another volume"));

@@ -249,8 +249,25 @@ fn variants() -> Vec<RaycastVariant> {
                 },
                 compact_segments: !skip_empty,
                 bricked: skip_empty,
+                blend: crate::scene::Blend::Composite,
             });
         }
+    }
+    // The projections bind no skipping structures.
+    for blend in crate::scene::Blend::ALL
+        .into_iter()
+        .filter(|b| b.is_projection())
+    {
+        all.push(RaycastVariant {
+            correction: Correction::None,
+            lighting: false,
+            skip_empty: false,
+            interpolation: Interpolation::Exact,
+            compact_segments: false,
+            bricked: false,
+            blend,
+            ..all[0]
+        });
     }
     all
 }

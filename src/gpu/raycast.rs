@@ -73,11 +73,14 @@ pub fn variant_of(settings: &Settings, voxel_type: VoxelType) -> RaycastVariant 
         correction,
         lighting: settings.lighting.is_some(),
         jitter: sampling.jitter.is_some(),
-        skip_empty: sampling.skip_empty,
+        // The projections cannot skip by opacity (an average may land on
+        // opacity where no sample has it): they sample every segment.
+        skip_empty: sampling.skip_empty && !sampling.blend.is_projection(),
         probe: false,
         interpolation: sampling.interpolation,
         compact_segments: false,
         bricked: false,
+        blend: sampling.blend,
     }
 }
 

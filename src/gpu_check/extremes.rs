@@ -59,6 +59,7 @@ pub fn scene_with(
             jitter: None,
             skip_empty: true,
             interpolation: Default::default(),
+            blend: Default::default(),
         },
         lighting: None,
     }

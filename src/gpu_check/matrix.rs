@@ -39,6 +39,7 @@ pub fn scene(
             jitter: None,
             skip_empty: true,
             interpolation: Default::default(),
+            blend: Default::default(),
         },
         lighting: None,
     }

@@ -123,6 +123,7 @@ fn scene(
             jitter: None,
             skip_empty: true,
             interpolation: Default::default(),
+            blend: Default::default(),
         },
         lighting: None,
     })

@@ -40,6 +40,7 @@ fn scene(volume: Volume) -> Scene {
             jitter: None,
             skip_empty: false, // every segment sampled: the counts measure the steps
             interpolation: Default::default(),
+            blend: Default::default(),
         },
         lighting: None,
     }

@@ -193,6 +193,7 @@ fn on_a_rising_edge_exact_keeps_the_unit_opacity_but_shifts_the_colour() {
                 jitter: None,
                 skip_empty: true,
                 interpolation: Default::default(),
+                blend: Default::default(),
             },
             lighting: None,
         };

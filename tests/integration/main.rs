@@ -18,7 +18,9 @@ mod fuzz_corpus;
 mod gpu_matches_cpu;
 mod nrrd;
 mod orbit;
+mod projections;
 mod properties;
+mod python;
 #[cfg(feature = "mpi")]
 mod ranks;
 mod speed;

@@ -187,6 +187,7 @@ fn scene() -> impl Strategy<Value = Scene> {
                     jitter: None,
                     skip_empty: true,
                     interpolation: Default::default(),
+                    blend: Default::default(),
                 },
                 lighting: None,
             }
