@@ -45,7 +45,8 @@ pub struct StudyArgs {
     /// of the speed figures (errors are measured on the main scene).
     #[arg(long, value_delimiter = ',')]
     scenes: Vec<PathBuf>,
-    /// Output folder: study.json, study.md, trade.png, images/.
+    /// Output folder: study.json, study.md, trade.png, images/ (each image
+    /// as a PNG and as its float values, .npy).
     #[arg(long, default_value = "study")]
     out: PathBuf,
 }
@@ -115,14 +116,19 @@ pub fn run(args: StudyArgs) -> Result<ExitCode> {
     check_validation(&gpu)?;
 
     let imgs = &result.images;
-    imgs.unit.save_png(&images.join("unit-reference.png"))?;
-    imgs.converged
-        .save_png(&images.join("converged-reference.png"))?;
+    // Each image as a PNG and as its float values (.npy), for comparisons.
+    let save = |image: &voxcast::image::Image, name: &str| -> Result<()> {
+        image.save_png(&images.join(format!("{name}.png")))?;
+        image.save_npy(&images.join(format!("{name}.npy")))?;
+        Ok(())
+    };
+    save(&imgs.unit, "unit-reference")?;
+    save(&imgs.converged, "converged-reference")?;
     if let Some(a) = &imgs.analytic {
-        a.save_png(&images.join("analytic-reference.png"))?;
+        save(a, "analytic-reference")?;
     }
     for (method, n, image) in imgs.frames.iter().filter(|(_, n, _)| *n == args.image_n) {
-        image.save_png(&images.join(format!("{method}-x{n}.png")))?;
+        save(image, &format!("{method}-x{n}"))?;
         heat_map(image, &imgs.converged, DIFFERENCE_FULL_SCALE)
             .save(images.join(format!("{method}-x{n}-difference.png")))?;
     }

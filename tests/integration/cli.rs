@@ -491,8 +491,16 @@ fn study_writes_every_output() {
     ] {
         assert!(out.join(file).exists(), "{file} missing");
     }
+    // The float images beside the PNGs, the same image.
+    let png = image::open(out.join("images/converged-reference.png"))
+        .unwrap()
+        .to_rgb8();
+    let float =
+        voxcast::image::Image::load_npy(&out.join("images/converged-reference.npy")).unwrap();
+    assert_eq!(float.to_rgb8(), png);
     for method in voxcast::Correction::ALL {
         assert!(out.join(format!("images/{method}-x2.png")).exists());
+        assert!(out.join(format!("images/{method}-x2.npy")).exists());
         assert!(out
             .join(format!("images/{method}-x2-difference.png"))
             .exists());
