@@ -32,7 +32,10 @@
 //                      passes before it left in the output image;
 //   PROJECTION         where defined: an intensity projection instead of
 //                      `march`, the name of its function, with
-//   PROJECTION_MODE    1 maximum, 2 minimum, 3 average.
+//   PROJECTION_MODE    1 maximum, 2 minimum, 3 average;
+//   DEPTH              1: each ray's depth too (binding 9): the distance
+//                      along it where the accumulated opacity first reaches
+//                      depth_threshold, -1 (the host's +inf) where it never does.
 // Only the code a variant uses is compiled in. Numbers that shape no code
 // (N, projection, workgroup) are specialization constants.
 #extension GL_GOOGLE_include_directive : require
@@ -62,7 +65,7 @@ struct ParamsData {
     vec3 box_min;      float tf_scale;      // box corner (world); value -> table coordinate scale
     vec3 box_max;      float tf_offset;     // opposite corner; ... and offset
     vec3 inv_spacing;  float tf_last;       // world -> voxel coordinates; table length - 1
-    vec3 background;   float pad0;
+    vec3 background;   float depth_threshold; // DEPTH: the opacity a depth is taken at
     ivec3 dims;        int brick_shift;     // voxels; SKIP_EMPTY: log2 of the brick size in cells
     uvec2 image_size;  vec2 pixel_scale;    // pixels; 2 / image_size
     ivec3 brick_dims;  uint jitter_seed;    // SKIP_EMPTY: bricks along x, y, z; JITTER's seed
@@ -113,6 +116,28 @@ layout(set = 0, binding = 5, r8ui) uniform readonly uimage3D empty_space;
 // The clear-cell bits (src/skip/clear_cells.rs): 4x4x2 cells to a word, a bit set
 // where a segment whose unit sample lies in the cell composites nothing.
 layout(set = 0, binding = 6, r32ui) uniform readonly uimage3D clear_cells;
+#endif
+#if DEPTH
+#if BRICKED || defined(PROJECTION)
+#error "DEPTH is for unbricked compositing"
+#endif
+// Each pixel's depth, indexed as sample_counts.
+layout(std430, set = 0, binding = 9) buffer Depths {
+    float depths[];
+};
+// The ray's depth so far: -1 (set in main; the host reads it as +inf, a
+// constant naga cannot take) until its opacity reaches depth_threshold,
+// then the distance of that sample (>= 0: samples lie ahead of the ray's
+// origin).
+float depth;
+
+// Takes the depth at ray distance t where `alpha`, the opacity after the
+// sample there, is the first to reach the threshold.
+void take_depth(float alpha, float t) {
+    if (depth < 0.0 && alpha >= params.depth_threshold) {
+        depth = t;
+    }
+}
 #endif
 
 // Ray geometry is `precise` (NoContraction): a device may otherwise fuse or
@@ -562,6 +587,9 @@ vec4 march(Ray ray, uvec2 pixel, vec4 before, inout uint samples) {
                     vec3 rgb = segment[s].rgb;
 #endif
                     composite(color, alpha, rgb, p * segment_alpha[s]);
+#if DEPTH
+                    take_depth(alpha, span.x + float(k * n + s) * params.sample_step);
+#endif
                 }
             }
 #else
@@ -580,6 +608,9 @@ vec4 march(Ray ray, uvec2 pixel, vec4 before, inout uint samples) {
 #endif
                         // A baked correction: the table itself holds corrected opacities.
                         composite(color, alpha, rgba.rgb, a);
+#if DEPTH
+                        take_depth(alpha, span.x + float(k * n + s) * params.sample_step);
+#endif
                     }
                 }
             }
@@ -707,6 +738,9 @@ void main() {
     Ray ray = camera_ray(pixel);
     uint index = pixel.y * params.image_size.x + pixel.x - tile.counts_base;
     uint samples = 0u;
+#if DEPTH
+    depth = -1.0;
+#endif
 #if PROBE
     vec4 result = probe_march(ray, samples);
 #elif defined(PROJECTION)
@@ -719,4 +753,7 @@ void main() {
 #endif
     imageStore(out_image, ivec2(pixel), result);
     sample_counts[index] = samples;
+#if DEPTH
+    depths[index] = depth;
+#endif
 }

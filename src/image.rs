@@ -50,31 +50,10 @@ impl Image {
     }
 
     /// Writes the float image as NumPy's .npy: float32, height x width x 4
-    /// (RGBA), the top row first, as `pixels` holds it. Written to a file
-    /// beside `path` and renamed, so no half-written file is left.
+    /// (RGBA), the top row first, as `pixels` holds it (`write_npy`).
     pub fn save_npy(&self, path: &Path) -> Result<()> {
-        use npyz::WriterBuilder;
-        let io = |cause: std::io::Error| Error::Io {
-            path: path.display().to_string(),
-            cause,
-        };
-        let partial = path.with_extension("npy.partial");
-        let write = || -> std::io::Result<()> {
-            let file = std::io::BufWriter::new(std::fs::File::create(&partial)?);
-            let shape = [self.height as u64, self.width as u64, 4];
-            let mut writer = npyz::WriteOptions::new()
-                .default_dtype()
-                .shape(&shape)
-                .writer(file)
-                .begin_nd()?;
-            writer.extend(self.pixels.iter().flatten().copied())?;
-            writer.finish()?;
-            std::fs::rename(&partial, path)
-        };
-        write().map_err(|cause| {
-            let _ = std::fs::remove_file(&partial);
-            io(cause)
-        })
+        let shape = [self.height as u64, self.width as u64, 4];
+        write_npy(path, &shape, bytemuck::cast_slice(&self.pixels))
     }
 
     /// Reads an image `save_npy` wrote (float32, height x width x 4).
@@ -111,4 +90,36 @@ impl Image {
             cause: std::io::Error::other(e),
         })
     }
+}
+
+/// Writes `values` as NumPy's .npy array of `shape` (float32, C order),
+/// through `npyz`: to a file beside `path`, renamed when complete, so no
+/// half-written file is left.
+pub fn write_npy(path: &Path, shape: &[u64], values: &[f32]) -> Result<()> {
+    use npyz::WriterBuilder;
+    if shape.iter().product::<u64>() != values.len() as u64 {
+        return Err(Error::input(format!(
+            "{} values do not fill an array of shape {shape:?}",
+            values.len()
+        )));
+    }
+    let partial = path.with_extension("npy.partial");
+    let write = || -> std::io::Result<()> {
+        let file = std::io::BufWriter::new(std::fs::File::create(&partial)?);
+        let mut writer = npyz::WriteOptions::new()
+            .default_dtype()
+            .shape(shape)
+            .writer(file)
+            .begin_nd()?;
+        writer.extend(values.iter().copied())?;
+        writer.finish()?;
+        std::fs::rename(&partial, path)
+    };
+    write().map_err(|cause| {
+        let _ = std::fs::remove_file(&partial);
+        Error::Io {
+            path: path.display().to_string(),
+            cause,
+        }
+    })
 }

@@ -47,7 +47,7 @@ pub struct RaycastParams {
     /// Background colour.
     pub background: [f32; 3],
     /// std140 padding.
-    pub pad0: f32,
+    pub depth_threshold: f32,
     /// Volume size in voxels.
     pub dims: [i32; 3],
     /// log2 of the empty-space bricks' size in cells (with skipping; set by
@@ -124,7 +124,7 @@ impl RaycastParams {
             inv_spacing: spacing.map(|s| 1.0 / s),
             tf_last: (TABLE_SIZE - 1) as f32,
             background: [0.0; 3],
-            pad0: 0.0,
+            depth_threshold: scene.sampling.depth_threshold,
             dims: volume.dims.map(|d| d as i32),
             brick_shift: 0,
             image_size: [0; 2],
@@ -187,7 +187,7 @@ mod tests {
             "inv_spacing" => offset_of!(RaycastParams, inv_spacing),
             "tf_last" => offset_of!(RaycastParams, tf_last),
             "background" => offset_of!(RaycastParams, background),
-            "pad0" => offset_of!(RaycastParams, pad0),
+            "depth_threshold" => offset_of!(RaycastParams, depth_threshold),
             "dims" => offset_of!(RaycastParams, dims),
             "brick_shift" => offset_of!(RaycastParams, brick_shift),
             "image_size" => offset_of!(RaycastParams, image_size),

@@ -34,6 +34,9 @@ pub struct Sampling {
     /// How a ray's samples make its pixel: composited front to back, or one
     /// of the intensity projections (`Blend`).
     pub blend: Blend,
+    /// The accumulated opacity at which a depth image takes a ray's depth
+    /// (`--out-depth`), in (0, 1].
+    pub depth_threshold: f32,
 }
 
 /// How a ray's samples make its pixel. The projections follow VTK's
@@ -115,6 +118,8 @@ impl Sampling {
     pub const NO_TERMINATION: f32 = 2.0;
     /// The default early-termination opacity.
     pub const DEFAULT_TERMINATION: f32 = 0.99;
+    /// The default opacity of a depth image's depths.
+    pub const DEFAULT_DEPTH_THRESHOLD: f32 = 0.5;
 }
 
 impl Default for Sampling {
@@ -127,6 +132,7 @@ impl Default for Sampling {
             skip_empty: true,
             interpolation: Interpolation::Exact,
             blend: Blend::Composite,
+            depth_threshold: Sampling::DEFAULT_DEPTH_THRESHOLD,
         }
     }
 }
@@ -304,6 +310,12 @@ fn validate(camera: &Camera, s: &Sampling, lighting: Option<&Lighting>) -> Resul
                 s.blend.name()
             )));
         }
+    }
+    if !(s.depth_threshold > 0.0 && s.depth_threshold <= 1.0) {
+        return Err(Error::input(format!(
+            "depth threshold {} is outside (0, 1]: a depth is where the accumulated opacity first reaches it",
+            s.depth_threshold
+        )));
     }
     if !(s.termination > 0.0 && s.termination.is_finite()) {
         return Err(Error::input(format!(

@@ -186,6 +186,8 @@ pub struct SamplingSection {
     pub interpolation: Option<String>,
     /// composite (default), maximum, minimum or average (`crate::scene::Blend`).
     pub blend: Option<String>,
+    /// The opacity at which `--out-depth` takes a ray's depth (default 0.5).
+    pub depth_threshold: Option<f32>,
 }
 
 /// `[lighting]`: present means on; unset coefficients keep their defaults.
@@ -292,7 +294,7 @@ impl SceneFile {
             (self.camera.eye, self.camera.target, self.camera.up) = (None, None, None);
         }
         take!(camera: projection, azimuth, elevation, distance, eye, target, up, fov, view_height, size, background);
-        take!(sampling: oversample, correction, termination, jitter, jitter_seed, skip_empty, interpolation, blend);
+        take!(sampling: oversample, correction, termination, jitter, jitter_seed, skip_empty, interpolation, blend, depth_threshold);
         match (self.lighting.as_mut(), over.lighting) {
             (_, None) => {}
             (None, Some(l)) => self.lighting = Some(l),
@@ -606,6 +608,9 @@ impl SceneFile {
             skip_empty: s.skip_empty.unwrap_or(true),
             interpolation,
             blend,
+            depth_threshold: s
+                .depth_threshold
+                .unwrap_or(Sampling::DEFAULT_DEPTH_THRESHOLD),
         })
     }
 }

@@ -70,6 +70,8 @@ pub struct RaycastVariant {
     /// Compositing, or an intensity projection (`PROJECTION`: no correction,
     /// lighting or skipping code).
     pub blend: Blend,
+    /// Each ray's depth too (`DEPTH`, binding 9; unbricked compositing).
+    pub depth: bool,
 }
 
 impl RaycastVariant {
@@ -89,6 +91,7 @@ impl RaycastVariant {
                 compact_segments: false,
                 bricked: false,
                 blend: Blend::Composite,
+                depth: false,
             };
             for correction in Correction::ALL {
                 for lighting in [false, true] {
@@ -139,6 +142,14 @@ impl RaycastVariant {
                 ..plain
             });
             all.push(RaycastVariant::probe(voxel_type));
+            // Depth, with a per-segment and a per-sample correction.
+            for correction in [Correction::Polyfit, Correction::Pow] {
+                all.push(RaycastVariant {
+                    correction,
+                    depth: true,
+                    ..plain
+                });
+            }
             // The projections, with and without jitter.
             for blend in Blend::ALL.into_iter().filter(|b| b.is_projection()) {
                 for jitter in [false, true] {
@@ -169,6 +180,7 @@ impl RaycastVariant {
             compact_segments: false,
             bricked: false,
             blend: Blend::Composite,
+            depth: false,
         }
     }
 
@@ -195,6 +207,7 @@ impl RaycastVariant {
             ),
             ("COMPACT_SEGMENTS", flag(self.compact_segments)),
             ("BRICKED", flag(self.bricked)),
+            ("DEPTH", flag(self.depth)),
         ];
         // A projection's function and mode (see `PROJECTION` in
         // shaders/raycast.comp).
@@ -471,8 +484,8 @@ pub(crate) mod tests {
         // Lighting, jitter and skipping on and off; compact segments for
         // the per-segment methods and hardware interpolation, with lighting
         // and without; bricked passes of every correction with lighting and
-        // without, and one with jitter; the probe; and the three
-        // projections with jitter and without.
+        // without, and one with jitter; the probe; depth with two
+        // corrections; and the three projections with jitter and without.
         let per_segment = Correction::ALL
             .iter()
             .filter(|c| c.is_per_segment())
@@ -480,7 +493,14 @@ pub(crate) mod tests {
         assert_eq!(
             all.len(),
             VoxelType::ALL.len()
-                * (corrections * 2 * 2 * 2 + 2 * per_segment + 2 + corrections * 2 + 1 + 1 + 3 * 2)
+                * (corrections * 2 * 2 * 2
+                    + 2 * per_segment
+                    + 2
+                    + corrections * 2
+                    + 1
+                    + 1
+                    + 2
+                    + 3 * 2)
         );
         for variant in all {
             raycast(variant).unwrap();
@@ -504,6 +524,7 @@ pub(crate) mod tests {
             compact_segments: false,
             bricked: false,
             blend: crate::scene::Blend::Composite,
+            depth: false,
         };
         let module = validate(&twin("raycast.comp", &variant.defines()));
         let global = module
@@ -551,6 +572,7 @@ pub(crate) mod tests {
                 compact_segments: false,
                 bricked: false,
                 blend: crate::scene::Blend::Composite,
+                depth: false,
             };
             let found = inventory(&raycast(variant).unwrap());
             let has = |name: &str| found.functions.iter().any(|f| f == name);

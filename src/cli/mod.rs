@@ -183,6 +183,12 @@ struct RenderArgs {
     /// RGBA, top row first): the values the PNG rounds, for comparisons.
     #[arg(long, value_name = "FILE.npy")]
     out_float: Option<PathBuf>,
+    /// Also each ray's depth, as NumPy's .npy (float32, height x width, top
+    /// row first): the distance in world units from the eye (orthographic:
+    /// the view plane) of the sample after which the ray's opacity first
+    /// reached --depth-threshold, +inf where it never did.
+    #[arg(long, value_name = "FILE.npy")]
+    out_depth: Option<PathBuf>,
     /// Print one line of JSON on stdout: device, settings, timings, samples, bytes.
     #[arg(long)]
     json: bool,
@@ -305,6 +311,9 @@ fn save_images(image: &voxcast::image::Image, args: &RenderArgs) -> Result<()> {
 fn render(args: RenderArgs) -> Result<ExitCode> {
     let file = args.scene.file()?;
     let budget = file.memory_budget()?;
+    if args.out_depth.is_some() && (args.probe || launched_by_mpi() || budget.is_some()) {
+        bail!("--out-depth renders a composited volume on one device: without --probe, mpirun and --memory-budget");
+    }
     if let Some(turns) = args.orbit {
         if launched_by_mpi() || budget.is_some() {
             bail!("--orbit renders on one device: without mpirun and --memory-budget");
@@ -347,18 +356,25 @@ fn render(args: RenderArgs) -> Result<ExitCode> {
     let mut transfer_change_ms = None;
     let mut driver_statistics = None;
     let mut variant = None; // the GPU's module
+    let mut depths = None; // with --out-depth
     let (image, samples, device_bytes, device) = match args.backend {
         Backend::Gpu => {
             let gpu = args.device.open()?;
             let settings = scene.settings();
             if !args.probe && gpu::bricked::needs_bricks(&gpu, &settings, &scene.volume, None)? {
                 // Longer than the device's 3D images, or past one allocation.
+                if args.out_depth.is_some() {
+                    bail!(
+                        "--out-depth renders a volume that fits one device; this one needs bricks"
+                    );
+                }
                 drop(gpu);
                 return bricked::render(&args, bricked::Source::Loaded(scene), None);
             }
             let prepare_started = Instant::now();
             let tuning = gpu::raycast::Tuning {
                 cull: !args.no_cull,
+                depth: args.out_depth.is_some(),
                 ..Default::default()
             };
             let mut prepared = match args.probe {
@@ -401,6 +417,7 @@ fn render(args: RenderArgs) -> Result<ExitCode> {
             let frame = last.expect("at least one frame");
             let samples = frame.sample_counts.iter().map(|&s| s as u64).sum::<u64>();
             bands = Some(frame.tiles);
+            depths = frame.depths;
             (
                 frame.image,
                 samples,
@@ -413,6 +430,16 @@ fn render(args: RenderArgs) -> Result<ExitCode> {
             for _ in 0..frames {
                 let frame_started = Instant::now();
                 let frame = match (args.backend, args.probe) {
+                    (Backend::Cpu, false) if args.out_depth.is_some() => {
+                        let (frame, taken) = cpu::render_with_depths::<f32>(&scene)?;
+                        depths = Some(taken);
+                        frame
+                    }
+                    (_, false) if args.out_depth.is_some() => {
+                        let (frame, taken) = cpu::render_with_depths::<f64>(&scene)?;
+                        depths = Some(taken);
+                        frame
+                    }
                     (Backend::Cpu, false) => cpu::render::<f32>(&scene)?,
                     (_, false) => cpu::render::<f64>(&scene)?,
                     (Backend::Cpu, true) => cpu::probe::<f32>(&scene)?,
@@ -442,6 +469,10 @@ fn render(args: RenderArgs) -> Result<ExitCode> {
     let median_frame_ms = steady(&frame_ms);
     let median_gpu_ms = frame_gpu_ms.as_deref().map(steady);
     save_images(&image, &args)?;
+    if let (Some(path), Some(depths)) = (&args.out_depth, &depths) {
+        let shape = [image.height as u64, image.width as u64];
+        voxcast::image::write_npy(path, &shape, depths)?;
+    }
     let timing = match (frames, median_gpu_ms) {
         (1, Some(ms)) => format!(", GPU {ms:.3} ms"),
         (1, None) => String::new(),

@@ -65,8 +65,11 @@ fn cameras(camera: &Camera, turns: u32) -> Vec<Camera> {
 
 /// Renders the turntable of `scene` in `turns` frames.
 pub(super) fn render(args: &RenderArgs, mut scene: Scene, turns: u32) -> Result<ExitCode> {
-    if args.probe || args.out_float.is_some() || args.count_reads || args.frames > 1 {
-        bail!("--orbit takes none of --probe, --out-float, --count-reads and --frames");
+    let single = args.out_float.is_some() || args.out_depth.is_some();
+    if args.probe || single || args.count_reads || args.frames > 1 {
+        bail!(
+            "--orbit takes none of --probe, --out-float, --out-depth, --count-reads and --frames"
+        );
     }
     let output = Output::of(&args.out)?;
     let cameras = cameras(&scene.camera, turns);

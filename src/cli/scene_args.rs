@@ -124,6 +124,10 @@ pub struct SceneArgs {
     /// lighting or skipping) [default: composite].
     #[arg(long, value_enum)]
     blend: Option<Blend>,
+    /// The accumulated opacity at which --out-depth takes a ray's depth, in
+    /// (0, 1] [default: 0.5].
+    #[arg(long, value_name = "OPACITY")]
+    depth_threshold: Option<f32>,
 }
 
 impl SceneArgs {
@@ -229,6 +233,7 @@ impl SceneArgs {
                 skip_empty: self.no_skip_empty.then_some(false),
                 interpolation: self.interpolation.map(|i| i.name().to_string()),
                 blend: self.blend.map(|b| b.name().to_string()),
+                depth_threshold: self.depth_threshold,
             },
             lighting: match (self.lighting, self.no_lighting) {
                 (true, _) => Some(LightingSection {

@@ -227,6 +227,44 @@ pub fn render_in<R: Real>(scene: &Scene, arithmetic: Arithmetic) -> Result<CpuFr
     Ok(Bound::<R>::new(scene)?.render_in(arithmetic))
 }
 
+/// A frame of a composited scene on the CPU in precision R with each
+/// pixel's depth (the shader's DEPTH; `gpu::raycast::GpuFrame::depths`),
+/// row-major, +inf where the opacity never reaches the threshold.
+pub fn render_with_depths<R: Real>(scene: &Scene) -> Result<(CpuFrame, Vec<f32>)> {
+    if scene.sampling.blend.is_projection() {
+        return Err(depth_of_a_projection(scene.sampling.blend));
+    }
+    let bound = Bound::<R>::new(scene)?;
+    let caster = bound.raycaster();
+    let [width, height] = bound.size();
+    let results: Vec<([f32; 4], u32, f32)> = (0..width * height)
+        .into_par_iter()
+        .map(|i| {
+            let pixel = [i % width, i / width];
+            let (rgba, samples, depth) = caster.march_with_depth(&caster.camera_ray(pixel), pixel);
+            (rgba.map(R::as_f32), samples, depth.as_f32())
+        })
+        .collect();
+    let frame = CpuFrame {
+        image: Image {
+            width,
+            height,
+            pixels: results.iter().map(|r| r.0).collect(),
+        },
+        sample_counts: results.iter().map(|r| r.1).collect(),
+        reads: Reads::default(),
+    };
+    Ok((frame, results.iter().map(|r| r.2).collect()))
+}
+
+/// Why a projection has no depth image.
+pub fn depth_of_a_projection(blend: crate::scene::Blend) -> crate::Error {
+    crate::Error::input(format!(
+        "a depth image is where a composited ray's opacity reaches the threshold; the {} projection composites nothing",
+        blend.name()
+    ))
+}
+
 /// The probe's frame (`gpu::raycast::PreparedScene::probe`) on the CPU.
 pub fn probe<R: Real>(scene: &Scene) -> Result<CpuFrame> {
     let bound = Bound::<R>::new(scene)?;

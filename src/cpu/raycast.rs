@@ -27,6 +27,7 @@ pub struct Params<R> {
     pub inv_spacing: V3<R>,
     pub tf_last: R,
     pub background: V3<R>,
+    pub depth_threshold: R,
     pub dims: [i32; 3],
     pub brick_shift: i32,
     pub image_size: [u32; 2],
@@ -60,6 +61,7 @@ impl<R: Real> Params<R> {
             inv_spacing: V3::of(p.inv_spacing),
             tf_last: R::of(p.tf_last),
             background: V3::of(p.background),
+            depth_threshold: R::of(p.depth_threshold),
             dims: p.dims,
             brick_shift: p.brick_shift,
             image_size: p.image_size,
@@ -658,6 +660,19 @@ impl<R: Real> Raycaster<'_, R> {
         (rgba, samples)
     }
 
+    /// `march`, with the ray's depth (the shader's DEPTH): the ray distance
+    /// of the sample after which its accumulated opacity first reached the
+    /// depth threshold, +inf where it never did.
+    pub fn march_with_depth(&self, ray: &Ray<R>, pixel: [u32; 2]) -> ([R; 4], u32, R) {
+        let marched = self.march_pass(ray, pixel, ([R::zero(); 4], 0), |_| {});
+        // Not reached (-1, as the shader leaves it): +inf.
+        let depth = match marched.depth < R::zero() {
+            true => R::infinity(),
+            false => marched.depth,
+        };
+        (marched.rgba, marched.samples, depth)
+    }
+
     /// A BRICKED pass over one pixel: the brick's segments composited on
     /// `before` (premultiplied colour and opacity, and samples, that the
     /// bricks in front of it left); premultiplied, without the background.
@@ -667,8 +682,8 @@ impl<R: Real> Raycaster<'_, R> {
         pixel: [u32; 2],
         before: ([R; 4], u32),
     ) -> ([R; 4], u32) {
-        let (rgba, samples, _) = self.march_pass(ray, pixel, before, |_| {});
-        (rgba, samples)
+        let marched = self.march_pass(ray, pixel, before, |_| {});
+        (marched.rgba, marched.samples)
     }
 
     /// `march` (or, for a projection, `project`), with the image reads the
@@ -743,7 +758,8 @@ impl<R: Real> Raycaster<'_, R> {
         pixel: [u32; 2],
         observe: impl FnMut(R),
     ) -> ([R; 4], u32, Reads) {
-        self.march_pass(ray, pixel, ([R::zero(); 4], 0), observe)
+        let marched = self.march_pass(ray, pixel, ([R::zero(); 4], 0), observe);
+        (marched.rgba, marched.samples, marched.reads)
     }
 
     /// The shader's `march`, from `before` (zero but for BRICKED passes).
@@ -753,7 +769,7 @@ impl<R: Real> Raycaster<'_, R> {
         pixel: [u32; 2],
         before: ([R; 4], u32),
         mut observe: impl FnMut(R),
-    ) -> ([R; 4], u32, Reads) {
+    ) -> Marched<R> {
         let n = self.spec.oversample;
         // The variant's correction (the shader's PER_SEGMENT, SEGMENT_FACTOR
         // and SAMPLE_CORRECTION).
@@ -762,8 +778,20 @@ impl<R: Real> Raycaster<'_, R> {
         let mut color = V3::new(r, g, b);
         let mut alpha = a;
         let mut cache = RayCache::new(); // the cell the ray's samples last read
+                                         // DEPTH: -1 until the opacity reaches the threshold (`take_depth`).
+        let mut depth = -R::one();
+        let mut take_depth = |alpha: R, t: R| {
+            if depth < R::zero() && alpha >= self.params.depth_threshold {
+                depth = t;
+            }
+        };
         if self.spec.bricked && alpha >= self.params.termination {
-            return (before.0, samples, cache.reads);
+            return Marched {
+                rgba: before.0,
+                samples,
+                reads: cache.reads,
+                depth,
+            };
         }
         if let Some(SegmentLayout {
             t_enter,
@@ -862,6 +890,8 @@ impl<R: Real> Raycaster<'_, R> {
                         };
                         composite(&mut color, &mut alpha, colour, p * segment_alpha[s]);
                         observe(alpha);
+                        let j = R::of_int((k * n + s) as i64);
+                        take_depth(alpha, t_enter + j * self.params.sample_step);
                     }
                 } else {
                     for s in 0..count {
@@ -879,6 +909,8 @@ impl<R: Real> Raycaster<'_, R> {
                         // A baked correction: the table itself holds corrected opacities.
                         composite(&mut color, &mut alpha, rgb(&rgba), a);
                         observe(alpha);
+                        let j = R::of_int((k * n + s) as i64);
+                        take_depth(alpha, t_enter + j * self.params.sample_step);
                     }
                 }
                 samples += count as u32;
@@ -890,21 +922,35 @@ impl<R: Real> Raycaster<'_, R> {
         }
         if self.spec.bricked {
             // Premultiplied: the background is added once, after the last brick.
-            return ([color.x, color.y, color.z, alpha], samples, cache.reads);
+            return Marched {
+                rgba: [color.x, color.y, color.z, alpha],
+                samples,
+                reads: cache.reads,
+                depth,
+            };
         }
         let bg = self.params.background;
         let rest = R::one() - alpha;
-        (
-            [
+        Marched {
+            rgba: [
                 color.x + rest * bg.x,
                 color.y + rest * bg.y,
                 color.z + rest * bg.z,
                 alpha,
             ],
             samples,
-            cache.reads,
-        )
+            reads: cache.reads,
+            depth,
+        }
     }
+}
+
+/// What `march_pass` leaves of a ray.
+struct Marched<R> {
+    rgba: [R; 4],
+    samples: u32,
+    reads: Reads,
+    depth: R,
 }
 
 /// PCG hash (Jarzynski & Olano 2020), as the shader's `pcg_hash`.

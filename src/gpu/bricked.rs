@@ -403,6 +403,7 @@ impl BrickedScene {
                     last: step + 1 == end,
                     rows,
                 }),
+                depth: false,
             };
             let frame = gpu.dispatch_tiled(
                 &self.pipeline,

@@ -11,8 +11,8 @@ use vk::{AccessFlags as A, ImageLayout as L, PipelineStageFlags as S};
 use super::commands::{barrier, Commands, Timestamps};
 use super::context::Context;
 use super::pipeline::{
-    Binding, Pipeline, CLEAR_CELLS, EMPTY_SPACE, OUTPUT, SAMPLE_COUNTS, TABLE, TILE_PUSH_BYTES,
-    UNIFORMS, VOLUME, VOLUME_SAMPLER, VOLUME_TEXTURE,
+    Binding, Pipeline, CLEAR_CELLS, DEPTHS, EMPTY_SPACE, OUTPUT, SAMPLE_COUNTS, TABLE,
+    TILE_PUSH_BYTES, UNIFORMS, VOLUME, VOLUME_SAMPLER, VOLUME_TEXTURE,
 };
 use super::resources::{Buffer, Image, Sampler, DEVICE, READBACK, UNIFORM};
 use crate::scene::Interpolation;
@@ -144,6 +144,9 @@ pub struct FramePlan {
     /// Where set, the frame is one pass of several over the same image
     /// (BRICKED: a brick each), which continue from one another.
     pub pass: Option<Pass>,
+    /// The pipeline writes each pixel's depth (DEPTH, binding 9), which
+    /// the frame reads back (`Frame::depths`).
+    pub depth: bool,
 }
 
 /// Where a pass lies among the passes of a frame: the first clears the whole
@@ -172,6 +175,7 @@ impl FramePlan {
             rect: PixelRect::full(size),
             fill: [0.0; 4],
             pass: None,
+            depth: false,
         }
     }
 }
@@ -192,6 +196,9 @@ pub struct Frame {
     pub pixels: Vec<[f32; 4]>,
     /// Samples taken per pixel, width * height (a pass's: its rows).
     pub sample_counts: Vec<u32>,
+    /// Each pixel's depth where the plan asked for it (`FramePlan::depth`),
+    /// width * height; else empty.
+    pub depths: Vec<f32>,
     /// Dispatch time from GPU timestamps, summed over the tiles; None if the
     /// queue has none.
     pub gpu_ms: Option<f64>,
@@ -208,12 +215,14 @@ pub(crate) struct Targets {
     output: Image,
     samples: Buffer,
     uniforms: Buffer,
-    /// Output pixels, then sample counts.
+    /// Each pixel's depth (f32), for pipelines with DEPTH.
+    depths: Option<Buffer>,
+    /// Output pixels, then sample counts, then (with `depths`) depths.
     readback: Buffer,
 }
 
 impl Targets {
-    fn new(ctx: &Arc<Context>, size: [u32; 2], uniform_len: u64) -> Result<Targets> {
+    fn new(ctx: &Arc<Context>, size: [u32; 2], uniform_len: u64, depth: bool) -> Result<Targets> {
         let format = const { OUTPUT.fixed_format() };
         use vk::FormatFeatureFlags as F;
         let features = F::STORAGE_IMAGE | F::TRANSFER_SRC | F::TRANSFER_DST;
@@ -236,9 +245,20 @@ impl Targets {
             "output image",
         )?;
         use vk::BufferUsageFlags as U;
+        let depths = match depth {
+            true => Some(Buffer::new(
+                ctx,
+                pixels * 4,
+                U::STORAGE_BUFFER | U::TRANSFER_SRC,
+                DEVICE,
+                "depth buffer",
+            )?),
+            false => None,
+        };
         Ok(Targets {
             size,
             output,
+            depths,
             samples: Buffer::new(
                 ctx,
                 pixels * 4,
@@ -255,7 +275,7 @@ impl Targets {
             )?,
             readback: Buffer::new(
                 ctx,
-                pixels * 20,
+                pixels * if depth { 24 } else { 20 },
                 U::TRANSFER_DST,
                 READBACK,
                 "readback buffer",
@@ -270,14 +290,17 @@ impl Targets {
         ctx: &Arc<Context>,
         size: [u32; 2],
         uniform_len: u64,
+        depth: bool,
     ) -> Result<&'a mut Targets> {
-        let reuse = matches!(targets, Some(t) if t.size == size && t.uniforms.size == uniform_len);
+        let reuse = matches!(targets, Some(t) if t.size == size
+            && t.uniforms.size == uniform_len
+            && (t.depths.is_some() || !depth));
         if !reuse {
             *targets = None;
         }
         match targets {
             Some(t) => Ok(t),
-            None => Ok(targets.insert(Targets::new(ctx, size, uniform_len)?)),
+            None => Ok(targets.insert(Targets::new(ctx, size, uniform_len, depth)?)),
         }
     }
 
@@ -292,9 +315,15 @@ impl Targets {
         self.pixels() as u64 * 16
     }
 
+    /// Where the depths start in the readback buffer, after the counts.
+    fn depths_offset(&self) -> u64 {
+        self.pixels() as u64 * 20
+    }
+
     fn device_bytes(&self) -> u64 {
         let buffers = [&self.samples, &self.uniforms, &self.readback];
-        self.output.device_bytes + buffers.iter().map(|b| b.device_bytes).sum::<u64>()
+        let depths = self.depths.as_ref().map_or(0, |b| b.device_bytes);
+        self.output.device_bytes + buffers.iter().map(|b| b.device_bytes).sum::<u64>() + depths
     }
 }
 
@@ -441,6 +470,7 @@ pub(crate) fn render(
         rect,
         fill,
         pass,
+        depth,
     } = plan;
     let full = PixelRect::full(size);
     let (begins, ends) = pass.map_or((true, true), |p| (p.first, p.last));
@@ -468,7 +498,7 @@ pub(crate) fn render(
     let max_rows = self::tile_rows(range_rows, pipeline.workgroup, size[1]);
     let mut rows = self::tile_rows(tile_rows.min(max_rows), pipeline.workgroup, size[1]);
     let padded = check(&ctx, pipeline, uniforms.len(), size, max_rows)?;
-    let t = Targets::ensure(targets, &ctx, size, padded)?;
+    let t = Targets::ensure(targets, &ctx, size, padded, depth)?;
     let mut bytes = uniforms.to_vec();
     bytes.resize(padded as usize, 0);
     t.uniforms.write(&bytes)?;
@@ -523,7 +553,7 @@ pub(crate) fn render(
                     pipeline,
                     (views, sampler),
                     t,
-                    (start, range),
+                    (start, range, depth),
                 )?;
                 Some(TileDispatch {
                     push: [offset[0], offset[1], stride, base],
@@ -557,7 +587,7 @@ pub(crate) fn render(
                 recording.timestamps.end(d, cb, S::COMPUTE_SHADER);
             }
             if last && ends {
-                recording.read_back(d, cb, band);
+                recording.read_back(d, cb, band, depth);
             }
         })?;
         let wall_ms = started.elapsed().as_secs_f64() * 1e3;
@@ -587,11 +617,14 @@ pub(crate) fn render(
     let band_pixels = (band[1] - band[0]) as usize * size[0] as usize;
     let count = if ends { band_pixels } else { 0 };
     let first_pixel = band[0] as u64 * size[0] as u64;
+    let depth_count = if depth { count } else { 0 };
+    let depths_at = t.depths_offset() + first_pixel * 4;
     Ok(Frame {
         pixels: t.readback.read(first_pixel * 16, count)?,
         sample_counts: t
             .readback
             .read(t.counts_offset() + first_pixel * 4, count)?,
+        depths: t.readback.read(depths_at, depth_count)?,
         gpu_ms,
         device_bytes: inputs_bytes + t.device_bytes(),
         tiles,
@@ -630,7 +663,7 @@ pub(crate) fn write_state(
         )));
     }
     let padded = (uniform_len as u64).div_ceil(16) * 16;
-    let t = Targets::ensure(targets, &ctx, size, padded)?;
+    let t = Targets::ensure(targets, &ctx, size, padded, false)?;
     // One staging buffer: the pixels, then the counts.
     let (colour, samples): (&[u8], &[u8]) =
         (bytemuck::cast_slice(pixels), bytemuck::cast_slice(counts));
@@ -787,7 +820,7 @@ impl Recording<'_> {
     /// The last submission's copies of the image's and the sample counts'
     /// `rows` into the readback buffer (where the whole image's would lie),
     /// made visible to the host.
-    fn read_back(&self, d: &ash::Device, cb: vk::CommandBuffer, rows: [u32; 2]) {
+    fn read_back(&self, d: &ash::Device, cb: vk::CommandBuffer, rows: [u32; 2], depth: bool) {
         let t = self.targets;
         let out = &t.output;
         // The shader's writes, and the clear's where nothing was dispatched.
@@ -806,6 +839,13 @@ impl Recording<'_> {
             size: (rows[1] - rows[0]) as u64 * t.size[0] as u64 * 4,
         };
         unsafe { d.cmd_copy_buffer(cb, t.samples.buffer, readback, &[copy]) };
+        if let (true, Some(depths)) = (depth, &t.depths) {
+            let copy = vk::BufferCopy {
+                dst_offset: t.depths_offset() + copy.src_offset,
+                ..copy
+            };
+            unsafe { d.cmd_copy_buffer(cb, depths.buffer, readback, &[copy]) };
+        }
         let host = (A::TRANSFER_WRITE, A::HOST_READ);
         barrier(d, cb, (S::TRANSFER, S::HOST), host, &[]);
     }
@@ -820,7 +860,7 @@ fn bind(
     pipeline: &Pipeline,
     (views, sampler): ([vk::ImageView; 5], Option<vk::Sampler>),
     t: &Targets,
-    (offset, range): (u64, u64),
+    (offset, range, depth): (u64, u64, bool),
 ) -> Result<vk::DescriptorSet> {
     let d = &ctx.device;
     let set = commands.fresh_set(pipeline.handles.set_layout)?;
@@ -861,6 +901,16 @@ fn bind(
     if let Some((image, sampler)) = &filtered {
         writes.push(write(&VOLUME_TEXTURE).image_info(image));
         writes.push(write(&VOLUME_SAMPLER).image_info(sampler));
+    }
+    // Binding 9 where the pipeline writes depths: the counts' range of them.
+    let depths = t.depths.as_ref().filter(|_| depth).map(|b| {
+        [vk::DescriptorBufferInfo::default()
+            .buffer(b.buffer)
+            .offset(offset)
+            .range(range)]
+    });
+    if let Some(depths) = &depths {
+        writes.push(write(&DEPTHS).buffer_info(depths));
     }
     unsafe { d.update_descriptor_sets(&writes, &[]) };
     Ok(set)

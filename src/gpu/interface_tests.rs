@@ -250,6 +250,7 @@ fn variants() -> Vec<RaycastVariant> {
                 compact_segments: !skip_empty,
                 bricked: skip_empty,
                 blend: crate::scene::Blend::Composite,
+                depth: !skip_empty && i == 0, // DEPTH is unbricked
             });
         }
     }
@@ -266,6 +267,7 @@ fn variants() -> Vec<RaycastVariant> {
             compact_segments: false,
             bricked: false,
             blend,
+            depth: false,
             ..all[0]
         });
     }

@@ -211,9 +211,19 @@ pub(crate) const VOLUME_SAMPLER: Binding = Binding {
     holds: "a trilinear sampler, clamped to the edge",
 };
 
+pub(crate) const DEPTHS: Binding = Binding {
+    number: 9,
+    // Written only, but naga rejects write-only storage buffers.
+    resource: Resource::StorageBuffer {
+        access: Access::ReadWrite,
+    },
+    only_with: Some("DEPTH"),
+    holds: "each pixel's depth, an f32 per pixel, row-major (+inf: never reached)",
+};
+
 /// The ray caster's interface (shaders/raycast.comp; src/gpu/testdata/probe.comp
 /// declares bindings 0 to 4 alike).
-pub(crate) const RAYCAST_BINDINGS: [Binding; 9] = [
+pub(crate) const RAYCAST_BINDINGS: [Binding; 10] = [
     VOLUME,
     TABLE,
     OUTPUT,
@@ -223,6 +233,7 @@ pub(crate) const RAYCAST_BINDINGS: [Binding; 9] = [
     CLEAR_CELLS,
     VOLUME_TEXTURE,
     VOLUME_SAMPLER,
+    DEPTHS,
 ];
 
 pub(crate) const KERNEL_INPUT: Binding = Binding {

@@ -81,6 +81,7 @@ pub fn variant_of(settings: &Settings, voxel_type: VoxelType) -> RaycastVariant 
         compact_segments: false,
         bricked: false,
         blend: sampling.blend,
+        depth: false,
     }
 }
 
@@ -106,6 +107,7 @@ pub fn device_variant_of(gpu: &Gpu, base: RaycastVariant, tuning: &Tuning) -> Ra
     let compact = tuning.compact_segments.unwrap_or(!gpu.info().is_cpu());
     RaycastVariant {
         compact_segments: compact && base.correction.is_per_segment(),
+        depth: tuning.depth,
         ..base
     }
 }
@@ -153,6 +155,11 @@ pub struct GpuFrame {
     /// The pixels the shader rendered; the others were cleared to the
     /// background (see `Tuning::cull`).
     pub rect: PixelRect,
+    /// Each pixel's depth, with `Tuning::depth`: the ray distance in world
+    /// units (from the eye, or the orthographic view plane) of the sample
+    /// after which its accumulated opacity first reached the depth
+    /// threshold, +inf where it never did.
+    pub depths: Option<Vec<f32>>,
 }
 
 /// The knobs of a prepared scene that shape its speed, not its image.
@@ -183,6 +190,9 @@ pub struct Tuning {
     /// classification is pure cost (on lavapipe 1.45x the frame at N = 32,
     /// equal at N = 5 and 16; docs/speed.md).
     pub compact_segments: Option<bool>,
+    /// Each ray's depth too (DEPTH; `GpuFrame::depths`): the same image,
+    /// with a depth buffer and its readback.
+    pub depth: bool,
 }
 
 impl Default for Tuning {
@@ -194,6 +204,7 @@ impl Default for Tuning {
             permute_rows: None,
             cull: true,
             compact_segments: None,
+            depth: false,
         }
     }
 }
@@ -367,6 +378,9 @@ impl PreparedScene {
 
     fn build(gpu: &Gpu, scene: &Scene, tuning: Tuning, variant: RaycastVariant) -> Result<Self> {
         let mut params = RaycastParams::new(scene)?;
+        if variant.depth && scene.sampling.blend.is_projection() {
+            return Err(crate::cpu::depth_of_a_projection(scene.sampling.blend));
+        }
         // The shader unrolls its sample loops N times (constant trip count):
         // beyond MAX_OVERSAMPLE the pipeline would take minutes to compile.
         // Larger N (converged references) is for the CPU renderer.
@@ -569,6 +583,7 @@ impl PreparedScene {
             rect: self.rect,
             fill: [r, g, b, 0.0], // `march` without samples: the background, opacity 0
             pass: None,
+            depth: self.variant.depth,
         };
         let frame = gpu.dispatch_tiled(&self.pipeline, inputs, uniforms, size, plan)?;
         Ok(GpuFrame {
@@ -582,6 +597,21 @@ impl PreparedScene {
             device_bytes: frame.device_bytes,
             tiles: frame.tiles,
             rect: self.rect,
+            depths: self.variant.depth.then(|| {
+                // Not reached (the shader's -1), and the pixels outside the
+                // rendered rectangle, which see nothing: +inf.
+                let [width, _] = size;
+                let mut depths = frame.depths;
+                let r = self.rect;
+                for (i, d) in depths.iter_mut().enumerate() {
+                    let (x, y) = ((i as u32) % width, (i as u32) / width);
+                    let outside = x < r.x[0] || x >= r.x[1] || y < r.y[0] || y >= r.y[1];
+                    if outside || *d < 0.0 {
+                        *d = f32::INFINITY;
+                    }
+                }
+                depths
+            }),
         })
     }
 }

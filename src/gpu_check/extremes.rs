@@ -60,6 +60,7 @@ pub fn scene_with(
             skip_empty: true,
             interpolation: Default::default(),
             blend: Default::default(),
+            depth_threshold: Sampling::DEFAULT_DEPTH_THRESHOLD,
         },
         lighting: None,
     }

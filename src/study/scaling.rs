@@ -124,6 +124,7 @@ fn scene(
             skip_empty: true,
             interpolation: Default::default(),
             blend: Default::default(),
+            depth_threshold: Sampling::DEFAULT_DEPTH_THRESHOLD,
         },
         lighting: None,
     })

@@ -41,6 +41,7 @@ fn scene(volume: Volume) -> Scene {
             skip_empty: false, // every segment sampled: the counts measure the steps
             interpolation: Default::default(),
             blend: Default::default(),
+            depth_threshold: Sampling::DEFAULT_DEPTH_THRESHOLD,
         },
         lighting: None,
     }

@@ -194,6 +194,7 @@ fn on_a_rising_edge_exact_keeps_the_unit_opacity_but_shifts_the_colour() {
                 skip_empty: true,
                 interpolation: Default::default(),
                 blend: Default::default(),
+                depth_threshold: Sampling::DEFAULT_DEPTH_THRESHOLD,
             },
             lighting: None,
         };

@@ -188,6 +188,7 @@ fn scene() -> impl Strategy<Value = Scene> {
                     skip_empty: true,
                     interpolation: Default::default(),
                     blend: Default::default(),
+                    depth_threshold: Sampling::DEFAULT_DEPTH_THRESHOLD,
                 },
                 lighting: None,
             }
