@@ -33,6 +33,8 @@
 //   PROJECTION         where defined: an intensity projection instead of
 //                      `march`, the name of its function, with
 //   PROJECTION_MODE    1 maximum, 2 minimum, 3 average;
+//   CLIP               1: a crop box and clipping planes: a sample outside
+//                      is dropped (`kept`), transparent and not read;
 //   DEPTH              1: each ray's depth too (binding 9): the distance
 //                      along it where the accumulated opacity first reaches
 //                      depth_threshold, -1 (the host's +inf) where it never does.
@@ -75,6 +77,9 @@ struct ParamsData {
     ivec3 volume_size;   int pad3;          // voxels of the volume image
     ivec3 owned_lo;      int pad4;          // BRICKED: the cells whose segments the pass composites,
     ivec3 owned_hi;      int pad5;          // [owned_lo, owned_hi) per axis
+    vec3 crop_lo;        uint plane_count;  // CLIP: the crop box's first kept voxel coordinates; planes in use
+    vec3 crop_hi;        float pad6;        // ... and its last
+    vec4 clip_planes[MAX_CLIP_PLANES];      // CLIP: (n, d) in world units, keeping dot(n, p) + d >= 0
 };
 layout(std140, set = 0, binding = 3) uniform Params {
     ParamsData data;
@@ -307,6 +312,28 @@ vec3 sample_position(Ray ray, float t_start, int j) {
     return v;
 }
 
+#if CLIP
+// Whether sample j of the ray, at voxel coordinates v, is kept (the
+// Cutaway in src/scene.rs): within the crop box give or take CROP_MARGIN of
+// a voxel (so the samples on its faces stay, whatever their rounding), and
+// on the kept side of every clipping plane, at its world position (as
+// `sample_position` computes it).
+bool kept(Ray ray, float t_start, int j, vec3 v) {
+    if (any(lessThan(v, params.crop_lo - CROP_MARGIN)) || any(greaterThan(v, params.crop_hi + CROP_MARGIN))) {
+        return false;
+    }
+    precise vec3 p = ray.origin + (t_start + float(j) * params.sample_step) * ray.dir;
+    for (uint i = 0u; i < params.plane_count; ++i) {
+        vec4 plane = params.clip_planes[i];
+        precise float side = plane.x * p.x + plane.y * p.y + plane.z * p.z + plane.w;
+        if (side < 0.0) {
+            return false;
+        }
+    }
+    return true;
+}
+#endif
+
 // A sample classified at v, shaded with LIGHTING.
 vec4 lit(vec4 rgba, vec3 v, vec3 dir) {
 #if LIGHTING
@@ -321,6 +348,11 @@ vec4 lit(vec4 rgba, vec3 v, vec3 dir) {
 // which last read `cell`.
 vec4 sample_ray(Ray ray, float t_start, int j, inout Cell cell) {
     vec3 v = sample_position(ray, t_start, j);
+#if CLIP
+    if (!kept(ray, t_start, j, v)) {
+        return vec4(0.0); // dropped: transparent, and no read
+    }
+#endif
     return lit(classify(sample_volume(v, cell)), v, ray.dir);
 }
 
@@ -561,8 +593,13 @@ vec4 march(Ray ray, uvec2 pixel, vec4 before, inout uint samples) {
                     segment_alpha[s] = 0.0;
                     if (s < count) {
                         vec3 v = sample_position(ray, span.x, k * n + s);
-                        segment_x[s] = table_coordinate(sample_volume(v, cell));
-                        segment_alpha[s] = classify_at(segment_x[s]).a;
+#if CLIP
+                        if (kept(ray, span.x, k * n + s, v))
+#endif
+                        {
+                            segment_x[s] = table_coordinate(sample_volume(v, cell));
+                            segment_alpha[s] = classify_at(segment_x[s]).a;
+                        }
                     }
                 }
 #else
@@ -664,6 +701,11 @@ vec4 PROJECTION(Ray ray, uvec2 pixel, out uint samples) {
     cell.index = NO_CELL;
     for (int j = 0; j < total; ++j) {
         vec3 v = sample_position(ray, span.x, j);
+#if CLIP
+        if (!kept(ray, span.x, j, v)) {
+            continue; // dropped: not a sample of the projection
+        }
+#endif
         float w = sample_volume(v, cell) * params.tf_scale + params.tf_offset;
         ++samples;
 #if PROJECTION_MODE == 1
@@ -680,6 +722,11 @@ vec4 PROJECTION(Ray ray, uvec2 pixel, out uint samples) {
         u += w;
 #endif
     }
+#if CLIP
+    if (samples == 0u) {
+        return vec4(params.background, 0.0); // every sample dropped
+    }
+#endif
 #if PROJECTION_MODE == 3
     u /= float(samples);
 #endif

@@ -5,7 +5,7 @@
 use bytemuck::{Pod, Zeroable};
 
 use crate::camera::Camera;
-use crate::scene::{Scene, Settings};
+use crate::scene::{Scene, Settings, MAX_CLIP_PLANES};
 use crate::transfer::TABLE_SIZE;
 use crate::volume::Grid;
 use crate::Result;
@@ -90,6 +90,14 @@ pub struct RaycastParams {
     pub owned_hi: [i32; 3],
     /// std140 padding.
     pub pad5: i32,
+    /// CLIP: the crop box's first and last kept voxel coordinates per axis
+    /// (the whole volume without a crop), and the planes in use.
+    pub crop_lo: [f32; 3],
+    pub plane_count: u32,
+    pub crop_hi: [f32; 3],
+    pub pad6: f32,
+    /// CLIP: the planes (nx, ny, nz, d), world units, keeping n.x + d >= 0.
+    pub clip_planes: [[f32; 4]; MAX_CLIP_PLANES],
 }
 
 impl RaycastParams {
@@ -102,6 +110,10 @@ impl RaycastParams {
     /// over a volume of shape `volume` (a bricked render's whole volume).
     pub fn with_grid(scene: &Settings, volume: Grid) -> Result<Self> {
         scene.validate()?;
+        let cutaway = &scene.sampling.cutaway;
+        cutaway.validate(volume.dims)?;
+        let whole = volume.dims.map(|d| [0.0, (d - 1) as f32]);
+        let crop = cutaway.crop.unwrap_or([whole[0], whole[1], whole[2]]);
         let camera = &scene.camera;
         let extent = volume.extent();
         let spacing = volume.spacing;
@@ -144,6 +156,11 @@ impl RaycastParams {
             pad4: 0,
             owned_hi: volume.dims.map(|d| d as i32 - 1),
             pad5: 0,
+            crop_lo: crop.map(|c| c[0]),
+            plane_count: cutaway.plane_count as u32,
+            crop_hi: crop.map(|c| c[1]),
+            pad6: 0.0,
+            clip_planes: cutaway.planes,
         };
         params.aim(camera);
         Ok(params)
@@ -205,6 +222,11 @@ mod tests {
             "pad4" => offset_of!(RaycastParams, pad4),
             "owned_hi" => offset_of!(RaycastParams, owned_hi),
             "pad5" => offset_of!(RaycastParams, pad5),
+            "crop_lo" => offset_of!(RaycastParams, crop_lo),
+            "plane_count" => offset_of!(RaycastParams, plane_count),
+            "crop_hi" => offset_of!(RaycastParams, crop_hi),
+            "pad6" => offset_of!(RaycastParams, pad6),
+            "clip_planes" => offset_of!(RaycastParams, clip_planes),
             other => panic!("the shader's Params has a member `{other}` that RaycastParams lacks"),
         }
     }
@@ -214,8 +236,8 @@ mod tests {
     fn layout_matches_the_shader() {
         let (members, size) = crate::shader::tests::params_layout();
         assert_eq!(size_of::<RaycastParams>(), size as usize);
-        // 33 fields on the Rust side: the shader must name every one of them.
-        assert_eq!(members.len(), 33);
+        // 38 fields on the Rust side: the shader must name every one of them.
+        assert_eq!(members.len(), 38);
         for (name, offset) in &members {
             assert_eq!(rust_offset(name), *offset as usize, "member {name}");
         }

@@ -37,6 +37,77 @@ pub struct Sampling {
     /// The accumulated opacity at which a depth image takes a ray's depth
     /// (`--out-depth`), in (0, 1].
     pub depth_threshold: f32,
+    /// What of the volume the rays keep: a crop box and clipping planes.
+    pub cutaway: Cutaway,
+}
+
+/// The most clipping planes a scene takes.
+pub const MAX_CLIP_PLANES: usize = 6;
+
+/// How far outside its crop box a sample may lie and still be kept, in
+/// voxels: a sample on a crop face stays whatever the rounding of its
+/// position (a crop's faces then keep their voxels, as the cropped file's
+/// faces do).
+pub const CROP_MARGIN: f32 = 1e-3;
+
+/// What of the volume a render keeps. The rays and their segments stay
+/// those of the whole volume; a sample outside the crop box or on the
+/// dropped side of a plane is transparent (nothing composited, a factor 1
+/// in a segment's correction: the rule of the samples past a ray's exit in
+/// its partial last segment), and takes no volume read.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Cutaway {
+    /// Voxel coordinates kept per axis, the first and last (inclusive):
+    /// `[[x0, x1], [y0, y1], [z0, z1]]`; `None` keeps them all.
+    pub crop: Option<[[f32; 2]; 3]>,
+    /// Clipping planes `(nx, ny, nz, d)` in world units (the volume centred
+    /// on the origin), each keeping the side where `n . x + d >= 0`; the
+    /// first `plane_count` are used.
+    pub planes: [[f32; 4]; MAX_CLIP_PLANES],
+    /// Planes in use.
+    pub plane_count: usize,
+}
+
+impl Cutaway {
+    /// Whether it drops anything: a crop box or a plane.
+    pub fn is_active(&self) -> bool {
+        self.crop.is_some() || self.plane_count > 0
+    }
+
+    /// The planes in use.
+    pub fn planes(&self) -> &[[f32; 4]] {
+        &self.planes[..self.plane_count]
+    }
+
+    /// Checks the crop box against a volume of `dims` voxels and the planes.
+    pub fn validate(&self, dims: [u32; 3]) -> Result<()> {
+        if let Some(crop) = self.crop {
+            for (axis, ([lo, hi], d)) in crop.iter().zip(dims).enumerate() {
+                let last = (d - 1) as f32;
+                if !(lo.is_finite() && hi.is_finite() && 0.0 <= *lo && lo <= hi && *hi <= last) {
+                    return Err(Error::input(format!(
+                        "crop {lo}..{hi} on axis {} is not within the volume's voxels 0..{last} (first <= last)",
+                        ["x", "y", "z"][axis]
+                    )));
+                }
+            }
+        }
+        if self.plane_count > MAX_CLIP_PLANES {
+            return Err(Error::input(format!(
+                "{} clipping planes: at most {MAX_CLIP_PLANES}",
+                self.plane_count
+            )));
+        }
+        for plane in self.planes() {
+            let normal = glam::Vec3::new(plane[0], plane[1], plane[2]);
+            if !(plane.iter().all(|c| c.is_finite()) && normal.length() > 0.0) {
+                return Err(Error::input(format!(
+                    "clipping plane {plane:?}: its normal must be finite and not zero, its offset finite"
+                )));
+            }
+        }
+        Ok(())
+    }
 }
 
 /// How a ray's samples make its pixel. The projections follow VTK's
@@ -133,6 +204,7 @@ impl Default for Sampling {
             interpolation: Interpolation::Exact,
             blend: Blend::Composite,
             depth_threshold: Sampling::DEFAULT_DEPTH_THRESHOLD,
+            cutaway: Cutaway::default(),
         }
     }
 }
@@ -214,7 +286,8 @@ impl Scene {
 
     /// Checks everything a renderer relies on.
     pub fn validate(&self) -> Result<()> {
-        validate(&self.camera, &self.sampling, self.lighting.as_ref())
+        validate(&self.camera, &self.sampling, self.lighting.as_ref())?;
+        self.sampling.cutaway.validate(self.volume.dims())
     }
 
     /// The transfer-function table the renderers use: pre-corrected for a

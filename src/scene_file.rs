@@ -34,8 +34,8 @@ use crate::camera::{Camera, Projection};
 use crate::correction::Correction;
 use crate::paraview;
 use crate::scene::{
-    Blend, Interpolation, Lighting, Sampling, Scene, Settings, DEFAULT_AZIMUTH, DEFAULT_ELEVATION,
-    DEFAULT_IMAGE_SIZE, DEFAULT_VOLUME_SIDE,
+    Blend, Cutaway, Interpolation, Lighting, Sampling, Scene, Settings, DEFAULT_AZIMUTH,
+    DEFAULT_ELEVATION, DEFAULT_IMAGE_SIZE, DEFAULT_VOLUME_SIDE, MAX_CLIP_PLANES,
 };
 use crate::transfer::TransferFunction;
 use crate::volume::{
@@ -64,6 +64,19 @@ pub struct SceneFile {
     pub sampling: SamplingSection,
     /// Shading (off unless the section is present).
     pub lighting: Option<LightingSection>,
+    /// `[[clip]]`: clipping planes, at most 6, each `plane = [nx, ny, nz,
+    /// d]` in world units (the volume centred on the origin), keeping the
+    /// side where n.x + d >= 0.
+    #[serde(default)]
+    pub clip: Vec<ClipSection>,
+}
+
+/// One `[[clip]]` plane.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ClipSection {
+    /// (nx, ny, nz, d): the plane keeps n.x + d >= 0.
+    pub plane: [f32; 4],
 }
 
 /// `[volume]`: a file (NRRD, or raw with its layout) or the built-in signal.
@@ -93,6 +106,10 @@ pub struct VolumeSection {
     /// the volume renders in bricks that fit it, read from its file a brick
     /// at a time (src/partition.rs).
     pub memory_budget: Option<MemoryBudget>,
+    /// The voxels kept, `[x0, x1, y0, y1, z0, z1]` (first and last per
+    /// axis, inclusive, voxel coordinates): the rest drops out of the render
+    /// (`crate::scene::Cutaway`).
+    pub crop: Option<[f32; 6]>,
 }
 
 /// `memory_budget`: a number of bytes, or a size with units.
@@ -278,7 +295,10 @@ impl SceneFile {
         if v.path.is_some() || v.marschner_lobb_size.is_some() {
             self.volume = VolumeSection::default();
         }
-        take!(volume: path, dims, voxel_type, spacing, big_endian, marschner_lobb_size, window, memory_budget);
+        take!(volume: path, dims, voxel_type, spacing, big_endian, marschner_lobb_size, window, memory_budget, crop);
+        if !over.clip.is_empty() {
+            self.clip = over.clip; // the flags' planes replace the file's
+        }
         if over.transfer != TransferSection::default() {
             self.transfer = over.transfer;
         }
@@ -611,7 +631,30 @@ impl SceneFile {
             depth_threshold: s
                 .depth_threshold
                 .unwrap_or(Sampling::DEFAULT_DEPTH_THRESHOLD),
+            cutaway: self.cutaway()?,
         })
+    }
+
+    /// The crop box and the clipping planes.
+    fn cutaway(&self) -> Result<Cutaway> {
+        if self.clip.len() > MAX_CLIP_PLANES {
+            return Err(Error::input(format!(
+                "{} clipping planes: at most {MAX_CLIP_PLANES}",
+                self.clip.len()
+            )));
+        }
+        let mut cutaway = Cutaway {
+            crop: self
+                .volume
+                .crop
+                .map(|c| [[c[0], c[1]], [c[2], c[3]], [c[4], c[5]]]),
+            plane_count: self.clip.len(),
+            ..Cutaway::default()
+        };
+        for (to, from) in cutaway.planes.iter_mut().zip(&self.clip) {
+            *to = from.plane;
+        }
+        Ok(cutaway)
     }
 }
 

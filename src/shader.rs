@@ -23,7 +23,7 @@ use crate::correction::{
     pow2, Correction, Scheme, EXACT_MAX_ITERATIONS, MAX_OVERSAMPLE, POW_TARGET_RESCALE,
 };
 use crate::cpu::real::Real;
-use crate::scene::{Blend, Interpolation};
+use crate::scene::{Blend, Interpolation, CROP_MARGIN, MAX_CLIP_PLANES};
 use crate::skip::LEAP_MARGIN;
 use crate::volume::VoxelType;
 use crate::{Error, Result};
@@ -72,6 +72,8 @@ pub struct RaycastVariant {
     pub blend: Blend,
     /// Each ray's depth too (`DEPTH`, binding 9; unbricked compositing).
     pub depth: bool,
+    /// A crop box or clipping planes (`CLIP`: samples outside are dropped).
+    pub clip: bool,
 }
 
 impl RaycastVariant {
@@ -92,6 +94,7 @@ impl RaycastVariant {
                 bricked: false,
                 blend: Blend::Composite,
                 depth: false,
+                clip: false,
             };
             for correction in Correction::ALL {
                 for lighting in [false, true] {
@@ -150,6 +153,25 @@ impl RaycastVariant {
                     ..plain
                 });
             }
+            // Clipped: a per-segment, a compact, a per-sample and a
+            // bricked one, and a projection.
+            for (correction, compact_segments, bricked, blend) in [
+                (Correction::Polyfit, false, false, Blend::Composite),
+                (Correction::Polyfit, true, false, Blend::Composite),
+                (Correction::Pow, false, false, Blend::Composite),
+                (Correction::Polyfit, false, true, Blend::Composite),
+                (Correction::None, false, false, Blend::Maximum),
+            ] {
+                all.push(RaycastVariant {
+                    correction,
+                    compact_segments,
+                    bricked,
+                    blend,
+                    skip_empty: !blend.is_projection(),
+                    clip: true,
+                    ..plain
+                });
+            }
             // The projections, with and without jitter.
             for blend in Blend::ALL.into_iter().filter(|b| b.is_projection()) {
                 for jitter in [false, true] {
@@ -181,6 +203,7 @@ impl RaycastVariant {
             bricked: false,
             blend: Blend::Composite,
             depth: false,
+            clip: false,
         }
     }
 
@@ -208,6 +231,7 @@ impl RaycastVariant {
             ("COMPACT_SEGMENTS", flag(self.compact_segments)),
             ("BRICKED", flag(self.bricked)),
             ("DEPTH", flag(self.depth)),
+            ("CLIP", flag(self.clip)),
         ];
         // A projection's function and mode (see `PROJECTION` in
         // shaders/raycast.comp).
@@ -331,6 +355,8 @@ fn facts() -> String {
     define("POW2_RESCALE", glsl_float(pow2(POW_TARGET_RESCALE)));
     define("POW2_MINUS_RESCALE", glsl_float(pow2(-POW_TARGET_RESCALE)));
     define("LEAP_MARGIN", glsl_float(LEAP_MARGIN));
+    define("MAX_CLIP_PLANES", MAX_CLIP_PLANES.to_string());
+    define("CROP_MARGIN", glsl_float(CROP_MARGIN));
     for correction in Correction::ALL {
         define(&code_name(correction), correction.shader_code().to_string());
     }
@@ -485,7 +511,8 @@ pub(crate) mod tests {
         // the per-segment methods and hardware interpolation, with lighting
         // and without; bricked passes of every correction with lighting and
         // without, and one with jitter; the probe; depth with two
-        // corrections; and the three projections with jitter and without.
+        // corrections; five clipped; and the three projections with jitter
+        // and without.
         let per_segment = Correction::ALL
             .iter()
             .filter(|c| c.is_per_segment())
@@ -500,6 +527,7 @@ pub(crate) mod tests {
                     + 1
                     + 1
                     + 2
+                    + 5
                     + 3 * 2)
         );
         for variant in all {
@@ -525,6 +553,7 @@ pub(crate) mod tests {
             bricked: false,
             blend: crate::scene::Blend::Composite,
             depth: false,
+            clip: false,
         };
         let module = validate(&twin("raycast.comp", &variant.defines()));
         let global = module
@@ -573,6 +602,7 @@ pub(crate) mod tests {
                 bricked: false,
                 blend: crate::scene::Blend::Composite,
                 depth: false,
+                clip: false,
             };
             let found = inventory(&raycast(variant).unwrap());
             let has = |name: &str| found.functions.iter().any(|f| f == name);

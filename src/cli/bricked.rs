@@ -20,7 +20,7 @@ use voxcast::{cpu, Image, Scene, Settings};
 /// Where the bricks come from: the scene's volume, in memory, or its file.
 pub(super) enum Source {
     /// A scene already read (the built-in volume, or one too long for the device).
-    Loaded(Scene),
+    Loaded(Box<Scene>),
     /// A scene file whose volume is read a brick at a time.
     File(Box<SceneFile>),
 }

@@ -369,7 +369,7 @@ fn render(args: RenderArgs) -> Result<ExitCode> {
                     );
                 }
                 drop(gpu);
-                return bricked::render(&args, bricked::Source::Loaded(scene), None);
+                return bricked::render(&args, bricked::Source::Loaded(Box::new(scene)), None);
             }
             let prepare_started = Instant::now();
             let tuning = gpu::raycast::Tuning {

@@ -8,8 +8,8 @@ use anyhow::{bail, Context, Result};
 use clap::Args;
 
 use voxcast::scene_file::{
-    CameraSection, Defaults, LightingSection, MemoryBudget, SamplingSection, SceneFile,
-    TransferSection, VolumeSection,
+    CameraSection, ClipSection, Defaults, LightingSection, MemoryBudget, SamplingSection,
+    SceneFile, TransferSection, VolumeSection,
 };
 use voxcast::{Blend, Correction, Interpolation, Projection, Scene};
 
@@ -124,6 +124,16 @@ pub struct SceneArgs {
     /// lighting or skipping) [default: composite].
     #[arg(long, value_enum)]
     blend: Option<Blend>,
+    /// Keep only the voxels X0..=X1, Y0..=Y1, Z0..=Z1 (voxel coordinates):
+    /// the rest of the volume drops out of the render; the rays' samples
+    /// stay those of the whole volume.
+    #[arg(long, value_name = "X0,X1,Y0,Y1,Z0,Z1")]
+    crop: Option<String>,
+    /// A clipping plane, keeping the side where NX x + NY y + NZ z + D >= 0
+    /// (world units, the volume centred on the origin); up to 6, each
+    /// `--clip` one more; they replace a scene file's.
+    #[arg(long, value_name = "NX,NY,NZ,D", allow_hyphen_values = true)]
+    clip: Vec<String>,
     /// The accumulated opacity at which --out-depth takes a ray's depth, in
     /// (0, 1] [default: 0.5].
     #[arg(long, value_name = "OPACITY")]
@@ -189,7 +199,21 @@ impl SceneArgs {
                     .map(|t| parse_list(t, ',', "--window"))
                     .transpose()?,
                 memory_budget: self.memory_budget.clone().map(MemoryBudget::Size),
+                crop: self
+                    .crop
+                    .as_deref()
+                    .map(|t| parse_list(t, ',', "--crop"))
+                    .transpose()?,
             },
+            clip: self
+                .clip
+                .iter()
+                .map(|t| {
+                    Ok(ClipSection {
+                        plane: parse_list(t, ',', "--clip")?,
+                    })
+                })
+                .collect::<Result<Vec<_>>>()?,
             transfer: TransferSection {
                 preset: self.tf.clone().filter(|t| !t.contains(':')),
                 points: self.tf.clone().filter(|t| t.contains(':')),

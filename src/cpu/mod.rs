@@ -165,6 +165,7 @@ impl Spec {
             compact_segments: false,
             bricked: false,
             blend: scene.sampling.blend,
+            clip: scene.sampling.cutaway.is_active(),
         }
     }
 }

@@ -6,7 +6,7 @@
 use super::real::{Real, V3};
 use crate::correction::{composite, Correction, Scheme, MAX_OVERSAMPLE};
 use crate::params::RaycastParams;
-use crate::scene::Blend;
+use crate::scene::{Blend, CROP_MARGIN, MAX_CLIP_PLANES};
 use crate::skip::{ClearCells, LEAP_MARGIN};
 
 /// The shader's uniform block, in precision R.
@@ -40,6 +40,10 @@ pub struct Params<R> {
     pub volume_size: [i32; 3],
     pub owned_lo: [i32; 3],
     pub owned_hi: [i32; 3],
+    pub crop_lo: V3<R>,
+    pub crop_hi: V3<R>,
+    pub clip_planes: [[R; 4]; MAX_CLIP_PLANES],
+    pub plane_count: usize,
 }
 
 impl<R: Real> Params<R> {
@@ -74,6 +78,10 @@ impl<R: Real> Params<R> {
             volume_size: p.volume_size,
             owned_lo: p.owned_lo,
             owned_hi: p.owned_hi,
+            crop_lo: V3::of(p.crop_lo),
+            crop_hi: V3::of(p.crop_hi),
+            clip_planes: p.clip_planes.map(|plane| plane.map(R::of)),
+            plane_count: p.plane_count as usize,
         }
     }
 }
@@ -100,6 +108,8 @@ pub struct Spec {
     pub bricked: bool,
     /// PROJECTION: an intensity projection (`project`) instead of `march`.
     pub blend: Blend,
+    /// CLIP: samples outside the crop box or a clipping plane are dropped.
+    pub clip: bool,
 }
 
 /// The order in which the CPU evaluates the shader's arithmetic.
@@ -423,6 +433,24 @@ impl<R: Real> Raycaster<'_, R> {
         (pos - p.box_min) * p.inv_spacing
     }
 
+    /// Whether sample j of the ray, at voxel coordinates `v`, is kept (the
+    /// shader's `kept`): within the crop box give or take CROP_MARGIN, and on
+    /// the kept side of every clipping plane.
+    fn kept(&self, ray: &Ray<R>, t_start: R, j: usize, v: V3<R>) -> bool {
+        let p = &self.params;
+        let margin = R::of(CROP_MARGIN);
+        for axis in 0..3 {
+            let c = v.axis(axis);
+            if c < p.crop_lo.axis(axis) - margin || c > p.crop_hi.axis(axis) + margin {
+                return false;
+            }
+        }
+        let pos = ray.origin + ray.dir * (t_start + R::of_int(j as i64) * p.sample_step);
+        p.clip_planes[..p.plane_count].iter().all(|plane| {
+            plane[0] * pos.x + plane[1] * pos.y + plane[2] * pos.z + plane[3] >= R::zero()
+        })
+    }
+
     /// A sample classified at v, shaded with LIGHTING (transparent samples
     /// composite nothing: they skip their gradient).
     fn lit(&self, rgba: [R; 4], v: V3<R>, dir: V3<R>, reads: &mut Reads) -> [R; 4] {
@@ -437,6 +465,9 @@ impl<R: Real> Raycaster<'_, R> {
     /// ray, which keeps `cache` from sample to sample.
     fn sample_ray(&self, ray: &Ray<R>, t_start: R, j: usize, cache: &mut RayCache<R>) -> [R; 4] {
         let v = self.sample_position(ray, t_start, j);
+        if self.spec.clip && !self.kept(ray, t_start, j, v) {
+            return [R::zero(); 4]; // dropped: transparent, and no read
+        }
         let value = self.sample_volume(v, &mut cache.cell, &mut cache.reads);
         let rgba = self.classify(value, cache);
         self.lit(rgba, v, ray.dir, &mut cache.reads)
@@ -717,6 +748,9 @@ impl<R: Real> Raycaster<'_, R> {
         let mut samples = 0u32;
         for j in 0..total {
             let v = self.sample_position(ray, layout.t_enter, j);
+            if self.spec.clip && !self.kept(ray, layout.t_enter, j, v) {
+                continue; // dropped: not a sample of the projection
+            }
             let w =
                 self.sample_volume(v, &mut cache.cell, &mut cache.reads) * p.tf_scale + p.tf_offset;
             samples += 1;
@@ -735,6 +769,9 @@ impl<R: Real> Raycaster<'_, R> {
                 }
                 _ => u = u + w,
             }
+        }
+        if samples == 0 {
+            return ([bg.x, bg.y, bg.z, R::zero()], 0, cache.reads); // every sample dropped
         }
         if self.spec.blend == Blend::Average {
             u = u / R::of_int(samples as i64);
@@ -859,10 +896,13 @@ impl<R: Real> Raycaster<'_, R> {
                             segment_x[s] = R::zero();
                             if s < count {
                                 let v = self.sample_position(ray, t_enter, k * n + s);
-                                let value =
-                                    self.sample_volume(v, &mut cache.cell, &mut cache.reads);
-                                segment_x[s] = self.table_coordinate(value);
-                                segment_alpha[s] = self.classify_at(segment_x[s], &mut cache)[3];
+                                if !self.spec.clip || self.kept(ray, t_enter, k * n + s, v) {
+                                    let value =
+                                        self.sample_volume(v, &mut cache.cell, &mut cache.reads);
+                                    segment_x[s] = self.table_coordinate(value);
+                                    segment_alpha[s] =
+                                        self.classify_at(segment_x[s], &mut cache)[3];
+                                }
                             }
                         } else {
                             segment[s] = if s < count {

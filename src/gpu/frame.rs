@@ -617,14 +617,18 @@ pub(crate) fn render(
     let band_pixels = (band[1] - band[0]) as usize * size[0] as usize;
     let count = if ends { band_pixels } else { 0 };
     let first_pixel = band[0] as u64 * size[0] as u64;
-    let depth_count = if depth { count } else { 0 };
-    let depths_at = t.depths_offset() + first_pixel * 4;
+    let depths = match depth {
+        true => t
+            .readback
+            .read(t.depths_offset() + first_pixel * 4, count)?,
+        false => Vec::new(),
+    };
     Ok(Frame {
         pixels: t.readback.read(first_pixel * 16, count)?,
         sample_counts: t
             .readback
             .read(t.counts_offset() + first_pixel * 4, count)?,
-        depths: t.readback.read(depths_at, depth_count)?,
+        depths,
         gpu_ms,
         device_bytes: inputs_bytes + t.device_bytes(),
         tiles,

@@ -251,6 +251,7 @@ fn variants() -> Vec<RaycastVariant> {
                 bricked: skip_empty,
                 blend: crate::scene::Blend::Composite,
                 depth: !skip_empty && i == 0, // DEPTH is unbricked
+                clip: i == 1,
             });
         }
     }
@@ -268,6 +269,7 @@ fn variants() -> Vec<RaycastVariant> {
             bricked: false,
             blend,
             depth: false,
+            clip: false,
             ..all[0]
         });
     }

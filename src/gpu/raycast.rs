@@ -82,6 +82,7 @@ pub fn variant_of(settings: &Settings, voxel_type: VoxelType) -> RaycastVariant 
         bricked: false,
         blend: sampling.blend,
         depth: false,
+        clip: sampling.cutaway.is_active(),
     }
 }
 

@@ -61,6 +61,7 @@ pub fn scene_with(
             interpolation: Default::default(),
             blend: Default::default(),
             depth_threshold: Sampling::DEFAULT_DEPTH_THRESHOLD,
+            cutaway: Default::default(),
         },
         lighting: None,
     }

@@ -125,6 +125,7 @@ fn scene(
             interpolation: Default::default(),
             blend: Default::default(),
             depth_threshold: Sampling::DEFAULT_DEPTH_THRESHOLD,
+            cutaway: Default::default(),
         },
         lighting: None,
     })

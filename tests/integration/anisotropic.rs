@@ -42,6 +42,7 @@ fn scene(volume: Volume) -> Scene {
             interpolation: Default::default(),
             blend: Default::default(),
             depth_threshold: Sampling::DEFAULT_DEPTH_THRESHOLD,
+            cutaway: Default::default(),
         },
         lighting: None,
     }

@@ -195,6 +195,7 @@ fn on_a_rising_edge_exact_keeps_the_unit_opacity_but_shifts_the_colour() {
                 interpolation: Default::default(),
                 blend: Default::default(),
                 depth_threshold: Sampling::DEFAULT_DEPTH_THRESHOLD,
+                cutaway: Default::default(),
             },
             lighting: None,
         };

@@ -12,6 +12,7 @@ mod bad_input;
 mod bricks;
 mod cli;
 mod corrections;
+mod cutaway;
 mod depth;
 mod examples;
 mod extremes;

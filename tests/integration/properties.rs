@@ -189,6 +189,7 @@ fn scene() -> impl Strategy<Value = Scene> {
                     interpolation: Default::default(),
                     blend: Default::default(),
                     depth_threshold: Sampling::DEFAULT_DEPTH_THRESHOLD,
+                    cutaway: Default::default(),
                 },
                 lighting: None,
             }
