@@ -204,3 +204,23 @@ fn bad_crops_and_planes_are_refused() {
         assert!(!png.exists());
     }
 }
+
+/// Only a scene with a crop box or a plane compiles the test (`kept`).
+#[test]
+fn only_cut_scenes_compile_the_cut() {
+    use voxcast::shader::{inventory, raycast};
+    let mut scene = common::scene(
+        VoxelType::U8,
+        Projection::Perspective,
+        5,
+        Correction::Polyfit,
+    );
+    let has_kept = |scene: &Scene| {
+        let found = inventory(&raycast(voxcast::gpu::raycast::variant(scene)).unwrap());
+        found.functions.iter().any(|f| f == "kept")
+    };
+    assert!(!has_kept(&scene));
+    scene.sampling.cutaway.plane_count = 1;
+    scene.sampling.cutaway.planes[0] = [1.0, 0.0, 0.0, 0.0];
+    assert!(has_kept(&scene));
+}
