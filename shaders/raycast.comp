@@ -181,17 +181,18 @@ Ray camera_ray(uvec2 pixel) {
     return ray;
 }
 
-// Slab test against the volume box: (t_enter, t_exit), empty when t_enter > t_exit.
-// Rays start at their origin (t >= 0). A ray parallel to a slab is inside it or
-// misses, without a division by zero, so rays on a face give no NaN.
-vec2 intersect_box(Ray ray) {
+// Slab test against the box [box_lo, box_hi]: (t_enter, t_exit), empty when
+// t_enter > t_exit. Rays start at their origin (t >= 0). A ray parallel to a
+// slab is inside it or misses, without a division by zero, so rays on a face
+// give no NaN.
+vec2 intersect_slabs(Ray ray, vec3 box_lo, vec3 box_hi) {
     float t_enter = 0.0;
     float t_exit = 3.0e38;
     for (int axis = 0; axis < 3; ++axis) {
         float o = ray.origin[axis];
         float d = ray.dir[axis];
-        float lo = params.box_min[axis];
-        float hi = params.box_max[axis];
+        float lo = box_lo[axis];
+        float hi = box_hi[axis];
         if (d == 0.0) {
             if (o < lo || o > hi) {
                 return vec2(1.0, 0.0);
@@ -204,6 +205,11 @@ vec2 intersect_box(Ray ray) {
         }
     }
     return vec2(t_enter, t_exit);
+}
+
+// Slab test against the volume box.
+vec2 intersect_box(Ray ray) {
+    return intersect_slabs(ray, params.box_min, params.box_max);
 }
 
 // The 8 voxels of the cell a ray read last. At N samples per voxel length
@@ -331,6 +337,43 @@ bool kept(Ray ray, float t_start, int j, vec3 v) {
         }
     }
     return true;
+}
+#endif
+
+#if CLIP
+// The run [first, end) of the ray's segments (from t_start, `segments` in
+// all) that can hold a kept sample: those that reach the crop box (widened
+// by CROP_MARGIN) and the kept side of every plane, with one segment to
+// spare at either end for rounding (`kept` decides within the run). The
+// others hold only dropped samples, and are leapt over, uncounted.
+ivec2 kept_segments(Ray ray, float t_start, int segments) {
+    precise vec3 lo = params.box_min + (params.crop_lo - CROP_MARGIN) / params.inv_spacing;
+    precise vec3 hi = params.box_min + (params.crop_hi + CROP_MARGIN) / params.inv_spacing;
+    vec2 span = intersect_slabs(ray, lo, hi);
+    for (uint i = 0u; i < params.plane_count; ++i) {
+        vec4 plane = params.clip_planes[i];
+        precise float along = plane.x * ray.dir.x + plane.y * ray.dir.y + plane.z * ray.dir.z;
+        precise float at = plane.x * ray.origin.x + plane.y * ray.origin.y + plane.z * ray.origin.z + plane.w;
+        if (along == 0.0) {
+            if (at < 0.0) {
+                return ivec2(0, 0);
+            }
+        } else {
+            precise float t = -at / along;
+            if (along > 0.0) {
+                span.x = max(span.x, t);
+            } else {
+                span.y = min(span.y, t);
+            }
+        }
+    }
+    if (span.x > span.y) {
+        return ivec2(0, 0);
+    }
+    float last = float(segments);
+    precise float first = clamp(floor((span.x - t_start) * params.inv_unit_step) - 1.0, 0.0, last);
+    precise float end = clamp(floor((span.y - t_start) * params.inv_unit_step) + 2.0, 0.0, last);
+    return ivec2(int(first), int(end));
 }
 #endif
 
@@ -541,6 +584,11 @@ vec4 march(Ray ray, uvec2 pixel, vec4 before, inout uint samples) {
         k = owned.x;
         end = owned.y;
 #endif
+#if CLIP
+        ivec2 run = kept_segments(ray, span.x, segments);
+        k = max(k, run.x);
+        end = min(end, run.y);
+#endif
         float inv_n = 1.0 / float(n);
 #if SKIP_EMPTY
         vec3 segment_voxels = ray.dir * (float(n) * params.sample_step) * params.inv_spacing;
@@ -699,7 +747,13 @@ vec4 PROJECTION(Ray ray, uvec2 pixel, out uint samples) {
 #endif
     Cell cell; // the cell the ray's samples last read
     cell.index = NO_CELL;
-    for (int j = 0; j < total; ++j) {
+    int j_first = 0;
+#if CLIP
+    ivec2 run = kept_segments(ray, span.x, cut.x);
+    j_first = run.x * n;
+    total = min(total, run.y * n);
+#endif
+    for (int j = j_first; j < total; ++j) {
         vec3 v = sample_position(ray, span.x, j);
 #if CLIP
         if (!kept(ray, span.x, j, v)) {

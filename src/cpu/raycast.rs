@@ -302,13 +302,18 @@ impl<R: Real> Raycaster<'_, R> {
 
     /// Slab test: (t_enter, t_exit), empty when t_enter > t_exit; t >= 0.
     pub fn intersect_box(&self, ray: &Ray<R>) -> (R, R) {
+        self.intersect_slabs(ray, self.params.box_min, self.params.box_max)
+    }
+
+    /// The shader's `intersect_slabs`: the slab test against `[box_lo, box_hi]`.
+    fn intersect_slabs(&self, ray: &Ray<R>, box_lo: V3<R>, box_hi: V3<R>) -> (R, R) {
         let mut t_enter = R::zero();
         let mut t_exit = R::of(3.0e38);
         for axis in 0..3 {
             let o = ray.origin.axis(axis);
             let d = ray.dir.axis(axis);
-            let lo = self.params.box_min.axis(axis);
-            let hi = self.params.box_max.axis(axis);
+            let lo = box_lo.axis(axis);
+            let hi = box_hi.axis(axis);
             if d == R::zero() {
                 if o < lo || o > hi {
                     return (R::one(), R::zero());
@@ -431,6 +436,55 @@ impl<R: Real> Raycaster<'_, R> {
         let p = &self.params;
         let pos = ray.origin + ray.dir * (t_start + R::of_int(j as i64) * p.sample_step);
         (pos - p.box_min) * p.inv_spacing
+    }
+
+    /// The run `[first, end)` of the ray's segments that can hold a kept
+    /// sample (the shader's `kept_segments`): those reaching the crop box
+    /// (widened by CROP_MARGIN) and every plane's kept side, a segment to
+    /// spare at either end.
+    fn kept_segments(&self, ray: &Ray<R>, t_start: R, segments: usize) -> (usize, usize) {
+        let p = &self.params;
+        let margin = R::of(CROP_MARGIN);
+        let corner = |crop: V3<R>, m: R| {
+            let at = |axis: usize| {
+                p.box_min.axis(axis) + self.divide(crop.axis(axis) + m, p.inv_spacing.axis(axis))
+            };
+            V3::new(at(0), at(1), at(2))
+        };
+        let (lo, hi) = (corner(p.crop_lo, -margin), corner(p.crop_hi, margin));
+        let (mut t0, mut t1) = self.intersect_slabs(ray, lo, hi);
+        for plane in &p.clip_planes[..p.plane_count] {
+            let (o, d) = (ray.origin, ray.dir);
+            let along = plane[0] * d.x + plane[1] * d.y + plane[2] * d.z;
+            let at = plane[0] * o.x + plane[1] * o.y + plane[2] * o.z + plane[3];
+            if along == R::zero() {
+                if at < R::zero() {
+                    return (0, 0);
+                }
+            } else {
+                let t = self.divide(-at, along);
+                if along > R::zero() {
+                    t0 = t0.max(t);
+                } else {
+                    t1 = t1.min(t);
+                }
+            }
+        }
+        if t0 > t1 {
+            return (0, 0);
+        }
+        let last = R::of_int(segments as i64);
+        let first = clamp(
+            ((t0 - t_start) * p.inv_unit_step).floor() - R::one(),
+            R::zero(),
+            last,
+        );
+        let end = clamp(
+            ((t1 - t_start) * p.inv_unit_step).floor() + R::of(2.0),
+            R::zero(),
+            last,
+        );
+        (first.trunc_i32() as usize, end.trunc_i32() as usize)
     }
 
     /// Whether sample j of the ray, at voxel coordinates `v`, is kept (the
@@ -739,14 +793,19 @@ impl<R: Real> Raycaster<'_, R> {
         let Some(layout) = self.segment_layout(ray, pixel) else {
             return ([bg.x, bg.y, bg.z, R::zero()], 0, cache.reads);
         };
-        let total = (layout.segments - 1) * n + layout.last_count;
+        let mut total = (layout.segments - 1) * n + layout.last_count;
+        let mut j_first = 0;
+        if self.spec.clip {
+            let (first, end) = self.kept_segments(ray, layout.t_enter, layout.segments);
+            (j_first, total) = (first * n, total.min(end * n));
+        }
         let mut u = match self.spec.blend {
             Blend::Maximum => R::of(-3.0e38),
             Blend::Minimum => R::of(3.0e38),
             _ => R::zero(),
         };
         let mut samples = 0u32;
-        for j in 0..total {
+        for j in j_first..total {
             let v = self.sample_position(ray, layout.t_enter, j);
             if self.spec.clip && !self.kept(ray, layout.t_enter, j, v) {
                 continue; // dropped: not a sample of the projection
@@ -849,10 +908,14 @@ impl<R: Real> Raycaster<'_, R> {
             let mut segment = [[R::zero(); 4]; MAX_OVERSAMPLE as usize];
             let mut segment_alpha = [R::zero(); MAX_OVERSAMPLE as usize];
             let mut segment_x = [R::zero(); MAX_OVERSAMPLE as usize]; // COMPACT_SEGMENTS
-            let (mut k, end) = match self.spec.bricked {
+            let (mut k, mut end) = match self.spec.bricked {
                 true => self.owned_segments(ray, t_enter, segments),
                 false => (0, segments),
             };
+            if self.spec.clip {
+                let (first, last) = self.kept_segments(ray, t_enter, segments);
+                (k, end) = (k.max(first), end.min(last));
+            }
             while k < end {
                 if self.spec.skip_empty {
                     // Leap over empty segments (their samples would all be transparent).

@@ -78,6 +78,16 @@ impl PixelRect {
         u64::from(self.width()) * u64::from(self.height())
     }
 
+    /// The pixels in both rectangles.
+    pub fn intersection(&self, other: &PixelRect) -> PixelRect {
+        let x = [self.x[0].max(other.x[0]), self.x[1].min(other.x[1])];
+        let y = [self.y[0].max(other.y[0]), self.y[1].min(other.y[1])];
+        match x[0] < x[1] && y[0] < y[1] {
+            true => PixelRect { x, y },
+            false => PixelRect::EMPTY,
+        }
+    }
+
     /// Its pixels in rows `rows[0]..rows[1]` (empty where it has none there).
     pub fn within_rows(&self, rows: [u32; 2]) -> Self {
         let y = [self.y[0].max(rows[0]), self.y[1].min(rows[1])];
@@ -90,18 +100,35 @@ impl PixelRect {
 
 /// The pixels a frame of `params` renders: with culling, those whose rays
 /// can reach an occupied brick of `grid` (`occupied_rect`; without skipping,
-/// no grid: the volume box's, `box_rect`), else the whole image.
+/// no grid: the volume box's, `box_rect`) and the crop box (`crop_rect`),
+/// else the whole image.
 pub fn rendered_rect(
     params: &RaycastParams,
     perspective: bool,
     cull: bool,
     grid: Option<&EmptySpace>,
 ) -> PixelRect {
-    match (cull, grid) {
-        (false, _) => PixelRect::full(params.image_size),
+    let rect = match (cull, grid) {
+        (false, _) => return PixelRect::full(params.image_size),
         (true, Some(grid)) => occupied_rect(params, grid, perspective),
         (true, None) => box_rect(params, perspective),
+    };
+    rect.intersection(&crop_rect(params, perspective))
+}
+
+/// The pixels whose rays can meet the crop box (`params.crop_lo` to
+/// `crop_hi`, voxel coordinates: the whole volume without a crop), widened
+/// by VOXEL_MARGIN and CROP_MARGIN: every other ray keeps no sample.
+pub fn crop_rect(params: &RaycastParams, perspective: bool) -> PixelRect {
+    let inv_spacing = dvec(params.inv_spacing);
+    if !(inv_spacing.cmpgt(DVec3::ZERO).all() && inv_spacing.is_finite()) {
+        return PixelRect::full(params.image_size);
     }
+    let margin = DVec3::splat(VOXEL_MARGIN + crate::scene::CROP_MARGIN as f64) / inv_spacing;
+    let box_min = dvec(params.box_min);
+    let lo = box_min + dvec(params.crop_lo) / inv_spacing - margin;
+    let hi = box_min + dvec(params.crop_hi) / inv_spacing + margin;
+    project(params, [lo, hi], perspective)
 }
 
 /// The pixels of a frame of `params` (camera, image size, volume box and

@@ -124,6 +124,7 @@ fn a_crop_of_the_whole_volume_changes_nothing() {
 fn a_clipping_plane_drops_its_side_for_every_correction() {
     let gpu = common::gpu();
     let bound = bounds::gpu_against_cpu(&gpu);
+    let lavapipe = common::is_lavapipe(&gpu);
     let mut failures = Vec::new();
     let mut brightest = 0f32;
     for correction in Correction::ALL {
@@ -149,6 +150,11 @@ fn a_clipping_plane_drops_its_side_for_every_correction() {
                 if !bound.admits(&diff) {
                     failures.push(format!("{label}: GPU against CPU {diff:?}"));
                 }
+                // lavapipe computes the CPU's ray geometry bit for bit, the
+                // run of segments a plane leaves too.
+                if lavapipe && on_gpu.sample_counts != on_cpu.sample_counts {
+                    failures.push(format!("{label}: sample counts differ"));
+                }
                 for (clipped, full) in on_cpu.image.pixels.iter().zip(&whole.image.pixels) {
                     brightest = brightest.max(clipped[0] - full[0]);
                     if clipped[0] > full[0] + 1e-6 || clipped[3] > full[3] + 1e-6 {
@@ -170,6 +176,47 @@ fn a_clipping_plane_drops_its_side_for_every_correction() {
     }
     println!("most a clipped ray gained: {brightest:.3e}");
     assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+/// A small crop box samples only the segments that reach it and renders
+/// only the pixels that see it (skipping and culling narrowed to it), with
+/// the image and counts of GPU and CPU alike.
+#[test]
+fn a_small_crop_takes_fewer_samples_and_pixels() {
+    let gpu = common::gpu();
+    let scene = common::scene(
+        VoxelType::U8,
+        Projection::Perspective,
+        5,
+        Correction::Polyfit,
+    );
+    let mut cropped = scene.clone();
+    cropped.sampling.cutaway.crop = Some([[10.0, 20.0], [8.0, 24.0], [12.0, 18.0]]);
+    let samples = |s: &Scene| {
+        cpu::render::<f32>(s)
+            .unwrap()
+            .sample_counts
+            .iter()
+            .sum::<u32>()
+    };
+    let (whole, cut) = (samples(&scene), samples(&cropped));
+    println!("samples: {whole} whole, {cut} cropped");
+    assert!(cut * 4 < whole, "{cut} of {whole}");
+    let (a, b) = (
+        gpu::raycast::render(&gpu, &scene).unwrap(),
+        gpu::raycast::render(&gpu, &cropped).unwrap(),
+    );
+    assert!(
+        b.rect.pixels() * 2 < a.rect.pixels(),
+        "{:?} against {:?}",
+        b.rect,
+        a.rect
+    );
+    let on_cpu = cpu::render::<f32>(&cropped).unwrap();
+    assert!(bounds::gpu_against_cpu(&gpu).admits(&difference(&b.image, &on_cpu.image).unwrap()));
+    if common::is_lavapipe(&gpu) {
+        assert_eq!(b.sample_counts, on_cpu.sample_counts);
+    }
 }
 
 /// Bad crop boxes and planes end with a message and exit 1, no PNG.
