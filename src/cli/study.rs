@@ -46,7 +46,7 @@ pub struct StudyArgs {
     #[arg(long, value_delimiter = ',')]
     scenes: Vec<PathBuf>,
     /// Output folder: study.json, study.md, trade.png, images/ (each image
-    /// as a PNG and as its float values, .npy).
+    /// as a PNG and as its float values, .npy; each method's depths too).
     #[arg(long, default_value = "study")]
     out: PathBuf,
 }
@@ -129,6 +129,23 @@ pub fn run(args: StudyArgs) -> Result<ExitCode> {
     }
     for (method, n, image) in imgs.frames.iter().filter(|(_, n, _)| *n == args.image_n) {
         save(image, &format!("{method}-x{n}"))?;
+        // Its depths, from one more frame with them (the study's frames
+        // take none, so that depth costs nothing in their timings).
+        let mut scene = main.scene.clone();
+        (scene.sampling.correction, scene.sampling.oversample) = (*method, *n);
+        let tuning = voxcast::gpu::raycast::Tuning {
+            depth: true,
+            ..Default::default()
+        };
+        let frame =
+            voxcast::gpu::raycast::PreparedScene::with_tuning(&gpu, &scene, tuning)?.frame(&gpu)?;
+        let depths = frame.depths.context("a depth frame without depths")?;
+        let shape = [image.height as u64, image.width as u64];
+        voxcast::image::write_npy(
+            &images.join(format!("{method}-x{n}-depth.npy")),
+            &shape,
+            &depths,
+        )?;
         heat_map(image, &imgs.converged, DIFFERENCE_FULL_SCALE)
             .save(images.join(format!("{method}-x{n}-difference.png")))?;
     }

@@ -501,6 +501,7 @@ fn study_writes_every_output() {
     for method in voxcast::Correction::ALL {
         assert!(out.join(format!("images/{method}-x2.png")).exists());
         assert!(out.join(format!("images/{method}-x2.npy")).exists());
+        assert!(out.join(format!("images/{method}-x2-depth.npy")).exists());
         assert!(out
             .join(format!("images/{method}-x2-difference.png"))
             .exists());
