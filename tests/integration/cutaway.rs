@@ -271,3 +271,68 @@ fn only_cut_scenes_compile_the_cut() {
     scene.sampling.cutaway.planes[0] = [1.0, 0.0, 0.0, 0.0];
     assert!(has_kept(&scene));
 }
+
+/// The same through the binary and files, as a user crops: the engine's
+/// file rendered with `--crop 64,191,64,191,64,191` against a raw file of
+/// those voxels (written here), both down z, compared as their
+/// `--out-float` images under the same bound as above.
+#[test]
+fn cropping_the_file_and_rendering_the_crop_box_give_the_same_pixels() {
+    let dir = common::files::scratch_dir("cutaway-files");
+    let engine = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/data/engine.nrrd");
+    let whole = scenes::engine(8).volume;
+    let cut = whole.read_box([64; 3], [128; 3]).unwrap();
+    let raw = dir.join("cut-128.raw");
+    std::fs::write(&raw, &*cut.voxels().as_le_bytes()).unwrap();
+    // The view of `looking_down` (a scene file: the flags have no view height).
+    let scene = dir.join("down-z.toml");
+    std::fs::write(
+        &scene,
+        "[volume]\nwindow = [0, 255]\n[transfer]\npreset = \"ramp\"\n\
+         [camera]\nprojection = \"orthographic\"\neye = [0, 0, 400]\ntarget = [0, 0, 0]\n\
+         up = [0, 1, 0]\nview_height = 200\nsize = [96, 96]\n[sampling]\ntermination = 2\n",
+    )
+    .unwrap();
+    let render = |volume: &[&str], name: &str| {
+        let npy = dir.join(format!("{name}.npy"));
+        let out = Command::new(env!("CARGO_BIN_EXE_voxcast"))
+            .arg("render")
+            .arg("--scene")
+            .arg(&scene)
+            .args(volume)
+            // A volume flag drops the file's window: the same one for both.
+            .args(["--window", "0,255"])
+            .arg("--out")
+            .arg(dir.join(format!("{name}.png")))
+            .arg("--out-float")
+            .arg(&npy)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        voxcast::image::Image::load_npy(&npy).unwrap()
+    };
+    let cropped = render(
+        &["--volume", engine, "--crop", "64,191,64,191,64,191"],
+        "cropped",
+    );
+    let raw = raw.to_str().unwrap();
+    let alone = render(
+        &["--volume", raw, "--dims", "128x128x128", "--type", "uint8"],
+        "alone",
+    );
+    let diff = difference(&cropped, &alone).unwrap();
+    println!(
+        "the cropped file against the cut file: {:.3e} max, {:.3e} mean",
+        diff.max(),
+        diff.mean()
+    );
+    assert!(voxcast::compare::ANY_DEVICE.image.admits(&diff), "{diff:?}");
+    assert!(
+        alone.pixels.iter().any(|p| p[3] > 0.5),
+        "the cut file shows nothing"
+    );
+}
