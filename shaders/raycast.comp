@@ -311,24 +311,32 @@ vec3 shade(vec3 rgb, vec3 v, vec3 dir) {
 }
 #endif
 
-// The voxel coordinates of sample number j (counted from the ray's start).
-vec3 sample_position(Ray ray, float t_start, int j) {
+// The world position of sample number j (counted from the ray's start).
+vec3 sample_point(Ray ray, float t_start, int j) {
     precise vec3 p = ray.origin + (t_start + float(j) * params.sample_step) * ray.dir;
+    return p;
+}
+
+// The voxel coordinates of world position p.
+vec3 voxel_of(vec3 p) {
     precise vec3 v = (p - params.box_min) * params.inv_spacing;
     return v;
 }
 
+// The voxel coordinates of sample number j (counted from the ray's start).
+vec3 sample_position(Ray ray, float t_start, int j) {
+    return voxel_of(sample_point(ray, t_start, j));
+}
+
 #if CLIP
-// Whether sample j of the ray, at voxel coordinates v, is kept (the
-// Cutaway in src/scene.rs): within the crop box give or take CROP_MARGIN of
-// a voxel (so the samples on its faces stay, whatever their rounding), and
-// on the kept side of every clipping plane, at its world position (as
-// `sample_position` computes it).
-bool kept(Ray ray, float t_start, int j, vec3 v) {
+// Whether the sample at world position p, voxel coordinates v = voxel_of(p),
+// is kept (the Cutaway in src/scene.rs): within the crop box give or take
+// CROP_MARGIN of a voxel (so the samples on its faces stay, whatever their
+// rounding), and on the kept side of every clipping plane.
+bool kept(vec3 p, vec3 v) {
     if (any(lessThan(v, params.crop_lo - CROP_MARGIN)) || any(greaterThan(v, params.crop_hi + CROP_MARGIN))) {
         return false;
     }
-    precise vec3 p = ray.origin + (t_start + float(j) * params.sample_step) * ray.dir;
     for (uint i = 0u; i < params.plane_count; ++i) {
         vec4 plane = params.clip_planes[i];
         precise float side = plane.x * p.x + plane.y * p.y + plane.z * p.z + plane.w;
@@ -390,9 +398,10 @@ vec4 lit(vec4 rgba, vec3 v, vec3 dir) {
 // The classified (and, with LIGHTING, shaded) sample number j along the ray,
 // which last read `cell`.
 vec4 sample_ray(Ray ray, float t_start, int j, inout Cell cell) {
-    vec3 v = sample_position(ray, t_start, j);
+    vec3 p = sample_point(ray, t_start, j);
+    vec3 v = voxel_of(p);
 #if CLIP
-    if (!kept(ray, t_start, j, v)) {
+    if (!kept(p, v)) {
         return vec4(0.0); // dropped: transparent, and no read
     }
 #endif
@@ -640,9 +649,10 @@ vec4 march(Ray ray, uvec2 pixel, vec4 before, inout uint samples) {
                     segment_x[s] = 0.0;
                     segment_alpha[s] = 0.0;
                     if (s < count) {
-                        vec3 v = sample_position(ray, span.x, k * n + s);
+                        vec3 p = sample_point(ray, span.x, k * n + s);
+                        vec3 v = voxel_of(p);
 #if CLIP
-                        if (kept(ray, span.x, k * n + s, v))
+                        if (kept(p, v))
 #endif
                         {
                             segment_x[s] = table_coordinate(sample_volume(v, cell));
@@ -754,9 +764,10 @@ vec4 PROJECTION(Ray ray, uvec2 pixel, out uint samples) {
     total = min(total, run.y * n);
 #endif
     for (int j = j_first; j < total; ++j) {
-        vec3 v = sample_position(ray, span.x, j);
+        vec3 p = sample_point(ray, span.x, j);
+        vec3 v = voxel_of(p);
 #if CLIP
-        if (!kept(ray, span.x, j, v)) {
+        if (!kept(p, v)) {
             continue; // dropped: not a sample of the projection
         }
 #endif

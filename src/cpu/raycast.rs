@@ -431,11 +431,19 @@ impl<R: Real> Raycaster<'_, R> {
         )
     }
 
+    /// The world position of sample number j (counted from the ray's start).
+    fn sample_point(&self, ray: &Ray<R>, t_start: R, j: usize) -> V3<R> {
+        ray.origin + ray.dir * (t_start + R::of_int(j as i64) * self.params.sample_step)
+    }
+
+    /// The voxel coordinates of world position `pos`.
+    fn voxel_of(&self, pos: V3<R>) -> V3<R> {
+        (pos - self.params.box_min) * self.params.inv_spacing
+    }
+
     /// The voxel coordinates of sample number j (counted from the ray's start).
     fn sample_position(&self, ray: &Ray<R>, t_start: R, j: usize) -> V3<R> {
-        let p = &self.params;
-        let pos = ray.origin + ray.dir * (t_start + R::of_int(j as i64) * p.sample_step);
-        (pos - p.box_min) * p.inv_spacing
+        self.voxel_of(self.sample_point(ray, t_start, j))
     }
 
     /// The run `[first, end)` of the ray's segments that can hold a kept
@@ -487,10 +495,10 @@ impl<R: Real> Raycaster<'_, R> {
         (first.trunc_i32() as usize, end.trunc_i32() as usize)
     }
 
-    /// Whether sample j of the ray, at voxel coordinates `v`, is kept (the
-    /// shader's `kept`): within the crop box give or take CROP_MARGIN, and on
-    /// the kept side of every clipping plane.
-    fn kept(&self, ray: &Ray<R>, t_start: R, j: usize, v: V3<R>) -> bool {
+    /// Whether the sample at world position `pos`, voxel coordinates `v`, is
+    /// kept (the shader's `kept`): within the crop box give or take
+    /// CROP_MARGIN, and on the kept side of every clipping plane.
+    fn kept(&self, pos: V3<R>, v: V3<R>) -> bool {
         let p = &self.params;
         let margin = R::of(CROP_MARGIN);
         for axis in 0..3 {
@@ -499,7 +507,6 @@ impl<R: Real> Raycaster<'_, R> {
                 return false;
             }
         }
-        let pos = ray.origin + ray.dir * (t_start + R::of_int(j as i64) * p.sample_step);
         p.clip_planes[..p.plane_count].iter().all(|plane| {
             plane[0] * pos.x + plane[1] * pos.y + plane[2] * pos.z + plane[3] >= R::zero()
         })
@@ -518,8 +525,9 @@ impl<R: Real> Raycaster<'_, R> {
     /// The classified (and, with LIGHTING, shaded) sample number j along the
     /// ray, which keeps `cache` from sample to sample.
     fn sample_ray(&self, ray: &Ray<R>, t_start: R, j: usize, cache: &mut RayCache<R>) -> [R; 4] {
-        let v = self.sample_position(ray, t_start, j);
-        if self.spec.clip && !self.kept(ray, t_start, j, v) {
+        let pos = self.sample_point(ray, t_start, j);
+        let v = self.voxel_of(pos);
+        if self.spec.clip && !self.kept(pos, v) {
             return [R::zero(); 4]; // dropped: transparent, and no read
         }
         let value = self.sample_volume(v, &mut cache.cell, &mut cache.reads);
@@ -806,8 +814,9 @@ impl<R: Real> Raycaster<'_, R> {
         };
         let mut samples = 0u32;
         for j in j_first..total {
-            let v = self.sample_position(ray, layout.t_enter, j);
-            if self.spec.clip && !self.kept(ray, layout.t_enter, j, v) {
+            let pos = self.sample_point(ray, layout.t_enter, j);
+            let v = self.voxel_of(pos);
+            if self.spec.clip && !self.kept(pos, v) {
                 continue; // dropped: not a sample of the projection
             }
             let w =
@@ -958,8 +967,9 @@ impl<R: Real> Raycaster<'_, R> {
                             // COMPACT_SEGMENTS: the opacity and the table coordinate.
                             segment_x[s] = R::zero();
                             if s < count {
-                                let v = self.sample_position(ray, t_enter, k * n + s);
-                                if !self.spec.clip || self.kept(ray, t_enter, k * n + s, v) {
+                                let pos = self.sample_point(ray, t_enter, k * n + s);
+                                let v = self.voxel_of(pos);
+                                if !self.spec.clip || self.kept(pos, v) {
                                     let value =
                                         self.sample_volume(v, &mut cache.cell, &mut cache.reads);
                                     segment_x[s] = self.table_coordinate(value);
