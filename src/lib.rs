@@ -21,6 +21,7 @@ pub mod metrics;
 pub mod params;
 pub mod paraview;
 pub mod partition;
+pub mod report;
 pub mod scene;
 pub mod scene_file;
 pub mod shader;

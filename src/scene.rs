@@ -322,6 +322,17 @@ pub struct Settings {
 }
 
 impl Settings {
+    /// The scene of these settings over `volume`.
+    pub fn with_volume(self, volume: Volume) -> Scene {
+        Scene {
+            volume,
+            transfer: self.transfer,
+            camera: self.camera,
+            sampling: self.sampling,
+            lighting: self.lighting,
+        }
+    }
+
     /// Whether these settings can render in bricks: a bricked pass continues
     /// a composited ray, and the projections carry no such state yet.
     pub fn check_bricks(&self) -> Result<()> {

@@ -340,14 +340,35 @@ impl SceneFile {
     /// Builds and validates the scene (reads the volume and any preset file).
     pub fn build(&self, defaults: Defaults) -> Result<Scene> {
         let (volume, default_window) = self.volume()?;
-        let settings = self.settings(defaults, volume.grid(), || Ok(default_window))?;
-        Ok(Scene {
-            volume,
-            transfer: settings.transfer,
-            camera: settings.camera,
-            sampling: settings.sampling,
-            lighting: settings.lighting,
-        })
+        let built_in = self.volume.path.is_none();
+        let settings = self.settings(defaults, volume.grid(), built_in, || Ok(default_window))?;
+        Ok(settings.with_volume(volume))
+    }
+
+    /// Builds and validates the scene of `volume`, a volume given in memory
+    /// (by the Python package): the `[volume]` keys that say where voxels
+    /// come from (path, raw layout, the built-in signal's) must be unset;
+    /// the default window is the voxels' range, the default transfer
+    /// function `ramp`, as for a file.
+    pub fn build_around(&self, volume: Volume, defaults: Defaults) -> Result<Scene> {
+        let v = &self.volume;
+        let from_elsewhere = v.path.is_some()
+            || v.dims.is_some()
+            || v.voxel_type.is_some()
+            || v.spacing.is_some()
+            || v.big_endian.is_some()
+            || v.marschner_lobb_size.is_some();
+        if from_elsewhere {
+            return Err(Error::input(
+                "a volume given in memory takes no path, dims, type, spacing, byte order or built-in size from the scene",
+            ));
+        }
+        let default_window = || {
+            let (lo, hi) = volume.voxels().range();
+            Ok(usable_window(lo, hi))
+        };
+        let settings = self.settings(defaults, volume.grid(), false, default_window)?;
+        Ok(settings.with_volume(volume))
     }
 
     /// The memory budget, in bytes, where one is given.
@@ -378,7 +399,7 @@ impl SceneFile {
             return Ok(None);
         };
         let file = VolumeFile::open(path, self.raw_layout(path)?.as_ref())?;
-        let settings = self.settings(defaults, file.grid(), || {
+        let settings = self.settings(defaults, file.grid(), false, || {
             let (lo, hi) = range(&file)?;
             Ok(usable_window(lo, hi))
         })?;
@@ -392,13 +413,14 @@ impl SceneFile {
         &self,
         defaults: Defaults,
         grid: Grid,
+        built_in: bool,
         default_window: impl FnOnce() -> Result<[f64; 2]>,
     ) -> Result<Settings> {
         let window = match self.volume.window {
             Some(window) => window,
             None => default_window()?,
         };
-        let transfer = self.transfer(window, self.volume.path.is_none())?;
+        let transfer = self.transfer(window, built_in)?;
         let camera = self.camera(grid.extent(), defaults)?;
         let sampling = self.sampling(defaults)?;
         let lighting = match &self.lighting {

@@ -10,7 +10,7 @@ use std::time::Instant;
 use anyhow::{bail, Context, Result};
 use serde_json::json;
 
-use super::{check_validation, median, peak_host_bytes, settings_json_of, Backend, RenderArgs};
+use super::{check_validation, median, peak_host_bytes, Backend, RenderArgs};
 use voxcast::gpu::bricked::{BrickReport, BrickedScene};
 use voxcast::partition::{BrickLimits, Partition};
 use voxcast::scene_file::{Defaults, SceneFile};
@@ -114,7 +114,7 @@ pub(super) fn render(args: &RenderArgs, source: Source, budget: Option<u64>) -> 
             "backend": format!("{:?}", args.backend).to_lowercase(),
             "device": device.as_ref().map(|d| d.name.clone()),
             "driver": device.as_ref().map(|d| format!("{} {}", d.driver_name, d.driver_info)),
-            "settings": settings_json_of(&settings, grid),
+            "settings": voxcast::report::settings_of(&settings, grid),
             "read_ms": read_ms,
             "wall_ms": wall_ms,
             "frames": args.frames,

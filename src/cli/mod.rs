@@ -28,8 +28,7 @@ use serde_json::json;
 
 use scene_args::SceneArgs;
 use voxcast::gpu::{self, DeviceSelector, Gpu, GpuOptions};
-use voxcast::volume::Grid;
-use voxcast::{cpu, metrics, Scene, Settings};
+use voxcast::{cpu, report, Scene};
 
 /// Headless Vulkan volume ray caster with oversampling and opacity correction.
 #[derive(Parser)]
@@ -243,10 +242,10 @@ struct CompareArgs {
     #[command(flatten)]
     device: DeviceArgs,
     /// Largest allowed |GPU - CPU| in any channel of the float image.
-    #[arg(long, default_value_t = 1e-3)]
+    #[arg(long, default_value_t = report::Tolerance::DEFAULT.max_tolerance)]
     max_tolerance: f64,
     /// Largest allowed mean |GPU - CPU| in any channel.
-    #[arg(long, default_value_t = 1e-5)]
+    #[arg(long, default_value_t = report::Tolerance::DEFAULT.mean_tolerance)]
     mean_tolerance: f64,
     /// Print one line of JSON on stdout.
     #[arg(long)]
@@ -515,7 +514,7 @@ fn render(args: RenderArgs) -> Result<ExitCode> {
             "device_type": device.as_ref().map(|d| d.device_type.clone()),
             "driver": device.as_ref().map(|d| format!("{} {}", d.driver_name, d.driver_info)),
             "api_version": device.as_ref().map(|d| d.api_version.clone()),
-            "settings": settings_json(&scene),
+            "settings": report::settings(&scene),
             "gpu_ms": gpu_ms,
             "wall_ms": wall_ms,
             "frames": frames,
@@ -638,52 +637,37 @@ fn median(values: &[f64]) -> f64 {
 fn compare(args: CompareArgs) -> Result<ExitCode> {
     let scene = args.scene.build()?;
     let gpu = args.device.open()?;
-    let gpu_frame = gpu::raycast::render(&gpu, &scene)?;
+    let tolerance = report::Tolerance {
+        max_tolerance: args.max_tolerance,
+        mean_tolerance: args.mean_tolerance,
+    };
+    let c = report::compare(&gpu, &scene, tolerance)?;
     check_validation(&gpu)?;
-    let cpu_frame = cpu::render::<f32>(&scene)?;
-    let diff = metrics::difference(&gpu_frame.image, &cpu_frame.image)?;
-    let sample_mismatches = gpu_frame
-        .sample_counts
-        .iter()
-        .zip(&cpu_frame.sample_counts)
-        .filter(|(a, b)| a != b)
-        .count();
-    let pass = diff.max() <= args.max_tolerance && diff.mean() <= args.mean_tolerance;
     if args.json {
-        let line = json!({
-            "command": "compare",
-            "device": gpu.info().name,
-            "settings": settings_json(&scene),
-            "difference": diff,
-            "sample_count_mismatches": sample_mismatches,
-            "max_tolerance": args.max_tolerance,
-            "mean_tolerance": args.mean_tolerance,
-            "pass": pass,
-        });
-        out!("{line}");
+        out!("{}", serde_json::to_value(&c)?);
     } else {
-        for (c, name) in ["R", "G", "B", "A"].iter().enumerate() {
+        for (channel, name) in ["R", "G", "B", "A"].iter().enumerate() {
             out!(
                 "{name}: max {:.3e}  mean {:.3e}",
-                diff.max_abs[c],
-                diff.mean_abs[c]
+                c.difference.max_abs[channel],
+                c.difference.mean_abs[channel]
             );
         }
         out!(
             "worst pixel {:?}; {} of {} pixels differ; {} pixels took a different number of samples",
-            diff.worst_pixel,
-            diff.differing_pixels,
-            gpu_frame.image.pixels.len(),
-            sample_mismatches
+            c.difference.worst_pixel,
+            c.difference.differing_pixels,
+            c.pixels,
+            c.sample_count_mismatches
         );
         out!(
             "{} (tolerance: max {:.1e}, mean {:.1e})",
-            if pass { "PASS" } else { "FAIL" },
+            if c.pass { "PASS" } else { "FAIL" },
             args.max_tolerance,
             args.mean_tolerance
         );
     }
-    Ok(if pass {
+    Ok(if c.pass {
         ExitCode::SUCCESS
     } else {
         ExitCode::FAILURE
@@ -692,12 +676,11 @@ fn compare(args: CompareArgs) -> Result<ExitCode> {
 
 fn fit_error(args: FitErrorArgs) -> Result<ExitCode> {
     let scene = args.scene.build()?;
-    let report = voxcast::fit_error::fit_error(&scene)?;
     if args.json {
-        let line = json!({ "command": "fit-error", "settings": settings_json(&scene), "fit_error": report });
-        out!("{line}");
+        out!("{}", report::fit_error(&scene)?);
         return Ok(ExitCode::SUCCESS);
     }
+    let report = voxcast::fit_error::fit_error(&scene)?;
     let share = |count: u64| 100.0 * count as f64 / report.segments.max(1) as f64;
     out!(
         "x{} oversampling: {} segments, {} non-empty ({:.1}%); {} non-empty with a transparent unit sample ({:.1}% of non-empty; pow gives them mean opacity {:.4})",
@@ -793,30 +776,4 @@ fn devices(args: DevicesArgs) -> Result<ExitCode> {
         );
     }
     Ok(ExitCode::SUCCESS)
-}
-
-/// The scene's settings as reported in JSON.
-pub(crate) fn settings_json(scene: &Scene) -> serde_json::Value {
-    settings_json_of(&scene.settings(), scene.volume.grid())
-}
-
-/// `settings_json` of `scene` over a volume of shape `v`.
-pub(crate) fn settings_json_of(scene: &Settings, v: Grid) -> serde_json::Value {
-    let c = &scene.camera;
-    json!({
-        "volume_dims": v.dims,
-        "voxel_type": v.voxel_type.name(),
-        "spacing": v.spacing,
-        "window": scene.transfer.window,
-        "projection": c.projection,
-        "size": [c.width, c.height],
-        "oversample": scene.sampling.oversample,
-        "correction": scene.sampling.correction,
-        "termination": scene.sampling.termination,
-        "jitter_seed": scene.sampling.jitter,
-        "interpolation": scene.sampling.interpolation.name(),
-        "lighting": scene.lighting.map(|l| json!({
-            "ambient": l.ambient, "diffuse": l.diffuse, "specular": l.specular, "shininess": l.shininess,
-        })),
-    })
 }

@@ -52,9 +52,7 @@ use mpi::traits::*;
 use serde_json::json;
 
 use super::bricked;
-use super::{
-    check_validation, median, peak_host_bytes, settings_json_of, Backend, Compositing, RenderArgs,
-};
+use super::{check_validation, median, peak_host_bytes, Backend, Compositing, RenderArgs};
 use voxcast::composite::{binary_swap_rounds, binary_swap_rows, over, rows_of};
 use voxcast::gpu::bricked::{BrickReport, BrickedScene, FrameState, Passes};
 use voxcast::gpu::Gpu;
@@ -305,7 +303,7 @@ fn render_rank(
             "ranks": ranks,
             "compositing": compositing.name(),
             "bands": bands.len(),
-            "settings": settings_json_of(&settings, volume.grid()),
+            "settings": voxcast::report::settings_of(&settings, volume.grid()),
             "frame_ms": frame_ms,
             "median_frame_ms": median(if frame_ms.len() > 1 { &frame_ms[1..] } else { &frame_ms[..] }),
             "samples": samples,

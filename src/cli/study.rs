@@ -9,7 +9,7 @@ use std::time::Instant;
 use anyhow::{Context, Result};
 
 use super::scene_args::SceneArgs;
-use super::{check_validation, settings_json, BenchDeviceArgs, FrameBar};
+use super::{check_validation, BenchDeviceArgs, FrameBar};
 use voxcast::scene_file::Defaults;
 use voxcast::study::{
     self, heat_map, markdown, trade_plot, trade_series, StudyOptions, StudyScene,
@@ -171,7 +171,7 @@ pub fn run(args: StudyArgs) -> Result<ExitCode> {
         "driver": format!("{} {}", info.driver_name, info.driver_info),
         "api_version": info.api_version,
         "cpus": std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1),
-        "settings": settings_json(&main.scene),
+        "settings": voxcast::report::settings(&main.scene),
         "full_scale_of_difference_maps": DIFFERENCE_FULL_SCALE,
         "seconds": seconds,
     });

@@ -383,7 +383,7 @@ mod tests {
                 }
             }
         }
-        Volume::new(dims, [1.0; 3], Voxels::F32(v)).unwrap()
+        Volume::new(dims, [1.0; 3], Voxels::F32(v.into())).unwrap()
     }
 
     #[test]

@@ -231,7 +231,7 @@ mod tests {
     /// Float voxels of `dims` under `ramp` over [0, 1] (opacity 0 up to 15%
     /// of the window): the scene's table and constants.
     fn ramp(dims: [u32; 3], voxels: Vec<f32>) -> (Volume, Vec<[f32; 4]>, RaycastParams) {
-        let volume = Volume::new(dims, [1.0; 3], Voxels::F32(voxels)).unwrap();
+        let volume = Volume::new(dims, [1.0; 3], Voxels::F32(voxels.into())).unwrap();
         let camera = Camera::orbit(volume.extent(), 0.0, 0.0, Projection::Perspective, 8, 8);
         let scene = Scene {
             transfer: TransferFunction::preset("ramp", [0.0, 1.0]).unwrap(),

@@ -350,7 +350,7 @@ mod tests {
                 }
             }
         }
-        Volume::new(dims, [1.0, 1.5, 1.0], Voxels::F32(voxels)).unwrap()
+        Volume::new(dims, [1.0, 1.5, 1.0], Voxels::F32(voxels.into())).unwrap()
     }
 
     fn scene(volume: Volume, camera: Camera) -> Scene {

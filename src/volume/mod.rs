@@ -39,12 +39,14 @@ impl VoxelType {
     }
 }
 
+mod data;
 mod nrrd;
 mod raw;
 mod source;
 mod stream;
 mod synthetic;
 
+pub use data::VoxelData;
 pub use nrrd::{read_nrrd, read_nrrd_bytes};
 pub use raw::{read_raw, RawLayout};
 pub use source::{Grid, VolumeSource};
@@ -128,19 +130,20 @@ impl VoxelType {
     }
 }
 
-/// Voxels in their native type, x fastest, then y, then z.
+/// Voxels in their native type, x fastest, then y, then z; cloning shares
+/// them ([`VoxelData`]).
 #[derive(Debug, Clone, PartialEq)]
 pub enum Voxels {
     /// 8-bit unsigned voxels.
-    U8(Vec<u8>),
+    U8(VoxelData<u8>),
     /// 16-bit unsigned voxels.
-    U16(Vec<u16>),
+    U16(VoxelData<u16>),
     /// 8-bit signed voxels.
-    I8(Vec<i8>),
+    I8(VoxelData<i8>),
     /// 16-bit signed voxels.
-    I16(Vec<i16>),
+    I16(VoxelData<i16>),
     /// 32-bit float voxels (finite: checked on construction).
-    F32(Vec<f32>),
+    F32(VoxelData<f32>),
 }
 
 impl Voxels {
@@ -205,7 +208,7 @@ impl Voxels {
         use std::borrow::Cow;
         if cfg!(target_endian = "little") {
             return Cow::Borrowed(match self {
-                Voxels::U8(v) => v,
+                Voxels::U8(v) => &v[..],
                 Voxels::U16(v) => bytemuck::cast_slice(v),
                 Voxels::I8(v) => bytemuck::cast_slice(v),
                 Voxels::I16(v) => bytemuck::cast_slice(v),
@@ -213,7 +216,7 @@ impl Voxels {
             });
         }
         Cow::Owned(match self {
-            Voxels::U8(v) => v.clone(),
+            Voxels::U8(v) => v.to_vec(),
             Voxels::U16(v) => v.iter().flat_map(|x| x.to_le_bytes()).collect(),
             Voxels::I8(v) => v.iter().map(|&x| x as u8).collect(),
             Voxels::I16(v) => v.iter().flat_map(|x| x.to_le_bytes()).collect(),
@@ -269,8 +272,10 @@ impl Volume {
         }
         if let Voxels::F32(v) = &voxels {
             if let Some(i) = v.iter().position(|x| !x.is_finite()) {
+                let [nx, ny, _] = dims.map(|d| d as usize);
+                let (x, y, z) = (i % nx, i / nx % ny, i / (nx * ny));
                 return Err(Error::input(format!(
-                    "float volume holds a non-finite voxel ({}) at index {i}; voxcast refuses NaN and infinite voxels",
+                    "float volume holds a non-finite voxel ({}) at index {i} (x {x}, y {y}, z {z}); voxcast refuses NaN and infinite voxels",
                     v[i]
                 )));
             }
@@ -338,7 +343,7 @@ impl Volume {
                     .map(|i| (value(i) * 32767.0).round() as i16)
                     .collect(),
             ),
-            (VoxelType::F32, _) => Voxels::F32(self.voxels.map_normalised(0..n, |v| v)),
+            (VoxelType::F32, _) => Voxels::F32(self.voxels.map_normalised(0..n, |v| v).into()),
         };
         Volume {
             dims: self.dims,
@@ -396,11 +401,14 @@ mod tests {
     #[test]
     fn le_bytes_are_the_values_little_endian() {
         let cases = [
-            (Voxels::U8(vec![1, 255]), vec![1, 255]),
-            (Voxels::I8(vec![-1, 5]), vec![255, 5]),
-            (Voxels::U16(vec![0x0102, 0xfffe]), vec![2, 1, 0xfe, 0xff]),
-            (Voxels::I16(vec![-2, 0x0304]), vec![0xfe, 0xff, 4, 3]),
-            (Voxels::F32(vec![1.0]), 1.0f32.to_le_bytes().to_vec()),
+            (Voxels::U8(vec![1, 255].into()), vec![1, 255]),
+            (Voxels::I8(vec![-1, 5].into()), vec![255, 5]),
+            (
+                Voxels::U16(vec![0x0102, 0xfffe].into()),
+                vec![2, 1, 0xfe, 0xff],
+            ),
+            (Voxels::I16(vec![-2, 0x0304].into()), vec![0xfe, 0xff, 4, 3]),
+            (Voxels::F32(vec![1.0].into()), 1.0f32.to_le_bytes().to_vec()),
         ];
         for (voxels, expected) in cases {
             assert_eq!(

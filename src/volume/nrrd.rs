@@ -144,7 +144,7 @@ fn read_from<R: BufRead + Seek>(
         }
     };
     let voxels = match header.voxel_type {
-        VoxelType::U8 => Voxels::U8(bytes), // no copy for the common case
+        VoxelType::U8 => Voxels::U8(bytes.into()), // no copy for the common case
         other => super::raw::decode(&bytes, other, header.big_endian),
     };
     Volume::new(header.dims, header.spacing, voxels).map_err(|e| bad(e.to_string()))

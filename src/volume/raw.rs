@@ -72,7 +72,7 @@ pub fn read_raw(path: &Path, layout: &RawLayout) -> Result<Volume> {
 /// Decodes packed voxels of one type and byte order.
 pub(crate) fn decode(bytes: &[u8], voxel_type: VoxelType, big_endian: bool) -> Voxels {
     match voxel_type {
-        VoxelType::U8 => Voxels::U8(bytes.to_vec()),
+        VoxelType::U8 => Voxels::U8(bytes.to_vec().into()),
         VoxelType::U16 => Voxels::U16(
             bytes
                 .chunks_exact(2)

@@ -63,11 +63,11 @@ impl VolumeSource for Volume {
                 .collect()
         }
         let voxels = match self.voxels() {
-            Voxels::U8(v) => Voxels::U8(crop(v, rows, sx)),
-            Voxels::U16(v) => Voxels::U16(crop(v, rows, sx)),
-            Voxels::I8(v) => Voxels::I8(crop(v, rows, sx)),
-            Voxels::I16(v) => Voxels::I16(crop(v, rows, sx)),
-            Voxels::F32(v) => Voxels::F32(crop(v, rows, sx)),
+            Voxels::U8(v) => Voxels::U8(crop(v, rows, sx).into()),
+            Voxels::U16(v) => Voxels::U16(crop(v, rows, sx).into()),
+            Voxels::I8(v) => Voxels::I8(crop(v, rows, sx).into()),
+            Voxels::I16(v) => Voxels::I16(crop(v, rows, sx).into()),
+            Voxels::F32(v) => Voxels::F32(crop(v, rows, sx).into()),
         };
         Volume::new(size, self.spacing(), voxels)
     }

@@ -49,31 +49,43 @@ pub fn marschner_lobb_as(n: u32, voxel_type: VoxelType) -> Result<Volume> {
     }
     let unit = |v: f32| v.clamp(0.0, 1.0);
     let voxels = match voxel_type {
-        VoxelType::F32 => Voxels::F32(collect(n, slice)),
-        VoxelType::U8 => Voxels::U8(collect(n, |k| {
-            slice(k)
-                .into_iter()
-                .map(|v| (unit(v) * 255.0).round() as u8)
-                .collect()
-        })),
-        VoxelType::U16 => Voxels::U16(collect(n, |k| {
-            slice(k)
-                .into_iter()
-                .map(|v| (unit(v) * 65535.0).round() as u16)
-                .collect()
-        })),
-        VoxelType::I8 => Voxels::I8(collect(n, |k| {
-            slice(k)
-                .into_iter()
-                .map(|v| (unit(v) * 127.0).round() as i8)
-                .collect()
-        })),
-        VoxelType::I16 => Voxels::I16(collect(n, |k| {
-            slice(k)
-                .into_iter()
-                .map(|v| (unit(v) * 32767.0).round() as i16)
-                .collect()
-        })),
+        VoxelType::F32 => Voxels::F32(collect(n, slice).into()),
+        VoxelType::U8 => Voxels::U8(
+            collect(n, |k| {
+                slice(k)
+                    .into_iter()
+                    .map(|v| (unit(v) * 255.0).round() as u8)
+                    .collect()
+            })
+            .into(),
+        ),
+        VoxelType::U16 => Voxels::U16(
+            collect(n, |k| {
+                slice(k)
+                    .into_iter()
+                    .map(|v| (unit(v) * 65535.0).round() as u16)
+                    .collect()
+            })
+            .into(),
+        ),
+        VoxelType::I8 => Voxels::I8(
+            collect(n, |k| {
+                slice(k)
+                    .into_iter()
+                    .map(|v| (unit(v) * 127.0).round() as i8)
+                    .collect()
+            })
+            .into(),
+        ),
+        VoxelType::I16 => Voxels::I16(
+            collect(n, |k| {
+                slice(k)
+                    .into_iter()
+                    .map(|v| (unit(v) * 32767.0).round() as i16)
+                    .collect()
+            })
+            .into(),
+        ),
     };
     Volume::new([n, n, n], [1.0; 3], voxels)
 }

@@ -23,7 +23,7 @@ fn signal(dims: [u32; 3], spacing: [f32; 3]) -> Volume {
             }
         }
     }
-    Volume::new(dims, spacing, Voxels::F32(voxels)).unwrap()
+    Volume::new(dims, spacing, Voxels::F32(voxels.into())).unwrap()
 }
 
 fn scene(volume: Volume) -> Scene {

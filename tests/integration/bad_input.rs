@@ -904,7 +904,7 @@ fn tiny_valid_files_render() {
         &Voxels::U16((0..64).map(|i| i * 1000).collect())
     );
     let two = read_nrrd(&files[3]).unwrap();
-    assert_eq!(two.voxels(), &Voxels::U8(signed8.clone()));
+    assert_eq!(two.voxels(), &Voxels::U8(signed8.clone().into()));
     // Text in another encoding is fine where voxcast does not read it.
     let latin1 = [
         b"NRRD0004\ncontent: caf\xe9\n# \xff\xfe\ntype: uchar\ndimension: 3\nsizes: 2 2 2\nencoding: raw\n\n".as_slice(),
@@ -915,7 +915,7 @@ fn tiny_valid_files_render() {
         read_nrrd(&scratch("ok_latin1.nrrd", &latin1))
             .unwrap()
             .voxels(),
-        &Voxels::U8(vec![7; 8])
+        &Voxels::U8(vec![7; 8].into())
     );
     let raw8 = scratch("ok_int8.raw", &signed8);
     let raw16 = scratch("ok_int16.raw", &signed16);

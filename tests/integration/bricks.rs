@@ -156,7 +156,7 @@ fn a_volume_longer_than_the_device_renders_in_bricks() {
             ((x / 7 + y * 3 + z * 5) % 256) as u8
         })
         .collect();
-    let volume = Volume::new(dims, [1.0; 3], Voxels::U8(voxels)).unwrap();
+    let volume = Volume::new(dims, [1.0; 3], Voxels::U8(voxels.into())).unwrap();
     let camera = Camera::orbit(
         volume.extent(),
         20.0,

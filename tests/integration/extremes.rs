@@ -462,7 +462,7 @@ fn non_finite_float_voxels_are_refused_at_load() {
     for bad in [f32::NAN, f32::INFINITY, f32::NEG_INFINITY] {
         let mut values = vec![0.5f32; 8];
         values[5] = bad;
-        let error = Volume::new([2, 2, 2], [1.0; 3], Voxels::F32(values))
+        let error = Volume::new([2, 2, 2], [1.0; 3], Voxels::F32(values.into()))
             .unwrap_err()
             .to_string();
         assert!(

@@ -75,7 +75,7 @@ fn raw_uint16_in_both_byte_orders() {
         let volume = read_nrrd(&path).unwrap();
         assert_eq!(
             volume.voxels(),
-            &Voxels::U16(U16_VALUES.to_vec()),
+            &Voxels::U16(U16_VALUES.to_vec().into()),
             "{endian}"
         );
     }
@@ -93,7 +93,7 @@ fn raw_float32_big_endian_with_spacings_and_comments() {
     let volume = read_nrrd(&path).unwrap();
     assert_eq!(volume.dims(), [3, 2, 2]);
     assert_eq!(volume.spacing(), [0.5, 1.25, 2.0]);
-    assert_eq!(volume.voxels(), &Voxels::F32(values.to_vec()));
+    assert_eq!(volume.voxels(), &Voxels::F32(values.to_vec().into()));
 }
 
 #[test]
@@ -106,7 +106,7 @@ fn detached_header_with_line_and_byte_skip() {
                   endian: little\nencoding: raw\ndata file: detached.raw\nline skip: 2\nbyte skip: 3";
     let path = scratch("detached.nhdr", header.as_bytes());
     let volume = read_nrrd(&path).unwrap();
-    assert_eq!(volume.voxels(), &Voxels::U16(U16_VALUES.to_vec()));
+    assert_eq!(volume.voxels(), &Voxels::U16(U16_VALUES.to_vec().into()));
 }
 
 #[test]
@@ -117,7 +117,7 @@ fn raw_byte_skip_minus_one_reads_the_end_of_the_file() {
         "skip_end.nrrd",
         &nrrd(fields, &[b"junk".as_slice(), &data].concat()),
     );
-    assert_eq!(read_nrrd(&path).unwrap().voxels(), &Voxels::U8(data));
+    assert_eq!(read_nrrd(&path).unwrap().voxels(), &Voxels::U8(data.into()));
 }
 
 #[test]
@@ -125,7 +125,7 @@ fn gzip_uint8_and_uint16_with_byte_skip() {
     let data = noise(4 * 5 * 6);
     let fields = "type: uint8\ndimension: 3\nsizes: 4 5 6\nencoding: gzip";
     let path = scratch("u8.nrrd", &nrrd(fields, &gzip(&data)));
-    assert_eq!(read_nrrd(&path).unwrap().voxels(), &Voxels::U8(data));
+    assert_eq!(read_nrrd(&path).unwrap().voxels(), &Voxels::U8(data.into()));
 
     // The byte skip counts decompressed bytes (teem's rule for compressed data).
     let data: Vec<u8> = U16_VALUES.iter().flat_map(|v| v.to_be_bytes()).collect();
@@ -137,7 +137,7 @@ fn gzip_uint8_and_uint16_with_byte_skip() {
     );
     assert_eq!(
         read_nrrd(&path).unwrap().voxels(),
-        &Voxels::U16(U16_VALUES.to_vec())
+        &Voxels::U16(U16_VALUES.to_vec().into())
     );
 }
 

@@ -162,7 +162,7 @@ fn scene() -> impl Strategy<Value = Scene> {
             )
         })
         .prop_map(|(values, (dims, tf, az, el, persp, n, method))| {
-            let volume = Volume::new(dims, [1.0; 3], Voxels::F32(values)).unwrap();
+            let volume = Volume::new(dims, [1.0; 3], Voxels::F32(values.into())).unwrap();
             let mut points: Vec<ControlPoint> = tf
                 .iter()
                 .map(|&(x, a)| ControlPoint {
