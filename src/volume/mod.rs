@@ -307,6 +307,11 @@ impl Volume {
         self.voxels.voxel_type()
     }
 
+    /// The voxels, given up.
+    pub fn into_voxels(self) -> Voxels {
+        self.voxels
+    }
+
     /// The unit step d0: one voxel length, the smallest spacing.
     pub fn unit_step(&self) -> f32 {
         self.spacing.iter().copied().fold(f32::INFINITY, f32::min)

@@ -1,0 +1,189 @@
+//! voxcast for Python: NumPy volumes in, NumPy images out, rendered by the
+//! same library the command line uses (`voxcast._voxcast`; the package
+//! `voxcast` re-exports it and python/voxcast/__init__.pyi types it).
+
+mod arrays;
+mod errors;
+mod keywords;
+mod renderer;
+mod scene;
+
+use pyo3::prelude::*;
+use pyo3::sync::PyOnceLock;
+use pyo3::types::PyDict;
+use voxcast::volume::{marschner_lobb_as, read_volume, RawLayout};
+use voxcast::VoxelType;
+
+use errors::OrRaise;
+use keywords::{Backend, Keywords};
+use renderer::Renderer;
+
+/// `value` (any serde type: a report, a device) as Python dicts and lists.
+fn to_dict(py: Python<'_>, value: &impl serde::Serialize) -> PyResult<Py<PyAny>> {
+    let value = serde_json::to_value(value)
+        .map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(e.to_string()))?;
+    Ok(pythonize::pythonize(py, &value)?.unbind())
+}
+
+/// The module-level functions' renderer, opened on first use.
+fn default_renderer(py: Python<'_>) -> PyResult<&'static Py<Renderer>> {
+    static DEFAULT: PyOnceLock<Py<Renderer>> = PyOnceLock::new();
+    DEFAULT.get_or_try_init(py, || Py::new(py, Renderer::open(None, None)?))
+}
+
+/// The Vulkan devices, each a dict (name, type, driver, API version,
+/// limits), `chosen` True on the one a Renderer() opens.
+#[pyfunction]
+fn devices(py: Python<'_>) -> PyResult<Py<PyAny>> {
+    let devices = voxcast::gpu::list_devices().or_raise()?;
+    let chosen = voxcast::gpu::automatic_choice(&devices);
+    let listed: Vec<serde_json::Value> = devices
+        .iter()
+        .map(|d| {
+            let mut entry = serde_json::to_value(d).unwrap_or_default();
+            entry["chosen"] = serde_json::Value::Bool(Some(d.index) == chosen);
+            entry
+        })
+        .collect();
+    to_dict(py, &listed)
+}
+
+/// Renders `volume` with the default Renderer (or, with backend="cpu" or
+/// "cpu-f64", on the CPU reference without opening a device).
+#[pyfunction]
+#[pyo3(signature = (volume, **kwargs))]
+fn render<'py>(
+    volume: &Bound<'py, PyAny>,
+    kwargs: Option<&Bound<'py, PyDict>>,
+) -> PyResult<Bound<'py, PyAny>> {
+    let py = volume.py();
+    let keywords = Keywords::read(kwargs)?;
+    let scene = scene::of_array(volume, &keywords)?;
+    let image = match keywords.backend.unwrap_or_default() {
+        Backend::Gpu => default_renderer(py)?
+            .get()
+            .render_scene_of(py, &scene, &keywords)?,
+        cpu => renderer::render_on_cpu(py, &scene, cpu)?,
+    };
+    arrays::image(py, image)
+}
+
+/// Renders a TOML scene file (None: the built-in scene), `kwargs` over its keys.
+#[pyfunction]
+#[pyo3(signature = (path=None, **kwargs))]
+fn render_scene<'py>(
+    py: Python<'py>,
+    path: Option<&Bound<'py, PyAny>>,
+    kwargs: Option<&Bound<'py, PyDict>>,
+) -> PyResult<Bound<'py, PyAny>> {
+    let keywords = Keywords::read(kwargs)?;
+    let scene = scene::of_file(py, path, &keywords)?;
+    let image = match keywords.backend.unwrap_or_default() {
+        Backend::Gpu => default_renderer(py)?
+            .get()
+            .render_scene_of(py, &scene, &keywords)?,
+        cpu => renderer::render_on_cpu(py, &scene, cpu)?,
+    };
+    arrays::image(py, image)
+}
+
+/// Reads a NRRD file, or a raw one given its dims (x, y, z) and type:
+/// (voxels of shape (Z, Y, X) in their native dtype, spacing (x, y, z)).
+#[pyfunction]
+#[pyo3(signature = (path, *, dims=None, r#type=None, spacing=None, big_endian=false))]
+fn load_volume<'py>(
+    py: Python<'py>,
+    path: std::path::PathBuf,
+    dims: Option<[u32; 3]>,
+    r#type: Option<String>,
+    spacing: Option<[f32; 3]>,
+    big_endian: bool,
+) -> PyResult<(Bound<'py, PyAny>, (f32, f32, f32))> {
+    let layout =
+        match (dims, r#type) {
+            (None, None) if spacing.is_none() => None,
+            (Some(dims), Some(voxel_type)) => Some(RawLayout {
+                dims,
+                voxel_type: voxel_type.parse::<VoxelType>().or_raise()?,
+                spacing: spacing.unwrap_or([1.0; 3]),
+                big_endian,
+            }),
+            _ => return Err(errors::bad_argument(
+                "a raw volume needs both dims=(x, y, z) and type=; a NRRD file describes itself",
+            )),
+        };
+    let volume = py
+        .detach(|| read_volume(&path, layout.as_ref()))
+        .or_raise()?;
+    let [sx, sy, sz] = volume.spacing();
+    Ok((arrays::voxels(py, volume)?, (sx, sy, sz)))
+}
+
+/// The built-in volume: the Marschner-Lobb signal on side^3 voxels of
+/// `dtype`, shape (Z, Y, X); with tf="rings" and window=(0, 1) (in the
+/// dtype's units for integer types) it is the built-in scene.
+#[pyfunction]
+#[pyo3(signature = (side=None, dtype="float32"))]
+fn marschner_lobb<'py>(
+    py: Python<'py>,
+    side: Option<u32>,
+    dtype: &str,
+) -> PyResult<Bound<'py, PyAny>> {
+    let side = side.unwrap_or(voxcast::scene::DEFAULT_VOLUME_SIDE);
+    let voxel_type = dtype.parse::<VoxelType>().or_raise()?;
+    let volume = py
+        .detach(|| marschner_lobb_as(side, voxel_type))
+        .or_raise()?;
+    arrays::voxels(py, volume)
+}
+
+/// The fit error of the fast corrections over the segments the rays
+/// traverse: the report of `voxcast fit-error --json`, as a dict.
+#[pyfunction]
+#[pyo3(signature = (volume, **kwargs))]
+fn fit_error<'py>(
+    volume: &Bound<'py, PyAny>,
+    kwargs: Option<&Bound<'py, PyDict>>,
+) -> PyResult<Py<PyAny>> {
+    let py = volume.py();
+    let keywords = Keywords::read(kwargs)?;
+    let scene = scene::of_array(volume, &keywords)?;
+    let report = py
+        .detach(|| voxcast::report::fit_error(&scene))
+        .or_raise()?;
+    to_dict(py, &report)
+}
+
+/// Renders `volume` on the default Renderer's device and on the CPU
+/// reference: the report of `voxcast compare --json`, as a dict.
+#[pyfunction]
+#[pyo3(signature = (volume, *, max_tolerance=None, mean_tolerance=None, **kwargs))]
+fn compare<'py>(
+    volume: &Bound<'py, PyAny>,
+    max_tolerance: Option<f64>,
+    mean_tolerance: Option<f64>,
+    kwargs: Option<&Bound<'py, PyDict>>,
+) -> PyResult<Py<PyAny>> {
+    let py = volume.py();
+    let keywords = Keywords::read(kwargs)?;
+    let scene = scene::of_array(volume, &keywords)?;
+    let tolerance = scene::tolerance(max_tolerance, mean_tolerance);
+    default_renderer(py)?
+        .get()
+        .compare_scene(py, &scene, tolerance)
+}
+
+/// The extension module.
+#[pymodule]
+fn _voxcast(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<Renderer>()?;
+    m.add_function(wrap_pyfunction!(devices, m)?)?;
+    m.add_function(wrap_pyfunction!(render, m)?)?;
+    m.add_function(wrap_pyfunction!(render_scene, m)?)?;
+    m.add_function(wrap_pyfunction!(load_volume, m)?)?;
+    m.add_function(wrap_pyfunction!(marschner_lobb, m)?)?;
+    m.add_function(wrap_pyfunction!(fit_error, m)?)?;
+    m.add_function(wrap_pyfunction!(compare, m)?)?;
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    Ok(())
+}
