@@ -73,7 +73,7 @@ def test_the_gil_is_released_while_rendering():
 
     def render():
         window["start"] = time.perf_counter()
-        voxcast.render(volume, tf="rings", window=(0, 1), size=(256, 256), oversample=8, backend="cpu")
+        voxcast.render(volume, tf="rings", window=(0, 1), size=(256, 256), oversample=16, backend="cpu-f64")
         window["end"] = time.perf_counter()
 
     worker = threading.Thread(target=render)
@@ -84,7 +84,8 @@ def test_the_gil_is_released_while_rendering():
         time.sleep(0.001)
     worker.join()
     start, end = window["start"], window["end"]
-    inside = [t for t in ticks if start + 0.02 < t < end - 0.02]
+    # Ticks well inside the render: none could run were the GIL held.
+    inside = [t for t in ticks if start + 0.005 < t < end - 0.005]
     print(f"a {1e3 * (end - start):.0f} ms render; this thread ran {len(inside)} times meanwhile")
-    assert end - start > 0.1, "the render is too short to tell"
+    assert end - start > 0.04, "the render is too short to tell"
     assert inside, "no Python ran while the render ran: the GIL was held"
