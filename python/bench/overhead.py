@@ -6,7 +6,9 @@ against the command line's frame time, in interleaved rounds on one device.
 The command line's `render --frames K --json` reports each frame's wall
 time (dispatch, wait, read-back); Renderer.render is timed whole (keywords,
 the voxels' hash, the prepared scene's reuse, the array handed back). Both
-take the median of frames 2..K; the first frame prepares the scene.
+take the median of frames 2..K; the first frame prepares the scene. The
+rounds alternate which goes first. An 8x8 image, where the frame itself
+takes almost nothing, gives the binding's own cost per call in ms.
 """
 
 import argparse
@@ -20,21 +22,22 @@ import time
 import voxcast
 
 
-def command_line_ms(binary, frames):
+def command_line_ms(binary, frames, size):
     with tempfile.TemporaryDirectory() as folder:
         png = os.path.join(folder, "frame.png")
         # Validation off, as for the Renderer: it would be timed too.
         env = {**os.environ, "VOXCAST_VALIDATION": "0"}
-        out = subprocess.run([binary, "render", "--frames", str(frames), "--json", "--out", png],
+        command = [binary, "render", "--size", f"{size}x{size}", "--frames", str(frames), "--json", "--out", png]
+        out = subprocess.run(command,
                              capture_output=True, text=True, check=True, env=env).stdout
     return json.loads(out)["median_frame_ms"]
 
 
-def python_ms(renderer, volume, frames):
+def python_ms(renderer, volume, frames, size):
     times = []
     for _ in range(frames):
         started = time.perf_counter()
-        renderer.render(volume, tf="rings", window=(0, 1))
+        renderer.render(volume, tf="rings", window=(0, 1), size=(size, size))
         times.append((time.perf_counter() - started) * 1e3)
     return statistics.median(times[1:]), times[0]
 
@@ -52,16 +55,22 @@ def main():
     assert (as_array == built_in).all(), "the array scene is the built-in scene"
     info = renderer.device
     print(f"device: {info['name']} ({info['driver_name']} {info['driver_info']}); built-in scene, 512x512")
-    ratios = []
-    for r in range(args.rounds):
-        cli = command_line_ms(args.cli, args.frames)
-        fresh = voxcast.Renderer(validation=False)
-        py, first = python_ms(fresh, volume, args.frames)
-        ratios.append(py / cli)
-        print(f"round {r + 1}: command line {cli:.2f} ms, Renderer.render {py:.2f} ms "
-              f"(first {first:.1f} ms), ratio {py / cli:.3f}")
-    print(f"median ratio Renderer.render / command line: {statistics.median(ratios):.3f}")
-
+    for size in (512, 8):
+        ratios, extra = [], []
+        for r in range(args.rounds):
+            renderer = voxcast.Renderer(validation=False)
+            if r % 2 == 0:
+                cli = command_line_ms(args.cli, args.frames, size)
+                py, first = python_ms(renderer, volume, args.frames, size)
+            else:
+                py, first = python_ms(renderer, volume, args.frames, size)
+                cli = command_line_ms(args.cli, args.frames, size)
+            ratios.append(py / cli)
+            extra.append(py - cli)
+            print(f"{size}x{size} round {r + 1}: command line {cli:.3f} ms, Renderer.render {py:.3f} ms "
+                  f"(first {first:.1f} ms), ratio {py / cli:.3f}")
+        print(f"{size}x{size}: median ratio Renderer.render / command line {statistics.median(ratios):.3f}, "
+              f"median difference {statistics.median(extra):+.3f} ms")
 
 if __name__ == "__main__":
     main()
