@@ -4,6 +4,7 @@ images and reports."""
 import json
 
 import numpy as np
+import pytest
 from PIL import Image
 
 import voxcast
@@ -35,6 +36,32 @@ def test_an_array_renders_as_the_command_line_renders_its_file(cli, renderer, en
                             camera={"projection": "orthographic", "azimuth": 70, "elevation": -10},
                             size=(96, 80), lighting=True, crop=(10, 200, 0, 255, 20, 230))
     assert np.abs(image - np.load(out)).max() <= 1e-6
+
+
+def test_paraview_presets_projections_and_cuts_render_as_on_the_command_line(cli, renderer, engine, tmp_path):
+    volume, _, path = engine
+    preset = ROOT / "examples" / "scenes" / "presets" / "cool-to-warm.json"
+    cases = [
+        (["--paraview", preset], dict(tf=preset)),
+        (["--blend", "maximum", "--clip", "1,0,0,20"], dict(blend="maximum", clip=[(1, 0, 0, 20)])),
+        (["--crop", "30,220,40,200,0,255", "--clip", "0,0.6,0.8,-10", "--termination", "2"],
+         dict(crop=(30, 220, 40, 200, 0, 255), clip=[(0, 0.6, 0.8, -10)], termination=2)),
+    ]
+    for k, (flags, keywords) in enumerate(cases):
+        out = tmp_path / f"case{k}.npy"
+        cli("render", "--volume", path, "--size", "64x48", *flags, "--out", tmp_path / f"case{k}.png", "--out-float", out)
+        image = renderer.render(volume, size=(64, 48), **keywords)
+        assert np.abs(image - np.load(out)).max() <= 1e-6, flags
+
+
+def test_a_memory_budget_renders_in_bricks_the_whole_image(renderer, engine):
+    volume = engine[0]
+    whole = renderer.render(volume, size=(64, 64))
+    bricked = renderer.render(volume, size=(64, 64), memory_budget="4MiB")
+    assert np.array_equal(bricked, whole)
+    # The budget reaches the bricks: one too small for any brick is refused.
+    with pytest.raises(ValueError, match="budget"):
+        renderer.render(volume, size=(64, 64), memory_budget=1000)
 
 
 def test_a_lobster_sized_array_renders_as_its_raw_file(cli, renderer, engine, tmp_path):
