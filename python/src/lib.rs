@@ -48,6 +48,22 @@ fn devices(py: Python<'_>) -> PyResult<Py<PyAny>> {
     to_dict(py, &listed)
 }
 
+/// Renders `scene` where `keywords` say: on the CPU reference, or on the
+/// default Renderer's device.
+fn render_by_default<'py>(
+    py: Python<'py>,
+    scene: &voxcast::Scene,
+    keywords: &Keywords,
+) -> PyResult<Bound<'py, PyAny>> {
+    let image = match keywords.backend.unwrap_or_default() {
+        Backend::Gpu => default_renderer(py)?
+            .get()
+            .render_scene_of(py, scene, keywords)?,
+        cpu => renderer::render_on_cpu(py, scene, cpu)?,
+    };
+    arrays::image(py, image)
+}
+
 /// Renders `volume` with the default Renderer (or, with backend="cpu" or
 /// "cpu-f64", on the CPU reference without opening a device).
 #[pyfunction]
@@ -59,13 +75,7 @@ fn render<'py>(
     let py = volume.py();
     let keywords = Keywords::read(kwargs)?;
     let scene = scene::of_array(volume, &keywords)?;
-    let image = match keywords.backend.unwrap_or_default() {
-        Backend::Gpu => default_renderer(py)?
-            .get()
-            .render_scene_of(py, &scene, &keywords)?,
-        cpu => renderer::render_on_cpu(py, &scene, cpu)?,
-    };
-    arrays::image(py, image)
+    render_by_default(py, &scene, &keywords)
 }
 
 /// Renders a TOML scene file (None: the built-in scene), `kwargs` over its keys.
@@ -78,13 +88,7 @@ fn render_scene<'py>(
 ) -> PyResult<Bound<'py, PyAny>> {
     let keywords = Keywords::read(kwargs)?;
     let scene = scene::of_file(py, path, &keywords)?;
-    let image = match keywords.backend.unwrap_or_default() {
-        Backend::Gpu => default_renderer(py)?
-            .get()
-            .render_scene_of(py, &scene, &keywords)?,
-        cpu => renderer::render_on_cpu(py, &scene, cpu)?,
-    };
-    arrays::image(py, image)
+    render_by_default(py, &scene, &keywords)
 }
 
 /// Reads a NRRD file, or a raw one given its dims (x, y, z) and type:
@@ -184,6 +188,7 @@ fn _voxcast(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(marschner_lobb, m)?)?;
     m.add_function(wrap_pyfunction!(fit_error, m)?)?;
     m.add_function(wrap_pyfunction!(compare, m)?)?;
-    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    // An attribute, not in __all__ (`from voxcast import *` takes the API only).
+    m.setattr("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

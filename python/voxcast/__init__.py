@@ -5,28 +5,12 @@
     image.shape                             # (512, 512, 4) float32, premultiplied RGBA, top row first
 
 The functions and the Renderer are the Rust library's (the extension module
-voxcast._voxcast); the keyword names are the scene file's keys.
+voxcast._voxcast; __init__.pyi types them); the keyword names are the scene
+file's keys.
 """
 
-from ._voxcast import (
-    Renderer,
-    __version__,
-    compare,
-    devices,
-    fit_error,
-    load_volume,
-    marschner_lobb,
-    render,
-    render_scene,
-)
+from . import _voxcast
+from ._voxcast import *  # noqa: F403 (the module's names, listed in its __all__)
 
-__all__ = [
-    "Renderer",
-    "compare",
-    "devices",
-    "fit_error",
-    "load_volume",
-    "marschner_lobb",
-    "render",
-    "render_scene",
-]
+__all__ = _voxcast.__all__
+__version__ = _voxcast.__version__
