@@ -160,6 +160,7 @@ pub fn run(args: StudyArgs) -> Result<ExitCode> {
         &title,
         "RMSE vs converged reference",
         &trade_series(&result),
+        &result.front,
     )?;
 
     let seconds = started.elapsed().as_secs_f64();

@@ -2,12 +2,14 @@
 //! side by side (interleaved frame by frame) and measured against stated
 //! references.
 
+mod front;
 mod plot;
 mod reference;
 mod report;
 pub mod scaling;
 mod timing;
 
+pub use front::{pareto_front, FrontPoint};
 pub use plot::{scaling_plot, trade_plot, Series};
 pub use reference::{analytic_marschner_lobb, converged_reference, unit_reference};
 pub use report::{heat_map, markdown, trade_series, write_markdown};
@@ -85,6 +87,10 @@ pub struct Study {
     pub interpolation: Vec<InterpolationRow>,
     /// The converged reference against twice its N.
     pub reference_check: ReferenceCheck,
+    /// For each frame time, the most accurate (method, N) measured (against
+    /// the converged reference): every point of the trade plot that no
+    /// other beats in both.
+    pub front: Vec<FrontPoint>,
     /// Whether that error is below every method's.
     pub reference_converged: bool,
     /// The images (not serialised).
@@ -212,7 +218,7 @@ pub fn run(
         .iter()
         .map(|e| e.vs_converged.rmse)
         .fold(f64::INFINITY, f64::min);
-    Ok(Study {
+    let mut study = Study {
         scene: main.label.clone(),
         methods: options.methods.clone(),
         factors: options.factors.clone(),
@@ -225,13 +231,16 @@ pub fn run(
         interpolation,
         reference_converged: reference_check.vs_double.rmse < smallest,
         reference_check,
+        front: Vec::new(),
         images: StudyImages {
             unit,
             converged,
             analytic,
             frames,
         },
-    })
+    };
+    study.front = pareto_front(&trade_series(&study));
+    Ok(study)
 }
 
 /// The file name of a path-like label.

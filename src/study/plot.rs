@@ -4,6 +4,7 @@ use std::path::Path;
 
 use plotters::prelude::*;
 
+use super::FrontPoint;
 use crate::{Error, Result};
 
 /// Where the plot's font comes from (Debian's fonts-dejavu-core; scripts/setup.sh installs it).
@@ -16,8 +17,16 @@ fn plot_error(e: impl std::fmt::Display) -> Error {
     Error::input(format!("drawing the trade plot: {e}"))
 }
 
-/// Draws error (log scale) against GPU time per frame to a PNG.
-pub fn trade_plot(path: &Path, title: &str, y_label: &str, series: &[Series]) -> Result<()> {
+/// Draws error (log scale) against GPU time per frame to a PNG, with the
+/// Pareto front `front` (`super::pareto_front`) as a thick grey line under
+/// the methods' lines.
+pub fn trade_plot(
+    path: &Path,
+    title: &str,
+    y_label: &str,
+    series: &[Series],
+    front: &[FrontPoint],
+) -> Result<()> {
     register_font()?;
     let (width, height) = (1000u32, 700u32);
     let mut buffer = vec![255u8; (width * height * 3) as usize];
@@ -49,6 +58,17 @@ pub fn trade_plot(path: &Path, title: &str, y_label: &str, series: &[Series]) ->
             .y_label_formatter(&|y| format!("{y:.0e}"))
             .draw()
             .map_err(plot_error)?;
+        let front_color = RGBColor(150, 150, 150).mix(0.6);
+        chart
+            .draw_series(LineSeries::new(
+                front.iter().map(|p| (p.median_ms, p.rmse)),
+                front_color.stroke_width(10),
+            ))
+            .map_err(plot_error)?
+            .label("Pareto front")
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 20, y)], front_color.stroke_width(10))
+            });
         for (i, (name, pts)) in series.iter().enumerate() {
             let color = Palette99::pick(i).to_rgba();
             let visible: Vec<(f64, f64, u32)> = pts.iter().copied().filter(|p| p.1 > 0.0).collect();

@@ -95,6 +95,7 @@ pub fn markdown(study: &Study, info: &DeviceInfo, image_n: u32, seconds: f64) ->
         info.name, info.device_type, info.driver_name, info.driver_info, info.api_version,
         std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1), study.frames, study.warmup, seconds
     );
+    front_table(&mut md, study);
     let header: Vec<String> = std::iter::once("method".to_string())
         .chain(study.factors.iter().map(|n| format!("x{n}")))
         .collect();
@@ -310,6 +311,34 @@ fn interpolation_table(md: &mut String, study: &Study) {
             "RMSE vs exact",
             "max abs vs exact",
         ],
+        &rows,
+    );
+}
+
+/// The study's opening table: its Pareto front.
+fn front_table(md: &mut String, study: &Study) {
+    let _ = writeln!(
+        md,
+        "## The frontier: for each frame time, the most accurate method found\n\n\
+         Every (method, N) measured that no other is both at least as fast as and at least as \
+         accurate as (RMSE over RGB against the converged reference; median GPU ms), fastest first. \
+         Each is the method to choose for its time; any other point is slower, less accurate, or both.\n"
+    );
+    let rows: Vec<Vec<String>> = study
+        .front
+        .iter()
+        .map(|p| {
+            vec![
+                format!("{:.2}", p.median_ms),
+                p.method.clone(),
+                format!("x{}", p.oversample),
+                sci(p.rmse),
+            ]
+        })
+        .collect();
+    write_markdown(
+        md,
+        &["ms per frame", "method", "N", "RMSE vs converged"],
         &rows,
     );
 }

@@ -515,6 +515,59 @@ fn study_writes_every_output() {
     assert!(json["timings"][0]["median_ms"].as_f64().unwrap() > 0.0);
     let md = std::fs::read_to_string(out.join("study.md")).unwrap();
     assert!(md.contains("RMSE against the converged reference") && md.contains("pow / polyfit"));
+    // The report opens with its Pareto front: measured points, fastest first,
+    // each more accurate than the one before, none beaten by another point.
+    let front_at = md.find("## The frontier").expect("study.md has its front");
+    assert!(front_at < md.find("## GPU time per frame").unwrap());
+    let front = json["front"].as_array().unwrap();
+    assert!(!front.is_empty());
+    let point = |p: &serde_json::Value| {
+        (
+            p["median_ms"].as_f64().unwrap(),
+            p["rmse"].as_f64().unwrap(),
+        )
+    };
+    for pair in front.windows(2) {
+        let ((t0, e0), (t1, e1)) = (point(&pair[0]), point(&pair[1]));
+        assert!(t0 <= t1 && e0 > e1, "{pair:?}");
+    }
+    // Every method at every N, and the hardware filter's series.
+    let hardware = json["interpolation"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|r| r["interpolation"] == "hardware")
+        .map(|r| {
+            (
+                r["median_ms"].as_f64().unwrap(),
+                r["vs_converged"]["rmse"].as_f64().unwrap(),
+            )
+        });
+    let measured: Vec<(f64, f64)> = json["timings"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|t| {
+            let e = json["errors"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .find(|e| e["method"] == t["method"] && e["oversample"] == t["oversample"]);
+            (
+                t["median_ms"].as_f64().unwrap(),
+                e.unwrap()["vs_converged"]["rmse"].as_f64().unwrap(),
+            )
+        })
+        .chain(hardware)
+        .collect();
+    for p in front {
+        let (t, e) = point(p);
+        assert!(measured.contains(&(t, e)), "{p} is a measured point");
+        let beaten = measured
+            .iter()
+            .any(|&(mt, me)| mt <= t && me <= e && (mt < t || me < e));
+        assert!(!beaten, "{p} is beaten by another point");
+    }
 }
 
 /// Output piped into a reader that has gone (e.g. `| head -0`): an error
