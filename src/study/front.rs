@@ -1,10 +1,18 @@
 //! The study's Pareto front: for each frame time, the most accurate method
 //! found. A (method, N) is on it when no other point measured is at least as
-//! fast and at least as accurate, and better in one of the two.
+//! fast and at least as accurate, and better in one of the two; errors
+//! within `ERROR_RESOLUTION` of each other count as one accuracy.
 
 use serde::Serialize;
 
 use super::plot::Series;
+
+/// Errors that differ by less than this share count as equal: methods that
+/// compute the same image in different ways (`pow` per sample, `table`
+/// baked) differ by about 1e-6 of their RMSE in f32, and a front that
+/// took such a difference for more accuracy would pay the slower method's
+/// time for nothing. The reports print RMSE to three digits.
+pub const ERROR_RESOLUTION: f64 = 0.01;
 
 /// A point of the front.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -20,7 +28,7 @@ pub struct FrontPoint {
 }
 
 /// The front of `series` (the trade plot's points), fastest first: each
-/// point more accurate than every faster one.
+/// point more accurate than every faster one by at least `ERROR_RESOLUTION`.
 pub fn pareto_front(series: &[Series]) -> Vec<FrontPoint> {
     let mut points: Vec<FrontPoint> = series
         .iter()
@@ -47,8 +55,10 @@ pub fn pareto_front(series: &[Series]) -> Vec<FrontPoint> {
     points
         .into_iter()
         .filter(|p| {
-            let better = p.rmse < best;
-            best = best.min(p.rmse);
+            let better = p.rmse < best * (1.0 - ERROR_RESOLUTION);
+            if better {
+                best = p.rmse;
+            }
             better
         })
         .collect()
@@ -65,9 +75,14 @@ mod tests {
                 "table".into(),
                 vec![(10.0, 0.10, 1), (20.5, 0.003, 5), (40.0, 0.001, 16)],
             ),
+            // pow: table's images to f32 rounding, slower.
             (
                 "pow".into(),
-                vec![(12.0, 0.10, 1), (22.0, 0.003, 5), (45.0, 0.001, 16)],
+                vec![
+                    (12.0, 0.10, 1),
+                    (22.0, 0.002_999_99, 5),
+                    (45.0, 0.000_999_99, 16),
+                ],
             ),
             ("polyfit".into(), vec![(9.0, 0.12, 1), (19.0, 0.02, 5)]),
         ]
@@ -90,10 +105,9 @@ mod tests {
                 ("table", 16)
             ]
         );
-        // Fastest first, each more accurate than the one before.
-        assert!(front
-            .windows(2)
-            .all(|w| w[0].median_ms <= w[1].median_ms && w[0].rmse > w[1].rmse));
+        // Fastest first, each clearly more accurate than the one before.
+        assert!(front.windows(2).all(|w| w[0].median_ms <= w[1].median_ms
+            && w[1].rmse < w[0].rmse * (1.0 - ERROR_RESOLUTION)));
     }
 
     #[test]

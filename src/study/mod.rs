@@ -9,7 +9,7 @@ mod report;
 pub mod scaling;
 mod timing;
 
-pub use front::{pareto_front, FrontPoint};
+pub use front::{pareto_front, FrontPoint, ERROR_RESOLUTION};
 pub use plot::{scaling_plot, trade_plot, Series};
 pub use reference::{analytic_marschner_lobb, converged_reference, unit_reference};
 pub use report::{heat_map, markdown, trade_series, write_markdown};

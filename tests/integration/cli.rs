@@ -529,7 +529,8 @@ fn study_writes_every_output() {
     };
     for pair in front.windows(2) {
         let ((t0, e0), (t1, e1)) = (point(&pair[0]), point(&pair[1]));
-        assert!(t0 <= t1 && e0 > e1, "{pair:?}");
+        let resolution = voxcast::study::ERROR_RESOLUTION;
+        assert!(t0 <= t1 && e1 < e0 * (1.0 - resolution), "{pair:?}");
     }
     // Every method at every N, and the hardware filter's series.
     let hardware = json["interpolation"]
@@ -563,9 +564,11 @@ fn study_writes_every_output() {
     for p in front {
         let (t, e) = point(p);
         assert!(measured.contains(&(t, e)), "{p} is a measured point");
+        // Beaten: as fast and clearly more accurate, or faster and as accurate.
+        let resolution = voxcast::study::ERROR_RESOLUTION;
         let beaten = measured
             .iter()
-            .any(|&(mt, me)| mt <= t && me <= e && (mt < t || me < e));
+            .any(|&(mt, me)| (mt <= t && me < e * (1.0 - resolution)) || (mt < t && me <= e));
         assert!(!beaten, "{p} is beaten by another point");
     }
 }
