@@ -5,6 +5,7 @@
 mod arrays;
 mod errors;
 mod keywords;
+mod prepared;
 mod renderer;
 mod scene;
 

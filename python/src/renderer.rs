@@ -1,65 +1,29 @@
-//! `voxcast.Renderer`: a device, and the last scene prepared on it.
-//!
-//! A render whose volume (by a hash of its voxels, its shape, spacing and
-//! type) and pipeline (voxel type, N, correction, lighting, projection ...)
-//! are the last one's reuses that scene: a new transfer function, camera or
-//! image size costs a table upload, not an upload of the volume, a rebuild
-//! of the skipping structures and a pipeline compile. Every render on one
-//! `Renderer` takes its lock, so two threads rendering with it take turns.
+//! `voxcast.Renderer`: a device, and the scenes prepared on it
+//! (src/prepared.rs). Every render on one `Renderer` takes its lock, so two
+//! threads rendering with it take turns.
 
-use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Mutex;
 
 use pyo3::exceptions::PyRuntimeError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use voxcast::gpu::bricked::{needs_bricks, BrickedScene};
-use voxcast::gpu::raycast::PreparedScene;
 use voxcast::gpu::{DeviceSelector, Gpu, GpuOptions, Validation};
 use voxcast::report::{self, Tolerance};
-use voxcast::{cpu, Image, Scene, Settings, Volume};
+use voxcast::{cpu, Image, Scene};
 
 use crate::errors::{bad_argument, to_python, OrRaise};
 use crate::keywords::{Backend, Keywords};
+use crate::prepared::PreparedScenes;
 use crate::{arrays, scene};
 
-/// What identifies a volume's voxels: a render of an equal key reuses the
-/// prepared scene.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-struct VolumeKey {
-    dims: [u32; 3],
-    spacing: [u32; 3],
-    voxel_type: voxcast::VoxelType,
-    hash: u128,
-}
-
-impl VolumeKey {
-    fn of(volume: &Volume) -> VolumeKey {
-        VolumeKey {
-            dims: volume.dims(),
-            spacing: volume.spacing().map(f32::to_bits),
-            voxel_type: volume.voxel_type(),
-            hash: xxhash_rust::xxh3::xxh3_128(&volume.voxels().as_le_bytes()),
-        }
-    }
-}
-
-/// The scene prepared last.
-struct Prepared {
-    volume: VolumeKey,
-    settings: Settings,
-    scene: PreparedScene,
-}
-
-/// A Vulkan device that keeps its compiled modules and the last prepared
-/// scene between renders.
+/// A Vulkan device that keeps its compiled modules and prepared scenes
+/// between renders.
 #[pyclass(module = "voxcast", frozen)]
 pub struct Renderer {
     gpu: Gpu,
     /// Held by every render: one at a time.
-    prepared: Mutex<Option<Prepared>>,
-    /// Scenes prepared (uploaded and compiled) so far.
-    scenes_prepared: AtomicU64,
+    prepared: Mutex<PreparedScenes>,
 }
 
 impl Renderer {
@@ -85,8 +49,7 @@ impl Renderer {
         let gpu = Gpu::new(&options).or_raise()?;
         Ok(Renderer {
             gpu,
-            prepared: Mutex::new(None),
-            scenes_prepared: AtomicU64::new(0),
+            prepared: Mutex::new(PreparedScenes::default()),
         })
     }
 
@@ -118,28 +81,7 @@ impl Renderer {
             let bricked = BrickedScene::new(gpu, &settings, &scene.volume, budget)?;
             return Ok(bricked.frame(gpu, &scene.volume)?.image);
         }
-        let volume = VolumeKey::of(&scene.volume);
-        let reused = match prepared.as_mut() {
-            Some(p) if p.volume == volume && p.settings == settings => true,
-            // Fails, changing nothing, where the pipeline differs.
-            Some(p) if p.volume == volume => p.scene.set_transfer(gpu, scene).is_ok(),
-            _ => false,
-        };
-        if reused {
-            let p = prepared.as_mut().expect("reused");
-            p.settings = settings;
-            return Ok(p.scene.frame(gpu)?.image);
-        }
-        *prepared = None; // its device memory first
-        let scene = PreparedScene::new(gpu, scene)?;
-        self.scenes_prepared.fetch_add(1, Ordering::Relaxed);
-        let image = scene.frame(gpu)?.image;
-        *prepared = Some(Prepared {
-            volume,
-            settings,
-            scene,
-        });
-        Ok(image)
+        prepared.frame(gpu, scene)
     }
 
     /// A RuntimeError where the validation layer reported errors.
@@ -186,10 +128,14 @@ impl Renderer {
     }
 
     /// How many scenes this renderer has prepared (uploaded and compiled);
-    /// a render that reuses the last one adds none.
+    /// a render that reuses a kept one adds none.
     #[getter]
-    fn scenes_prepared(&self) -> u64 {
-        self.scenes_prepared.load(Ordering::Relaxed)
+    fn scenes_prepared(&self, py: Python<'_>) -> u64 {
+        // Waits for a render in progress without the GIL, as renders do.
+        py.detach(|| {
+            let prepared = self.prepared.lock().unwrap_or_else(|e| e.into_inner());
+            prepared.prepared()
+        })
     }
 
     /// Whether the Vulkan validation layer checks this device's work.

@@ -45,6 +45,28 @@ def test_what_a_new_render_reuses_and_what_it_prepares_again():
     assert np.array_equal(changed, voxcast.Renderer().render(volume, **KEYS))
 
 
+def test_a_sweep_over_the_corrections_prepares_each_once():
+    renderer = voxcast.Renderer()
+    volume = voxcast.marschner_lobb(24)
+    corrections = ["none", "pow", "table", "polyfit", "exact", "polyfit-refined", "pow-target"]
+    first = [renderer.render(volume, correction=c, **KEYS) for c in corrections]
+    again = [renderer.render(volume, correction=c, **KEYS) for c in corrections]
+    assert renderer.scenes_prepared == len(corrections)
+    assert all(np.array_equal(a, b) for a, b in zip(first, again))
+
+
+def test_past_eight_kept_scenes_the_least_recently_used_is_prepared_again():
+    renderer = voxcast.Renderer()
+    volume = voxcast.marschner_lobb(16)
+    for n in range(1, 10):  # nine pipelines: N = 1 is given up
+        renderer.render(volume, oversample=n, **KEYS)
+    assert renderer.scenes_prepared == 9
+    renderer.render(volume, oversample=9, **KEYS)
+    assert renderer.scenes_prepared == 9
+    renderer.render(volume, oversample=1, **KEYS)
+    assert renderer.scenes_prepared == 10
+
+
 def test_two_threads_rendering_with_one_renderer_get_their_own_images():
     renderer = voxcast.Renderer()
     scenes = [

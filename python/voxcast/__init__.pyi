@@ -96,10 +96,10 @@ class _Scene(TypedDict):
 
 @final
 class Renderer:
-    """A Vulkan device that keeps its compiled modules and the last prepared
-    scene: a render of the same voxels and pipeline only uploads a new
-    transfer function and camera. Renders on one Renderer take turns; the
-    GIL is released while they run."""
+    """A Vulkan device that keeps its compiled modules and up to 8 prepared
+    scenes (1 GiB of volumes): a render of kept voxels and pipeline only
+    uploads a new transfer function and camera. Renders on one Renderer take
+    turns; the GIL is released while they run."""
 
     def __new__(cls, device: Union[int, str, None] = None, validation: Union[bool, None] = None) -> "Renderer":
         """device: an index from devices() or part of a name [the automatic
@@ -112,7 +112,7 @@ class Renderer:
     def validation(self) -> bool: ...
     @property
     def scenes_prepared(self) -> int:
-        """Scenes uploaded and compiled so far (a reused one adds none)."""
+        """Scenes uploaded and compiled so far (a kept one reused adds none)."""
     def render(self, volume: npt.ArrayLike, **scene: Unpack[_Scene]) -> _Image: ...
     def render_scene(self, path: Union[_Path, None] = None, **scene: Unpack[_Scene]) -> _Image: ...
     def compare(
