@@ -80,6 +80,8 @@ struct ParamsData {
     vec3 crop_lo;        uint plane_count;  // CLIP: the crop box's first kept voxel coordinates; planes in use
     vec3 crop_hi;        float pad6;        // ... and its last
     vec4 clip_planes[MAX_CLIP_PLANES];      // CLIP: (n, d) in world units, keeping dot(n, p) + d >= 0
+    uint gradient_point_count; float gradient_scale; float pad7; float pad8; // GRADIENT_OPACITY: points; gradient -> raw per world unit
+    vec4 gradient_points[MAX_GRADIENT_POINTS]; // GRADIENT_OPACITY: (magnitude, factor, 0, 0)
 };
 layout(std140, set = 0, binding = 3) uniform Params {
     ParamsData data;
@@ -287,19 +289,45 @@ vec4 classify(float value) {
     return classify_at(table_coordinate(value));
 }
 
-#if LIGHTING
-// Blinn-Phong with a headlight (light and eye along -dir, so the half vector
-// is the light): the normal is the value gradient by central differences one
-// voxel apart, in world units; both sides of a surface are lit alike. Where
-// the gradient vanishes the sample keeps its colour, unshaded.
-vec3 shade(vec3 rgb, vec3 v, vec3 dir) {
+#if LIGHTING || GRADIENT_OPACITY
+// The value gradient at voxel coordinates v by central differences one voxel
+// apart, per world unit (twice the derivative, in normalised values).
+vec3 gradient(vec3 v) {
     Cell around; // the gradient's reads, apart from the ray's cell
     around.index = NO_CELL;
     vec3 g = vec3(
         sample_volume(v + vec3(1.0, 0.0, 0.0), around) - sample_volume(v - vec3(1.0, 0.0, 0.0), around),
         sample_volume(v + vec3(0.0, 1.0, 0.0), around) - sample_volume(v - vec3(0.0, 1.0, 0.0), around),
         sample_volume(v + vec3(0.0, 0.0, 1.0), around) - sample_volume(v - vec3(0.0, 0.0, 1.0), around));
-    g = g * params.inv_spacing;
+    return g * params.inv_spacing;
+}
+#endif
+
+#if GRADIENT_OPACITY
+// The opacity factor of gradient g (src/gradient_opacity.rs): its magnitude
+// in raw values per world unit, linear between the points, flat beyond.
+float gradient_factor(vec3 g) {
+    float m = sqrt(dot(g, g)) * params.gradient_scale;
+    int count = int(params.gradient_point_count);
+    if (m <= params.gradient_points[0].x) {
+        return params.gradient_points[0].y;
+    }
+    for (int i = 1; i < count; ++i) {
+        vec2 b = params.gradient_points[i].xy;
+        if (m <= b.x) {
+            vec2 a = params.gradient_points[i - 1].xy;
+            return a.y + (m - a.x) / (b.x - a.x) * (b.y - a.y);
+        }
+    }
+    return params.gradient_points[count - 1].y;
+}
+#endif
+
+#if LIGHTING
+// Blinn-Phong with a headlight (light and eye along -dir, so the half vector
+// is the light): the normal is the gradient g; both sides of a surface are
+// lit alike. Where the gradient vanishes the sample keeps its colour, unshaded.
+vec3 shade(vec3 rgb, vec3 g, vec3 dir) {
     float length2 = dot(g, g);
     if (length2 == 0.0) {
         return rgb;
@@ -385,14 +413,33 @@ ivec2 kept_segments(Ray ray, float t_start, int segments) {
 }
 #endif
 
-// A sample classified at v, shaded with LIGHTING.
+// A sample classified at v, its opacity times its gradient's factor with
+// GRADIENT_OPACITY and its colour shaded with LIGHTING: one gradient for both.
 vec4 lit(vec4 rgba, vec3 v, vec3 dir) {
-#if LIGHTING
+#if LIGHTING || GRADIENT_OPACITY
     if (rgba.a > 0.0) { // transparent samples composite nothing: skip their gradient
-        rgba.rgb = shade(rgba.rgb, v, dir);
+        vec3 g = gradient(v);
+#if GRADIENT_OPACITY
+        rgba.a *= gradient_factor(g);
+#endif
+#if LIGHTING
+        rgba.rgb = shade(rgba.rgb, g, dir);
+#endif
     }
 #endif
     return rgba;
+}
+
+// The opacity of table coordinate x at v: the table's, times the gradient's
+// factor with GRADIENT_OPACITY (what `lit` leaves in alpha).
+float opacity_at(float x, vec3 v) {
+    float a = classify_at(x).a;
+#if GRADIENT_OPACITY
+    if (a > 0.0) {
+        a *= gradient_factor(gradient(v));
+    }
+#endif
+    return a;
 }
 
 // The classified (and, with LIGHTING, shaded) sample number j along the ray,
@@ -656,7 +703,7 @@ vec4 march(Ray ray, uvec2 pixel, vec4 before, inout uint samples) {
 #endif
                         {
                             segment_x[s] = table_coordinate(sample_volume(v, cell));
-                            segment_alpha[s] = classify_at(segment_x[s]).a;
+                            segment_alpha[s] = opacity_at(segment_x[s], v);
                         }
                     }
                 }

@@ -16,6 +16,7 @@ pub mod error;
 pub mod fit_error;
 pub mod gpu;
 pub mod gpu_check;
+pub mod gradient_opacity;
 pub mod image;
 pub mod metrics;
 pub mod params;

@@ -5,6 +5,7 @@
 use bytemuck::{Pod, Zeroable};
 
 use crate::camera::Camera;
+use crate::gradient_opacity::MAX_GRADIENT_POINTS;
 use crate::scene::{Scene, Settings, MAX_CLIP_PLANES};
 use crate::transfer::TABLE_SIZE;
 use crate::volume::Grid;
@@ -98,6 +99,17 @@ pub struct RaycastParams {
     pub pad6: f32,
     /// CLIP: the planes (nx, ny, nz, d), world units, keeping n.x + d >= 0.
     pub clip_planes: [[f32; 4]; MAX_CLIP_PLANES],
+    /// GRADIENT_OPACITY: the points in use, and the factor from the shader's
+    /// gradient (central differences times inv_spacing, normalised values)
+    /// to a magnitude in raw values per world unit: normalisation / 2.
+    pub gradient_point_count: u32,
+    pub gradient_scale: f32,
+    /// std140 padding.
+    pub pad7: f32,
+    /// std140 padding.
+    pub pad8: f32,
+    /// GRADIENT_OPACITY: (magnitude, factor, 0, 0) per point.
+    pub gradient_points: [[f32; 4]; MAX_GRADIENT_POINTS],
 }
 
 impl RaycastParams {
@@ -161,7 +173,18 @@ impl RaycastParams {
             crop_hi: crop.map(|c| c[1]),
             pad6: 0.0,
             clip_planes: cutaway.planes,
+            gradient_point_count: 0,
+            gradient_scale: volume.voxel_type.normalisation() / 2.0,
+            pad7: 0.0,
+            pad8: 0.0,
+            gradient_points: [[0.0; 4]; MAX_GRADIENT_POINTS],
         };
+        if let Some(g) = &scene.transfer.gradient_opacity {
+            params.gradient_point_count = g.points().len() as u32;
+            for (to, &[m, f]) in params.gradient_points.iter_mut().zip(g.points()) {
+                *to = [m, f, 0.0, 0.0];
+            }
+        }
         params.aim(camera);
         Ok(params)
     }
@@ -227,6 +250,11 @@ mod tests {
             "crop_hi" => offset_of!(RaycastParams, crop_hi),
             "pad6" => offset_of!(RaycastParams, pad6),
             "clip_planes" => offset_of!(RaycastParams, clip_planes),
+            "gradient_point_count" => offset_of!(RaycastParams, gradient_point_count),
+            "gradient_scale" => offset_of!(RaycastParams, gradient_scale),
+            "pad7" => offset_of!(RaycastParams, pad7),
+            "pad8" => offset_of!(RaycastParams, pad8),
+            "gradient_points" => offset_of!(RaycastParams, gradient_points),
             other => panic!("the shader's Params has a member `{other}` that RaycastParams lacks"),
         }
     }
@@ -236,8 +264,8 @@ mod tests {
     fn layout_matches_the_shader() {
         let (members, size) = crate::shader::tests::params_layout();
         assert_eq!(size_of::<RaycastParams>(), size as usize);
-        // 38 fields on the Rust side: the shader must name every one of them.
-        assert_eq!(members.len(), 38);
+        // 43 fields on the Rust side: the shader must name every one of them.
+        assert_eq!(members.len(), 43);
         for (name, offset) in &members {
             assert_eq!(rust_offset(name), *offset as usize, "member {name}");
         }

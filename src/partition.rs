@@ -105,9 +105,10 @@ pub struct Partition {
 
 impl Partition {
     /// The ghost voxels a brick needs on every side: 1 for a segment's
-    /// samples, and 1 more for lighting's central differences.
-    pub fn ghost(lighting: bool) -> u32 {
-        1 + lighting as u32
+    /// samples, and 1 more for the gradient's central differences
+    /// (`Settings::needs_gradient`: lighting, gradient opacity).
+    pub fn ghost(gradient: bool) -> u32 {
+        1 + gradient as u32
     }
 
     /// Splits the cells of a `dims` volume by a k-d partition, the longest

@@ -29,6 +29,7 @@ pub fn settings_of(settings: &Settings, v: Grid) -> Value {
         "termination": settings.sampling.termination,
         "jitter_seed": settings.sampling.jitter,
         "interpolation": settings.sampling.interpolation.name(),
+        "gradient_opacity": settings.transfer.gradient_opacity.as_ref().map(|g| g.points()),
         "lighting": settings.lighting.map(|l| json!({
             "ambient": l.ambient, "diffuse": l.diffuse, "specular": l.specular, "shininess": l.shininess,
         })),

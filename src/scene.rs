@@ -286,7 +286,7 @@ impl Scene {
 
     /// Checks everything a renderer relies on.
     pub fn validate(&self) -> Result<()> {
-        validate(&self.camera, &self.sampling, self.lighting.as_ref())?;
+        self.settings().validate()?;
         self.sampling.cutaway.validate(self.volume.dims())
     }
 
@@ -347,7 +347,20 @@ impl Settings {
 
     /// Checks everything a renderer relies on (`Scene::validate`).
     pub fn validate(&self) -> Result<()> {
-        validate(&self.camera, &self.sampling, self.lighting.as_ref())
+        validate(&self.camera, &self.sampling, self.lighting.as_ref())?;
+        if self.transfer.gradient_opacity.is_some() && self.sampling.blend.is_projection() {
+            return Err(Error::input(format!(
+                "gradient opacity scales composited opacities; the {} projection composites none",
+                self.sampling.blend.name()
+            )));
+        }
+        Ok(())
+    }
+
+    /// Whether samples take a gradient: for lighting's normals or gradient
+    /// opacity (a brick then needs one more ghost voxel a side).
+    pub fn needs_gradient(&self) -> bool {
+        self.lighting.is_some() || self.transfer.gradient_opacity.is_some()
     }
 
     /// The transfer-function table the renderers use (`Scene::table`).

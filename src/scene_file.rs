@@ -11,6 +11,7 @@
 //! [transfer]                                # one of: preset, points, colors + opacities, paraview
 //! colors = [[0.0, 0.2, 0.3, 0.9], [1.0, 1.0, 0.9, 0.8]]   # x, r, g, b (x across the window, 0..1)
 //! opacities = [[0.0, 0.0], [0.4, 0.0], [1.0, 0.6]]       # x, opacity per voxel length
+//! gradient_opacity = [[0, 0], [40, 1]]      # opacity factor by gradient magnitude (raw / world unit)
 //!
 //! [camera]
 //! azimuth = 30
@@ -32,6 +33,7 @@ use serde::Deserialize;
 
 use crate::camera::{Camera, Projection};
 use crate::correction::Correction;
+use crate::gradient_opacity::GradientOpacity;
 use crate::paraview;
 use crate::scene::{
     Blend, Cutaway, Interpolation, Lighting, Sampling, Scene, Settings, DEFAULT_AZIMUTH,
@@ -150,6 +152,10 @@ pub struct TransferSection {
     pub paraview: Option<PathBuf>,
     /// Which preset of a ParaView file holding several (by `Name`).
     pub paraview_name: Option<String>,
+    /// Gradient-magnitude opacity: points `[magnitude, factor]`, the
+    /// magnitude in raw values per world unit, the factor in [0, 1]
+    /// (`crate::gradient_opacity`); with any of the ways above.
+    pub gradient_opacity: Option<Vec<[f32; 2]>>,
 }
 
 /// `[camera]`: an orbit (azimuth, elevation, distance) or eye / target / up.
@@ -299,8 +305,16 @@ impl SceneFile {
         if !over.clip.is_empty() {
             self.clip = over.clip; // the flags' planes replace the file's
         }
-        if over.transfer != TransferSection::default() {
-            self.transfer = over.transfer;
+        // The transfer function is replaced whole; its gradient opacity,
+        // a function of its own, only where given.
+        let mut transfer = over.transfer;
+        let gradient_opacity = transfer.gradient_opacity.take();
+        if transfer != TransferSection::default() {
+            transfer.gradient_opacity = self.transfer.gradient_opacity.take();
+            self.transfer = transfer;
+        }
+        if gradient_opacity.is_some() {
+            self.transfer.gradient_opacity = gradient_opacity;
         }
         let c = &over.camera;
         if c.eye.is_some() || c.target.is_some() || c.up.is_some() {
@@ -494,6 +508,15 @@ impl SceneFile {
     }
 
     fn transfer(&self, window: [f64; 2], built_in: bool) -> Result<TransferFunction> {
+        let mut transfer = self.transfer_points(window, built_in)?;
+        transfer.gradient_opacity = (self.transfer.gradient_opacity.clone())
+            .map(GradientOpacity::new)
+            .transpose()?;
+        Ok(transfer)
+    }
+
+    /// The transfer function's colour and opacity points, the one way given.
+    fn transfer_points(&self, window: [f64; 2], built_in: bool) -> Result<TransferFunction> {
         let t = &self.transfer;
         let given = [
             t.preset.is_some(),

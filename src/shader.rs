@@ -23,6 +23,7 @@ use crate::correction::{
     pow2, Correction, Scheme, EXACT_MAX_ITERATIONS, MAX_OVERSAMPLE, POW_TARGET_RESCALE,
 };
 use crate::cpu::real::Real;
+use crate::gradient_opacity::MAX_GRADIENT_POINTS;
 use crate::scene::{Blend, Interpolation, CROP_MARGIN, MAX_CLIP_PLANES};
 use crate::skip::LEAP_MARGIN;
 use crate::volume::VoxelType;
@@ -74,6 +75,8 @@ pub struct RaycastVariant {
     pub depth: bool,
     /// A crop box or clipping planes (`CLIP`: samples outside are dropped).
     pub clip: bool,
+    /// Opacity times a factor of the gradient magnitude (`GRADIENT_OPACITY`).
+    pub gradient_opacity: bool,
 }
 
 impl RaycastVariant {
@@ -95,6 +98,7 @@ impl RaycastVariant {
                 blend: Blend::Composite,
                 depth: false,
                 clip: false,
+                gradient_opacity: false,
             };
             for correction in Correction::ALL {
                 for lighting in [false, true] {
@@ -172,6 +176,31 @@ impl RaycastVariant {
                     ..plain
                 });
             }
+            // Gradient opacity: every correction, lit and unlit; compact,
+            // bricked and hardware-filtered.
+            for correction in Correction::ALL {
+                for lighting in [false, true] {
+                    all.push(RaycastVariant {
+                        correction,
+                        lighting,
+                        gradient_opacity: true,
+                        ..plain
+                    });
+                }
+            }
+            for (compact_segments, bricked, interpolation) in [
+                (true, false, Interpolation::Exact),
+                (false, true, Interpolation::Exact),
+                (false, false, Interpolation::Hardware),
+            ] {
+                all.push(RaycastVariant {
+                    compact_segments,
+                    bricked,
+                    interpolation,
+                    gradient_opacity: true,
+                    ..plain
+                });
+            }
             // The projections, with and without jitter.
             for blend in Blend::ALL.into_iter().filter(|b| b.is_projection()) {
                 for jitter in [false, true] {
@@ -204,6 +233,7 @@ impl RaycastVariant {
             blend: Blend::Composite,
             depth: false,
             clip: false,
+            gradient_opacity: false,
         }
     }
 
@@ -232,6 +262,7 @@ impl RaycastVariant {
             ("BRICKED", flag(self.bricked)),
             ("DEPTH", flag(self.depth)),
             ("CLIP", flag(self.clip)),
+            ("GRADIENT_OPACITY", flag(self.gradient_opacity)),
         ];
         // A projection's function and mode (see `PROJECTION` in
         // shaders/raycast.comp).
@@ -356,6 +387,7 @@ fn facts() -> String {
     define("POW2_MINUS_RESCALE", glsl_float(pow2(-POW_TARGET_RESCALE)));
     define("LEAP_MARGIN", glsl_float(LEAP_MARGIN));
     define("MAX_CLIP_PLANES", MAX_CLIP_PLANES.to_string());
+    define("MAX_GRADIENT_POINTS", MAX_GRADIENT_POINTS.to_string());
     define("CROP_MARGIN", glsl_float(CROP_MARGIN));
     for correction in Correction::ALL {
         define(&code_name(correction), correction.shader_code().to_string());
@@ -511,8 +543,9 @@ pub(crate) mod tests {
         // the per-segment methods and hardware interpolation, with lighting
         // and without; bricked passes of every correction with lighting and
         // without, and one with jitter; the probe; depth with two
-        // corrections; five clipped; and the three projections with jitter
-        // and without.
+        // corrections; five clipped; gradient opacity with every correction,
+        // lit and unlit, and compact, bricked and filtered; and the three
+        // projections with jitter and without.
         let per_segment = Correction::ALL
             .iter()
             .filter(|c| c.is_per_segment())
@@ -528,6 +561,8 @@ pub(crate) mod tests {
                     + 1
                     + 2
                     + 5
+                    + corrections * 2
+                    + 3
                     + 3 * 2)
         );
         for variant in all {
@@ -554,6 +589,7 @@ pub(crate) mod tests {
             blend: crate::scene::Blend::Composite,
             depth: false,
             clip: false,
+            gradient_opacity: false,
         };
         let module = validate(&twin("raycast.comp", &variant.defines()));
         let global = module
@@ -603,6 +639,7 @@ pub(crate) mod tests {
                 blend: crate::scene::Blend::Composite,
                 depth: false,
                 clip: false,
+                gradient_opacity: false,
             };
             let found = inventory(&raycast(variant).unwrap());
             let has = |name: &str| found.functions.iter().any(|f| f == name);

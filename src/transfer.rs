@@ -1,6 +1,7 @@
 //! Transfer functions: control points -> an RGBA table over a value window,
 //! and the pre-corrected tables of the `table` method.
 
+use crate::gradient_opacity::GradientOpacity;
 use crate::{Error, Result};
 
 /// Entries in the transfer-function table uploaded to the GPU (and used by the CPU).
@@ -22,6 +23,8 @@ pub struct TransferFunction {
     points: Vec<ControlPoint>,
     /// Raw voxel values mapped to x = 0 and x = 1; values outside are clamped.
     pub window: [f64; 2],
+    /// A factor of the opacity by gradient magnitude (`crate::gradient_opacity`).
+    pub gradient_opacity: Option<GradientOpacity>,
 }
 
 impl TransferFunction {
@@ -53,7 +56,11 @@ impl TransferFunction {
                 "the value window must be finite with start < end, got {window:?}"
             )));
         }
-        Ok(TransferFunction { points, window })
+        Ok(TransferFunction {
+            points,
+            window,
+            gradient_opacity: None,
+        })
     }
 
     /// Parses `x:r,g,b,a;x:r,g,b,a;...` (x across the window, channels in [0, 1]).

@@ -74,6 +74,8 @@ pub struct Keywords {
     pub window: Option<[f64; 2]>,
     /// The transfer function.
     pub tf: Option<Transfer>,
+    /// Gradient-magnitude opacity: (magnitude, factor) points.
+    pub gradient_opacity: Option<Vec<[f32; 2]>>,
     /// Image (width, height).
     pub size: Option<[u32; 2]>,
     /// The scene file's `[camera]` keys.
@@ -140,7 +142,10 @@ impl Keywords {
                 memory_budget: self.memory_budget.clone(),
                 ..Default::default()
             },
-            transfer: self.tf.as_ref().map(transfer).unwrap_or_default(),
+            transfer: TransferSection {
+                gradient_opacity: self.gradient_opacity.clone(),
+                ..self.tf.as_ref().map(transfer).unwrap_or_default()
+            },
             camera,
             sampling: SamplingSection {
                 oversample: self.oversample,

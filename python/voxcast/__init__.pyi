@@ -66,6 +66,9 @@ class _Scene(TypedDict):
     #: ParaView preset file, or an (M, 5) array of x, r, g, b, a (x across the
     #: window in [0, 1], a the opacity per voxel length).
     tf: NotRequired[Union[str, _Path, npt.ArrayLike]]
+    #: Opacity times a factor in [0, 1] of the gradient magnitude (raw values
+    #: per world unit): (magnitude, factor) points, linear between them.
+    gradient_opacity: NotRequired[Sequence[Sequence[float]]]
     #: _Image (width, height) [512, 512].
     size: NotRequired[Sequence[int]]
     camera: NotRequired[_Camera]

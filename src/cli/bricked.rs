@@ -179,7 +179,7 @@ fn cpu_partition(
         max_side: MAX_DIM,
         max_bytes,
     };
-    let ghost = Partition::ghost(settings.lighting.is_some());
+    let ghost = Partition::ghost(settings.needs_gradient());
     Ok(Partition::new(grid.dims, ghost, limits, &bytes)?)
 }
 

@@ -7,6 +7,7 @@ use std::path::PathBuf;
 use anyhow::{bail, Context, Result};
 use clap::Args;
 
+use voxcast::gradient_opacity::GradientOpacity;
 use voxcast::scene_file::{
     CameraSection, ClipSection, Defaults, LightingSection, MemoryBudget, SamplingSection,
     SceneFile, TransferSection, VolumeSection,
@@ -52,6 +53,11 @@ pub struct SceneArgs {
     /// Which preset of a ParaView file holding several.
     #[arg(long, value_name = "NAME")]
     paraview_name: Option<String>,
+    /// Gradient-magnitude opacity: `m:f;...`, the opacity times factor f in
+    /// [0, 1] at gradient magnitude m (raw values per world unit), linear
+    /// between points.
+    #[arg(long, value_name = "POINTS")]
+    gradient_opacity: Option<String>,
     /// Raw values mapped to the transfer function's ends (default: the data's range).
     #[arg(long, value_name = "LO,HI", allow_hyphen_values = true)]
     window: Option<String>,
@@ -219,6 +225,9 @@ impl SceneArgs {
                 points: self.tf.clone().filter(|t| t.contains(':')),
                 paraview: self.paraview.clone(),
                 paraview_name: self.paraview_name.clone(),
+                gradient_opacity: (self.gradient_opacity.as_deref())
+                    .map(|text| GradientOpacity::parse(text).map(|g| g.points().to_vec()))
+                    .transpose()?,
                 ..TransferSection::default()
             },
             camera: CameraSection {

@@ -166,6 +166,7 @@ impl Spec {
             bricked: false,
             blend: scene.sampling.blend,
             clip: scene.sampling.cutaway.is_active(),
+            gradient_opacity: scene.transfer.gradient_opacity.is_some(),
         }
     }
 }

@@ -5,6 +5,7 @@
 
 use super::real::{Real, V3};
 use crate::correction::{composite, Correction, Scheme, MAX_OVERSAMPLE};
+use crate::gradient_opacity::{factor_of, MAX_GRADIENT_POINTS};
 use crate::params::RaycastParams;
 use crate::scene::{Blend, CROP_MARGIN, MAX_CLIP_PLANES};
 use crate::skip::{ClearCells, LEAP_MARGIN};
@@ -44,6 +45,9 @@ pub struct Params<R> {
     pub crop_hi: V3<R>,
     pub clip_planes: [[R; 4]; MAX_CLIP_PLANES],
     pub plane_count: usize,
+    pub gradient_scale: R,
+    pub gradient_points: [[R; 2]; MAX_GRADIENT_POINTS],
+    pub gradient_point_count: usize,
 }
 
 impl<R: Real> Params<R> {
@@ -82,6 +86,9 @@ impl<R: Real> Params<R> {
             crop_hi: V3::of(p.crop_hi),
             clip_planes: p.clip_planes.map(|plane| plane.map(R::of)),
             plane_count: p.plane_count as usize,
+            gradient_scale: R::of(p.gradient_scale),
+            gradient_points: p.gradient_points.map(|q| [R::of(q[0]), R::of(q[1])]),
+            gradient_point_count: p.gradient_point_count as usize,
         }
     }
 }
@@ -110,6 +117,8 @@ pub struct Spec {
     pub blend: Blend,
     /// CLIP: samples outside the crop box or a clipping plane are dropped.
     pub clip: bool,
+    /// GRADIENT_OPACITY: opacity times a factor of the gradient magnitude.
+    pub gradient_opacity: bool,
 }
 
 /// The order in which the CPU evaluates the shader's arithmetic.
@@ -397,9 +406,9 @@ impl<R: Real> Raycaster<'_, R> {
         std::array::from_fn(|c| self.lerp(lo[c], hi[c], f))
     }
 
-    /// Blinn-Phong with a headlight, the normal by central differences (LIGHTING).
-    fn shade(&self, rgb: V3<R>, v: V3<R>, dir: V3<R>, reads: &mut Reads) -> V3<R> {
-        let p = &self.params;
+    /// The value gradient at voxel coordinates `v` by central differences
+    /// one voxel apart, per world unit (LIGHTING, GRADIENT_OPACITY).
+    fn gradient(&self, v: V3<R>, reads: &mut Reads) -> V3<R> {
         let (one, zero) = (R::one(), R::zero());
         let (ex, ey, ez) = (
             V3::new(one, zero, zero),
@@ -407,7 +416,7 @@ impl<R: Real> Raycaster<'_, R> {
             V3::new(zero, zero, one),
         );
         let mut around = Cell::none(); // the gradient's reads, apart from the ray's cell
-        let mut g = V3::new(
+        let g = V3::new(
             self.sample_volume(v + ex, &mut around, reads)
                 - self.sample_volume(v - ex, &mut around, reads),
             self.sample_volume(v + ey, &mut around, reads)
@@ -415,7 +424,20 @@ impl<R: Real> Raycaster<'_, R> {
             self.sample_volume(v + ez, &mut around, reads)
                 - self.sample_volume(v - ez, &mut around, reads),
         );
-        g = g * p.inv_spacing;
+        g * self.params.inv_spacing
+    }
+
+    /// The opacity factor of gradient `g` (GRADIENT_OPACITY).
+    fn gradient_factor(&self, g: V3<R>) -> R {
+        let p = &self.params;
+        let m = g.dot(g).sqrt() * p.gradient_scale;
+        factor_of(&p.gradient_points[..p.gradient_point_count], m)
+    }
+
+    /// Blinn-Phong with a headlight, the normal the gradient `g` (LIGHTING).
+    fn shade(&self, rgb: V3<R>, g: V3<R>, dir: V3<R>) -> V3<R> {
+        let p = &self.params;
+        let one = R::one();
         let length2 = g.dot(g);
         if length2 == R::zero() {
             return rgb;
@@ -515,11 +537,28 @@ impl<R: Real> Raycaster<'_, R> {
     /// A sample classified at v, shaded with LIGHTING (transparent samples
     /// composite nothing: they skip their gradient).
     fn lit(&self, rgba: [R; 4], v: V3<R>, dir: V3<R>, reads: &mut Reads) -> [R; 4] {
-        if self.spec.lighting && rgba[3] > R::zero() {
-            let lit = self.shade(rgb(&rgba), v, dir, reads);
-            return [lit.x, lit.y, lit.z, rgba[3]];
+        let mut rgba = rgba;
+        if (self.spec.lighting || self.spec.gradient_opacity) && rgba[3] > R::zero() {
+            let g = self.gradient(v, reads);
+            if self.spec.gradient_opacity {
+                rgba[3] = rgba[3] * self.gradient_factor(g);
+            }
+            if self.spec.lighting {
+                let lit = self.shade(rgb(&rgba), g, dir);
+                rgba = [lit.x, lit.y, lit.z, rgba[3]];
+            }
         }
         rgba
+    }
+
+    /// The opacity of table coordinate `x` at `v`: the table's, times the
+    /// gradient's factor with GRADIENT_OPACITY (what `lit` leaves in alpha).
+    fn opacity_at(&self, x: R, v: V3<R>, cache: &mut RayCache<R>) -> R {
+        let mut a = self.classify_at(x, cache)[3];
+        if self.spec.gradient_opacity && a > R::zero() {
+            a = a * self.gradient_factor(self.gradient(v, &mut cache.reads));
+        }
+        a
     }
 
     /// The classified (and, with LIGHTING, shaded) sample number j along the
@@ -973,8 +1012,7 @@ impl<R: Real> Raycaster<'_, R> {
                                     let value =
                                         self.sample_volume(v, &mut cache.cell, &mut cache.reads);
                                     segment_x[s] = self.table_coordinate(value);
-                                    segment_alpha[s] =
-                                        self.classify_at(segment_x[s], &mut cache)[3];
+                                    segment_alpha[s] = self.opacity_at(segment_x[s], v, &mut cache);
                                 }
                             }
                         } else {

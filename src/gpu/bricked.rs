@@ -206,7 +206,7 @@ impl BrickedScene {
         regions: usize,
     ) -> Result<Self> {
         let limits = brick_limits(gpu, scene, budget)?;
-        let ghost = Partition::ghost(scene.lighting.is_some());
+        let ghost = Partition::ghost(scene.needs_gradient());
         let bytes = |size| brick_bytes(gpu, scene, source, size);
         let dims = source.grid().dims;
         let partition = Partition::in_regions(dims, ghost, limits, &bytes, regions)?;

@@ -252,6 +252,7 @@ fn variants() -> Vec<RaycastVariant> {
                 blend: crate::scene::Blend::Composite,
                 depth: !skip_empty && i == 0, // DEPTH is unbricked
                 clip: i == 1,
+                gradient_opacity: i == 2,
             });
         }
     }
@@ -270,6 +271,7 @@ fn variants() -> Vec<RaycastVariant> {
             blend,
             depth: false,
             clip: false,
+            gradient_opacity: false,
             ..all[0]
         });
     }

@@ -83,6 +83,8 @@ pub fn variant_of(settings: &Settings, voxel_type: VoxelType) -> RaycastVariant 
         blend: sampling.blend,
         depth: false,
         clip: sampling.cutaway.is_active(),
+        // Composited samples only (the projections refuse it).
+        gradient_opacity: settings.transfer.gradient_opacity.is_some(),
     }
 }
 

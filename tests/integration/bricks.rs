@@ -19,7 +19,7 @@ const BRICKED_BOUND: f64 = 1e-6;
 /// A partition of `scene`'s volume into at least `bricks` bricks.
 fn partition(scene: &Scene, bricks: usize) -> Partition {
     let v = &scene.volume;
-    let ghost = Partition::ghost(scene.lighting.is_some());
+    let ghost = Partition::ghost(scene.settings().needs_gradient());
     let total: u64 = v.dims().iter().map(|&d| d as u64).product();
     // The budget halves until the bricks (with their ghosts) are enough.
     let mut max_bytes = 2 * total;
@@ -37,7 +37,8 @@ fn partition(scene: &Scene, bricks: usize) -> Partition {
     }
 }
 
-/// Every method, N in {1, 5, 16}, both projections, lighting on and off.
+/// Every method, N in {1, 5, 16}, both projections, lighting on and off;
+/// and gradient opacity (its gradient needs the second ghost voxel too).
 fn cases(base: &Scene) -> Vec<(String, Scene)> {
     let mut cases = Vec::new();
     for correction in Correction::ALL {
@@ -57,6 +58,13 @@ fn cases(base: &Scene) -> Vec<(String, Scene)> {
                 }
             }
         }
+    }
+    for correction in [Correction::Pow, Correction::Table, Correction::Polyfit] {
+        let mut scene = base.clone();
+        scene.sampling.correction = correction;
+        scene.sampling.oversample = 5;
+        scene.transfer.gradient_opacity = Some(crate::gradient_opacity::ramp(&scene.volume));
+        cases.push((format!("{correction} x5 gradient opacity"), scene));
     }
     cases
 }

@@ -18,6 +18,7 @@ mod examples;
 mod extremes;
 mod fuzz_corpus;
 mod gpu_matches_cpu;
+mod gradient_opacity;
 mod nrrd;
 mod orbit;
 mod projections;
