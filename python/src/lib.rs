@@ -65,8 +65,27 @@ fn render_by_default<'py>(
     arrays::image(py, image)
 }
 
-/// Renders `volume` with the default Renderer (or, with backend="cpu" or
-/// "cpu-f64", on the CPU reference without opening a device).
+/// Renders `volume`, an array of shape (Z, Y, X) (x fastest) and dtype
+/// uint8, uint16, int8, int16 or float32, with the default Renderer (with
+/// backend="cpu" or "cpu-f64", on the CPU reference, opening no device).
+/// Returns an (H, W, 4) float32 array, top row first: the colour over the
+/// background (premultiplied with the default black one) and the opacity.
+///
+/// The keywords are the scene file's keys; unset ones keep its defaults:
+/// spacing (x, y, z) = (1, 1, 1); window (lo, hi) = the data's range;
+/// tf = "ramp" (a preset, "x:r,g,b,a;..." points, a ParaView preset file,
+/// or an (M, 5) array of x, r, g, b, a); gradient_opacity = None
+/// ((magnitude, factor) points); size (width, height) = (512, 512);
+/// camera = a dict of [camera] keys (projection, azimuth, elevation,
+/// distance, eye, target, up, fov, view_height, background); oversample
+/// = 5; correction = "polyfit"; termination = 0.99; lighting = False (True
+/// or a dict of ambient, diffuse, specular, shininess); jitter = None (True
+/// or a seed); skip_empty = True; interpolation = "exact"; blend =
+/// "composite"; crop = (x0, x1, y0, y1, z0, z1); clip = [(nx, ny, nz, d),
+/// ...]; memory_budget = None (bytes or "256MiB": bricks); backend = "gpu".
+///
+/// Raises ValueError for bad arguments and voxels, RuntimeError for the
+/// device (no Vulkan driver or device, validation errors).
 #[pyfunction]
 #[pyo3(signature = (volume, **kwargs))]
 fn render<'py>(
