@@ -442,6 +442,19 @@ float opacity_at(float x, vec3 v) {
     return a;
 }
 
+// The colour of table coordinate x at v, shaded with LIGHTING: the compact
+// segments' compositing pass, whose opacity `opacity_at` gave (so the
+// gradient is taken again only to shade, never for the factor).
+vec3 colour_at(float x, vec3 v, vec3 dir) {
+    vec4 rgba = classify_at(x);
+#if LIGHTING
+    if (rgba.a > 0.0) {
+        rgba.rgb = shade(rgba.rgb, gradient(v), dir);
+    }
+#endif
+    return rgba.rgb;
+}
+
 // The classified (and, with LIGHTING, shaded) sample number j along the ray,
 // which last read `cell`.
 vec4 sample_ray(Ray ray, float t_start, int j, inout Cell cell) {
@@ -723,7 +736,7 @@ vec4 march(Ray ray, uvec2 pixel, vec4 before, inout uint samples) {
                     vec3 rgb = vec3(0.0);
                     if (s < count) {
                         vec3 v = sample_position(ray, span.x, k * n + s);
-                        rgb = lit(classify_at(segment_x[s]), v, ray.dir).rgb;
+                        rgb = colour_at(segment_x[s], v, ray.dir);
                     }
 #else
                     vec3 rgb = segment[s].rgb;

@@ -551,6 +551,17 @@ impl<R: Real> Raycaster<'_, R> {
         rgba
     }
 
+    /// The colour of table coordinate `x` at `v`, shaded with LIGHTING: the
+    /// compact segments' compositing pass, whose opacity `opacity_at` gave
+    /// (the gradient is taken again only to shade, never for the factor).
+    fn colour_at(&self, x: R, v: V3<R>, dir: V3<R>, cache: &mut RayCache<R>) -> V3<R> {
+        let rgba = self.classify_at(x, cache);
+        if self.spec.lighting && rgba[3] > R::zero() {
+            return self.shade(rgb(&rgba), self.gradient(v, &mut cache.reads), dir);
+        }
+        rgb(&rgba)
+    }
+
     /// The opacity of table coordinate `x` at `v`: the table's, times the
     /// gradient's factor with GRADIENT_OPACITY (what `lit` leaves in alpha).
     fn opacity_at(&self, x: R, v: V3<R>, cache: &mut RayCache<R>) -> R {
@@ -1033,8 +1044,7 @@ impl<R: Real> Raycaster<'_, R> {
                             // Classified (and shaded) again from the same coordinate.
                             true if s < count => {
                                 let v = self.sample_position(ray, t_enter, k * n + s);
-                                let rgba = self.classify_at(segment_x[s], &mut cache);
-                                rgb(&self.lit(rgba, v, ray.dir, &mut cache.reads))
+                                self.colour_at(segment_x[s], v, ray.dir, &mut cache)
                             }
                             true => V3::new(R::zero(), R::zero(), R::zero()),
                             false => rgb(&segment[s]),

@@ -404,10 +404,21 @@ fn compact_segments_give_the_same_image() {
     let bound = bounds::gpu_against_cpu(&gpu);
     let mut failures = Vec::new();
     for correction in Correction::ALL.into_iter().filter(|c| c.is_per_segment()) {
-        for (n, lighting) in [(2, false), (5, true), (16, false)] {
+        let cases = [
+            (2, false, false),
+            (5, true, false),
+            (16, false, false),
+            (5, false, true),
+            (5, true, true),
+        ];
+        for (n, lighting, gradient) in cases {
             let mut scene = common::scene(VoxelType::U8, Projection::Perspective, n, correction);
             scene.lighting = lighting.then(voxcast::Lighting::default);
-            let label = format!("{correction} N={n} lighting={lighting}");
+            if gradient {
+                let ramp = crate::gradient_opacity::ramp(&scene.volume);
+                scene.transfer.gradient_opacity = Some(ramp);
+            }
+            let label = format!("{correction} N={n} lighting={lighting} gradient={gradient}");
             let frame = |compact| {
                 let tuning = gpu::raycast::Tuning {
                     compact_segments: Some(compact),
