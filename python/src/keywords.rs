@@ -6,25 +6,13 @@
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList, PyTuple};
 use serde::Deserialize;
+use voxcast::cpu::Backend;
 use voxcast::scene_file::{
     CameraSection, ClipSection, LightingSection, MemoryBudget, SamplingSection, SceneFile,
     TransferSection, VolumeSection,
 };
 
 use crate::errors::bad_argument;
-
-/// Where a frame is computed.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum Backend {
-    /// The Vulkan compute shader.
-    #[default]
-    Gpu,
-    /// The CPU reference in f32.
-    Cpu,
-    /// The CPU reference in f64.
-    CpuF64,
-}
 
 /// `tf=`: a preset name, a points string, a ParaView preset file, or rows
 /// of (x, r, g, b, a).

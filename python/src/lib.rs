@@ -16,8 +16,9 @@ use voxcast::volume::{marschner_lobb_as, read_volume, RawLayout};
 use voxcast::VoxelType;
 
 use errors::OrRaise;
-use keywords::{Backend, Keywords};
+use keywords::Keywords;
 use renderer::Renderer;
+use voxcast::cpu::Backend;
 
 /// `value` (any serde type: a report, a device) as Python dicts and lists.
 fn to_dict(py: Python<'_>, value: &impl serde::Serialize) -> PyResult<Py<PyAny>> {

@@ -7,13 +7,14 @@ use std::sync::Mutex;
 use pyo3::exceptions::PyRuntimeError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
+use voxcast::cpu::Backend;
 use voxcast::gpu::bricked::{needs_bricks, BrickedScene};
 use voxcast::gpu::{DeviceSelector, Gpu, GpuOptions, Validation};
 use voxcast::report::{self, Tolerance};
 use voxcast::{cpu, Image, Scene};
 
 use crate::errors::{bad_argument, to_python, OrRaise};
-use crate::keywords::{Backend, Keywords};
+use crate::keywords::Keywords;
 use crate::prepared::PreparedScenes;
 use crate::{arrays, scene};
 

@@ -23,10 +23,11 @@ use std::process::ExitCode;
 use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
-use clap::{Parser, Subcommand, ValueEnum};
+use clap::{Parser, Subcommand};
 use serde_json::json;
 
 use scene_args::SceneArgs;
+use voxcast::cpu::Backend;
 use voxcast::gpu::{self, DeviceSelector, Gpu, GpuOptions};
 use voxcast::{cpu, report, Scene};
 
@@ -54,17 +55,6 @@ enum Command {
     Scaling(scaling::ScalingArgs),
     /// Prove voxcast on this device: GPU against CPU, goldens, extremes, study, scaling.
     Check(check::CheckArgs),
-}
-
-/// Where a frame is computed.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-enum Backend {
-    /// The Vulkan compute shader.
-    Gpu,
-    /// The CPU reference in f32.
-    Cpu,
-    /// The CPU reference in f64.
-    CpuF64,
 }
 
 /// The device `--device` asks for: an index, or part of a name.

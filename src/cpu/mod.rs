@@ -6,6 +6,20 @@ pub mod real;
 
 use rayon::prelude::*;
 
+/// Where a frame is computed: the command line's `--backend`, the Python
+/// package's `backend=` (both spelled gpu, cpu, cpu-f64).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Backend {
+    /// The Vulkan compute shader.
+    #[default]
+    Gpu,
+    /// The CPU reference in f32.
+    Cpu,
+    /// The CPU reference in f64.
+    CpuF64,
+}
+
 use crate::camera::Projection;
 use crate::image::Image;
 use crate::params::RaycastParams;
