@@ -165,3 +165,10 @@ void composite(inout vec3 color, inout float alpha, vec3 sample_color, float sam
     color += weight * sample_color;
     alpha += weight;
 }
+
+// `composite` of a colour already premultiplied by its opacity (an interval's).
+void composite_premultiplied(inout vec3 color, inout float alpha, vec3 premultiplied, float a) {
+    float rest = 1.0 - alpha;
+    color += rest * premultiplied;
+    alpha += rest * a;
+}

@@ -11,6 +11,9 @@
 //                      that are read need a format qualifier, a compile-time token;
 //   PER_SEGMENT        1: the correction is one factor per voxel segment,
 //                      SEGMENT_FACTOR (a function of correction.glsl);
+//   PREINTEGRATED      1: pre-integration: the intervals between samples
+//                      composite their entries of the interval table
+//                      (binding 10, src/preintegration.rs), not the samples;
 //   SAMPLE_CORRECTION  where defined: the per-sample correction's function;
 //   LIGHTING           1: gradient-based Blinn-Phong shading with a headlight;
 //   JITTER             1: a seeded per-pixel offset of the ray start;
@@ -123,6 +126,12 @@ layout(set = 0, binding = 5, r8ui) uniform readonly uimage3D empty_space;
 // The clear-cell bits (src/skip/clear_cells.rs): 4x4x2 cells to a word, a bit set
 // where a segment whose unit sample lies in the cell composites nothing.
 layout(set = 0, binding = 6, r32ui) uniform readonly uimage3D clear_cells;
+#endif
+#if PREINTEGRATED
+// The interval table (src/preintegration.rs): texel (front, back) holds the
+// premultiplied colour and the opacity of an interval of one sample step
+// along which the table coordinate runs from entry front to entry back.
+layout(set = 0, binding = 10, rgba32f) uniform readonly image2D interval_table;
 #endif
 #if DEPTH
 #if BRICKED || defined(PROJECTION)
@@ -468,6 +477,64 @@ vec4 sample_ray(Ray ray, float t_start, int j, inout Cell cell) {
     return lit(classify(sample_volume(v, cell)), v, ray.dir);
 }
 
+#if PREINTEGRATED
+// The interval from table coordinate `front` to `back`, bilinear between the
+// table's entries: premultiplied colour and opacity for one sample step.
+vec4 interval_at(float front, float back) {
+    int last = int(params.tf_last) - 1;
+    int i = min(int(front), last);
+    int j = min(int(back), last);
+    float fi = front - float(i);
+    float fj = back - float(j);
+    vec4 c00 = imageLoad(interval_table, ivec2(i, j));
+    vec4 c10 = imageLoad(interval_table, ivec2(i + 1, j));
+    vec4 c01 = imageLoad(interval_table, ivec2(i, j + 1));
+    vec4 c11 = imageLoad(interval_table, ivec2(i + 1, j + 1));
+    vec4 lo = c00 + fi * (c10 - c00);
+    vec4 hi = c01 + fi * (c11 - c01);
+    return lo + fj * (hi - lo);
+}
+
+// Composites the interval from table coordinate `front` to `back` that
+// starts at sample j_front and is `length` sample steps long (1 but for the
+// ray's last). A shorter interval keeps its entry's extinction per length
+// (exact for the linear run of values the table assumes) and its mean
+// colour. With LIGHTING and GRADIENT_OPACITY the gradient at its midpoint
+// shades it and scales its opacity per voxel length, as `pow` scales a
+// sample's: exact where the opacity is constant along the interval.
+void composite_interval(inout vec3 color, inout float alpha, Ray ray, float t_start, int j_front,
+                        float front, float back, float length) {
+    vec4 interval = interval_at(front, back);
+    float a = interval.a;
+    if (a <= 0.0) {
+        return; // transparent: composites nothing
+    }
+    vec3 rgb = interval.rgb; // premultiplied
+    float b = a;
+    float inv_n = 1.0 / float(OVERSAMPLE);
+#if LIGHTING || GRADIENT_OPACITY
+    precise vec3 mid = ray.origin + (t_start + (float(j_front) + 0.5 * length) * params.sample_step) * ray.dir;
+    vec3 g = gradient(voxel_of(mid));
+#endif
+#if GRADIENT_OPACITY
+    float unit = 1.0 - pow(1.0 - a, float(OVERSAMPLE));
+    b = 1.0 - pow(1.0 - gradient_factor(g) * unit, length * inv_n);
+#else
+    if (length < 1.0) {
+        b = 1.0 - pow(1.0 - a, length);
+    }
+#endif
+#if LIGHTING
+    rgb = shade(rgb / a, g, ray.dir) * b;
+#else
+    if (b != a) {
+        rgb *= b / a;
+    }
+#endif
+    composite_premultiplied(color, alpha, rgb, b);
+}
+#endif
+
 // The cell (its lowest voxel) of the sample at voxel coordinates v: the
 // 2x2x2 voxels sample_volume reads. The leap tests the brick grid and the
 // clear-cell bits at the cell of each segment's unit sample, and a segment
@@ -551,6 +618,16 @@ ivec2 segment_layout(vec2 span) {
     precise float last_samples = (unit_length - float(segments - 1)) * float(n);
     return ivec2(segments, min(n, int(last_samples) + 1));
 }
+
+#if PREINTEGRATED
+// The length in sample steps, in [0, 1], of the interval from the ray's last
+// sample to its exit (see `segment_layout`).
+float exit_length(vec2 span, int segments, int last_count) {
+    precise float unit_length = (span.y - span.x) * params.inv_unit_step;
+    precise float past_last = (unit_length - float(segments - 1)) * float(OVERSAMPLE) - float(last_count - 1);
+    return clamp(past_last, 0.0, 1.0);
+}
+#endif
 
 #if BRICKED
 // Whether the unit sample of segment k has passed `plane` along `axis`: its
@@ -665,6 +742,12 @@ vec4 march(Ray ray, uvec2 pixel, vec4 before, inout uint samples) {
 #endif
         Cell cell; // the cell the ray's samples last read
         cell.index = NO_CELL;
+#if PREINTEGRATED
+        // The last sample taken (-1: none yet) and its table coordinate: the
+        // front of the next interval.
+        int front_sample = -1;
+        float front_x = 0.0;
+#endif
         while (k < end) {
 #if SKIP_EMPTY
             while (k < end) {
@@ -745,6 +828,58 @@ vec4 march(Ray ray, uvec2 pixel, vec4 before, inout uint samples) {
 #if DEPTH
                     take_depth(alpha, span.x + float(k * n + s) * params.sample_step);
 #endif
+                }
+            }
+#elif PREINTEGRATED
+            {
+                // Segment k composites the intervals that end at its samples:
+                // from the sample before its first (the last of segment k - 1,
+                // carried over, or read again after a leap and at a pass's
+                // first segment) and on between its own; the ray's last
+                // segment also the one from its last sample to the exit, over
+                // its true length. With CLIP an interval composites where its
+                // back end is kept (as a sample stands for the step after it
+                // in the other methods, an interval for the step before).
+                int j = k * n;
+                if (k > 0 && front_sample != j - 1) {
+                    front_x = table_coordinate(sample_volume(sample_position(ray, span.x, j - 1), cell));
+                }
+                [[unroll]] for (int s = 0; s < n; ++s) {
+                    if (s < count) {
+                        vec3 p = sample_point(ray, span.x, j + s);
+                        vec3 v = voxel_of(p);
+                        float back_x = table_coordinate(sample_volume(v, cell));
+                        bool composited = j + s > 0;
+#if CLIP
+                        composited = composited && kept(p, v);
+#endif
+                        if (composited) {
+                            composite_interval(color, alpha, ray, span.x, j + s - 1, front_x, back_x, 1.0);
+#if DEPTH
+                            take_depth(alpha, span.x + float(j + s) * params.sample_step);
+#endif
+                        }
+                        front_x = back_x;
+                    }
+                }
+                front_sample = j + count - 1;
+                if (k == segments - 1) {
+                    float tail = exit_length(span, segments, last_count);
+                    if (tail > 0.0) {
+                        precise vec3 p = ray.origin + span.y * ray.dir;
+                        vec3 v = voxel_of(p);
+                        float back_x = table_coordinate(sample_volume(v, cell));
+                        bool composited = true;
+#if CLIP
+                        composited = kept(p, v);
+#endif
+                        if (composited) {
+                            composite_interval(color, alpha, ray, span.x, front_sample, front_x, back_x, tail);
+#if DEPTH
+                            take_depth(alpha, span.y);
+#endif
+                        }
+                    }
                 }
             }
 #else

@@ -24,9 +24,14 @@
 //! - `pow-target`: one `p` per segment aimed at the pow correction's segment
 //!   transmittance `(prod (1 - a_s))^(1/N)` (one pow per segment instead of N),
 //!   so a segment with a transparent unit sample does not vanish.
+//! - `preintegrated`: Engel, Kraus and Ertl. Not a correction of samples: each
+//!   interval between two samples composites its opacity and colour from a
+//!   table over its (front, back) values, integrated on the host for
+//!   intervals of d0/N (`crate::preintegration`).
 //!
-//! At N = 1 every correction is the identity: no arithmetic is applied, so all
-//! of them give the `none` image bit for bit.
+//! At N = 1 every correction of samples is the identity: no arithmetic is
+//! applied, so all of them give the `none` image bit for bit. `preintegrated`
+//! composites intervals, not samples, at every N.
 //!
 //! A new correction is its Rust function here, its GLSL function in
 //! `shaders/correction.glsl` (per sample: `float f(float a, float inv_n)`;
@@ -66,6 +71,10 @@ pub enum Scheme<R> {
     /// (`TransferFunction::corrected_table`); samples composite the table's
     /// opacity as it is.
     Baked,
+    /// Each interval between consecutive samples composites the entry of
+    /// its (front, back) table coordinates in the pre-integrated table
+    /// (`crate::preintegration::IntervalTable`), not the samples themselves.
+    Preintegrated,
     /// Each sample's opacity `a` becomes `cpu(a, 1 / N)` (GLSL: `glsl(a, inv_n)`).
     PerSample {
         /// The CPU reference's function.
@@ -218,6 +227,13 @@ corrections! {
             exact: false,
         },
     },
+    /// Engel, Kraus and Ertl: each interval between samples from a table
+    /// pre-integrated over its front and back values.
+    Preintegrated => Method {
+        name: "preintegrated",
+        summary: "each interval between samples from a table pre-integrated over its front and back values",
+        scheme: Scheme::Preintegrated,
+    },
 }
 
 impl Correction {
@@ -236,7 +252,10 @@ impl Correction {
     pub fn target(self) -> Option<Target> {
         match self.method::<f32>().scheme {
             Scheme::PerSegment { target, .. } => Some(target),
-            Scheme::Uncorrected | Scheme::Baked | Scheme::PerSample { .. } => None,
+            Scheme::Uncorrected
+            | Scheme::Baked
+            | Scheme::Preintegrated
+            | Scheme::PerSample { .. } => None,
         }
     }
 
@@ -254,6 +273,18 @@ impl Correction {
     /// Whether the method's opacities are baked into the transfer-function table.
     pub fn is_baked(self) -> bool {
         matches!(self.method::<f32>().scheme, Scheme::Baked)
+    }
+
+    /// Whether the method composites pre-integrated intervals between
+    /// samples (`crate::preintegration`) rather than the samples.
+    pub fn is_preintegrated(self) -> bool {
+        matches!(self.method::<f32>().scheme, Scheme::Preintegrated)
+    }
+
+    /// Whether N = 1 gives the `none` image bit for bit (every correction of
+    /// samples; not pre-integration, which composites intervals).
+    pub fn is_identity_at_unit_sampling(self) -> bool {
+        !self.is_preintegrated()
     }
 
     /// The per-segment methods, in `ALL`'s order.
@@ -290,7 +321,9 @@ impl serde::Serialize for Correction {
 pub fn segment_factor<R: Real>(correction: Correction, a: &[R], inv_n: R) -> R {
     match correction.method::<R>().scheme {
         Scheme::PerSegment { cpu, .. } => cpu(a, inv_n),
-        Scheme::Uncorrected | Scheme::Baked | Scheme::PerSample { .. } => R::one(),
+        Scheme::Uncorrected | Scheme::Baked | Scheme::Preintegrated | Scheme::PerSample { .. } => {
+            R::one()
+        }
     }
 }
 
@@ -509,6 +542,18 @@ pub fn composite<R: Real>(color: &mut V3<R>, alpha: &mut R, sample_color: V3<R>,
     let weight = (R::one() - *alpha) * sample_alpha;
     *color = *color + sample_color * weight;
     *alpha = *alpha + weight;
+}
+
+/// `composite` of a colour already premultiplied by its opacity (an interval's).
+pub fn composite_premultiplied<R: Real>(
+    color: &mut V3<R>,
+    alpha: &mut R,
+    premultiplied: V3<R>,
+    a: R,
+) {
+    let rest = R::one() - *alpha;
+    *color = *color + premultiplied * rest;
+    *alpha = *alpha + rest * a;
 }
 
 /// GLSL's `clamp(x, 0.0, 1.0)`: `min(max(x, 0), 1)`, so +inf gives 1.

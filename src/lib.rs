@@ -22,6 +22,7 @@ pub mod metrics;
 pub mod params;
 pub mod paraview;
 pub mod partition;
+pub mod preintegration;
 pub mod report;
 pub mod scene;
 pub mod scene_file;

@@ -13,8 +13,9 @@
 //! - **Ghosts.** A segment's samples lie less than one voxel from its unit
 //!   sample on every axis (a segment is one unit step d0, the smallest
 //!   spacing), so they read the cells next to the unit sample's: a brick
-//!   holds one more voxel on every side of its cells, and lighting's central
-//!   differences one more (`Partition::ghost`), clamped to the volume.
+//!   holds one more voxel on every side of its cells, lighting's central
+//!   differences one more and pre-integration's intervals one more
+//!   (`Partition::ghost`), clamped to the volume.
 //! - **Order.** Along a ray the cells of the unit samples are monotone in k
 //!   on every axis (each step of `sample_position` rounds monotonically), so
 //!   the segments a brick owns are one run of k, and the k-d tree orders the
@@ -105,10 +106,13 @@ pub struct Partition {
 
 impl Partition {
     /// The ghost voxels a brick needs on every side: 1 for a segment's
-    /// samples, and 1 more for the gradient's central differences
-    /// (`Settings::needs_gradient`: lighting, gradient opacity).
-    pub fn ghost(gradient: bool) -> u32 {
-        1 + gradient as u32
+    /// samples, 1 more for the gradient's central differences
+    /// (`Settings::needs_gradient`: lighting, gradient opacity), and 1 more
+    /// for pre-integration's intervals, which reach back to the sample
+    /// before a segment's first (a whole voxel at N = 1, where rounding may
+    /// put it two cells back; `crate::skip::Reach::Intervals`).
+    pub fn ghost(gradient: bool, intervals: bool) -> u32 {
+        1 + gradient as u32 + intervals as u32
     }
 
     /// Splits the cells of a `dims` volume by a k-d partition, the longest

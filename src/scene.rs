@@ -3,6 +3,7 @@
 
 use crate::camera::{Camera, Projection};
 use crate::correction::{Correction, MAX_OVERSAMPLE, MAX_OVERSAMPLE_PER_SAMPLE};
+use crate::preintegration::IntervalTable;
 use crate::transfer::TransferFunction;
 use crate::volume::{marschner_lobb, Volume};
 use crate::{Error, Result};
@@ -296,6 +297,11 @@ impl Scene {
         table(&self.transfer, &self.sampling)
     }
 
+    /// The interval table the renderers use (`Settings::interval_table`).
+    pub fn interval_table(&self) -> Option<IntervalTable> {
+        interval_table(&self.transfer, &self.sampling)
+    }
+
     /// Everything but the volume.
     pub fn settings(&self) -> Settings {
         Settings {
@@ -367,6 +373,12 @@ impl Settings {
     pub fn table(&self) -> Vec<[f32; 4]> {
         table(&self.transfer, &self.sampling)
     }
+
+    /// The pre-integrated interval table of the transfer function for N,
+    /// where the correction is `preintegrated`.
+    pub fn interval_table(&self) -> Option<IntervalTable> {
+        interval_table(&self.transfer, &self.sampling)
+    }
 }
 
 /// Checks a scene's camera, sampling and lighting.
@@ -421,6 +433,14 @@ fn validate(camera: &Camera, s: &Sampling, lighting: Option<&Lighting>) -> Resul
         )));
     }
     Ok(())
+}
+
+/// The interval table of `transfer` for `sampling`, where it pre-integrates.
+fn interval_table(transfer: &TransferFunction, sampling: &Sampling) -> Option<IntervalTable> {
+    sampling
+        .correction
+        .is_preintegrated()
+        .then(|| IntervalTable::new(&transfer.table(), sampling.oversample))
 }
 
 /// The table of `transfer` for `sampling`: pre-corrected for a method baked

@@ -263,6 +263,7 @@ impl RaycastVariant {
             ("DEPTH", flag(self.depth)),
             ("CLIP", flag(self.clip)),
             ("GRADIENT_OPACITY", flag(self.gradient_opacity)),
+            ("PREINTEGRATED", flag(self.correction.is_preintegrated())),
         ];
         // A projection's function and mode (see `PROJECTION` in
         // shaders/raycast.comp).
@@ -277,7 +278,9 @@ impl RaycastVariant {
             defines.push(("PROJECTION_MODE", mode.to_string()));
         }
         match self.correction.method::<f32>().scheme {
-            Scheme::Uncorrected | Scheme::Baked => defines.push(("PER_SEGMENT", flag(false))),
+            Scheme::Uncorrected | Scheme::Baked | Scheme::Preintegrated => {
+                defines.push(("PER_SEGMENT", flag(false)))
+            }
             Scheme::PerSample { glsl, .. } => {
                 defines.push(("PER_SEGMENT", flag(false)));
                 defines.push(("SAMPLE_CORRECTION", glsl.to_string()));
@@ -645,7 +648,11 @@ pub(crate) mod tests {
             let has = |name: &str| found.functions.iter().any(|f| f == name);
             match correction.method::<f32>().scheme {
                 Scheme::Uncorrected | Scheme::Baked => {
-                    assert!(!has("pow_correct") && !has("quadratic_root"), "{found:?}")
+                    assert!(!has("pow_correct") && !has("quadratic_root"), "{found:?}");
+                    assert!(!has("composite_interval"), "{found:?}")
+                }
+                Scheme::Preintegrated => {
+                    assert!(has("composite_interval"), "{correction}: {found:?}")
                 }
                 Scheme::PerSample { glsl, .. } | Scheme::PerSegment { glsl, .. } => {
                     assert!(has(glsl), "{correction}: no {glsl} in {found:?}")

@@ -179,7 +179,10 @@ fn cpu_partition(
         max_side: MAX_DIM,
         max_bytes,
     };
-    let ghost = Partition::ghost(settings.needs_gradient());
+    let ghost = Partition::ghost(
+        settings.needs_gradient(),
+        settings.sampling.correction.is_preintegrated(),
+    );
     Ok(Partition::new(grid.dims, ghost, limits, &bytes)?)
 }
 

@@ -50,6 +50,8 @@ pub struct Bound<R> {
     spec: Spec,
     volume: Vec<R>,
     table: Vec<[R; 4]>,
+    /// The interval table's entries (none but for `preintegrated`).
+    intervals: Vec<[R; 4]>,
     /// The empty-space grid's distances (none without `skip_empty`).
     empty_space: Vec<u8>,
     /// The clear-cell bits (none without `skip_empty`).
@@ -81,6 +83,7 @@ impl<R: Real> Bound<R> {
             spec: Spec::of(&scene.settings()),
             volume: voxels.map_normalised(0..voxels.len(), R::of),
             table: table.iter().map(|e| e.map(R::of)).collect(),
+            intervals: intervals_of(&scene.settings()),
             empty_space,
             clear_cells,
             size: constants.image_size,
@@ -100,6 +103,7 @@ impl<R: Real> Bound<R> {
             arithmetic,
             volume: &self.volume,
             table: &self.table,
+            intervals: &self.intervals,
             empty_space: &self.empty_space,
             clear_cells: self.clear_cells.as_ref(),
         }
@@ -134,6 +138,7 @@ impl<R: Real> Bound<R> {
             },
             volume: values.map_normalised(0..values.len(), R::of),
             table: table.iter().map(|e| e.map(R::of)).collect(),
+            intervals: intervals_of(scene),
             empty_space,
             clear_cells,
             size: constants.image_size,
@@ -163,6 +168,13 @@ impl<R: Real> Bound<R> {
             caster.march_counted(ray, pixel)
         })
     }
+}
+
+/// The interval table's entries in precision R, where `scene` pre-integrates.
+fn intervals_of<R: Real>(scene: &Settings) -> Vec<[R; 4]> {
+    scene.interval_table().map_or(Vec::new(), |t| {
+        t.entries().iter().map(|e| e.map(R::of)).collect()
+    })
 }
 
 impl Spec {

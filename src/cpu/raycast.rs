@@ -4,7 +4,7 @@
 //! evaluates some of them in another order a Vulkan device may legally use.
 
 use super::real::{Real, V3};
-use crate::correction::{composite, Correction, Scheme, MAX_OVERSAMPLE};
+use crate::correction::{composite, composite_premultiplied, Correction, Scheme, MAX_OVERSAMPLE};
 use crate::gradient_opacity::{factor_of, MAX_GRADIENT_POINTS};
 use crate::params::RaycastParams;
 use crate::scene::{Blend, CROP_MARGIN, MAX_CLIP_PLANES};
@@ -137,14 +137,17 @@ pub enum Arithmetic {
 }
 
 /// What a pipeline binds: constants, the volume (normalised values, x
-/// fastest), the transfer-function table and (SKIP_EMPTY) the empty-space
-/// grid (`crate::skip::bricks::EmptySpace::distances`) and the clear-cell bits.
+/// fastest), the transfer-function table, (PREINTEGRATED) the interval
+/// table (`crate::preintegration::IntervalTable::entries`) and (SKIP_EMPTY)
+/// the empty-space grid (`crate::skip::bricks::EmptySpace::distances`) and
+/// the clear-cell bits.
 pub struct Raycaster<'a, R> {
     pub params: Params<R>,
     pub spec: Spec,
     pub arithmetic: Arithmetic,
     pub volume: &'a [R],
     pub table: &'a [[R; 4]],
+    pub intervals: &'a [[R; 4]],
     pub empty_space: &'a [u8],
     pub clear_cells: Option<&'a ClearCells>,
 }
@@ -154,6 +157,7 @@ pub struct Raycaster<'a, R> {
 #[derive(Debug, Clone, Copy)]
 pub struct SegmentLayout<R> {
     pub t_enter: R,
+    pub t_exit: R,
     pub segments: usize,
     pub last_count: usize,
 }
@@ -585,6 +589,81 @@ impl<R: Real> Raycaster<'_, R> {
         self.lit(rgba, v, ray.dir, &mut cache.reads)
     }
 
+    /// The interval from table coordinate `front` to `back`, bilinear
+    /// between the interval table's entries (PREINTEGRATED).
+    fn interval_at(&self, front: R, back: R) -> [R; 4] {
+        let p = &self.params;
+        let last = p.tf_last.trunc_i32() - 1;
+        let i = front.trunc_i32().min(last);
+        let j = back.trunc_i32().min(last);
+        let fi = front - R::of_int(i as i64);
+        let fj = back - R::of_int(j as i64);
+        let size = last as usize + 2;
+        let at = |i: i32, j: i32| self.intervals[j as usize * size + i as usize];
+        let (c00, c10, c01, c11) = (at(i, j), at(i + 1, j), at(i, j + 1), at(i + 1, j + 1));
+        std::array::from_fn(|c| {
+            let lo = self.lerp(c00[c], c10[c], fi);
+            let hi = self.lerp(c01[c], c11[c], fi);
+            self.lerp(lo, hi, fj)
+        })
+    }
+
+    /// Composites the interval `([front, back], j_front, length)`: from
+    /// table coordinate `front` to `back`, starting at sample `j_front`,
+    /// `length` sample steps long (the shader's `composite_interval`).
+    fn composite_interval(
+        &self,
+        (color, alpha): (&mut V3<R>, &mut R),
+        ray: &Ray<R>,
+        t_start: R,
+        ([front, back], j_front, length): ([R; 2], usize, R),
+        reads: &mut Reads,
+    ) {
+        let interval = self.interval_at(front, back);
+        let a = interval[3];
+        if a <= R::zero() {
+            return; // transparent: composites nothing
+        }
+        let one = R::one();
+        let mut premultiplied = rgb(&interval);
+        let mut b = a;
+        let n = R::of_int(self.spec.oversample as i64);
+        let inv_n = one / n;
+        let mut g = V3::new(R::zero(), R::zero(), R::zero());
+        if self.spec.lighting || self.spec.gradient_opacity {
+            let steps = R::of_int(j_front as i64) + R::of(0.5) * length;
+            let mid = ray.origin + ray.dir * (t_start + steps * self.params.sample_step);
+            g = self.gradient(self.voxel_of(mid), reads);
+        }
+        if self.spec.gradient_opacity {
+            let unit = one - (one - a).powf(n);
+            b = one - (one - self.gradient_factor(g) * unit).powf(length * inv_n);
+        } else if length < one {
+            b = one - (one - a).powf(length);
+        }
+        if self.spec.lighting {
+            let mean = V3::new(
+                self.divide(premultiplied.x, a),
+                self.divide(premultiplied.y, a),
+                self.divide(premultiplied.z, a),
+            );
+            premultiplied = self.shade(mean, g, ray.dir) * b;
+        } else if b != a {
+            premultiplied = premultiplied * self.divide(b, a);
+        }
+        composite_premultiplied(color, alpha, premultiplied, b);
+    }
+
+    /// The length in sample steps, in [0, 1], of the interval from the ray's
+    /// last sample to its exit (PREINTEGRATED; see `layout_between`).
+    fn exit_length(&self, t_enter: R, t_exit: R, segments: usize, last_count: usize) -> R {
+        let unit_length = (t_exit - t_enter) * self.params.inv_unit_step;
+        let n = R::of_int(self.spec.oversample as i64);
+        let past_last =
+            (unit_length - R::of_int(segments as i64 - 1)) * n - R::of_int(last_count as i64 - 1);
+        clamp(past_last, R::zero(), R::one())
+    }
+
     /// The cell (its lowest voxel) of the sample at voxel coordinates `v`:
     /// the 2x2x2 voxels `sample_volume` reads (the shader's `cell_of`).
     fn cell_of(&self, v: V3<R>) -> [i32; 3] {
@@ -676,6 +755,7 @@ impl<R: Real> Raycaster<'_, R> {
         let last_count = n.min(last_samples.trunc_i32() as usize + 1);
         Some(SegmentLayout {
             t_enter,
+            t_exit,
             segments,
             last_count,
         })
@@ -950,6 +1030,7 @@ impl<R: Real> Raycaster<'_, R> {
         }
         if let Some(SegmentLayout {
             t_enter,
+            t_exit,
             segments,
             last_count,
         }) = self.segment_layout(ray, pixel)
@@ -975,6 +1056,10 @@ impl<R: Real> Raycaster<'_, R> {
                 let (first, last) = self.kept_segments(ray, t_enter, segments);
                 (k, end) = (k.max(first), end.min(last));
             }
+            // PREINTEGRATED: the last sample taken (None: none yet) and its
+            // table coordinate, the front of the next interval.
+            let mut front_sample: Option<usize> = None;
+            let mut front_x = R::zero();
             while k < end {
                 if self.spec.skip_empty {
                     // Leap over empty segments (their samples would all be transparent).
@@ -1053,6 +1138,59 @@ impl<R: Real> Raycaster<'_, R> {
                         observe(alpha);
                         let j = R::of_int((k * n + s) as i64);
                         take_depth(alpha, t_enter + j * self.params.sample_step);
+                    }
+                } else if let Scheme::Preintegrated = scheme {
+                    // Segment k composites the intervals that end at its
+                    // samples, from the sample before its first on, and the
+                    // ray's last segment the one to the exit (the shader's
+                    // comment says why).
+                    let j = k * n;
+                    if k > 0 && front_sample != Some(j - 1) {
+                        let v = self.sample_position(ray, t_enter, j - 1);
+                        let value = self.sample_volume(v, &mut cache.cell, &mut cache.reads);
+                        front_x = self.table_coordinate(value);
+                    }
+                    for s in 0..count {
+                        let pos = self.sample_point(ray, t_enter, j + s);
+                        let v = self.voxel_of(pos);
+                        let value = self.sample_volume(v, &mut cache.cell, &mut cache.reads);
+                        let back_x = self.table_coordinate(value);
+                        if j + s > 0 && (!self.spec.clip || self.kept(pos, v)) {
+                            let interval = ([front_x, back_x], j + s - 1, R::one());
+                            self.composite_interval(
+                                (&mut color, &mut alpha),
+                                ray,
+                                t_enter,
+                                interval,
+                                &mut cache.reads,
+                            );
+                            observe(alpha);
+                            let t = t_enter + R::of_int((j + s) as i64) * self.params.sample_step;
+                            take_depth(alpha, t);
+                        }
+                        front_x = back_x;
+                    }
+                    front_sample = Some(j + count - 1);
+                    if k == segments - 1 {
+                        let tail = self.exit_length(t_enter, t_exit, segments, last_count);
+                        if tail > R::zero() {
+                            let pos = ray.origin + ray.dir * t_exit;
+                            let v = self.voxel_of(pos);
+                            let value = self.sample_volume(v, &mut cache.cell, &mut cache.reads);
+                            let back_x = self.table_coordinate(value);
+                            if !self.spec.clip || self.kept(pos, v) {
+                                let interval = ([front_x, back_x], j + count - 1, tail);
+                                self.composite_interval(
+                                    (&mut color, &mut alpha),
+                                    ray,
+                                    t_enter,
+                                    interval,
+                                    &mut cache.reads,
+                                );
+                                observe(alpha);
+                                take_depth(alpha, t_exit);
+                            }
+                        }
                     }
                 } else {
                     for s in 0..count {

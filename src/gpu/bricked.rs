@@ -101,8 +101,15 @@ pub fn bricked_variant(gpu: &Gpu, scene: &Settings, source: &dyn VolumeSource) -
 pub fn brick_limits(gpu: &Gpu, scene: &Settings, budget: Option<u64>) -> Result<BrickLimits> {
     let limits = &gpu.info().limits;
     let size = [scene.camera.width, scene.camera.height];
+    // Each table entry is 16 bytes (RGBA32F); a pre-integrating scene's
+    // interval table has the table's length squared.
+    let entries = scene.table().len() as u64;
+    let intervals = match scene.sampling.correction.is_preintegrated() {
+        true => entries * entries,
+        false => 0,
+    };
     let fixed = target_bytes(size, std::mem::size_of::<RaycastParams>() as u64)
-        + scene.table().len() as u64 * 16;
+        + (entries + intervals) * 16;
     let max_bytes = match budget {
         None => limits.max_memory_allocation_size,
         Some(budget) => budget.checked_sub(fixed).filter(|&b| b > 0).ok_or_else(|| {
@@ -206,7 +213,10 @@ impl BrickedScene {
         regions: usize,
     ) -> Result<Self> {
         let limits = brick_limits(gpu, scene, budget)?;
-        let ghost = Partition::ghost(scene.needs_gradient());
+        let ghost = Partition::ghost(
+            scene.needs_gradient(),
+            scene.sampling.correction.is_preintegrated(),
+        );
         let bytes = |size| brick_bytes(gpu, scene, source, size);
         let dims = source.grid().dims;
         let partition = Partition::in_regions(dims, ghost, limits, &bytes, regions)?;
@@ -242,7 +252,7 @@ impl BrickedScene {
         let pipeline =
             gpu.raycast_pipeline(&spirv, &spec, tuning.workgroup, variant.interpolation)?;
         let table_entries = scene.table();
-        let table = gpu.upload_table(&table_entries)?;
+        let table = gpu.upload_tables(&table_entries, scene.interval_table().as_ref())?;
         let order = partition.visibility_order(&params, scene.camera.projection);
         let size = [scene.camera.width, scene.camera.height];
         let fixed =

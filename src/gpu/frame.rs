@@ -11,7 +11,7 @@ use vk::{AccessFlags as A, ImageLayout as L, PipelineStageFlags as S};
 use super::commands::{barrier, Commands, Timestamps};
 use super::context::Context;
 use super::pipeline::{
-    Binding, Pipeline, CLEAR_CELLS, DEPTHS, EMPTY_SPACE, OUTPUT, SAMPLE_COUNTS, TABLE,
+    Binding, Pipeline, CLEAR_CELLS, DEPTHS, EMPTY_SPACE, INTERVALS, OUTPUT, SAMPLE_COUNTS, TABLE,
     TILE_PUSH_BYTES, UNIFORMS, VOLUME, VOLUME_SAMPLER, VOLUME_TEXTURE,
 };
 use super::resources::{Buffer, Image, Sampler, DEVICE, READBACK, UNIFORM};
@@ -45,15 +45,17 @@ impl VolumeImage {
     }
 }
 
-/// A transfer-function table on the device (binding 1).
+/// A transfer-function table on the device (binding 1) and, for
+/// pre-integration, its interval table (binding 10).
 pub struct TableImage {
     pub(super) image: Image,
+    pub(super) intervals: Option<Image>,
 }
 
 impl TableImage {
-    /// Device memory the image occupies.
+    /// Device memory the images occupy.
     pub fn device_bytes(&self) -> u64 {
-        self.image.device_bytes
+        self.image.device_bytes + self.intervals.as_ref().map_or(0, |i| i.device_bytes)
     }
     /// Number of entries.
     pub fn len(&self) -> usize {
@@ -513,6 +515,10 @@ pub(crate) fn render(
         inputs
             .clear_cells
             .map_or(vk::ImageView::null(), |c| c.image.view),
+        table
+            .intervals
+            .as_ref()
+            .map_or(vk::ImageView::null(), |i| i.view),
     ];
     let sampler = match pipeline.interpolation {
         Interpolation::Exact => None,
@@ -610,7 +616,7 @@ pub(crate) fn render(
     }
 
     let inputs_bytes = volume.image.device_bytes
-        + table.image.device_bytes
+        + table.device_bytes()
         + inputs.empty_space.map_or(0, |e| e.device_bytes())
         + inputs.clear_cells.map_or(0, |c| c.device_bytes());
     // A pass before the last reads nothing back.
@@ -862,7 +868,7 @@ fn bind(
     ctx: &Context,
     commands: &Commands,
     pipeline: &Pipeline,
-    (views, sampler): ([vk::ImageView; 5], Option<vk::Sampler>),
+    (views, sampler): ([vk::ImageView; 6], Option<vk::Sampler>),
     t: &Targets,
     (offset, range, depth): (u64, u64, bool),
 ) -> Result<vk::DescriptorSet> {
@@ -889,7 +895,9 @@ fn bind(
     // Bindings 5 and 6 only where there is an empty-space grid and clear-cell
     // bits: pipelines without SKIP_EMPTY do not use them, and need not have
     // them written.
-    for (binding, i) in [(&EMPTY_SPACE, 3), (&CLEAR_CELLS, 4)] {
+    // Binding 10 only where there is an interval table: only PREINTEGRATED
+    // pipelines use it.
+    for (binding, i) in [(&EMPTY_SPACE, 3), (&CLEAR_CELLS, 4), (&INTERVALS, 5)] {
         if views[i] != vk::ImageView::null() {
             writes.push(write(binding).image_info(&images[i]));
         }

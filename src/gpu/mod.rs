@@ -35,6 +35,7 @@ use std::sync::{Arc, Mutex};
 
 use ash::vk;
 
+use crate::preintegration::IntervalTable;
 use crate::scene::Interpolation;
 use crate::volume::VoxelType;
 use crate::{Error, Result};
@@ -322,6 +323,16 @@ impl Gpu {
 
     /// Uploads a transfer-function table (at least 2 RGBA entries) as a 1D RGBA32F image.
     pub fn upload_table(&self, table: &[[f32; 4]]) -> Result<TableImage> {
+        self.upload_tables(table, None)
+    }
+
+    /// `upload_table`, with the interval table of a pre-integrating scene
+    /// (`Scene::interval_table`) as a 2D RGBA32F image beside it.
+    pub fn upload_tables(
+        &self,
+        table: &[[f32; 4]],
+        intervals: Option<&IntervalTable>,
+    ) -> Result<TableImage> {
         if table.len() < 2 {
             return Err(Error::input(format!(
                 "a table needs at least 2 entries, got {}",
@@ -345,7 +356,29 @@ impl Gpu {
         let bytes = bytemuck::cast_slice(table);
         let ty = vk::ImageType::TYPE_1D;
         let image = self.upload_image(ty, format, extent, bytes, "table", NO_MORE_USAGE)?;
-        Ok(TableImage { image })
+        let intervals = match intervals {
+            None => None,
+            Some(t) => {
+                let max = self.ctx.limits.max_image_dimension2_d;
+                let side = u32::try_from(t.size()).unwrap_or(u32::MAX);
+                if side > max {
+                    return Err(Error::Unsupported(format!(
+                        "an interval table of {side}x{side} entries exceeds maxImageDimension2D {max}"
+                    )));
+                }
+                let extent = vk::Extent3D {
+                    width: side,
+                    height: side,
+                    depth: 1,
+                };
+                let format = const { pipeline::INTERVALS.fixed_format() };
+                let bytes = bytemuck::cast_slice(t.entries());
+                let ty = vk::ImageType::TYPE_2D;
+                let what = "interval table";
+                Some(self.upload_image(ty, format, extent, bytes, what, NO_MORE_USAGE)?)
+            }
+        };
+        Ok(TableImage { image, intervals })
     }
 
     /// An image of `bytes`, a storage image and a transfer destination, and

@@ -221,9 +221,23 @@ pub(crate) const DEPTHS: Binding = Binding {
     holds: "each pixel's depth, an f32 per pixel, row-major (+inf: never reached)",
 };
 
+pub(crate) const INTERVALS: Binding = Binding {
+    number: 10,
+    resource: Resource::StorageImage {
+        dim: vk::ImageViewType::TYPE_2D,
+        texels: Texels::Fixed {
+            glsl: "rgba32f",
+            format: vk::Format::R32G32B32A32_SFLOAT,
+        },
+        access: Access::Read,
+    },
+    only_with: Some("PREINTEGRATED"),
+    holds: "the pre-integrated interval table, RGBA per (front, back) entry pair",
+};
+
 /// The ray caster's interface (shaders/raycast.comp; src/gpu/testdata/probe.comp
 /// declares bindings 0 to 4 alike).
-pub(crate) const RAYCAST_BINDINGS: [Binding; 10] = [
+pub(crate) const RAYCAST_BINDINGS: [Binding; 11] = [
     VOLUME,
     TABLE,
     OUTPUT,
@@ -234,6 +248,7 @@ pub(crate) const RAYCAST_BINDINGS: [Binding; 10] = [
     VOLUME_TEXTURE,
     VOLUME_SAMPLER,
     DEPTHS,
+    INTERVALS,
 ];
 
 pub(crate) const KERNEL_INPUT: Binding = Binding {

@@ -61,11 +61,13 @@ pub fn variant(scene: &Scene) -> RaycastVariant {
 /// The module `settings` need over a volume of `voxel_type`.
 pub fn variant_of(settings: &Settings, voxel_type: VoxelType) -> RaycastVariant {
     let sampling = &settings.sampling;
-    // At N = 1 every correction is the identity (bit for bit, tested): the
-    // `none` module does the same work without a per-segment method's
-    // bookkeeping (measured 1.7x the frame time of `none` at x1).
+    // At N = 1 every correction of samples is the identity (bit for bit,
+    // tested): the `none` module does the same work without a per-segment
+    // method's bookkeeping (measured 1.7x the frame time of `none` at x1).
+    // Pre-integration composites intervals at every N.
+    let identity = sampling.correction.is_identity_at_unit_sampling();
     let correction = match sampling.oversample {
-        1 => Correction::None,
+        1 if identity => Correction::None,
         _ => sampling.correction,
     };
     RaycastVariant {
@@ -416,7 +418,7 @@ impl PreparedScene {
                 gpu.upload_volume_as(dims, voxel_type, &bytes, variant.interpolation)?;
             drop(bytes);
             let table_entries = scene.table();
-            let table = gpu.upload_table(&table_entries)?;
+            let table = gpu.upload_tables(&table_entries, scene.interval_table().as_ref())?;
             times.upload_ms = lap(&mut clock);
             let skipping = match variant.skip_empty {
                 true => {
@@ -498,7 +500,7 @@ impl PreparedScene {
         }
         let mut params = RaycastParams::new(scene)?;
         let table_entries = scene.table();
-        let table = gpu.upload_table(&table_entries)?;
+        let table = gpu.upload_tables(&table_entries, scene.interval_table().as_ref())?;
         if let Some(s) = &mut self.skipping {
             s.update(gpu, scene, &table_entries, &mut params, rebuild)?;
         }

@@ -21,7 +21,8 @@
 //! look-up below widens for. Under the paper's target (`for_correction`) a
 //! segment whose unit sample is transparent composites nothing, so there a
 //! brick covers only its own cells' voxels, bB ..= bB + B (more bricks are
-//! empty).
+//! empty); pre-integration's intervals reach two cells (`Reach::Intervals`),
+//! so there it covers bB - 2 ..= bB + B + 2.
 //!
 //! A brick is empty when every transfer-function table entry that a value in
 //! its range can touch (with a margin for rounding) has opacity exactly 0:
@@ -32,6 +33,7 @@
 
 use rayon::prelude::*;
 
+use super::Reach;
 use crate::correction::Correction;
 use crate::params::RaycastParams;
 use crate::volume::Volume;
@@ -84,7 +86,7 @@ impl BrickRanges {
         brick_size: u32,
         correction: Correction,
     ) -> Result<Self> {
-        let margin = if correction.has_unit_target() { 0 } else { 1 };
+        let margin = Reach::for_correction(correction).cells();
         Self::with_margin(volume, brick_size, margin)
     }
 

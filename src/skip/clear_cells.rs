@@ -17,6 +17,12 @@
 //! - The other corrections composite every sample, and a segment's samples
 //!   lie in its unit sample's cell or in the next one over on each axis
 //!   (src/skip/bricks.rs): the samples of the cell and of the 26 around it must.
+//! - Pre-integration composites the intervals that end at a segment's
+//!   samples, from the sample before its first, 1/N voxel back (a whole one
+//!   at N = 1, where rounding may put it two cells back): every sample within
+//!   two cells must. The values along the ray between two such samples
+//!   then all classify to opacity 0 (the reconstruction is continuous), so
+//!   the interval between them looks up only transparent entries.
 //!
 //! Either way the skipped samples would have composited opacity 0 exactly,
 //! so the image is bit for bit the one without skipping; only the sample
@@ -68,14 +74,29 @@ pub enum Reach {
     /// every sample of a segment whose unit sample lies in the cell, for the
     /// corrections that composite each sample.
     Neighbourhood,
+    /// The samples within two cells (124 around it): every interval a
+    /// pre-integrated segment composites.
+    Intervals,
 }
 
 impl Reach {
     /// The reach a ray caster with `correction` needs.
     pub fn for_correction(correction: Correction) -> Self {
-        match correction.has_unit_target() {
-            true => Reach::Cell,
-            false => Reach::Neighbourhood,
+        if correction.is_preintegrated() {
+            Reach::Intervals
+        } else if correction.has_unit_target() {
+            Reach::Cell
+        } else {
+            Reach::Neighbourhood
+        }
+    }
+
+    /// How many cells around a cell it reaches on every axis.
+    pub fn cells(self) -> usize {
+        match self {
+            Reach::Cell => 0,
+            Reach::Neighbourhood => 1,
+            Reach::Intervals => 2,
         }
     }
 }
@@ -93,10 +114,7 @@ impl ClearCells {
         let cells = cell_dims.map(|c| c as usize);
         let dims = word_dims(cell_dims);
         let [wx, wy, _] = dims.map(|d| d as usize);
-        let r = match reach {
-            Reach::Cell => 0,
-            Reach::Neighbourhood => 1,
-        };
+        let r = reach.cells();
         let voxels = volume.voxels();
         // A voxel slice's table entries (`OpaqueEntries::entry`; a table has
         // far fewer than 2^31) and the largest magnitude of its values.
@@ -135,23 +153,26 @@ impl ClearCells {
         // Clear within r cells along x and y too (positions past the
         // volume's faces clamp into its border cells, so the cells next to a
         // border cell are only those inside).
-        let within_slice = |own: Vec<bool>| -> Vec<bool> {
-            if r == 0 {
-                return own;
-            }
+        let within_slice = |mut own: Vec<bool>| -> Vec<bool> {
             let (cx, cy) = (cells[0], cells[1]);
-            let along_x: Vec<bool> = (0..cx * cy)
-                .map(|i| {
-                    let x = i % cx;
-                    own[i] && (x == 0 || own[i - 1]) && (x + 1 == cx || own[i + 1])
-                })
-                .collect();
-            (0..cx * cy)
-                .map(|i| {
-                    let y = i / cx;
-                    along_x[i] && (y == 0 || along_x[i - cx]) && (y + 1 == cy || along_x[i + cx])
-                })
-                .collect()
+            // Clear within one more cell, r times.
+            for _ in 0..r {
+                let along_x: Vec<bool> = (0..cx * cy)
+                    .map(|i| {
+                        let x = i % cx;
+                        own[i] && (x == 0 || own[i - 1]) && (x + 1 == cx || own[i + 1])
+                    })
+                    .collect();
+                own = (0..cx * cy)
+                    .map(|i| {
+                        let y = i / cx;
+                        along_x[i]
+                            && (y == 0 || along_x[i - cx])
+                            && (y + 1 == cy || along_x[i + cx])
+                    })
+                    .collect();
+            }
+            own
         };
         let mut words = vec![0u32; dims.iter().map(|&d| d as usize).product()];
         // Slabs of SLAB_WORDS words along z per task, so that the slices
@@ -261,15 +282,14 @@ mod tests {
     fn a_cell_is_clear_unless_a_corner_within_reach_classifies_opaque() {
         for (hot, reach) in [[3, 2, 2], [0, 0, 0], [6, 5, 4], [4, 4, 1]]
             .into_iter()
-            .flat_map(|hot| [(hot, Reach::Cell), (hot, Reach::Neighbourhood)])
+            .flat_map(|hot| {
+                [Reach::Cell, Reach::Neighbourhood, Reach::Intervals].map(|reach| (hot, reach))
+            })
         {
             let cells = clear_cells_around(hot, reach);
             // Cells with the voxel as a corner: c in hot - 1 ..= hot per axis;
-            // their neighbours: c in hot - 2 ..= hot + 1.
-            let (below, above) = match reach {
-                Reach::Cell => (1, 0),
-                Reach::Neighbourhood => (2, 1),
-            };
+            // those within r cells of them: c in hot - 1 - r ..= hot + r.
+            let (below, above) = (1 + reach.cells() as u32, reach.cells() as u32);
             assert_eq!(cells.dims(), [2, 2, 2]);
             let mut not_clear = 0;
             for z in 0..4 {

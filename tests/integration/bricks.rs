@@ -19,7 +19,10 @@ const BRICKED_BOUND: f64 = 1e-6;
 /// A partition of `scene`'s volume into at least `bricks` bricks.
 fn partition(scene: &Scene, bricks: usize) -> Partition {
     let v = &scene.volume;
-    let ghost = Partition::ghost(scene.settings().needs_gradient());
+    let ghost = Partition::ghost(
+        scene.settings().needs_gradient(),
+        scene.sampling.correction.is_preintegrated(),
+    );
     let total: u64 = v.dims().iter().map(|&d| d as u64).product();
     // The budget halves until the bricks (with their ghosts) are enough.
     let mut max_bytes = 2 * total;

@@ -11,8 +11,9 @@ use voxcast::{cpu, gpu, Correction, Projection, Sampling, VoxelType};
 /// ill-conditioned), 0 at N = 2 and 16. The bound leaves 2x over the worst.
 const EXACT_OPACITY: f64 = 1e-6;
 
-/// N = 1: every correction is the identity, so every image is the `none` image,
-/// bit for bit, on the CPU and on the GPU.
+/// N = 1: every correction of samples is the identity, so every image is
+/// the `none` image, bit for bit, on the CPU and on the GPU (pre-integration
+/// composites intervals, not samples: `preintegrated_differs_from_none_at_n1`).
 #[test]
 fn at_n1_every_correction_gives_the_none_image() {
     let gpu = common::gpu();
@@ -21,7 +22,10 @@ fn at_n1_every_correction_gives_the_none_image() {
         let cpu_none = cpu::render::<f32>(&none).unwrap().image;
         let cpu64_none = cpu::render::<f64>(&none).unwrap().image;
         let gpu_none = gpu::raycast::render(&gpu, &none).unwrap().image;
-        for correction in Correction::ALL {
+        let identities = Correction::ALL
+            .into_iter()
+            .filter(|c| c.is_identity_at_unit_sampling());
+        for correction in identities {
             let scene = common::scene(VoxelType::F32, projection, 1, correction);
             assert_eq!(
                 cpu::render::<f32>(&scene).unwrap().image,

@@ -337,12 +337,22 @@ fn opaque_volume_and_transfer_function_with_opacity_one() {
         &[1, 2, 16, 64],
     );
     for (scene, frame) in frames {
+        let (correction, n) = (scene.sampling.correction, scene.sampling.oversample);
         for (p, &samples) in frame.image.pixels.iter().zip(&frame.sample_counts) {
-            if samples > 0 {
+            if correction.is_preintegrated() {
+                // The first interval is opaque: the ray stops after the segment
+                // of its second sample (the second segment at N = 1). A ray of
+                // one sample composites only the interval to its exit, which
+                // may be of length 0.
+                if samples > 1 {
+                    assert_eq!(p[3], 1.0, "{correction}");
+                }
+                assert!(samples <= n.max(2), "{correction} x{n}: {samples}");
+            } else if samples > 0 {
                 // The first sample is opaque: every method composites opacity 1
                 // there (pow: 1 - 0^(1/N) = 1) and the ray stops after its segment.
-                assert_eq!(p[3], 1.0, "{}", scene.sampling.correction);
-                assert!(samples <= scene.sampling.oversample);
+                assert_eq!(p[3], 1.0, "{correction}");
+                assert!(samples <= n);
             }
         }
     }

@@ -51,10 +51,12 @@ fn every_correction_factor_projection_and_voxel_type() {
                     // volumes, methods without transcendentals or divisions in the
                     // compositing path match bit for bit (UNORM volumes differ in the
                     // last bit of the conversion to float: the CPU divides by 255 or
-                    // 65535, lavapipe need not).
+                    // 65535, lavapipe need not). At N = 1 so does every correction
+                    // of samples; pre-integration's last interval takes a pow there.
                     if lavapipe {
+                        let unit = n == 1 && correction.is_identity_at_unit_sampling();
                         let exact_path =
-                            matches!(correction, Correction::None | Correction::Table) || n == 1;
+                            matches!(correction, Correction::None | Correction::Table) || unit;
                         let bit_exact = exact_path && voxel_type == VoxelType::F32;
                         if bit_exact && diff.max() != 0.0 {
                             failures.push(format!("{label}: expected bit-exact, got {diff:?}"));

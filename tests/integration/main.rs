@@ -21,6 +21,7 @@ mod gpu_matches_cpu;
 mod gradient_opacity;
 mod nrrd;
 mod orbit;
+mod preintegration;
 mod projections;
 mod properties;
 mod python;

@@ -45,15 +45,19 @@ fn pipelines_hold_only_what_their_scene_uses() {
             // Lighting alone brings the gradient's six extra volume reads and
             // the specular pow; jitter alone brings the hash. Every method
             // reads the volume at one call site (the leap reads the
-            // clear-cell bits, not the volume), and skips with clear cells.
-            let reads = 1 + if lighting { 6 } else { 0 };
+            // clear-cell bits, not the volume), and skips with clear cells;
+            // pre-integration at three: the samples, the sample before a
+            // segment after a leap, and the ray's exit.
+            let sites = if correction.is_preintegrated() { 3 } else { 1 };
+            let reads = sites + if lighting { 6 } else { 0 };
             assert_eq!(found.volume_samples, reads, "{correction} {found:?}");
             assert!(has(&found, "clear_cell"), "{correction} {found:?}");
             assert_eq!(has(&found, "shade"), lighting);
             assert_eq!(has(&found, "jitter_offset"), jitter);
-            // Only pow and pow-target need transcendentals.
+            // Only pow, pow-target and pre-integration (the pow of the
+            // ray's last, shorter interval) need transcendentals.
             let needed = match correction {
-                Correction::Pow => 1,
+                Correction::Pow | Correction::Preintegrated => 1,
                 Correction::PowTarget => 2, // pow and exp2
                 _ => 0,
             } + lighting as usize;
