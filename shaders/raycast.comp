@@ -495,43 +495,48 @@ vec4 interval_at(float front, float back) {
     return lo + fj * (hi - lo);
 }
 
-// Composites the interval from table coordinate `front` to `back` that
-// starts at sample j_front and is `length` sample steps long (1 but for the
-// ray's last). A shorter interval keeps its entry's extinction per length
-// (exact for the linear run of values the table assumes) and its mean
-// colour. With LIGHTING and GRADIENT_OPACITY the gradient at its midpoint
-// shades it and scales its opacity per voxel length, as `pow` scales a
-// sample's: exact where the opacity is constant along the interval.
+// Composites, times `weight` (1, or 0 for an interval that composites
+// nothing: a multiplication, not a branch, which lavapipe would run anyway),
+// the interval from table coordinate `front` to `back` that starts at sample
+// j_front and is `length` sample steps long (1 but for the ray's last). A
+// shorter interval keeps its entry's extinction per length (exact for the
+// linear run of values the table assumes) and its mean colour. With
+// LIGHTING and GRADIENT_OPACITY the gradient at its midpoint shades it and
+// scales its opacity per voxel length, as `pow` scales a sample's: exact
+// where the opacity is constant along the interval.
 void composite_interval(inout vec3 color, inout float alpha, Ray ray, float t_start, int j_front,
-                        float front, float back, float length) {
+                        float front, float back, float length, float weight) {
     vec4 interval = interval_at(front, back);
-    float a = interval.a;
-    if (a <= 0.0) {
-        return; // transparent: composites nothing
-    }
     vec3 rgb = interval.rgb; // premultiplied
-    float b = a;
-    float inv_n = 1.0 / float(OVERSAMPLE);
+    float a = interval.a;
 #if LIGHTING || GRADIENT_OPACITY
-    precise vec3 mid = ray.origin + (t_start + (float(j_front) + 0.5 * length) * params.sample_step) * ray.dir;
-    vec3 g = gradient(voxel_of(mid));
-#endif
+    if (a > 0.0) { // transparent intervals composite nothing: skip their gradient
+        precise vec3 mid = ray.origin + (t_start + (float(j_front) + 0.5 * length) * params.sample_step) * ray.dir;
+        vec3 g = gradient(voxel_of(mid));
+        float b = a;
 #if GRADIENT_OPACITY
-    float unit = 1.0 - pow(1.0 - a, float(OVERSAMPLE));
-    b = 1.0 - pow(1.0 - gradient_factor(g) * unit, length * inv_n);
+        float unit = 1.0 - pow(1.0 - a, float(OVERSAMPLE));
+        b = 1.0 - pow(1.0 - gradient_factor(g) * unit, length * (1.0 / float(OVERSAMPLE)));
 #else
-    if (length < 1.0) {
-        b = 1.0 - pow(1.0 - a, length);
-    }
+        if (length < 1.0) {
+            b = 1.0 - pow(1.0 - a, length);
+        }
 #endif
 #if LIGHTING
-    rgb = shade(rgb / a, g, ray.dir) * b;
+        rgb = shade(rgb / a, g, ray.dir) * b;
 #else
-    if (b != a) {
         rgb *= b / a;
+#endif
+        a = b;
+    }
+#else
+    if (length < 1.0 && a > 0.0) { // the ray's last interval (folded away for the others)
+        float b = 1.0 - pow(1.0 - a, length);
+        rgb *= b / a;
+        a = b;
     }
 #endif
-    composite_premultiplied(color, alpha, rgb, b);
+    composite_premultiplied(color, alpha, weight * rgb, weight * a);
 }
 #endif
 
@@ -744,9 +749,14 @@ vec4 march(Ray ray, uvec2 pixel, vec4 before, inout uint samples) {
         cell.index = NO_CELL;
 #if PREINTEGRATED
         // The last sample taken (-1: none yet) and its table coordinate: the
-        // front of the next interval.
+        // front of the next interval; for a pass or a clipped run that starts
+        // past the ray's first segment, the sample before it.
         int front_sample = -1;
         float front_x = 0.0;
+        if (k > 0 && k < end) {
+            front_sample = k * n - 1;
+            front_x = table_coordinate(sample_volume(sample_position(ray, span.x, front_sample), cell));
+        }
 #endif
         while (k < end) {
 #if SKIP_EMPTY
@@ -833,54 +843,35 @@ vec4 march(Ray ray, uvec2 pixel, vec4 before, inout uint samples) {
 #elif PREINTEGRATED
             {
                 // Segment k composites the intervals that end at its samples:
-                // from the sample before its first (the last of segment k - 1,
-                // carried over, or read again after a leap and at a pass's
-                // first segment) and on between its own; the ray's last
-                // segment also the one from its last sample to the exit, over
-                // its true length. With CLIP an interval composites where its
-                // back end is kept (as a sample stands for the step after it
-                // in the other methods, an interval for the step before).
+                // from the sample before its first (the last of segment k - 1:
+                // carried over, or read again after a leap) and on between its
+                // own. The ray's first sample ends none. With CLIP an interval
+                // composites where its back end is kept (as a sample stands
+                // for the step after it in the other methods, an interval for
+                // the step before).
                 int j = k * n;
-                if (k > 0 && front_sample != j - 1) {
+#if SKIP_EMPTY
+                if (front_sample != j - 1) { // after a leap
                     front_x = table_coordinate(sample_volume(sample_position(ray, span.x, j - 1), cell));
                 }
+#endif
                 [[unroll]] for (int s = 0; s < n; ++s) {
                     if (s < count) {
                         vec3 p = sample_point(ray, span.x, j + s);
                         vec3 v = voxel_of(p);
                         float back_x = table_coordinate(sample_volume(v, cell));
-                        bool composited = j + s > 0;
+                        float weight = j + s > 0 ? 1.0 : 0.0;
 #if CLIP
-                        composited = composited && kept(p, v);
+                        weight = kept(p, v) ? weight : 0.0;
 #endif
-                        if (composited) {
-                            composite_interval(color, alpha, ray, span.x, j + s - 1, front_x, back_x, 1.0);
+                        composite_interval(color, alpha, ray, span.x, j + s - 1, front_x, back_x, 1.0, weight);
 #if DEPTH
-                            take_depth(alpha, span.x + float(j + s) * params.sample_step);
+                        take_depth(alpha, span.x + float(j + s) * params.sample_step);
 #endif
-                        }
                         front_x = back_x;
                     }
                 }
                 front_sample = j + count - 1;
-                if (k == segments - 1) {
-                    float tail = exit_length(span, segments, last_count);
-                    if (tail > 0.0) {
-                        precise vec3 p = ray.origin + span.y * ray.dir;
-                        vec3 v = voxel_of(p);
-                        float back_x = table_coordinate(sample_volume(v, cell));
-                        bool composited = true;
-#if CLIP
-                        composited = kept(p, v);
-#endif
-                        if (composited) {
-                            composite_interval(color, alpha, ray, span.x, front_sample, front_x, back_x, tail);
-#if DEPTH
-                            take_depth(alpha, span.y);
-#endif
-                        }
-                    }
-                }
             }
 #else
             {
@@ -911,6 +902,28 @@ vec4 march(Ray ray, uvec2 pixel, vec4 before, inout uint samples) {
                 break;
             }
         }
+#if PREINTEGRATED
+        // The ray's last interval, from its last sample to the exit over its
+        // true length, where this pass took that sample (once a ray, after
+        // its segments, since lavapipe runs an `if` inside the loop on every
+        // pass; a leap over the last segment passes a transparent interval).
+        if (front_sample == (segments - 1) * n + last_count - 1) {
+            float tail = exit_length(span, segments, last_count);
+            precise vec3 p = ray.origin + span.y * ray.dir;
+            vec3 v = voxel_of(p);
+            float back_x = table_coordinate(sample_volume(v, cell));
+            // An exit at the last sample composites nothing (and takes no pow of length 0).
+            float weight = tail > 0.0 ? 1.0 : 0.0;
+            float length = tail > 0.0 ? tail : 1.0;
+#if CLIP
+            weight = kept(p, v) ? weight : 0.0;
+#endif
+            composite_interval(color, alpha, ray, span.x, front_sample, front_x, back_x, length, weight);
+#if DEPTH
+            take_depth(alpha, span.y);
+#endif
+        }
+#endif
     }
 #if BRICKED
     return vec4(color, alpha); // premultiplied: the host adds the background once

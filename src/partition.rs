@@ -13,8 +13,8 @@
 //! - **Ghosts.** A segment's samples lie less than one voxel from its unit
 //!   sample on every axis (a segment is one unit step d0, the smallest
 //!   spacing), so they read the cells next to the unit sample's: a brick
-//!   holds one more voxel on every side of its cells, lighting's central
-//!   differences one more and pre-integration's intervals one more
+//!   holds one more voxel on every side of its cells (two for
+//!   pre-integration at N = 1) and lighting's central differences one more
 //!   (`Partition::ghost`), clamped to the volume.
 //! - **Order.** Along a ray the cells of the unit samples are monotone in k
 //!   on every axis (each step of `sample_position` rounds monotonically), so
@@ -31,6 +31,7 @@
 
 use crate::camera::Projection;
 use crate::params::RaycastParams;
+use crate::skip::Reach;
 use crate::{Error, Result};
 
 /// The fewest cells a brick keeps along an axis that is split: smaller
@@ -106,13 +107,13 @@ pub struct Partition {
 
 impl Partition {
     /// The ghost voxels a brick needs on every side: 1 for a segment's
-    /// samples, 1 more for the gradient's central differences
-    /// (`Settings::needs_gradient`: lighting, gradient opacity), and 1 more
-    /// for pre-integration's intervals, which reach back to the sample
-    /// before a segment's first (a whole voxel at N = 1, where rounding may
-    /// put it two cells back; `crate::skip::Reach::Intervals`).
-    pub fn ghost(gradient: bool, intervals: bool) -> u32 {
-        1 + gradient as u32 + intervals as u32
+    /// samples, or as many as the cells the skipping's `reach` vouches for
+    /// (2 for pre-integration's intervals at N = 1, which reach back a whole
+    /// voxel, and rounding may put them two cells back), and 1 more for the
+    /// gradient's central differences (`Settings::needs_gradient`: lighting,
+    /// gradient opacity).
+    pub fn ghost(gradient: bool, reach: Reach) -> u32 {
+        reach.cells().max(1) as u32 + gradient as u32
     }
 
     /// Splits the cells of a `dims` volume by a k-d partition, the longest

@@ -14,6 +14,7 @@ use super::{check_validation, median, peak_host_bytes, Backend, RenderArgs};
 use voxcast::gpu::bricked::{BrickReport, BrickedScene};
 use voxcast::partition::{BrickLimits, Partition};
 use voxcast::scene_file::{Defaults, SceneFile};
+use voxcast::skip::Reach;
 use voxcast::volume::{VolumeFile, VolumeSource, MAX_DIM};
 use voxcast::{cpu, Image, Scene, Settings};
 
@@ -179,10 +180,7 @@ fn cpu_partition(
         max_side: MAX_DIM,
         max_bytes,
     };
-    let ghost = Partition::ghost(
-        settings.needs_gradient(),
-        settings.sampling.correction.is_preintegrated(),
-    );
+    let ghost = Partition::ghost(settings.needs_gradient(), Reach::of(&settings.sampling));
     Ok(Partition::new(grid.dims, ghost, limits, &bytes)?)
 }
 

@@ -25,7 +25,7 @@ use crate::image::Image;
 use crate::params::RaycastParams;
 use crate::partition::{Brick, Partition};
 use crate::scene::{Scene, Settings};
-use crate::skip::{ClearCells, Skipping, BRICK_SIZE};
+use crate::skip::{ClearCells, Reach, Skipping, BRICK_SIZE};
 use crate::volume::{Volume, VolumeSource};
 use crate::Result;
 pub use raycast::{Arithmetic, Reads};
@@ -124,7 +124,7 @@ impl<R: Real> Bound<R> {
         let (mut empty_space, mut clear_cells) = (Vec::new(), None);
         let sampling = &scene.sampling;
         if sampling.skip_empty {
-            let skipping = Skipping::of(voxels, sampling.correction, BRICK_SIZE)?;
+            let skipping = Skipping::of(voxels, Reach::of(sampling), BRICK_SIZE)?;
             let maps = skipping.build(voxels, &table, &mut constants);
             empty_space = maps.empty_space.distances().to_vec();
             clear_cells = Some(maps.clear_cells);

@@ -608,50 +608,56 @@ impl<R: Real> Raycaster<'_, R> {
         })
     }
 
-    /// Composites the interval `([front, back], j_front, length)`: from
-    /// table coordinate `front` to `back`, starting at sample `j_front`,
-    /// `length` sample steps long (the shader's `composite_interval`).
+    /// Composites, times `weight` (1 or 0), the interval `([front, back],
+    /// j_back, length, weight)`: from table coordinate `front` to `back`,
+    /// ending at sample `j_back` (the exit for the ray's last), `length`
+    /// sample steps long (the shader's `composite_interval`).
     fn composite_interval(
         &self,
         (color, alpha): (&mut V3<R>, &mut R),
         ray: &Ray<R>,
         t_start: R,
-        ([front, back], j_front, length): ([R; 2], usize, R),
+        ([front, back], j_back, length, weight): ([R; 2], usize, R, R),
         reads: &mut Reads,
     ) {
         let interval = self.interval_at(front, back);
-        let a = interval[3];
-        if a <= R::zero() {
-            return; // transparent: composites nothing
-        }
-        let one = R::one();
         let mut premultiplied = rgb(&interval);
-        let mut b = a;
-        let n = R::of_int(self.spec.oversample as i64);
-        let inv_n = one / n;
-        let mut g = V3::new(R::zero(), R::zero(), R::zero());
-        if self.spec.lighting || self.spec.gradient_opacity {
-            let steps = R::of_int(j_front as i64) + R::of(0.5) * length;
+        let mut a = interval[3];
+        let one = R::one();
+        if (self.spec.lighting || self.spec.gradient_opacity) && a > R::zero() {
+            // The interval's midpoint (j_back is 0 only where the weight is).
+            let steps = R::of_int(j_back as i64 - 1) + R::of(0.5) * length;
             let mid = ray.origin + ray.dir * (t_start + steps * self.params.sample_step);
-            g = self.gradient(self.voxel_of(mid), reads);
-        }
-        if self.spec.gradient_opacity {
-            let unit = one - (one - a).powf(n);
-            b = one - (one - self.gradient_factor(g) * unit).powf(length * inv_n);
-        } else if length < one {
-            b = one - (one - a).powf(length);
-        }
-        if self.spec.lighting {
-            let mean = V3::new(
-                self.divide(premultiplied.x, a),
-                self.divide(premultiplied.y, a),
-                self.divide(premultiplied.z, a),
-            );
-            premultiplied = self.shade(mean, g, ray.dir) * b;
-        } else if b != a {
+            let g = self.gradient(self.voxel_of(mid), reads);
+            let mut b = a;
+            if self.spec.gradient_opacity {
+                let n = R::of_int(self.spec.oversample as i64);
+                let unit = one - (one - a).powf(n);
+                b = one - (one - self.gradient_factor(g) * unit).powf(length * (one / n));
+            } else if length < one {
+                b = one - (one - a).powf(length);
+            }
+            if self.spec.lighting {
+                let mean = V3::new(
+                    self.divide(premultiplied.x, a),
+                    self.divide(premultiplied.y, a),
+                    self.divide(premultiplied.z, a),
+                );
+                premultiplied = self.shade(mean, g, ray.dir) * b;
+            } else {
+                premultiplied = premultiplied * self.divide(b, a);
+            }
+            a = b;
+        } else if !(self.spec.lighting || self.spec.gradient_opacity)
+            && length < one
+            && a > R::zero()
+        {
+            // The ray's last interval.
+            let b = one - (one - a).powf(length);
             premultiplied = premultiplied * self.divide(b, a);
+            a = b;
         }
-        composite_premultiplied(color, alpha, premultiplied, b);
+        composite_premultiplied(color, alpha, premultiplied * weight, weight * a);
     }
 
     /// The length in sample steps, in [0, 1], of the interval from the ray's
@@ -1057,9 +1063,17 @@ impl<R: Real> Raycaster<'_, R> {
                 (k, end) = (k.max(first), end.min(last));
             }
             // PREINTEGRATED: the last sample taken (None: none yet) and its
-            // table coordinate, the front of the next interval.
+            // table coordinate, the front of the next interval; for a pass or
+            // a clipped run that starts past the first segment, the sample
+            // before it.
             let mut front_sample: Option<usize> = None;
             let mut front_x = R::zero();
+            if self.spec.correction.is_preintegrated() && k > 0 && k < end {
+                front_sample = Some(k * n - 1);
+                let v = self.sample_position(ray, t_enter, k * n - 1);
+                let value = self.sample_volume(v, &mut cache.cell, &mut cache.reads);
+                front_x = self.table_coordinate(value);
+            }
             while k < end {
                 if self.spec.skip_empty {
                     // Leap over empty segments (their samples would all be transparent).
@@ -1141,11 +1155,11 @@ impl<R: Real> Raycaster<'_, R> {
                     }
                 } else if let Scheme::Preintegrated = scheme {
                     // Segment k composites the intervals that end at its
-                    // samples, from the sample before its first on, and the
-                    // ray's last segment the one to the exit (the shader's
-                    // comment says why).
+                    // samples, from the sample before its first on (the
+                    // shader's comment says why).
                     let j = k * n;
-                    if k > 0 && front_sample != Some(j - 1) {
+                    if self.spec.skip_empty && j > 0 && front_sample != Some(j - 1) {
+                        // After a leap.
                         let v = self.sample_position(ray, t_enter, j - 1);
                         let value = self.sample_volume(v, &mut cache.cell, &mut cache.reads);
                         front_x = self.table_coordinate(value);
@@ -1155,43 +1169,26 @@ impl<R: Real> Raycaster<'_, R> {
                         let v = self.voxel_of(pos);
                         let value = self.sample_volume(v, &mut cache.cell, &mut cache.reads);
                         let back_x = self.table_coordinate(value);
-                        if j + s > 0 && (!self.spec.clip || self.kept(pos, v)) {
-                            let interval = ([front_x, back_x], j + s - 1, R::one());
-                            self.composite_interval(
-                                (&mut color, &mut alpha),
-                                ray,
-                                t_enter,
-                                interval,
-                                &mut cache.reads,
-                            );
-                            observe(alpha);
-                            let t = t_enter + R::of_int((j + s) as i64) * self.params.sample_step;
-                            take_depth(alpha, t);
-                        }
+                        let kept = !self.spec.clip || self.kept(pos, v);
+                        let weight = if j + s > 0 && kept {
+                            R::one()
+                        } else {
+                            R::zero()
+                        };
+                        let interval = ([front_x, back_x], j + s, R::one(), weight);
+                        self.composite_interval(
+                            (&mut color, &mut alpha),
+                            ray,
+                            t_enter,
+                            interval,
+                            &mut cache.reads,
+                        );
+                        observe(alpha);
+                        let t = t_enter + R::of_int((j + s) as i64) * self.params.sample_step;
+                        take_depth(alpha, t);
                         front_x = back_x;
                     }
                     front_sample = Some(j + count - 1);
-                    if k == segments - 1 {
-                        let tail = self.exit_length(t_enter, t_exit, segments, last_count);
-                        if tail > R::zero() {
-                            let pos = ray.origin + ray.dir * t_exit;
-                            let v = self.voxel_of(pos);
-                            let value = self.sample_volume(v, &mut cache.cell, &mut cache.reads);
-                            let back_x = self.table_coordinate(value);
-                            if !self.spec.clip || self.kept(pos, v) {
-                                let interval = ([front_x, back_x], j + count - 1, tail);
-                                self.composite_interval(
-                                    (&mut color, &mut alpha),
-                                    ray,
-                                    t_enter,
-                                    interval,
-                                    &mut cache.reads,
-                                );
-                                observe(alpha);
-                                take_depth(alpha, t_exit);
-                            }
-                        }
-                    }
                 } else {
                     for s in 0..count {
                         let rgba = self.sample_ray(ray, t_enter, k * n + s, &mut cache);
@@ -1217,6 +1214,35 @@ impl<R: Real> Raycaster<'_, R> {
                 if alpha >= self.params.termination {
                     break;
                 }
+            }
+            // PREINTEGRATED: the ray's last interval, from its last sample to
+            // the exit over its true length, where this pass took that sample.
+            let last_sample = (segments - 1) * n + last_count - 1;
+            if self.spec.correction.is_preintegrated() && front_sample == Some(last_sample) {
+                let tail = self.exit_length(t_enter, t_exit, segments, last_count);
+                let pos = ray.origin + ray.dir * t_exit;
+                let v = self.voxel_of(pos);
+                let value = self.sample_volume(v, &mut cache.cell, &mut cache.reads);
+                let back_x = self.table_coordinate(value);
+                // An exit at the last sample composites nothing (and takes no
+                // pow of length 0).
+                let kept = !self.spec.clip || self.kept(pos, v);
+                let weight = if tail > R::zero() && kept {
+                    R::one()
+                } else {
+                    R::zero()
+                };
+                let length = if tail > R::zero() { tail } else { R::one() };
+                let interval = ([front_x, back_x], last_sample + 1, length, weight);
+                self.composite_interval(
+                    (&mut color, &mut alpha),
+                    ray,
+                    t_enter,
+                    interval,
+                    &mut cache.reads,
+                );
+                observe(alpha);
+                take_depth(alpha, t_exit);
             }
         }
         if self.spec.bricked {

@@ -16,7 +16,7 @@ use crate::partition::{Brick, BrickLimits, Partition};
 use crate::scene::{Sampling, Settings};
 use crate::shader::{self, RaycastVariant};
 use crate::skip::screen_rect::cells_rect;
-use crate::skip::PixelRect;
+use crate::skip::{PixelRect, Reach};
 use crate::volume::{Grid, Volume, VolumeSource};
 use crate::{Error, Result};
 
@@ -213,10 +213,7 @@ impl BrickedScene {
         regions: usize,
     ) -> Result<Self> {
         let limits = brick_limits(gpu, scene, budget)?;
-        let ghost = Partition::ghost(
-            scene.needs_gradient(),
-            scene.sampling.correction.is_preintegrated(),
-        );
+        let ghost = Partition::ghost(scene.needs_gradient(), Reach::of(&scene.sampling));
         let bytes = |size| brick_bytes(gpu, scene, source, size);
         let dims = source.grid().dims;
         let partition = Partition::in_regions(dims, ghost, limits, &bytes, regions)?;
@@ -505,7 +502,7 @@ impl BrickedScene {
             true => Some(DeviceSkipping::new(
                 gpu,
                 voxels,
-                sampling.correction,
+                Reach::of(sampling),
                 &self.table_entries,
                 &mut params,
                 self.tuning.brick_size,

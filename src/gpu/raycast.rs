@@ -17,7 +17,7 @@ use crate::scene::{Scene, Settings};
 use crate::shader::{self, RaycastVariant};
 use crate::skip::bricks::OpaqueEntries;
 use crate::skip::screen_rect::rendered_rect;
-use crate::skip::{EmptySpace, PixelRect, SkipMaps, Skipping, BRICK_SIZE};
+use crate::skip::{EmptySpace, PixelRect, Reach, SkipMaps, Skipping, BRICK_SIZE};
 use crate::volume::{Volume, VoxelType};
 use crate::{Error, Result};
 
@@ -260,17 +260,17 @@ pub(super) struct DeviceSkipping {
 
 impl DeviceSkipping {
     /// Builds (`Skipping::build`) and uploads the structures of `volume`
-    /// (a scene's, or a brick's) for `correction` under the
+    /// (a scene's, or a brick's) for `reach` under the
     /// transfer-function `table`; writes the grid's shape into `params`.
     pub(super) fn new(
         gpu: &Gpu,
         volume: &Volume,
-        correction: Correction,
+        reach: Reach,
         table: &[[f32; 4]],
         params: &mut RaycastParams,
         brick_size: u32,
     ) -> Result<Self> {
-        let skipping = Skipping::of(volume, correction, brick_size)?;
+        let skipping = Skipping::of(volume, reach, brick_size)?;
         let SkipMaps {
             empty_space,
             clear_cells,
@@ -426,7 +426,7 @@ impl PreparedScene {
                     let s = DeviceSkipping::new(
                         gpu,
                         &scene.volume,
-                        scene.sampling.correction,
+                        Reach::of(&scene.sampling),
                         &table_entries,
                         &mut params,
                         brick_size,

@@ -18,11 +18,11 @@
 //! axis, B the brick size) takes the min and max over voxels
 //! bB - 1 ..= bB + B + 1. A trilinear sample is a convex combination of its
 //! cell's voxels, so it lies in that range up to rounding, which the table
-//! look-up below widens for. Under the paper's target (`for_correction`) a
+//! look-up below widens for. Under the paper's target (`Reach::Cell`) a
 //! segment whose unit sample is transparent composites nothing, so there a
 //! brick covers only its own cells' voxels, bB ..= bB + B (more bricks are
-//! empty); pre-integration's intervals reach two cells (`Reach::Intervals`),
-//! so there it covers bB - 2 ..= bB + B + 2.
+//! empty); pre-integration's intervals at N = 1 reach two cells
+//! (`Reach::Intervals`), so there it covers bB - 2 ..= bB + B + 2.
 //!
 //! A brick is empty when every transfer-function table entry that a value in
 //! its range can touch (with a margin for rounding) has opacity exactly 0:
@@ -34,7 +34,6 @@
 use rayon::prelude::*;
 
 use super::Reach;
-use crate::correction::Correction;
 use crate::params::RaycastParams;
 use crate::volume::Volume;
 use crate::{Error, Result};
@@ -81,13 +80,8 @@ impl BrickRanges {
     /// (`Correction::has_unit_target`) a segment whose unit sample is
     /// transparent composites nothing, so there a brick covers only its own
     /// cells (more bricks are empty).
-    pub fn for_correction(
-        volume: &Volume,
-        brick_size: u32,
-        correction: Correction,
-    ) -> Result<Self> {
-        let margin = Reach::for_correction(correction).cells();
-        Self::with_margin(volume, brick_size, margin)
+    pub fn for_reach(volume: &Volume, brick_size: u32, reach: Reach) -> Result<Self> {
+        Self::with_margin(volume, brick_size, reach.cells())
     }
 
     /// The ranges of `volume`'s bricks of `brick_size` cells per axis (a power
@@ -418,12 +412,12 @@ mod tests {
         assert!(BrickRanges::with_margin(&vol, 3, 1).is_err());
         // Under the paper's target, a brick's own cells only: brick (1, 1, 0)
         // reads x voxels 4..=8, y 4..=8, z 0..=4.
-        let own = BrickRanges::for_correction(&vol, 4, Correction::Polyfit).unwrap();
+        let own = BrickRanges::for_reach(&vol, 4, Reach::Cell).unwrap();
         assert_eq!(
             own.range(1 + 5),
             [(4 + 400) as f32, (8 + 800 + 40000) as f32]
         );
-        let table = BrickRanges::for_correction(&vol, 4, Correction::Table).unwrap();
+        let table = BrickRanges::for_reach(&vol, 4, Reach::Neighbourhood).unwrap();
         assert_eq!(table, ranges);
     }
 

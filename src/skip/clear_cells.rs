@@ -18,9 +18,10 @@
 //!   lie in its unit sample's cell or in the next one over on each axis
 //!   (src/skip/bricks.rs): the samples of the cell and of the 26 around it must.
 //! - Pre-integration composites the intervals that end at a segment's
-//!   samples, from the sample before its first, 1/N voxel back (a whole one
-//!   at N = 1, where rounding may put it two cells back): every sample within
-//!   two cells must. The values along the ray between two such samples
+//!   samples, from the sample before its first, 1/N voxel back: within the
+//!   neighbourhood for N >= 2, and at N = 1, where it is a whole voxel back
+//!   and rounding may put it two cells back, every sample within two cells
+//!   must. The values along the ray between two such samples
 //!   then all classify to opacity 0 (the reconstruction is continuous), so
 //!   the interval between them looks up only transparent entries.
 //!
@@ -36,8 +37,8 @@
 use rayon::prelude::*;
 
 use super::bricks::OpaqueEntries;
-use crate::correction::Correction;
 use crate::params::RaycastParams;
+use crate::scene::Sampling;
 use crate::volume::Volume;
 
 /// The clear-cell bits of a volume under a transfer function.
@@ -75,14 +76,16 @@ pub enum Reach {
     /// corrections that composite each sample.
     Neighbourhood,
     /// The samples within two cells (124 around it): every interval a
-    /// pre-integrated segment composites.
+    /// pre-integrated segment composites at N = 1 (at larger N the
+    /// neighbourhood holds them).
     Intervals,
 }
 
 impl Reach {
-    /// The reach a ray caster with `correction` needs.
-    pub fn for_correction(correction: Correction) -> Self {
-        if correction.is_preintegrated() {
+    /// The reach a ray caster with `sampling`'s correction and N needs.
+    pub fn of(sampling: &Sampling) -> Self {
+        let correction = sampling.correction;
+        if correction.is_preintegrated() && sampling.oversample == 1 {
             Reach::Intervals
         } else if correction.has_unit_target() {
             Reach::Cell

@@ -21,7 +21,6 @@ pub use bricks::{BrickRanges, EmptySpace, BRICK_SIZE};
 pub use clear_cells::{ClearCells, Reach};
 pub use screen_rect::PixelRect;
 
-use crate::correction::Correction;
 use crate::params::RaycastParams;
 use crate::scene::Scene;
 use crate::volume::Volume;
@@ -51,16 +50,16 @@ pub struct SkipMaps {
 
 impl Skipping {
     /// The brick ranges (bricks of `brick_size` cells per axis) and the reach
-    /// that `scene`'s volume and correction need.
+    /// that `scene`'s volume and sampling need.
     pub fn new(scene: &Scene, brick_size: u32) -> Result<Self> {
-        Self::of(&scene.volume, scene.sampling.correction, brick_size)
+        Self::of(&scene.volume, Reach::of(&scene.sampling), brick_size)
     }
 
-    /// `new` for `volume` (a brick's) and `correction`.
-    pub fn of(volume: &Volume, correction: Correction, brick_size: u32) -> Result<Self> {
+    /// `new` for `volume` (a brick's) and `reach`.
+    pub fn of(volume: &Volume, reach: Reach, brick_size: u32) -> Result<Self> {
         Ok(Skipping {
-            ranges: BrickRanges::for_correction(volume, brick_size, correction)?,
-            reach: Reach::for_correction(correction),
+            ranges: BrickRanges::for_reach(volume, brick_size, reach)?,
+            reach,
         })
     }
 

@@ -374,9 +374,12 @@ mod tests {
         if !scene.sampling.skip_empty {
             return box_rect(&params, perspective);
         }
-        let ranges =
-            BrickRanges::for_correction(&scene.volume, BRICK_SIZE, scene.sampling.correction)
-                .unwrap();
+        let ranges = BrickRanges::for_reach(
+            &scene.volume,
+            BRICK_SIZE,
+            crate::skip::Reach::of(&scene.sampling),
+        )
+        .unwrap();
         let grid = ranges.empty_space(&scene.table(), &params);
         ranges.describe(&mut params);
         occupied_rect(&params, &grid, perspective)

@@ -21,7 +21,7 @@ fn partition(scene: &Scene, bricks: usize) -> Partition {
     let v = &scene.volume;
     let ghost = Partition::ghost(
         scene.settings().needs_gradient(),
-        scene.sampling.correction.is_preintegrated(),
+        voxcast::skip::Reach::of(&scene.sampling),
     );
     let total: u64 = v.dims().iter().map(|&d| d as u64).product();
     // The budget halves until the bricks (with their ghosts) are enough.
