@@ -1,10 +1,12 @@
 #!/usr/bin/env bash
 # Pre-integration against the baked table on every scan in ../shared/data:
 # `voxcast study` of none, table and preintegrated at x1, x3 and x5, for each
-# scan under `ramp` and under a translucent transfer function (low opacity
-# everywhere, so that rays go deep), at an oblique view (azimuth 35,
-# elevation 25), 128x128 rays, the study's converged reference (CPU, f64, pow
-# at N = 128). Writes one study folder per case under OUT (default
+# scan under three transfer functions over its data range: `ramp`;
+# `translucent`, low opacity rising smoothly (rays go deep); and `shell`, a
+# translucent band 10% of the window wide (a feature narrower than the values
+# two samples apart can span, where pre-integration is meant to gain); at an
+# oblique view (azimuth 35, elevation 25), 128x128 rays, the study's
+# converged reference (CPU, f64, pow at N = 128). Writes one study folder per case under OUT (default
 # target/preintegration-study) and prints a Markdown table: RMSE against the
 # converged reference and median GPU frame time, preintegrated over table.
 #   bash scripts/preintegration-study.sh [OUT] [extra study flags...]
@@ -15,11 +17,13 @@ shift || true
 cargo build --release --quiet
 data=${VOXCAST_DATA:-../shared/data}
 translucent="0:0,0,0,0;0.2:0.2,0.4,0.9,0;0.5:0.9,0.6,0.3,0.03;1:1,1,0.9,0.12"
+shell="0:0,0,0,0;0.45:0.2,0.5,1,0;0.5:1,0.8,0.4,0.3;0.55:1,0.3,0.2,0;1:1,0.3,0.2,0"
 mkdir -p "$out"
 for volume in engine hydrogen walnut nucleon mri_head; do
-  for tf in ramp translucent; do
+  for tf in ramp translucent shell; do
     points=$tf
     [ "$tf" = translucent ] && points=$translucent
+    [ "$tf" = shell ] && points=$shell
     ./target/release/voxcast study --allow-cpu --volume "$data/$volume.nrrd" --tf "$points" \
       --azimuth 35 --elevation 25 --size 128x128 --methods none,table,preintegrated \
       --factors 1,3,5 --frames 9 --warmup 2 --out "$out/$volume-$tf" "$@" >/dev/null

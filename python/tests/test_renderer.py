@@ -48,7 +48,16 @@ def test_what_a_new_render_reuses_and_what_it_prepares_again():
 def test_a_sweep_over_the_corrections_prepares_each_once():
     renderer = voxcast.Renderer()
     volume = voxcast.marschner_lobb(24)
-    corrections = ["none", "pow", "table", "polyfit", "exact", "polyfit-refined", "pow-target"]
+    corrections = [
+        "none",
+        "pow",
+        "table",
+        "polyfit",
+        "exact",
+        "polyfit-refined",
+        "pow-target",
+        "preintegrated",
+    ]
     first = [renderer.render(volume, correction=c, **KEYS) for c in corrections]
     again = [renderer.render(volume, correction=c, **KEYS) for c in corrections]
     assert renderer.scenes_prepared == len(corrections)

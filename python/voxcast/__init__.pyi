@@ -74,7 +74,8 @@ class _Scene(TypedDict):
     camera: NotRequired[_Camera]
     #: N, samples per voxel length [5].
     oversample: NotRequired[int]
-    #: none, pow, table, polyfit [polyfit], exact, polyfit-refined, pow-target.
+    #: none, pow, table, polyfit [polyfit], exact, polyfit-refined, pow-target,
+    #: preintegrated.
     correction: NotRequired[str]
     #: Early-termination opacity [0.99]; above 1: never.
     termination: NotRequired[float]

@@ -22,6 +22,7 @@ use crate::correction::Correction;
 use crate::gpu::Gpu;
 use crate::image::Image;
 use crate::metrics::{image_error, ImageError};
+use crate::preintegration::{resolution_error, IntervalTable};
 use crate::scene::{Interpolation, Scene};
 use crate::{Error, Result};
 
@@ -87,6 +88,9 @@ pub struct Study {
     pub interpolation: Vec<InterpolationRow>,
     /// The converged reference against twice its N.
     pub reference_check: ReferenceCheck,
+    /// Pre-integration's interval tables, per N (where `preintegrated` is
+    /// among the methods): their build time and resolution.
+    pub interval_tables: Vec<IntervalTableRow>,
     /// For each frame time, the most accurate (method, N) measured (against
     /// the converged reference): every point of the trade plot that no
     /// other beats in both.
@@ -218,6 +222,18 @@ pub fn run(
         .iter()
         .map(|e| e.vs_converged.rmse)
         .fold(f64::INFINITY, f64::min);
+    let interval_tables = match options.methods.contains(&Correction::Preintegrated) {
+        true => {
+            progress.phase("interval tables");
+            let table = main.scene.transfer.table();
+            options
+                .factors
+                .iter()
+                .map(|&n| IntervalTableRow::measure(&table, n))
+                .collect()
+        }
+        false => Vec::new(),
+    };
     let mut study = Study {
         scene: main.label.clone(),
         methods: options.methods.clone(),
@@ -231,6 +247,7 @@ pub fn run(
         interpolation,
         reference_converged: reference_check.vs_double.rmse < smallest,
         reference_check,
+        interval_tables,
         front: Vec::new(),
         images: StudyImages {
             unit,
@@ -297,6 +314,41 @@ pub struct ErrorRow {
     pub vs_converged: ImageError,
     /// Against the continuous signal integrated along each ray (Marschner-Lobb only).
     pub vs_analytic: Option<ImageError>,
+}
+
+/// One N's interval table (`crate::preintegration`): how long it takes to
+/// build, and how far its bilinear look-up lies from a table of twice the
+/// resolution, at 20000 random (front, back) pairs.
+#[derive(Debug, Clone, Serialize)]
+pub struct IntervalTableRow {
+    /// N.
+    pub oversample: u32,
+    /// Entries per axis.
+    pub size: usize,
+    /// Wall time of one build (all of this machine's cores), ms.
+    pub build_ms: f64,
+    /// Largest |difference| over the channels against the finer table.
+    pub resolution_max: f64,
+    /// Root-mean-square difference against the finer table.
+    pub resolution_rms: f64,
+}
+
+impl IntervalTableRow {
+    /// Builds and measures the interval table of `table` (a transfer
+    /// function's plain table) for N.
+    fn measure(table: &[[f32; 4]], oversample: u32) -> IntervalTableRow {
+        let started = std::time::Instant::now();
+        let built = IntervalTable::new(table, oversample);
+        let build_ms = started.elapsed().as_secs_f64() * 1e3;
+        let (resolution_max, resolution_rms) = resolution_error(table, oversample, 2, 20_000);
+        IntervalTableRow {
+            oversample,
+            size: built.size(),
+            build_ms,
+            resolution_max,
+            resolution_rms,
+        }
+    }
 }
 
 /// The converged reference's own error, against the reference at twice its N.

@@ -259,6 +259,7 @@ pub fn markdown(study: &Study, info: &DeviceInfo, image_n: u32, seconds: f64) ->
         );
     }
     interpolation_table(&mut md, study);
+    interval_tables(&mut md, study);
     let _ = writeln!(
         md,
         "Converged reference: CPU, f64, pow at N = {}, no early termination; its RMSE against N = {} is {} ({}: every method's error is {}).\n",
@@ -269,6 +270,40 @@ pub fn markdown(study: &Study, info: &DeviceInfo, image_n: u32, seconds: f64) ->
         if converged { "larger" } else { "not all larger" }
     );
     md
+}
+
+/// The section on pre-integration's interval tables (none where the study
+/// has no `preintegrated`).
+fn interval_tables(md: &mut String, study: &Study) {
+    if study.interval_tables.is_empty() {
+        return;
+    }
+    let _ = writeln!(
+        md,
+        "## Pre-integration's interval tables\n\n\
+         Built on the host for each N (and each transfer function) in O(n^2), with all of this \
+         machine's cores; their bilinear look-up against a table of twice the resolution at the \
+         same 20000 random (front, back) pairs: what the resolution costs, per interval.\n"
+    );
+    let rows: Vec<Vec<String>> = study
+        .interval_tables
+        .iter()
+        .map(|r| {
+            vec![
+                format!("x{}", r.oversample),
+                format!("{0}x{0}", r.size),
+                format!("{:.1}", r.build_ms),
+                sci(r.resolution_max),
+                sci(r.resolution_rms),
+            ]
+        })
+        .collect();
+    write_markdown(
+        md,
+        &["N", "entries", "build ms", "max vs finer", "RMS vs finer"],
+        &rows,
+    );
+    md.push('\n');
 }
 
 /// The section on `--interpolation hardware` against exact (none where the
