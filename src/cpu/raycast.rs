@@ -1170,12 +1170,12 @@ impl<R: Real> Raycaster<'_, R> {
                         let value = self.sample_volume(v, &mut cache.cell, &mut cache.reads);
                         let back_x = self.table_coordinate(value);
                         let kept = !self.spec.clip || self.kept(pos, v);
-                        let weight = if j + s > 0 && kept {
-                            R::one()
-                        } else {
-                            R::zero()
-                        };
-                        let interval = ([front_x, back_x], j + s, R::one(), weight);
+                        let interval = (
+                            [front_x, back_x],
+                            j + s,
+                            R::one(),
+                            weight(j + s > 0 && kept),
+                        );
                         self.composite_interval(
                             (&mut color, &mut alpha),
                             ray,
@@ -1227,13 +1227,14 @@ impl<R: Real> Raycaster<'_, R> {
                 // An exit at the last sample composites nothing (and takes no
                 // pow of length 0).
                 let kept = !self.spec.clip || self.kept(pos, v);
-                let weight = if tail > R::zero() && kept {
-                    R::one()
-                } else {
-                    R::zero()
-                };
                 let length = if tail > R::zero() { tail } else { R::one() };
-                let interval = ([front_x, back_x], last_sample + 1, length, weight);
+                let composites = tail > R::zero() && kept;
+                let interval = (
+                    [front_x, back_x],
+                    last_sample + 1,
+                    length,
+                    weight(composites),
+                );
                 self.composite_interval(
                     (&mut color, &mut alpha),
                     ray,
@@ -1283,6 +1284,14 @@ pub fn pcg_hash(v: u32) -> u32 {
     let state = v.wrapping_mul(747796405).wrapping_add(2891336453);
     let word = ((state >> ((state >> 28) + 4)) ^ state).wrapping_mul(277803737);
     (word >> 22) ^ word
+}
+
+/// An interval's weight (PREINTEGRATED): 1 where it composites, else 0.
+fn weight<R: Real>(composites: bool) -> R {
+    match composites {
+        true => R::one(),
+        false => R::zero(),
+    }
 }
 
 /// GLSL's `clamp`: `min(max(x, lo), hi)`.

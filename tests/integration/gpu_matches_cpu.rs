@@ -25,6 +25,8 @@ fn every_correction_factor_projection_and_voxel_type() {
     let mut cases = 0;
     let mut worst = (0.0f64, String::new());
     let mut worst_mean = (0.0f64, String::new());
+    // Each method's worst max, in `Correction::ALL`'s order.
+    let mut per_method = Correction::ALL.map(|c| (c, 0.0f64, String::new()));
     for (label, scene) in matrix::cases(false) {
         let (voxel_type, n) = (scene.volume.voxel_type(), scene.sampling.oversample);
         let correction = scene.sampling.correction;
@@ -42,6 +44,10 @@ fn every_correction_factor_projection_and_voxel_type() {
                     }
                     if diff.mean() > worst_mean.0 {
                         worst_mean = (diff.mean(), label.clone());
+                    }
+                    let method = &mut per_method[correction.shader_code() as usize];
+                    if diff.max() > method.1 {
+                        (method.1, method.2) = (diff.max(), label.clone());
                     }
                     if let Err(e) = bound.check(&compared) {
                         failures.push(format!("{label}: {e}"));
@@ -71,6 +77,9 @@ fn every_correction_factor_projection_and_voxel_type() {
         "worst mean |GPU - CPU|: {:.3e} ({})",
         worst_mean.0, worst_mean.1
     );
+    for (correction, max, label) in &per_method {
+        println!("worst max |GPU - CPU| of {correction}: {max:.3e} ({label})");
+    }
     assert!(
         failures.is_empty(),
         "{} of {cases} cases failed:\n{}",
