@@ -15,7 +15,7 @@ use voxcast::gpu::raycast::PreparedScene;
 use voxcast::gpu::Gpu;
 use voxcast::{Error, Image, Scene, Settings, Volume};
 
-/// The most scenes kept: a sweep over the seven corrections, or over N,
+/// The most scenes kept: a sweep over the eight corrections, or over N,
 /// on one volume.
 pub const MAX_SCENES: usize = 8;
 
