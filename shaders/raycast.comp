@@ -906,7 +906,10 @@ vec4 march(Ray ray, uvec2 pixel, vec4 before, inout uint samples) {
         // The ray's last interval, from its last sample to the exit over its
         // true length, where this pass took that sample (once a ray, after
         // its segments, since lavapipe runs an `if` inside the loop on every
-        // pass; a leap over the last segment passes a transparent interval).
+        // pass). A leap over the last segment passes a transparent interval:
+        // the exit lies less than a voxel from that segment's unit sample, in
+        // the cells its brick's range covers (but where rounding puts a
+        // distance of just under a voxel past a voxel face).
         if (front_sample == (segments - 1) * n + last_count - 1) {
             float tail = exit_length(span, segments, last_count);
             precise vec3 p = ray.origin + span.y * ray.dir;
