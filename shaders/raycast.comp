@@ -753,6 +753,7 @@ vec4 march(Ray ray, uvec2 pixel, vec4 before, inout uint samples) {
         // past the ray's first segment, the sample before it.
         int front_sample = -1;
         float front_x = 0.0;
+        int first = k; // this pass's (or clipped run's) first segment
         if (k > 0 && k < end) {
             front_sample = k * n - 1;
             front_x = table_coordinate(sample_volume(sample_position(ray, span.x, front_sample), cell));
@@ -904,13 +905,18 @@ vec4 march(Ray ray, uvec2 pixel, vec4 before, inout uint samples) {
         }
 #if PREINTEGRATED
         // The ray's last interval, from its last sample to the exit over its
-        // true length, where this pass took that sample (once a ray, after
-        // its segments, since lavapipe runs an `if` inside the loop on every
-        // pass). A leap over the last segment passes a transparent interval:
-        // the exit lies less than a voxel from that segment's unit sample, in
-        // the cells its brick's range covers (but where rounding puts a
-        // distance of just under a voxel past a voxel face).
-        if (front_sample == (segments - 1) * n + last_count - 1) {
+        // true length, where this pass owns the ray's last segment (its run
+        // of segments is not empty and ends there) and took or leapt over it
+        // (once a ray, after its segments, since lavapipe
+        // runs an `if` inside the loop on every pass). After a leap the last
+        // sample is read again: the interval is then transparent but for
+        // rounding (the exit lies less than a voxel from the segment's unit
+        // sample), and taken whole the image does not depend on it.
+        int last_sample = (segments - 1) * n + last_count - 1;
+        if (first < end && end == segments && k >= segments) {
+            if (front_sample != last_sample) {
+                front_x = table_coordinate(sample_volume(sample_position(ray, span.x, last_sample), cell));
+            }
             float tail = exit_length(span, segments, last_count);
             precise vec3 p = ray.origin + span.y * ray.dir;
             vec3 v = voxel_of(p);
@@ -921,7 +927,7 @@ vec4 march(Ray ray, uvec2 pixel, vec4 before, inout uint samples) {
 #if CLIP
             weight = kept(p, v) ? weight : 0.0;
 #endif
-            composite_interval(color, alpha, ray, span.x, front_sample, front_x, back_x, length, weight);
+            composite_interval(color, alpha, ray, span.x, last_sample, front_x, back_x, length, weight);
 #if DEPTH
             take_depth(alpha, span.y);
 #endif

@@ -1068,6 +1068,7 @@ impl<R: Real> Raycaster<'_, R> {
             // before it.
             let mut front_sample: Option<usize> = None;
             let mut front_x = R::zero();
+            let first = k; // this pass's (or clipped run's) first segment
             if self.spec.correction.is_preintegrated() && k > 0 && k < end {
                 front_sample = Some(k * n - 1);
                 let v = self.sample_position(ray, t_enter, k * n - 1);
@@ -1216,9 +1217,18 @@ impl<R: Real> Raycaster<'_, R> {
                 }
             }
             // PREINTEGRATED: the ray's last interval, from its last sample to
-            // the exit over its true length, where this pass took that sample.
+            // the exit over its true length, where this pass owns the last
+            // segment (its run is not empty and ends there) and took or leapt
+            // over it (after a leap, the last
+            // sample read again; the shader's comment says why).
             let last_sample = (segments - 1) * n + last_count - 1;
-            if self.spec.correction.is_preintegrated() && front_sample == Some(last_sample) {
+            let owns_last = first < end && end == segments;
+            if self.spec.correction.is_preintegrated() && owns_last && k >= segments {
+                if front_sample != Some(last_sample) {
+                    let v = self.sample_position(ray, t_enter, last_sample);
+                    let value = self.sample_volume(v, &mut cache.cell, &mut cache.reads);
+                    front_x = self.table_coordinate(value);
+                }
                 let tail = self.exit_length(t_enter, t_exit, segments, last_count);
                 let pos = ray.origin + ray.dir * t_exit;
                 let v = self.voxel_of(pos);

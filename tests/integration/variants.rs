@@ -46,10 +46,10 @@ fn pipelines_hold_only_what_their_scene_uses() {
             // the specular pow; jitter alone brings the hash. Every method
             // reads the volume at one call site (the leap reads the
             // clear-cell bits, not the volume), and skips with clear cells;
-            // pre-integration at four: the samples, the sample before a
+            // pre-integration at five: the samples, the sample before a
             // pass's or clipped run's first segment and again after a leap,
-            // and the ray's exit.
-            let sites = if correction.is_preintegrated() { 4 } else { 1 };
+            // the last sample after a leap over it, and the ray's exit.
+            let sites = if correction.is_preintegrated() { 5 } else { 1 };
             let reads = sites + if lighting { 6 } else { 0 };
             assert_eq!(found.volume_samples, reads, "{correction} {found:?}");
             assert!(has(&found, "clear_cell"), "{correction} {found:?}");
