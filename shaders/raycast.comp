@@ -40,7 +40,12 @@
 //                      is dropped (`kept`), transparent and not read;
 //   DEPTH              1: each ray's depth too (binding 9): the distance
 //                      along it where the accumulated opacity first reaches
-//                      depth_threshold, -1 (the host's +inf) where it never does.
+//                      depth_threshold, -1 (the host's +inf) where it never does;
+//   ADAPTIVE           1 (with SKIP_EMPTY): adaptive sampling, N per brick
+//                      (src/adaptive.rs): OVERSAMPLE is the largest N, and
+//                      each segment takes its brick's N = 2^level, the level
+//                      held in the empty-space grid's bytes above
+//                      ADAPTIVE_LEVEL_SHIFT, and its level's row of the table.
 // Only the code a variant uses is compiled in. Numbers that shape no code
 // (N, projection, workgroup) are specialization constants.
 #extension GL_GOOGLE_include_directive : require
@@ -75,7 +80,7 @@ struct ParamsData {
     uvec2 image_size;  vec2 pixel_scale;    // pixels; 2 / image_size
     ivec3 brick_dims;  uint jitter_seed;    // SKIP_EMPTY: bricks along x, y, z; JITTER's seed
     vec4 shading;      // LIGHTING: ambient, diffuse, specular, shininess
-    vec3 inv_forward;  float pad1;          // 1 / forward (host-computed, shared by orthographic rays)
+    vec3 inv_forward;  int level_table_stride; // 1 / forward (host-computed, shared by orthographic rays); ADAPTIVE: table entries between levels' rows
     ivec3 volume_origin; int pad2;          // BRICKED: the voxel of the volume image's first texel
     ivec3 volume_size;   int pad3;          // voxels of the volume image
     ivec3 owned_lo;      int pad4;          // BRICKED: the cells whose segments the pass composites,
@@ -132,6 +137,14 @@ layout(set = 0, binding = 6, r32ui) uniform readonly uimage3D clear_cells;
 // premultiplied colour and the opacity of an interval of one sample step
 // along which the table coordinate runs from entry front to entry back.
 layout(set = 0, binding = 10, rgba32f) uniform readonly image2D interval_table;
+#endif
+#if ADAPTIVE && (!SKIP_EMPTY || BRICKED || PREINTEGRATED || defined(PROJECTION))
+#error "ADAPTIVE is for unbricked compositing of samples, with the empty-space grid"
+#endif
+#if ADAPTIVE
+// The first entry of the bound table's row for the level of the segment
+// being sampled (set per segment in `march`): its N's corrected table.
+int table_base = 0;
 #endif
 #if DEPTH
 #if BRICKED || defined(PROJECTION)
@@ -288,8 +301,13 @@ float table_coordinate(float value) {
 vec4 classify_at(float x) {
     int i = min(int(x), int(params.tf_last) - 1);
     float f = x - float(i);
-    vec4 lo = imageLoad(transfer_table, i);
-    vec4 hi = imageLoad(transfer_table, i + 1);
+#if ADAPTIVE
+    int at = table_base + i;
+#else
+    int at = i;
+#endif
+    vec4 lo = imageLoad(transfer_table, at);
+    vec4 hi = imageLoad(transfer_table, at + 1);
     return lo + f * (hi - lo);
 }
 
@@ -477,6 +495,25 @@ vec4 sample_ray(Ray ray, float t_start, int j, inout Cell cell) {
     return lit(classify(sample_volume(v, cell)), v, ray.dir);
 }
 
+// Composites sample number j along the ray, which last read `cell`, in a
+// segment of n samples (1 / n: inv_n): corrected per sample (where
+// SAMPLE_CORRECTION is defined) or as the table holds it (a baked
+// correction's table holds corrected opacities).
+void composite_sample(inout vec3 color, inout float alpha, Ray ray, float t_start, int j, int n, float inv_n,
+                      inout Cell cell) {
+    vec4 rgba = sample_ray(ray, t_start, j, cell);
+    float a = rgba.a;
+#ifdef SAMPLE_CORRECTION
+    if (n > 1) {
+        a = SAMPLE_CORRECTION(a, inv_n);
+    }
+#endif
+    composite(color, alpha, rgba.rgb, a);
+#if DEPTH
+    take_depth(alpha, t_start + float(j) * params.sample_step);
+#endif
+}
+
 #if PREINTEGRATED
 // The interval from table coordinate `front` to `back`, bilinear between the
 // table's entries: premultiplied colour and opacity for one sample step.
@@ -564,7 +601,11 @@ ivec3 cell_of(vec3 v) {
 // sample, so devices that round differently still sample the same segments.
 int empty_segments(ivec3 cell, vec3 v, vec3 segment_voxels, vec3 segment_rate) {
     ivec3 b = cell >> params.brick_shift;
+#if ADAPTIVE
+    int d = int(imageLoad(empty_space, b).r & ADAPTIVE_DISTANCE_MASK);
+#else
     int d = int(imageLoad(empty_space, b).r);
+#endif
     if (d == 0) {
         return 0;
     }
@@ -586,6 +627,13 @@ int empty_segments(ivec3 cell, vec3 v, vec3 segment_voxels, vec3 segment_rate) {
     }
     return 1 + int(max(steps, 0.0));
 }
+
+#if ADAPTIVE
+// The level of the brick of `cell` (N = 2^level for its segments).
+int brick_level(ivec3 cell) {
+    return int(imageLoad(empty_space, cell >> params.brick_shift).r >> ADAPTIVE_LEVEL_SHIFT);
+}
+#endif
 
 // Whether `cell`, the cell of a segment's unit sample, is clear: the segment
 // composites nothing (src/skip/clear_cells.rs: under the paper's target every
@@ -613,15 +661,21 @@ float jitter_offset(uvec2 pixel) {
 }
 #endif
 
+// The samples (1..=n) of the last of the `segments` voxel segments of the
+// ray from span.x to span.y at n samples per voxel length.
+int last_segment_samples(vec2 span, int segments, int n) {
+    precise float unit_length = (span.y - span.x) * params.inv_unit_step;
+    precise float last_samples = (unit_length - float(segments - 1)) * float(n);
+    return min(n, int(last_samples) + 1);
+}
+
 // How the ray from span.x to span.y (span.x <= span.y) is cut into voxel
 // segments of N samples (see `march`): the segments, and the samples of the
 // last one (1..=N).
 ivec2 segment_layout(vec2 span) {
-    int n = OVERSAMPLE;
     precise float unit_length = (span.y - span.x) * params.inv_unit_step;
     int segments = int(unit_length) + 1;
-    precise float last_samples = (unit_length - float(segments - 1)) * float(n);
-    return ivec2(segments, min(n, int(last_samples) + 1));
+    return ivec2(segments, last_segment_samples(span, segments, OVERSAMPLE));
 }
 
 #if PREINTEGRATED
@@ -759,6 +813,9 @@ vec4 march(Ray ray, uvec2 pixel, vec4 before, inout uint samples) {
             front_x = table_coordinate(sample_volume(sample_position(ray, span.x, front_sample), cell));
         }
 #endif
+#if ADAPTIVE
+        ivec3 unit_cell = ivec3(0); // segment k's unit sample's cell, whose brick gives its N
+#endif
         while (k < end) {
 #if SKIP_EMPTY
             while (k < end) {
@@ -773,6 +830,9 @@ vec4 march(Ray ray, uvec2 pixel, vec4 before, inout uint samples) {
                 vec3 at = v;
                 ivec3 at_cell = cell_of(v);
 #endif
+#if ADAPTIVE
+                unit_cell = at_cell;
+#endif
                 int leap = empty_segments(at_cell, at, segment_voxels, segment_rate);
                 if (leap == 0 && clear_cell(at_cell)) {
                     leap = 1; // the segment composites nothing
@@ -786,7 +846,22 @@ vec4 march(Ray ray, uvec2 pixel, vec4 before, inout uint samples) {
                 break;
             }
 #endif
+            // The segment's N (with ADAPTIVE its brick's, 2^level), the steps
+            // of the sample index j (in units of d0 / OVERSAMPLE) between its
+            // samples, 1 / its N, and its samples.
+#if ADAPTIVE
+            int level = brick_level(unit_cell);
+            int segment_n = 1 << level;
+            int stride = n >> level;
+            float segment_inv_n = ldexp(1.0, -level); // exact, as 1 / N on the CPU
+            table_base = level * params.level_table_stride;
+            int count = k == segments - 1 ? last_segment_samples(span, segments, segment_n) : segment_n;
+#else
+            int segment_n = n;
+            int stride = 1;
+            float segment_inv_n = inv_n;
             int count = k == segments - 1 ? last_count : n;
+#endif
 #if PER_SEGMENT
             {
                 // All N slots are used; those past a partial segment's end are
@@ -803,7 +878,7 @@ vec4 march(Ray ray, uvec2 pixel, vec4 before, inout uint samples) {
                     segment_x[s] = 0.0;
                     segment_alpha[s] = 0.0;
                     if (s < count) {
-                        vec3 p = sample_point(ray, span.x, k * n + s);
+                        vec3 p = sample_point(ray, span.x, k * n + s * stride);
                         vec3 v = voxel_of(p);
 #if CLIP
                         if (kept(p, v))
@@ -817,19 +892,19 @@ vec4 march(Ray ray, uvec2 pixel, vec4 before, inout uint samples) {
 #else
                 vec4 segment[MAX_OVERSAMPLE];
                 [[unroll]] for (int s = 0; s < n; ++s) {
-                    segment[s] = s < count ? sample_ray(ray, span.x, k * n + s, cell) : vec4(0.0);
+                    segment[s] = s < count ? sample_ray(ray, span.x, k * n + s * stride, cell) : vec4(0.0);
                     segment_alpha[s] = segment[s].a;
                 }
 #endif
                 float p = 1.0; // N = 1: the unit sample alone, uncorrected
-                if (n > 1) {
-                    p = SEGMENT_FACTOR(segment_alpha, n, inv_n);
+                if (segment_n > 1) {
+                    p = SEGMENT_FACTOR(segment_alpha, segment_n, segment_inv_n);
                 }
                 [[unroll]] for (int s = 0; s < n; ++s) {
 #if COMPACT_SEGMENTS
                     vec3 rgb = vec3(0.0);
                     if (s < count) {
-                        vec3 v = sample_position(ray, span.x, k * n + s);
+                        vec3 v = sample_position(ray, span.x, k * n + s * stride);
                         rgb = colour_at(segment_x[s], v, ray.dir);
                     }
 #else
@@ -837,7 +912,7 @@ vec4 march(Ray ray, uvec2 pixel, vec4 before, inout uint samples) {
 #endif
                     composite(color, alpha, rgb, p * segment_alpha[s]);
 #if DEPTH
-                    take_depth(alpha, span.x + float(k * n + s) * params.sample_step);
+                    take_depth(alpha, span.x + float(k * n + s * stride) * params.sample_step);
 #endif
                 }
             }
@@ -874,26 +949,20 @@ vec4 march(Ray ray, uvec2 pixel, vec4 before, inout uint samples) {
                 }
                 front_sample = j + count - 1;
             }
+#elif ADAPTIVE
+            // The segment's own count: a loop runs until its last lane is
+            // done, where the unrolled loop below would run OVERSAMPLE
+            // times on lavapipe, which executes both sides of an `if`.
+            for (int s = 0; s < count; ++s) {
+                composite_sample(color, alpha, ray, span.x, k * n + s * stride, segment_n, segment_inv_n, cell);
+            }
 #else
-            {
-                // The constant trip count N (with the samples past a partial
-                // segment's end skipped) lets the driver unroll this loop as it
-                // does the per-segment ones, so the methods are timed alike.
-                [[unroll]] for (int s = 0; s < n; ++s) {
-                    if (s < count) {
-                        vec4 rgba = sample_ray(ray, span.x, k * n + s, cell);
-                        float a = rgba.a;
-#ifdef SAMPLE_CORRECTION
-                        if (n > 1) {
-                            a = SAMPLE_CORRECTION(a, inv_n);
-                        }
-#endif
-                        // A baked correction: the table itself holds corrected opacities.
-                        composite(color, alpha, rgba.rgb, a);
-#if DEPTH
-                        take_depth(alpha, span.x + float(k * n + s) * params.sample_step);
-#endif
-                    }
+            // The constant trip count N (with the samples past a partial
+            // segment's end skipped) lets the driver unroll this loop as it
+            // does the per-segment ones, so the methods are timed alike.
+            [[unroll]] for (int s = 0; s < n; ++s) {
+                if (s < count) {
+                    composite_sample(color, alpha, ray, span.x, k * n + s, n, inv_n, cell);
                 }
             }
 #endif

@@ -6,6 +6,7 @@
 //! the GPU with [`gpu::raycast::render`] or on the CPU with [`cpu::render`];
 //! [`metrics::difference`] compares the two.
 
+pub mod adaptive;
 pub mod camera;
 pub mod compare;
 pub mod composite;

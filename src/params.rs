@@ -4,6 +4,7 @@
 
 use bytemuck::{Pod, Zeroable};
 
+use crate::adaptive::level_table_stride;
 use crate::camera::Camera;
 use crate::gradient_opacity::MAX_GRADIENT_POINTS;
 use crate::scene::{Scene, Settings, MAX_CLIP_PLANES};
@@ -70,8 +71,10 @@ pub struct RaycastParams {
     /// once: orthographic rays share it, so every device's slab test
     /// multiplies by the same reciprocal instead of dividing by its own.
     pub inv_forward: [f32; 3],
-    /// std140 padding.
-    pub pad1: f32,
+    /// Adaptive sampling: the entries between the bound table's rows of
+    /// successive levels (`crate::adaptive::level_table_stride`; 0: one
+    /// table for every level, and without adaptive sampling).
+    pub level_table_stride: i32,
     /// BRICKED: the voxel of the volume image's first texel (a brick holds
     /// part of the volume; 0 for a whole volume).
     pub volume_origin: [i32; 3],
@@ -159,7 +162,10 @@ impl RaycastParams {
                 [l.ambient, l.diffuse, l.specular, l.shininess]
             }),
             inv_forward: [0.0; 3],
-            pad1: 0.0,
+            level_table_stride: match scene.sampling.adaptive {
+                Some(_) => level_table_stride(scene.sampling.correction.is_baked()),
+                None => 0,
+            },
             volume_origin: [0; 3],
             pad2: 0,
             volume_size: volume.dims.map(|d| d as i32),
@@ -236,7 +242,7 @@ mod tests {
             "jitter_seed" => offset_of!(RaycastParams, jitter_seed),
             "shading" => offset_of!(RaycastParams, shading),
             "inv_forward" => offset_of!(RaycastParams, inv_forward),
-            "pad1" => offset_of!(RaycastParams, pad1),
+            "level_table_stride" => offset_of!(RaycastParams, level_table_stride),
             "volume_origin" => offset_of!(RaycastParams, volume_origin),
             "pad2" => offset_of!(RaycastParams, pad2),
             "volume_size" => offset_of!(RaycastParams, volume_size),

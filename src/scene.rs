@@ -1,6 +1,7 @@
 //! What a scene is: a volume, a transfer function, a camera and a sampling
 //! plan. Nothing else.
 
+use crate::adaptive::{Adaptive, MAX_AUTO_OVERSAMPLE};
 use crate::camera::{Camera, Projection};
 use crate::correction::{Correction, MAX_OVERSAMPLE, MAX_OVERSAMPLE_PER_SAMPLE};
 use crate::preintegration::IntervalTable;
@@ -11,8 +12,14 @@ use crate::{Error, Result};
 /// How rays are sampled and composited.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Sampling {
-    /// N: samples per voxel length (the unit step d0, the smallest spacing).
+    /// N: samples per voxel length (the unit step d0, the smallest spacing);
+    /// with `adaptive`, the largest N a brick takes
+    /// (`crate::adaptive::MAX_AUTO_OVERSAMPLE`).
     pub oversample: u32,
+    /// Adaptive sampling (`--oversample auto:E`): N per brick of the
+    /// empty-space grid, from 1 to `oversample`, for the error target E
+    /// (`crate::adaptive`). `None`: N everywhere.
+    pub adaptive: Option<Adaptive>,
     /// The opacity correction.
     pub correction: Correction,
     /// Early ray termination: a ray stops after the first segment at which its
@@ -192,12 +199,27 @@ impl Sampling {
     pub const DEFAULT_TERMINATION: f32 = 0.99;
     /// The default opacity of a depth image's depths.
     pub const DEFAULT_DEPTH_THRESHOLD: f32 = 0.5;
+
+    /// Adaptive sampling for the error target `error`: N from 1 to
+    /// `MAX_AUTO_OVERSAMPLE` per brick.
+    pub fn auto(error: f32) -> Result<(u32, Option<Adaptive>)> {
+        Ok((MAX_AUTO_OVERSAMPLE, Some(Adaptive::new(error)?)))
+    }
+
+    /// Whether rays leap over empty bricks: with `skip_empty`, and always
+    /// with adaptive sampling (whose levels the empty-space grid holds; the
+    /// image is the same either way); never for the projections, which
+    /// sample every segment.
+    pub fn skips_empty(&self) -> bool {
+        (self.skip_empty || self.adaptive.is_some()) && !self.blend.is_projection()
+    }
 }
 
 impl Default for Sampling {
     fn default() -> Self {
         Sampling {
             oversample: 5,
+            adaptive: None,
             correction: Correction::Polyfit,
             termination: Sampling::DEFAULT_TERMINATION,
             jitter: None,
@@ -302,6 +324,11 @@ impl Scene {
         interval_table(&self.transfer, &self.sampling)
     }
 
+    /// The table the ray caster binds (`Settings::bound_table`).
+    pub fn bound_table(&self) -> Vec<[f32; 4]> {
+        bound_table(&self.transfer, &self.sampling)
+    }
+
     /// Everything but the volume.
     pub fn settings(&self) -> Settings {
         Settings {
@@ -342,6 +369,11 @@ impl Settings {
     /// Whether these settings can render in bricks: a bricked pass continues
     /// a composited ray, and the projections carry no such state yet.
     pub fn check_bricks(&self) -> Result<()> {
+        if self.sampling.adaptive.is_some() {
+            return Err(Error::input(
+                "auto oversampling renders a volume that fits one device (its levels live in one empty-space grid): give bricks (--memory-budget, mpirun, a volume past the device's limits) a fixed --oversample N",
+            ));
+        }
         match self.sampling.blend.is_projection() {
             true => Err(Error::input(format!(
                 "the {} projection renders a volume that fits one device: bricks (--memory-budget, mpirun, a volume past the device's limits) composite",
@@ -379,6 +411,13 @@ impl Settings {
     pub fn interval_table(&self) -> Option<IntervalTable> {
         interval_table(&self.transfer, &self.sampling)
     }
+
+    /// The table the ray caster binds: `table`, or with adaptive sampling
+    /// a row per level (`crate::adaptive::level_tables`). The skipping
+    /// structures take `table` (every row has the same transparent entries).
+    pub fn bound_table(&self) -> Vec<[f32; 4]> {
+        bound_table(&self.transfer, &self.sampling)
+    }
 }
 
 /// Checks a scene's camera, sampling and lighting.
@@ -395,6 +434,26 @@ fn validate(camera: &Camera, s: &Sampling, lighting: Option<&Lighting>) -> Resul
             "oversampling {} is outside 1..={max} for the {} correction",
             s.oversample, s.correction
         )));
+    }
+    if let Some(target) = s.adaptive {
+        Adaptive::new(target.error)?;
+        if s.oversample != MAX_AUTO_OVERSAMPLE {
+            return Err(Error::input(format!(
+                "auto oversampling takes N up to {MAX_AUTO_OVERSAMPLE}, not {}",
+                s.oversample
+            )));
+        }
+        if s.correction.is_preintegrated() {
+            return Err(Error::input(
+                "auto oversampling does not take the preintegrated correction (its interval table is built for one N)",
+            ));
+        }
+        if s.blend.is_projection() {
+            return Err(Error::input(format!(
+                "auto oversampling chooses N for compositing; the {} projection takes a fixed N",
+                s.blend.name()
+            )));
+        }
     }
     if let Some(l) = lighting {
         let coefficients = [l.ambient, l.diffuse, l.specular];
@@ -441,6 +500,14 @@ fn interval_table(transfer: &TransferFunction, sampling: &Sampling) -> Option<In
         .correction
         .is_preintegrated()
         .then(|| IntervalTable::new(&transfer.table(), sampling.oversample))
+}
+
+/// The table the ray caster binds for `transfer` and `sampling`.
+fn bound_table(transfer: &TransferFunction, sampling: &Sampling) -> Vec<[f32; 4]> {
+    match sampling.adaptive {
+        Some(_) => crate::adaptive::level_tables(transfer, sampling.correction.is_baked()),
+        None => table(transfer, sampling),
+    }
 }
 
 /// The table of `transfer` for `sampling`: pre-corrected for a method baked

@@ -187,12 +187,69 @@ pub struct CameraSection {
     pub background: Option<[f32; 3]>,
 }
 
+/// `[sampling] oversample` and `--oversample`: N samples per voxel length,
+/// or `auto:E`, adaptive sampling for the error target E (`crate::adaptive`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Oversample {
+    /// N everywhere.
+    Fixed(u32),
+    /// N per brick, for this error target.
+    Auto(f32),
+}
+
+impl std::str::FromStr for Oversample {
+    type Err = String;
+
+    fn from_str(text: &str) -> std::result::Result<Self, String> {
+        if let Some(error) = text.strip_prefix("auto:") {
+            return error.parse().map(Oversample::Auto).map_err(|_| {
+                format!(
+                    "'{text}': auto:E takes an error target, a number in (0, 1) such as auto:0.002"
+                )
+            });
+        }
+        text.parse().map(Oversample::Fixed).map_err(|_| {
+            format!("'{text}' is neither N, a whole number of samples per voxel length, nor auto:E")
+        })
+    }
+}
+
+impl<'de> Deserialize<'de> for Oversample {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
+        struct Visitor;
+        impl serde::de::Visitor<'_> for Visitor {
+            type Value = Oversample;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("N, a whole number of samples per voxel length, or \"auto:E\"")
+            }
+            fn visit_u64<E: serde::de::Error>(self, n: u64) -> std::result::Result<Oversample, E> {
+                let n = u32::try_from(n)
+                    .map_err(|_| E::custom(format!("oversampling {n} is too large")))?;
+                Ok(Oversample::Fixed(n))
+            }
+            fn visit_i64<E: serde::de::Error>(self, n: i64) -> std::result::Result<Oversample, E> {
+                match u64::try_from(n) {
+                    Ok(n) => self.visit_u64(n),
+                    Err(_) => Err(E::custom(format!("oversampling {n} is outside 1..="))),
+                }
+            }
+            fn visit_str<E: serde::de::Error>(
+                self,
+                text: &str,
+            ) -> std::result::Result<Oversample, E> {
+                text.parse().map_err(E::custom)
+            }
+        }
+        d.deserialize_any(Visitor)
+    }
+}
+
 /// `[sampling]`.
 #[derive(Debug, Clone, Default, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SamplingSection {
-    /// N: samples per voxel length.
-    pub oversample: Option<u32>,
+    /// N: samples per voxel length, or `"auto:E"`.
+    pub oversample: Option<Oversample>,
     /// The opacity correction by name (none, pow, table, polyfit, exact,
     /// polyfit-refined, pow-target).
     pub correction: Option<String>,
@@ -665,8 +722,14 @@ impl SceneFile {
             (Some(true), seed) | (None, seed @ Some(_)) => Some(seed.unwrap_or(0)),
             _ => None,
         };
+        let (oversample, adaptive) = match s.oversample {
+            None => (Sampling::default().oversample, None),
+            Some(Oversample::Fixed(n)) => (n, None),
+            Some(Oversample::Auto(error)) => Sampling::auto(error)?,
+        };
         Ok(Sampling {
-            oversample: s.oversample.unwrap_or(Sampling::default().oversample),
+            oversample,
+            adaptive,
             correction,
             termination: s.termination.unwrap_or(defaults.termination),
             jitter,
@@ -765,7 +828,7 @@ mod tests {
         let merged = file.overlay(flags);
         assert_eq!(merged.camera.eye, None); // an orbit replaces the eye
         assert_eq!(merged.camera.fov, Some(20.0)); // untouched keys stay
-        assert_eq!(merged.sampling.oversample, Some(3));
+        assert_eq!(merged.sampling.oversample, Some(Oversample::Fixed(3)));
         assert_eq!(merged.build(Defaults::RENDER).unwrap().lighting, None);
     }
 
@@ -773,7 +836,7 @@ mod tests {
     fn errors_say_what_is_wrong() {
         for (text, expected) in [
             ("[camera]\nazimut = 3\n", "unknown field `azimut`"),
-            ("[sampling]\noversample = \"five\"\n", "invalid type"),
+            ("[sampling]\noversample = \"five\"\n", "neither N"),
             (
                 "[sampling]\ncorrection = \"fast\"\n",
                 "unknown correction 'fast'",

@@ -19,6 +19,7 @@ use std::sync::{Arc, Mutex, OnceLock};
 use glslang::include::{IncludeHandler, IncludeResult, IncludeType};
 use glslang::{Compiler, CompilerOptions, ShaderInput, ShaderSource, ShaderStage};
 
+use crate::adaptive::{LEVEL_SHIFT, MAX_ADAPTIVE_DISTANCE};
 use crate::correction::{
     pow2, Correction, Scheme, EXACT_MAX_ITERATIONS, MAX_OVERSAMPLE, POW_TARGET_RESCALE,
 };
@@ -77,6 +78,9 @@ pub struct RaycastVariant {
     pub clip: bool,
     /// Opacity times a factor of the gradient magnitude (`GRADIENT_OPACITY`).
     pub gradient_opacity: bool,
+    /// Adaptive sampling (`ADAPTIVE`, with `skip_empty`): N per brick, up
+    /// to the OVERSAMPLE constant (`crate::adaptive`).
+    pub adaptive: bool,
 }
 
 impl RaycastVariant {
@@ -99,6 +103,7 @@ impl RaycastVariant {
                 depth: false,
                 clip: false,
                 gradient_opacity: false,
+                adaptive: false,
             };
             for correction in Correction::ALL {
                 for lighting in [false, true] {
@@ -201,6 +206,42 @@ impl RaycastVariant {
                     ..plain
                 });
             }
+            // Adaptive sampling: every correction but pre-integration, and
+            // lit a baked and a per-segment one; with jitter, depth, a cut,
+            // gradient opacity, the device's filter and compact segments.
+            for correction in Correction::ALL
+                .into_iter()
+                .filter(|c| !c.is_preintegrated())
+            {
+                let adaptive = RaycastVariant {
+                    correction,
+                    adaptive: true,
+                    ..plain
+                };
+                all.push(adaptive);
+                if matches!(correction, Correction::Table | Correction::Polyfit) {
+                    all.push(RaycastVariant {
+                        lighting: true,
+                        ..adaptive
+                    });
+                }
+            }
+            all.push(RaycastVariant {
+                correction: Correction::Pow,
+                jitter: true,
+                depth: true,
+                clip: true,
+                gradient_opacity: true,
+                interpolation: Interpolation::Hardware,
+                adaptive: true,
+                ..plain
+            });
+            all.push(RaycastVariant {
+                compact_segments: true,
+                clip: true,
+                adaptive: true,
+                ..plain
+            });
             // The projections, with and without jitter.
             for blend in Blend::ALL.into_iter().filter(|b| b.is_projection()) {
                 for jitter in [false, true] {
@@ -234,6 +275,7 @@ impl RaycastVariant {
             depth: false,
             clip: false,
             gradient_opacity: false,
+            adaptive: false,
         }
     }
 
@@ -264,6 +306,7 @@ impl RaycastVariant {
             ("CLIP", flag(self.clip)),
             ("GRADIENT_OPACITY", flag(self.gradient_opacity)),
             ("PREINTEGRATED", flag(self.correction.is_preintegrated())),
+            ("ADAPTIVE", flag(self.adaptive)),
         ];
         // A projection's function and mode (see `PROJECTION` in
         // shaders/raycast.comp).
@@ -392,6 +435,11 @@ fn facts() -> String {
     define("MAX_CLIP_PLANES", MAX_CLIP_PLANES.to_string());
     define("MAX_GRADIENT_POINTS", MAX_GRADIENT_POINTS.to_string());
     define("CROP_MARGIN", glsl_float(CROP_MARGIN));
+    define("ADAPTIVE_LEVEL_SHIFT", LEVEL_SHIFT.to_string());
+    define(
+        "ADAPTIVE_DISTANCE_MASK",
+        format!("{MAX_ADAPTIVE_DISTANCE}u"),
+    );
     for correction in Correction::ALL {
         define(&code_name(correction), correction.shader_code().to_string());
     }
@@ -547,8 +595,10 @@ pub(crate) mod tests {
         // and without; bricked passes of every correction with lighting and
         // without, and one with jitter; the probe; depth with two
         // corrections; five clipped; gradient opacity with every correction,
-        // lit and unlit, and compact, bricked and filtered; and the three
-        // projections with jitter and without.
+        // lit and unlit, and compact, bricked and filtered; adaptive
+        // sampling with every correction but pre-integration, two of them
+        // lit, and two with more features; and the three projections with
+        // jitter and without.
         let per_segment = Correction::ALL
             .iter()
             .filter(|c| c.is_per_segment())
@@ -566,6 +616,9 @@ pub(crate) mod tests {
                     + 5
                     + corrections * 2
                     + 3
+                    + (corrections - 1)
+                    + 2
+                    + 2
                     + 3 * 2)
         );
         for variant in all {
@@ -593,6 +646,7 @@ pub(crate) mod tests {
             depth: false,
             clip: false,
             gradient_opacity: false,
+            adaptive: false,
         };
         let module = validate(&twin("raycast.comp", &variant.defines()));
         let global = module
@@ -643,6 +697,7 @@ pub(crate) mod tests {
                 depth: false,
                 clip: false,
                 gradient_opacity: false,
+                adaptive: false,
             };
             let found = inventory(&raycast(variant).unwrap());
             let has = |name: &str| found.functions.iter().any(|f| f == name);

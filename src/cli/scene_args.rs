@@ -9,8 +9,8 @@ use clap::Args;
 
 use voxcast::gradient_opacity::GradientOpacity;
 use voxcast::scene_file::{
-    CameraSection, ClipSection, Defaults, LightingSection, MemoryBudget, SamplingSection,
-    SceneFile, TransferSection, VolumeSection,
+    CameraSection, ClipSection, Defaults, LightingSection, MemoryBudget, Oversample,
+    SamplingSection, SceneFile, TransferSection, VolumeSection,
 };
 use voxcast::{Blend, Correction, Interpolation, Projection, Scene};
 
@@ -95,9 +95,10 @@ pub struct SceneArgs {
     /// Background colour [default: 0,0,0].
     #[arg(long, value_name = "R,G,B")]
     background: Option<String>,
-    /// N: samples per voxel length [default: 5].
-    #[arg(long, value_name = "N")]
-    oversample: Option<u32>,
+    /// N: samples per voxel length [default: 5], or auto:E: N from 1 to 8
+    /// per brick, for the error target E (e.g. auto:0.002).
+    #[arg(long, value_name = "N|auto:E")]
+    oversample: Option<Oversample>,
     /// Opacity correction [default: polyfit].
     #[arg(long, value_enum)]
     correction: Option<Correction>,

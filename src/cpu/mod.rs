@@ -72,17 +72,22 @@ impl<R: Real> Bound<R> {
         let voxels = scene.volume.voxels();
         let table = scene.table();
         let (mut empty_space, mut clear_cells) = (Vec::new(), None);
-        if scene.sampling.skip_empty {
+        if scene.sampling.skips_empty() {
             let skipping = Skipping::new(scene, brick_size)?;
             let maps = skipping.build(&scene.volume, &table, &mut constants);
-            empty_space = maps.empty_space.distances().to_vec();
+            let plain = scene.transfer.table();
+            let adaptive = scene
+                .sampling
+                .adaptive
+                .map(|target| (target, plain.as_slice()));
+            empty_space = skipping.bound_grid(&maps, adaptive, &constants);
             clear_cells = Some(maps.clear_cells);
         }
         Ok(Bound {
             params: Params::of(&constants),
             spec: Spec::of(&scene.settings()),
             volume: voxels.map_normalised(0..voxels.len(), R::of),
-            table: table.iter().map(|e| e.map(R::of)).collect(),
+            table: scene.bound_table().iter().map(|e| e.map(R::of)).collect(),
             intervals: intervals_of(&scene.settings()),
             empty_space,
             clear_cells,
@@ -186,13 +191,14 @@ impl Spec {
             perspective: scene.camera.projection == Projection::Perspective,
             lighting: scene.lighting.is_some(),
             jitter: scene.sampling.jitter.is_some(),
-            // The projections sample every segment (as the GPU's module).
-            skip_empty: scene.sampling.skip_empty && !scene.sampling.blend.is_projection(),
+            // As the GPU's module.
+            skip_empty: scene.sampling.skips_empty(),
             compact_segments: false,
             bricked: false,
             blend: scene.sampling.blend,
             clip: scene.sampling.cutaway.is_active(),
             gradient_opacity: scene.transfer.gradient_opacity.is_some(),
+            adaptive: scene.sampling.adaptive.is_some(),
         }
     }
 }

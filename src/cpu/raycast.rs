@@ -4,6 +4,7 @@
 //! evaluates some of them in another order a Vulkan device may legally use.
 
 use super::real::{Real, V3};
+use crate::adaptive;
 use crate::correction::{composite, composite_premultiplied, Correction, Scheme, MAX_OVERSAMPLE};
 use crate::gradient_opacity::{factor_of, MAX_GRADIENT_POINTS};
 use crate::params::RaycastParams;
@@ -37,6 +38,7 @@ pub struct Params<R> {
     pub jitter_seed: u32,
     pub shading: [R; 4],
     pub inv_forward: V3<R>,
+    pub level_table_stride: i32,
     pub volume_origin: [i32; 3],
     pub volume_size: [i32; 3],
     pub owned_lo: [i32; 3],
@@ -78,6 +80,7 @@ impl<R: Real> Params<R> {
             jitter_seed: p.jitter_seed,
             shading: p.shading.map(R::of),
             inv_forward: V3::of(p.inv_forward),
+            level_table_stride: p.level_table_stride,
             volume_origin: p.volume_origin,
             volume_size: p.volume_size,
             owned_lo: p.owned_lo,
@@ -119,6 +122,9 @@ pub struct Spec {
     pub clip: bool,
     /// GRADIENT_OPACITY: opacity times a factor of the gradient magnitude.
     pub gradient_opacity: bool,
+    /// ADAPTIVE: N per brick, from the empty-space grid's levels, up to
+    /// `oversample`.
+    pub adaptive: bool,
 }
 
 /// The order in which the CPU evaluates the shader's arithmetic.
@@ -223,6 +229,9 @@ struct RayCache<R> {
     cell: Cell<R>,
     table_entry: Option<i32>,
     reads: Reads,
+    /// ADAPTIVE: the first entry of the bound table's row for the level of
+    /// the segment being sampled (the shader's `table_base`).
+    table_base: usize,
 }
 
 impl<R: Real> RayCache<R> {
@@ -231,6 +240,7 @@ impl<R: Real> RayCache<R> {
             cell: Cell::none(),
             table_entry: None,
             reads: Reads::default(),
+            table_base: 0,
         }
     }
 }
@@ -405,8 +415,9 @@ impl<R: Real> Raycaster<'_, R> {
         if cache.table_entry.replace(i) == Some(i) {
             cache.reads.table_repeats += 1;
         }
-        let lo = self.table[i as usize];
-        let hi = self.table[i as usize + 1];
+        let at = cache.table_base + i as usize; // ADAPTIVE: the segment's level's row
+        let lo = self.table[at];
+        let hi = self.table[at + 1];
         std::array::from_fn(|c| self.lerp(lo[c], hi[c], f))
     }
 
@@ -701,7 +712,10 @@ impl<R: Real> Raycaster<'_, R> {
         let b = cell.map(|c| c >> p.brick_shift);
         let [bx, by, _] = p.brick_dims;
         let index = ((b[2] * by + b[1]) * bx + b[0]) as usize; // imageLoad(empty_space, b)
-        let d = self.empty_space[index] as i32;
+        let d = match self.spec.adaptive {
+            true => adaptive::distance_of(self.empty_space[index]) as i32,
+            false => self.empty_space[index] as i32,
+        };
         if d == 0 {
             return 0;
         }
@@ -757,14 +771,21 @@ impl<R: Real> Raycaster<'_, R> {
         }
         let unit_length = (t_exit - t_enter) * self.params.inv_unit_step;
         let segments = unit_length.trunc_i32() as usize + 1;
-        let last_samples = (unit_length - R::of_int(segments as i64 - 1)) * R::of_int(n as i64);
-        let last_count = n.min(last_samples.trunc_i32() as usize + 1);
+        let last_count = self.last_segment_samples(t_enter, t_exit, segments, n);
         Some(SegmentLayout {
             t_enter,
             t_exit,
             segments,
             last_count,
         })
+    }
+
+    /// The samples (1..=n) of the last of the `segments` voxel segments of
+    /// the ray from `t_enter` to `t_exit` at n samples per voxel length.
+    fn last_segment_samples(&self, t_enter: R, t_exit: R, segments: usize, n: usize) -> usize {
+        let unit_length = (t_exit - t_enter) * self.params.inv_unit_step;
+        let last_samples = (unit_length - R::of_int(segments as i64 - 1)) * R::of_int(n as i64);
+        n.min(last_samples.trunc_i32() as usize + 1)
     }
 
     /// Calls `visit` with the classified opacities of every segment of the
@@ -813,6 +834,16 @@ impl<R: Real> Raycaster<'_, R> {
             m = m.max(self.sample_volume(v, &mut Cell::none(), &mut reads));
         }
         ([m, m, m, R::one()], samples as u32, reads)
+    }
+
+    /// The level of the brick of `cell` (ADAPTIVE; the shader's
+    /// `brick_level`): N = 2^level for its segments.
+    fn brick_level(&self, cell: [i32; 3]) -> u32 {
+        let p = &self.params;
+        let b = cell.map(|c| c >> p.brick_shift);
+        let [bx, by, _] = p.brick_dims;
+        let index = ((b[2] * by + b[1]) * bx + b[0]) as usize;
+        adaptive::level_of(self.empty_space[index]) as u32
     }
 
     /// Whether `cell`, the cell of a segment's unit sample, is clear (the
@@ -1075,6 +1106,7 @@ impl<R: Real> Raycaster<'_, R> {
                 let value = self.sample_volume(v, &mut cache.cell, &mut cache.reads);
                 front_x = self.table_coordinate(value);
             }
+            let mut unit_cell = [0; 3]; // ADAPTIVE: segment k's unit sample's cell
             while k < end {
                 if self.spec.skip_empty {
                     // Leap over empty segments (their samples would all be transparent).
@@ -1090,6 +1122,7 @@ impl<R: Real> Raycaster<'_, R> {
                         );
                         let c = self.cell_of(v);
                         let at_cell = [c[0] - o[0], c[1] - o[1], c[2] - o[2]];
+                        unit_cell = at_cell;
                         let mut leap =
                             self.empty_segments(at_cell, at, segment_voxels, segment_rate);
                         if leap == 0 && self.clear_cell(at_cell) {
@@ -1104,7 +1137,23 @@ impl<R: Real> Raycaster<'_, R> {
                         break;
                     }
                 }
-                let count = if k == segments - 1 { last_count } else { n };
+                // The segment's N (ADAPTIVE: its brick's, 2^level), the
+                // steps of the sample index between its samples, 1 / its N,
+                // and its samples (the shader's comment says more).
+                let (segment_n, stride, segment_inv_n, count) = match self.spec.adaptive {
+                    true => {
+                        let level = self.brick_level(unit_cell);
+                        let segment_n = 1usize << level;
+                        cache.table_base = level as usize * self.params.level_table_stride as usize;
+                        let count = match k == segments - 1 {
+                            true => self.last_segment_samples(t_enter, t_exit, segments, segment_n),
+                            false => segment_n,
+                        };
+                        let inv = R::one() / R::of_int(segment_n as i64);
+                        (segment_n, n >> level, inv, count)
+                    }
+                    false => (n, 1, inv_n, if k == segments - 1 { last_count } else { n }),
+                };
                 if let Scheme::PerSegment {
                     cpu: segment_factor,
                     ..
@@ -1117,7 +1166,7 @@ impl<R: Real> Raycaster<'_, R> {
                             // COMPACT_SEGMENTS: the opacity and the table coordinate.
                             segment_x[s] = R::zero();
                             if s < count {
-                                let pos = self.sample_point(ray, t_enter, k * n + s);
+                                let pos = self.sample_point(ray, t_enter, k * n + s * stride);
                                 let v = self.voxel_of(pos);
                                 if !self.spec.clip || self.kept(pos, v) {
                                     let value =
@@ -1128,7 +1177,7 @@ impl<R: Real> Raycaster<'_, R> {
                             }
                         } else {
                             segment[s] = if s < count {
-                                self.sample_ray(ray, t_enter, k * n + s, &mut cache)
+                                self.sample_ray(ray, t_enter, k * n + s * stride, &mut cache)
                             } else {
                                 [R::zero(); 4]
                             };
@@ -1136,14 +1185,14 @@ impl<R: Real> Raycaster<'_, R> {
                         }
                     }
                     let mut p = R::one(); // N = 1: the unit sample alone, uncorrected
-                    if n > 1 {
-                        p = segment_factor(&segment_alpha[..n], inv_n);
+                    if segment_n > 1 {
+                        p = segment_factor(&segment_alpha[..segment_n], segment_inv_n);
                     }
                     for s in 0..n {
                         let colour = match self.spec.compact_segments {
                             // Classified (and shaded) again from the same coordinate.
                             true if s < count => {
-                                let v = self.sample_position(ray, t_enter, k * n + s);
+                                let v = self.sample_position(ray, t_enter, k * n + s * stride);
                                 self.colour_at(segment_x[s], v, ray.dir, &mut cache)
                             }
                             true => V3::new(R::zero(), R::zero(), R::zero()),
@@ -1151,7 +1200,7 @@ impl<R: Real> Raycaster<'_, R> {
                         };
                         composite(&mut color, &mut alpha, colour, p * segment_alpha[s]);
                         observe(alpha);
-                        let j = R::of_int((k * n + s) as i64);
+                        let j = R::of_int((k * n + s * stride) as i64);
                         take_depth(alpha, t_enter + j * self.params.sample_step);
                     }
                 } else if let Scheme::Preintegrated = scheme {
@@ -1191,23 +1240,25 @@ impl<R: Real> Raycaster<'_, R> {
                     }
                     front_sample = Some(j + count - 1);
                 } else {
+                    // The shader's `composite_sample`.
                     for s in 0..count {
-                        let rgba = self.sample_ray(ray, t_enter, k * n + s, &mut cache);
+                        let j = k * n + s * stride;
+                        let rgba = self.sample_ray(ray, t_enter, j, &mut cache);
                         let mut a = rgba[3];
                         if let Scheme::PerSample {
                             cpu: sample_correction,
                             ..
                         } = scheme
                         {
-                            if n > 1 {
-                                a = sample_correction(a, inv_n);
+                            if segment_n > 1 {
+                                a = sample_correction(a, segment_inv_n);
                             }
                         }
                         // A baked correction: the table itself holds corrected opacities.
                         composite(&mut color, &mut alpha, rgb(&rgba), a);
                         observe(alpha);
-                        let j = R::of_int((k * n + s) as i64);
-                        take_depth(alpha, t_enter + j * self.params.sample_step);
+                        let t = t_enter + R::of_int(j as i64) * self.params.sample_step;
+                        take_depth(alpha, t);
                     }
                 }
                 samples += count as u32;

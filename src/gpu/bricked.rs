@@ -504,6 +504,7 @@ impl BrickedScene {
                 voxels,
                 Reach::of(sampling),
                 &self.table_entries,
+                None, // bricked renders refuse adaptive sampling
                 &mut params,
                 self.tuning.brick_size,
             )?),

@@ -253,6 +253,7 @@ fn variants() -> Vec<RaycastVariant> {
                 depth: !skip_empty && i == 0, // DEPTH is unbricked
                 clip: i == 1,
                 gradient_opacity: i == 2,
+                adaptive: false,
             });
         }
     }

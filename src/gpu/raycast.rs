@@ -9,6 +9,7 @@ use super::{
     ClearCellsImage, EmptySpaceImage, ExecutableStatistics, FrameInputs, FramePlan, Gpu, Pipeline,
     TableImage, VolumeImage,
 };
+use crate::adaptive::Adaptive;
 use crate::camera::{Camera, Projection};
 use crate::correction::{Correction, MAX_OVERSAMPLE};
 use crate::image::Image;
@@ -77,7 +78,7 @@ pub fn variant_of(settings: &Settings, voxel_type: VoxelType) -> RaycastVariant 
         jitter: sampling.jitter.is_some(),
         // The projections cannot skip by opacity (an average may land on
         // opacity where no sample has it): they sample every segment.
-        skip_empty: sampling.skip_empty && !sampling.blend.is_projection(),
+        skip_empty: sampling.skips_empty(),
         probe: false,
         interpolation: sampling.interpolation,
         compact_segments: false,
@@ -87,6 +88,7 @@ pub fn variant_of(settings: &Settings, voxel_type: VoxelType) -> RaycastVariant 
         clip: sampling.cutaway.is_active(),
         // Composited samples only (the projections refuse it).
         gradient_opacity: settings.transfer.gradient_opacity.is_some(),
+        adaptive: sampling.adaptive.is_some(),
     }
 }
 
@@ -267,15 +269,18 @@ impl DeviceSkipping {
         volume: &Volume,
         reach: Reach,
         table: &[[f32; 4]],
+        adaptive: Option<(Adaptive, &[[f32; 4]])>,
         params: &mut RaycastParams,
         brick_size: u32,
     ) -> Result<Self> {
         let skipping = Skipping::of(volume, reach, brick_size)?;
+        let maps = skipping.build(volume, table, params);
+        let bound = skipping.bound_grid(&maps, adaptive, params);
         let SkipMaps {
             empty_space,
             clear_cells,
-        } = skipping.build(volume, table, params);
-        let grid = gpu.upload_empty_space(empty_space.dims(), empty_space.distances())?;
+        } = maps;
+        let grid = gpu.upload_empty_space(empty_space.dims(), &bound)?;
         let cells = gpu.upload_clear_cells(clear_cells.dims(), clear_cells.words())?;
         Ok(DeviceSkipping {
             built_for: skipping.depends_on(table, params),
@@ -298,15 +303,25 @@ impl DeviceSkipping {
         rebuild: Rebuild,
     ) -> Result<()> {
         let built_for = self.skipping.depends_on(table, params);
-        if rebuild == Rebuild::WhereNeeded && built_for == self.built_for {
+        // Adaptive levels follow every entry's opacity and colour, not only
+        // which are transparent.
+        let adaptive = scene.sampling.adaptive.is_some();
+        if rebuild == Rebuild::WhereNeeded && built_for == self.built_for && !adaptive {
             self.skipping.describe(params);
             return Ok(());
         }
+        let maps = self.skipping.build(&scene.volume, table, params);
+        let plain = scene.transfer.table();
+        let levels = scene
+            .sampling
+            .adaptive
+            .map(|target| (target, plain.as_slice()));
+        let bound = self.skipping.bound_grid(&maps, levels, params);
         let SkipMaps {
             empty_space,
             clear_cells,
-        } = self.skipping.build(&scene.volume, table, params);
-        gpu.update_empty_space(&self.grid, empty_space.distances())?;
+        } = maps;
+        gpu.update_empty_space(&self.grid, &bound)?;
         gpu.update_clear_cells(&self.cells, clear_cells.words())?;
         self.built_for = built_for;
         self.empty_space = empty_space;
@@ -418,16 +433,20 @@ impl PreparedScene {
                 gpu.upload_volume_as(dims, voxel_type, &bytes, variant.interpolation)?;
             drop(bytes);
             let table_entries = scene.table();
-            let table = gpu.upload_tables(&table_entries, scene.interval_table().as_ref())?;
+            let bound = scene.bound_table();
+            let table = gpu.upload_tables(&bound, scene.interval_table().as_ref())?;
             times.upload_ms = lap(&mut clock);
             let skipping = match variant.skip_empty {
                 true => {
                     let brick_size = tuning.brick_size;
+                    let plain = scene.transfer.table();
+                    let adaptive = scene.sampling.adaptive.map(|t| (t, plain.as_slice()));
                     let s = DeviceSkipping::new(
                         gpu,
                         &scene.volume,
                         Reach::of(&scene.sampling),
                         &table_entries,
+                        adaptive,
                         &mut params,
                         brick_size,
                     )?;
@@ -500,7 +519,7 @@ impl PreparedScene {
         }
         let mut params = RaycastParams::new(scene)?;
         let table_entries = scene.table();
-        let table = gpu.upload_tables(&table_entries, scene.interval_table().as_ref())?;
+        let table = gpu.upload_tables(&scene.bound_table(), scene.interval_table().as_ref())?;
         if let Some(s) = &mut self.skipping {
             s.update(gpu, scene, &table_entries, &mut params, rebuild)?;
         }

@@ -54,6 +54,7 @@ pub fn scene_with(
         camera,
         sampling: Sampling {
             oversample: n,
+            adaptive: None,
             correction,
             termination: 0.99,
             jitter: None,

@@ -34,6 +34,7 @@ pub fn scene(
         camera,
         sampling: Sampling {
             oversample,
+            adaptive: None,
             correction,
             termination: 0.99,
             jitter: None,

@@ -21,6 +21,7 @@ pub use bricks::{BrickRanges, EmptySpace, BRICK_SIZE};
 pub use clear_cells::{ClearCells, Reach};
 pub use screen_rect::PixelRect;
 
+use crate::adaptive::{self, Adaptive};
 use crate::params::RaycastParams;
 use crate::scene::Scene;
 use crate::volume::Volume;
@@ -67,6 +68,27 @@ impl Skipping {
     /// depend on: the same value for two tables, the same structures.
     pub(crate) fn depends_on(&self, table: &[[f32; 4]], params: &RaycastParams) -> OpaqueEntries {
         OpaqueEntries::new(table, params)
+    }
+
+    /// The bytes of the grid the ray caster binds (binding 5) of `maps`:
+    /// the empty-space grid's distances, or with adaptive sampling for a
+    /// target under the plain (uncorrected) table, each brick's distance
+    /// and level (`crate::adaptive::encode`).
+    pub fn bound_grid(
+        &self,
+        maps: &SkipMaps,
+        adaptive: Option<(Adaptive, &[[f32; 4]])>,
+        params: &RaycastParams,
+    ) -> Vec<u8> {
+        let distances = maps.empty_space.distances();
+        match adaptive {
+            None => distances.to_vec(),
+            Some((target, plain)) => {
+                let coordinate = [params.tf_scale, params.tf_offset, params.tf_last];
+                let levels = adaptive::levels(&self.ranges, plain, coordinate, target);
+                adaptive::encode(distances, &levels)
+            }
+        }
     }
 
     /// Writes the brick grid's shape into `params` (as `build` does).

@@ -15,6 +15,7 @@ use crate::Result;
 pub fn unit_reference(scene: &Scene) -> Result<Image> {
     let mut s = scene.clone();
     s.sampling.oversample = 1;
+    s.sampling.adaptive = None;
     s.sampling.correction = Correction::None;
     Ok(cpu::render::<f64>(&s)?.image)
 }
@@ -31,6 +32,7 @@ fn exponential(scene: &Scene, oversample: u32) -> Scene {
     let mut s = scene.clone();
     s.sampling = Sampling {
         oversample,
+        adaptive: None,
         correction: Correction::Pow,
         termination: Sampling::NO_TERMINATION,
         ..s.sampling

@@ -118,6 +118,7 @@ fn scene(
         camera,
         sampling: Sampling {
             oversample,
+            adaptive: None,
             correction: options.correction,
             termination: Sampling::NO_TERMINATION,
             jitter: None,

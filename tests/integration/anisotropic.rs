@@ -35,6 +35,7 @@ fn scene(volume: Volume) -> Scene {
         camera,
         sampling: Sampling {
             oversample: 5,
+            adaptive: None,
             correction: Correction::Polyfit,
             termination: Sampling::NO_TERMINATION,
             jitter: None,

@@ -192,6 +192,7 @@ fn on_a_rising_edge_exact_keeps_the_unit_opacity_but_shifts_the_colour() {
             camera: camera.clone(),
             sampling: Sampling {
                 oversample,
+                adaptive: None,
                 correction,
                 termination: Sampling::NO_TERMINATION,
                 jitter: None,

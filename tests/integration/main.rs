@@ -7,6 +7,7 @@
 
 mod common;
 
+mod adaptive;
 mod anisotropic;
 mod bad_input;
 mod bricks;

@@ -182,6 +182,7 @@ fn scene() -> impl Strategy<Value = Scene> {
                 transfer: TransferFunction::new(points, [0.0, 1.0]).unwrap(),
                 sampling: Sampling {
                     oversample: n,
+                    adaptive: None,
                     correction: Correction::ALL[method],
                     termination: 0.99,
                     jitter: None,

@@ -1,0 +1,276 @@
+//! Adaptive sampling (`--oversample auto:E`, src/adaptive.rs): a grid of one
+//! level renders uniform N bit for bit; GPU = CPU across corrections,
+//! projections, voxel types and features; no ray at a seam between bricks
+//! of different N is brighter or darker than its neighbour by more than the
+//! error target; what it refuses.
+
+use voxcast::adaptive::{self, LEVELS};
+use voxcast::camera::Camera;
+use voxcast::compare::FrameComparison;
+use voxcast::cpu;
+use voxcast::gpu;
+use voxcast::gradient_opacity::GradientOpacity;
+use voxcast::scene_file::{Defaults, SceneFile};
+use voxcast::skip::{Skipping, BRICK_SIZE};
+use voxcast::transfer::{ControlPoint, TransferFunction};
+use voxcast::volume::{Volume, Voxels};
+use voxcast::{Correction, Projection, Sampling, Scene, VoxelType};
+
+use crate::common::{self, bounds};
+
+/// `scene` with adaptive sampling for the error target `error`.
+fn auto(scene: &Scene, error: f32) -> Scene {
+    let mut s = scene.clone();
+    (s.sampling.oversample, s.sampling.adaptive) = Sampling::auto(error).unwrap();
+    s
+}
+
+/// How many of `scene`'s occupied bricks take each level.
+fn level_counts(scene: &Scene) -> [usize; LEVELS] {
+    let skipping = Skipping::new(scene, BRICK_SIZE).unwrap();
+    let mut params = voxcast::params::RaycastParams::new(scene).unwrap();
+    let maps = skipping.build(&scene.volume, &scene.table(), &mut params);
+    let plain = scene.transfer.table();
+    let target = scene.sampling.adaptive.map(|t| (t, plain.as_slice()));
+    adaptive::level_counts(&skipping.bound_grid(&maps, target, &params))
+}
+
+/// With every occupied brick at one level, adaptive sampling is uniform N =
+/// 2^level: the same sample positions (the step d0 / 2^level is exact), the
+/// same corrections, the same image and sample counts, on the CPU and the
+/// GPU. A tiny target puts every brick at the cap; a large one, under a
+/// faint transfer function, at N = 1.
+#[test]
+fn one_level_renders_uniform_n() {
+    let gpu = common::gpu();
+    let faint = TransferFunction::new(
+        vec![
+            ControlPoint {
+                x: 0.0,
+                rgba: [0.2, 0.4, 0.9, 0.0],
+            },
+            ControlPoint {
+                x: 1.0,
+                rgba: [0.9, 0.5, 0.1, 0.05],
+            },
+        ],
+        [0.0, 1.0],
+    )
+    .unwrap();
+    for projection in [Projection::Orthographic, Projection::Perspective] {
+        for correction in [Correction::Table, Correction::Pow, Correction::Polyfit] {
+            let base = common::scene(VoxelType::F32, projection, 1, correction);
+            let mut faint_base = base.clone();
+            faint_base.transfer = faint.clone();
+            faint_base.transfer.window = base.transfer.window;
+            for (scene, error, n) in [(&base, 1e-6, 8u32), (&faint_base, 0.5, 1)] {
+                let adaptive = auto(scene, error);
+                let level = n.trailing_zeros() as usize;
+                let counts = level_counts(&adaptive);
+                let occupied: usize = counts.iter().sum();
+                assert!(occupied > 0 && counts[level] == occupied, "{counts:?}");
+                let mut uniform = scene.clone();
+                uniform.sampling.oversample = n;
+                let label = format!("{projection:?} {correction} x{n}");
+                let (a, u) = (
+                    cpu::render::<f32>(&adaptive).unwrap(),
+                    cpu::render::<f32>(&uniform).unwrap(),
+                );
+                assert_eq!(a.image, u.image, "CPU {label}");
+                assert_eq!(a.sample_counts, u.sample_counts, "CPU {label}");
+                let (a, u) = (
+                    gpu::raycast::render(&gpu, &adaptive).unwrap(),
+                    gpu::raycast::render(&gpu, &uniform).unwrap(),
+                );
+                bounds::assert_same_image_across_modules(&gpu, &a.image, &u.image, &label);
+            }
+        }
+    }
+    common::assert_no_validation_errors(&gpu);
+}
+
+/// GPU = CPU for adaptive sampling under a target that mixes every level:
+/// every correction it takes, both projections, every voxel type; lit, with
+/// jitter, a cut, gradient opacity and compact segments.
+#[test]
+fn gpu_matches_cpu() {
+    let gpu = common::gpu();
+    let bound = bounds::frame_bound(&gpu);
+    let error = 0.2; // rings' sharp edges: levels 1 to 3
+    let mixed = auto(
+        &common::scene(
+            VoxelType::F32,
+            Projection::Perspective,
+            1,
+            Correction::Table,
+        ),
+        error,
+    );
+    let counts = level_counts(&mixed);
+    assert!(counts.iter().filter(|&&c| c > 0).count() >= 3, "{counts:?}");
+    let mut cases = Vec::new();
+    for voxel_type in VoxelType::ALL {
+        for projection in [Projection::Orthographic, Projection::Perspective] {
+            for correction in Correction::ALL
+                .into_iter()
+                .filter(|c| !c.is_preintegrated())
+            {
+                let scene = common::scene(voxel_type, projection, 1, correction);
+                let label = format!("{voxel_type:?} {projection:?} {correction}");
+                cases.push((label, auto(&scene, error)));
+            }
+        }
+    }
+    let base = common::scene(VoxelType::U16, Projection::Perspective, 1, Correction::Pow);
+    let mut lit = auto(&base, error);
+    lit.lighting = Some(Default::default());
+    cases.push(("lit".into(), lit.clone()));
+    let mut featured = lit;
+    featured.sampling.jitter = Some(7);
+    featured.sampling.cutaway.crop = Some([[2.0, 29.0], [0.0, 31.0], [5.0, 31.0]]);
+    let full = featured.volume.voxel_type().normalisation();
+    let ramp = vec![[0.0, 0.2], [0.1 * full, 1.0]];
+    featured.transfer.gradient_opacity = Some(GradientOpacity::new(ramp).unwrap());
+    cases.push(("jitter, crop, gradient opacity".into(), featured));
+    for (label, scene) in &cases {
+        let on_gpu = gpu::raycast::render(&gpu, scene).unwrap();
+        let on_cpu = cpu::render::<f32>(scene).unwrap();
+        let c = FrameComparison::of(&on_gpu, &on_cpu).unwrap();
+        bound.check(&c).unwrap_or_else(|e| panic!("{label}: {e}"));
+    }
+    // Compact segments composite the same image (a per-segment method).
+    let scene = &cases
+        .iter()
+        .find(|(l, _)| l.ends_with("polyfit"))
+        .unwrap()
+        .1;
+    let tuning = gpu::raycast::Tuning {
+        compact_segments: Some(true),
+        ..Default::default()
+    };
+    let compact = gpu::raycast::PreparedScene::with_tuning(&gpu, scene, tuning)
+        .unwrap()
+        .frame(&gpu)
+        .unwrap();
+    let on_cpu = cpu::render::<f32>(scene).unwrap();
+    let c = FrameComparison::of(&compact, &on_cpu).unwrap();
+    bound.check(&c).unwrap_or_else(|e| panic!("compact: {e}"));
+    common::assert_no_validation_errors(&gpu);
+}
+
+/// A slab whose value oscillates along z more and more steeply with x, so
+/// that bricks further along x take more samples; seen along z (all but:
+/// the orbit's up is z), each ray keeps one column of bricks, and
+/// neighbouring columns of different N meet at seams (planes x = const).
+fn graded_slab() -> Scene {
+    let dims = [48u32, 12, 48];
+    let mut voxels = Vec::with_capacity((dims[0] * dims[1] * dims[2]) as usize);
+    for z in 0..dims[2] {
+        for _y in 0..dims[1] {
+            for x in 0..dims[0] {
+                let steepness = x as f32 / dims[0] as f32;
+                let phase = z as f32 * (0.15 + 0.6 * steepness);
+                voxels.push(0.5 + 0.45 * phase.sin() * steepness);
+            }
+        }
+    }
+    let volume = Volume::new(dims, [1.0; 3], Voxels::F32(voxels.into())).unwrap();
+    let transfer = TransferFunction::preset("ramp", [0.0, 1.0]).unwrap();
+    let camera = Camera::orbit(volume.extent(), 0.0, 89.9, Projection::Orthographic, 96, 24);
+    Scene {
+        transfer,
+        camera,
+        volume,
+        sampling: Sampling {
+            correction: Correction::Table,
+            termination: Sampling::NO_TERMINATION,
+            ..Sampling::default()
+        },
+        lighting: None,
+    }
+}
+
+/// At a seam between bricks of different N no ray is brighter or darker
+/// than its neighbour across it by more than the error target, beyond what
+/// the image itself changes there: the error against the converged
+/// reference (f64, N = 64) of two neighbouring rays differs by at most E.
+/// The seams are found where neighbouring rays took different numbers of
+/// samples; the test needs some.
+#[test]
+fn seams_stay_within_the_target() {
+    let base = graded_slab();
+    let reference = {
+        let mut s = base.clone();
+        s.sampling.oversample = 64;
+        s.sampling.correction = Correction::Pow;
+        cpu::render::<f64>(&s).unwrap().image
+    };
+    for error in [0.01f32, 0.05, 0.2] {
+        let scene = auto(&base, error);
+        let counts = level_counts(&scene);
+        assert!(counts.iter().filter(|&&c| c > 0).count() >= 2, "{counts:?}");
+        let frame = cpu::render::<f32>(&scene).unwrap();
+        let [w, h] = [scene.camera.width as usize, scene.camera.height as usize];
+        let err =
+            |i: usize, c: usize| frame.image.pixels[i][c] as f64 - reference.pixels[i][c] as f64;
+        let (mut seams, mut worst) = (0, 0.0f64);
+        for y in 0..h {
+            for x in 0..w - 1 {
+                let (i, j) = (y * w + x, y * w + x + 1);
+                let (a, b) = (frame.sample_counts[i], frame.sample_counts[j]);
+                if a.abs_diff(b) <= 2 {
+                    continue; // not a seam: the same N (counts within rounding)
+                }
+                seams += 1;
+                for c in 0..4 {
+                    worst = worst.max((err(i, c) - err(j, c)).abs());
+                }
+            }
+        }
+        assert!(seams >= h, "auto:{error}: {seams} seams");
+        assert!(
+            worst <= error as f64,
+            "auto:{error}: a seam's step {worst:e}"
+        );
+    }
+}
+
+/// What adaptive sampling refuses, with messages that say why: a bad
+/// target, pre-integration, the projections, a fixed N beside it, bricks.
+#[test]
+fn refusals_say_why() {
+    let parse = |text: &str| SceneFile::parse(text).and_then(|f| f.build(Defaults::RENDER));
+    for (text, message) in [
+        ("[sampling]\noversample = \"auto:0\"\n", "outside (0, 1)"),
+        ("[sampling]\noversample = \"auto:1.5\"\n", "outside (0, 1)"),
+        ("[sampling]\noversample = \"auto:nan\"\n", "outside (0, 1)"),
+        (
+            "[sampling]\noversample = \"auto:x\"\n",
+            "auto:E takes an error target",
+        ),
+        ("[sampling]\noversample = \"five\"\n", "neither N"),
+        (
+            "[sampling]\noversample = \"auto:0.01\"\ncorrection = \"preintegrated\"\n",
+            "preintegrated",
+        ),
+        (
+            "[sampling]\noversample = \"auto:0.01\"\nblend = \"maximum\"\ncorrection = \"none\"\n",
+            "projection takes a fixed N",
+        ),
+    ] {
+        let error = parse(text)
+            .err()
+            .unwrap_or_else(|| panic!("{text} was accepted"));
+        assert!(error.to_string().contains(message), "{text}: {error}");
+    }
+    let mut scene = auto(
+        &common::scene(VoxelType::U8, Projection::Perspective, 1, Correction::Table),
+        0.01,
+    );
+    scene.sampling.oversample = 5;
+    let error = scene.validate().unwrap_err().to_string();
+    assert!(error.contains("N up to 8"), "{error}");
+    let scene = auto(&scene, 0.01);
+    let error = scene.settings().check_bricks().unwrap_err().to_string();
+    assert!(error.contains("fits one device"), "{error}");
+}
