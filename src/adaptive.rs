@@ -29,7 +29,9 @@
 //! the level above them. `table`'s correction depends on N, so it binds one
 //! corrected table per level (`level_tables`).
 
-use crate::skip::BrickRanges;
+use crate::params::RaycastParams;
+use crate::scene::Scene;
+use crate::skip::{BrickRanges, Skipping, BRICK_SIZE};
 use crate::transfer::{TransferFunction, TABLE_SIZE};
 use crate::{Error, Result};
 
@@ -186,7 +188,24 @@ pub fn level_table_stride(baked: bool) -> i32 {
     }
 }
 
-/// How many bricks of a grid take each level (for reports).
+/// How many occupied bricks of `scene`'s volume take each level (none
+/// without adaptive sampling): the grid its ray caster binds, built here.
+pub fn bricks_per_level(scene: &Scene) -> Result<[usize; LEVELS]> {
+    let Some(target) = scene.sampling.adaptive else {
+        return Ok([0; LEVELS]);
+    };
+    let skipping = Skipping::new(scene, BRICK_SIZE)?;
+    let mut params = RaycastParams::new(scene)?;
+    let maps = skipping.build(&scene.volume, &scene.table(), &mut params);
+    let plain = scene.transfer.table();
+    Ok(level_counts(&skipping.bound_grid(
+        &maps,
+        Some((target, &plain)),
+        &params,
+    )))
+}
+
+/// How many occupied bricks of an adaptive grid take each level.
 pub fn level_counts(grid: &[u8]) -> [usize; LEVELS] {
     let mut counts = [0; LEVELS];
     for &byte in grid {

@@ -219,6 +219,11 @@ impl Totals {
 /// Measures the fit error over every segment of every ray of the scene (its
 /// correction setting is ignored; N, volume, transfer function and camera count).
 pub fn fit_error(scene: &Scene) -> Result<FitError> {
+    if scene.sampling.adaptive.is_some() {
+        return Err(Error::input(
+            "fit-error measures the fits at one N: give --oversample N, not auto:E",
+        ));
+    }
     if scene.sampling.oversample < 2 {
         return Err(Error::input(
             "fit-error needs --oversample 2 or more (at N = 1 every fit is exact)",

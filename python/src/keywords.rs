@@ -8,7 +8,7 @@ use pyo3::types::{PyDict, PyList, PyTuple};
 use serde::Deserialize;
 use voxcast::cpu::Backend;
 use voxcast::scene_file::{
-    CameraSection, ClipSection, LightingSection, MemoryBudget, SamplingSection, SceneFile,
+    CameraSection, Oversample, ClipSection, LightingSection, MemoryBudget, SamplingSection, SceneFile,
     TransferSection, VolumeSection,
 };
 
@@ -68,8 +68,8 @@ pub struct Keywords {
     pub size: Option<[u32; 2]>,
     /// The scene file's `[camera]` keys.
     pub camera: Option<CameraSection>,
-    /// N, samples per voxel length.
-    pub oversample: Option<u32>,
+    /// N, samples per voxel length, or `"auto:E"`.
+    pub oversample: Option<Oversample>,
     /// The opacity correction.
     pub correction: Option<String>,
     /// Early-termination opacity (above 1: never).

@@ -79,7 +79,7 @@ fn render_by_default<'py>(
 /// ((magnitude, factor) points); size (width, height) = (512, 512);
 /// camera = a dict of [camera] keys (projection, azimuth, elevation,
 /// distance, eye, target, up, fov, view_height, background); oversample
-/// = 5; correction = "polyfit"; termination = 0.99; lighting = False (True
+/// = 5 (or "auto:E": N per brick for the error target E); correction = "polyfit"; termination = 0.99; lighting = False (True
 /// or a dict of ambient, diffuse, specular, shininess); jitter = None (True
 /// or a seed); skip_empty = True; interpolation = "exact"; blend =
 /// "composite"; crop = (x0, x1, y0, y1, z0, z1); clip = [(nx, ny, nz, d),

@@ -77,6 +77,7 @@ BAD = [
     (lambda: voxcast.render(np.zeros((4, 4), np.uint8)), ValueError, "3-D"),
     (lambda: voxcast.render(np.zeros((1, 4, 4), np.uint8)), ValueError, "at least 2 voxels"),
     (lambda: voxcast.render(np.zeros((4, 4, 4), np.uint8), colour="red"), ValueError, "unknown field `colour`"),
+    (lambda: voxcast.render(np.zeros((4, 4, 4), np.uint8), oversample="auto:2"), ValueError, "outside (0, 1)"),
     (lambda: voxcast.render(np.zeros((4, 4, 4), np.uint8), camera={"azimut": 3}), ValueError, "camera.azimut"),
     (lambda: voxcast.render(np.zeros((4, 4, 4), np.uint8), size=(0, 5)), ValueError, "width 0"),
     (lambda: voxcast.render(np.zeros((4, 4, 4), np.uint8), oversample=1000), ValueError, "oversampling"),

@@ -45,6 +45,7 @@ def test_paraview_presets_projections_and_cuts_render_as_on_the_command_line(cli
         (["--paraview", preset], dict(tf=preset)),
         (["--blend", "maximum", "--clip", "1,0,0,20"], dict(blend="maximum", clip=[(1, 0, 0, 20)])),
         (["--gradient-opacity", "0:0;40:1", "--lighting"], dict(gradient_opacity=[(0, 0), (40, 1)], lighting=True)),
+        (["--oversample", "auto:0.05", "--correction", "table"], dict(oversample="auto:0.05", correction="table")),
         (["--crop", "30,220,40,200,0,255", "--clip", "0,0.6,0.8,-10", "--termination", "2"],
          dict(crop=(30, 220, 40, 200, 0, 255), clip=[(0, 0.6, 0.8, -10)], termination=2)),
     ]

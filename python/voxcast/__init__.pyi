@@ -73,7 +73,7 @@ class _Scene(TypedDict):
     size: NotRequired[Sequence[int]]
     camera: NotRequired[_Camera]
     #: N, samples per voxel length [5].
-    oversample: NotRequired[int]
+    oversample: NotRequired[Union[int, str]]
     #: none, pow, table, polyfit [polyfit], exact, polyfit-refined, pow-target,
     #: preintegrated.
     correction: NotRequired[str]

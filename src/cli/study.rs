@@ -38,6 +38,14 @@ pub struct StudyArgs {
     /// N of the converged reference (CPU, f64, pow); checked against twice that.
     #[arg(long, default_value_t = 128)]
     reference_n: u32,
+    /// Error targets E of adaptive sampling's series (`auto:E`), comma
+    /// separated; none: no series.
+    #[arg(long, value_delimiter = ',', default_values_t = [0.3f32, 0.1, 0.03, 0.01])]
+    auto_targets: Vec<f32>,
+    /// The method of adaptive sampling's series (timed against it at
+    /// uniform N = 8).
+    #[arg(long, value_enum, default_value_t = Correction::Table)]
+    auto_method: Correction,
     /// The factor whose images and difference maps are written.
     #[arg(long, default_value_t = 5)]
     image_n: u32,
@@ -75,6 +83,8 @@ pub fn run(args: StudyArgs) -> Result<ExitCode> {
         reference_n: args.reference_n,
         // The baked table: the accuracy frontier's method, and as fast as `none`.
         interpolation_method: Some(Correction::Table),
+        adaptive_method: Some(args.auto_method),
+        adaptive_targets: args.auto_targets.clone(),
     };
     // The scene file is read once; the label and the built-in test come from it.
     let file = args.scene.file()?;
@@ -110,7 +120,8 @@ pub fn run(args: StudyArgs) -> Result<ExitCode> {
 
     let frames = (options.warmup + options.frames) * options.methods.len() * options.factors.len();
     let filtered = (options.warmup + options.frames) * 2 * options.factors.len();
-    let bar = FrameBar::new(frames * (1 + extra.len()) + filtered, 28);
+    let adaptive = (options.warmup + options.frames) * (1 + options.adaptive_targets.len());
+    let bar = FrameBar::new(frames * (1 + extra.len()) + filtered + adaptive, 28);
     let result = study::run(&gpu, &main, &extra, &options, &bar)?;
     bar.finish();
     check_validation(&gpu)?;

@@ -18,12 +18,13 @@ pub use timing::{time_interleaved, time_methods, Progress, Timing};
 
 use serde::Serialize;
 
+use crate::adaptive::{LEVELS, MAX_AUTO_OVERSAMPLE};
 use crate::correction::Correction;
 use crate::gpu::Gpu;
 use crate::image::Image;
 use crate::metrics::{image_error, ImageError};
 use crate::preintegration::{resolution_error, IntervalTable};
-use crate::scene::{Interpolation, Scene};
+use crate::scene::{Interpolation, Sampling, Scene};
 use crate::{Error, Result};
 
 /// A scene to study, with the label the reports give it.
@@ -91,6 +92,9 @@ pub struct Study {
     /// Pre-integration's interval tables, per N (where `preintegrated` is
     /// among the methods): their build time and resolution.
     pub interval_tables: Vec<IntervalTableRow>,
+    /// Adaptive sampling's series (`StudyOptions::adaptive_targets`): its
+    /// method at uniform N = `MAX_AUTO_OVERSAMPLE`, then at each target.
+    pub adaptive: Vec<AdaptiveRow>,
     /// For each frame time, the most accurate (method, N) measured (against
     /// the converged reference): every point of the trade plot that no
     /// other beats in both.
@@ -153,6 +157,25 @@ pub fn run(
                 time_interleaved(gpu, &scenes, options.frames, options.warmup, progress)?;
             filtered.push((n, times, last));
         }
+    }
+    // Adaptive sampling: its method at uniform N = the cap and at each
+    // target, interleaved frame by frame.
+    let mut adaptive_frames = None;
+    if let (Some(method), false) = (options.adaptive_method, options.adaptive_targets.is_empty()) {
+        progress.phase("adaptive sampling");
+        let mut uniform = main.scene.clone();
+        uniform.sampling.oversample = MAX_AUTO_OVERSAMPLE;
+        uniform.sampling.adaptive = None;
+        uniform.sampling.correction = method;
+        let mut scenes = vec![uniform.clone()];
+        for &target in &options.adaptive_targets {
+            let mut scene = uniform.clone();
+            (scene.sampling.oversample, scene.sampling.adaptive) = Sampling::auto(target)?;
+            scenes.push(scene);
+        }
+        let (times, last) =
+            time_interleaved(gpu, &scenes, options.frames, options.warmup, progress)?;
+        adaptive_frames = Some((scenes, times, last));
     }
     let mut speed: Vec<SpeedRow> = options
         .factors
@@ -218,6 +241,23 @@ pub fn run(
             });
         }
     }
+    let mut adaptive = Vec::new();
+    if let Some((scenes, times, last)) = adaptive_frames {
+        for (i, scene) in scenes.iter().enumerate() {
+            let ratios: Vec<f64> = times[i].iter().zip(&times[0]).map(|(a, u)| a / u).collect();
+            let counts = &last[i].sample_counts;
+            adaptive.push(AdaptiveRow {
+                method: scene.sampling.correction,
+                target: scene.sampling.adaptive.map(|t| t.error),
+                median_ms: timing::median(&times[i]),
+                ratio_to_uniform: timing::median(&ratios),
+                samples_per_pixel: counts.iter().map(|&c| c as f64).sum::<f64>()
+                    / counts.len() as f64,
+                bricks_per_level: crate::adaptive::bricks_per_level(scene)?,
+                vs_converged: image_error(&last[i].image, &converged)?,
+            });
+        }
+    }
     let smallest = errors
         .iter()
         .map(|e| e.vs_converged.rmse)
@@ -248,6 +288,7 @@ pub fn run(
         reference_converged: reference_check.vs_double.rmse < smallest,
         reference_check,
         interval_tables,
+        adaptive,
         front: Vec::new(),
         images: StudyImages {
             unit,
@@ -281,6 +322,32 @@ pub struct StudyOptions {
     /// The method hardware interpolation is timed with against exact (on
     /// the main scene, at every N); `None`: not measured.
     pub interpolation_method: Option<Correction>,
+    /// The method adaptive sampling is timed and measured with, at each of
+    /// `adaptive_targets` and at uniform N = `MAX_AUTO_OVERSAMPLE` (on the
+    /// main scene); `None` (or no targets): not measured.
+    pub adaptive_method: Option<Correction>,
+    /// The error targets E of `auto:E`.
+    pub adaptive_targets: Vec<f32>,
+}
+
+/// One point of adaptive sampling's series: a method at `auto:E`, or at
+/// uniform N = `MAX_AUTO_OVERSAMPLE` (what the targets are timed against).
+#[derive(Debug, Clone, Serialize)]
+pub struct AdaptiveRow {
+    /// The method.
+    pub method: Correction,
+    /// E; `None`: uniform N = `MAX_AUTO_OVERSAMPLE`.
+    pub target: Option<f32>,
+    /// Median GPU frame time, ms.
+    pub median_ms: f64,
+    /// Median of the per-round ratios to uniform N's frame time.
+    pub ratio_to_uniform: f64,
+    /// Mean samples per pixel.
+    pub samples_per_pixel: f64,
+    /// Occupied bricks at N = 1, 2, 4, 8 (uniform N: none counted).
+    pub bricks_per_level: [usize; LEVELS],
+    /// Against the converged reference.
+    pub vs_converged: ImageError,
 }
 
 /// One interpolation mode at one N (`StudyOptions::interpolation_method`).

@@ -3,6 +3,7 @@
 use std::fmt::Write;
 
 use super::{short, ErrorRow, Series, SpeedRow, Study, Timing};
+use crate::adaptive::MAX_AUTO_OVERSAMPLE;
 use crate::correction::Correction;
 use crate::gpu::DeviceInfo;
 use crate::image::Image;
@@ -46,6 +47,12 @@ pub fn trade_series(study: &Study) -> Vec<Series> {
         .map(|r| (r.median_ms, r.vs_converged.rmse, r.oversample))
         .collect();
     let hardware = (!hardware.is_empty()).then(|| ("table, hardware filter".to_string(), hardware));
+    // Adaptive sampling: a point per target (its N: the cap).
+    let adaptive = study.adaptive.iter().filter_map(|r| {
+        let target = r.target?;
+        let point = (r.median_ms, r.vs_converged.rmse, MAX_AUTO_OVERSAMPLE);
+        Some((format!("{} auto:{target}", r.method.name()), vec![point]))
+    });
     study
         .methods
         .iter()
@@ -68,6 +75,7 @@ pub fn trade_series(study: &Study) -> Vec<Series> {
             (m.name().to_string(), points)
         })
         .chain(hardware)
+        .chain(adaptive)
         .collect()
 }
 
@@ -259,6 +267,7 @@ pub fn markdown(study: &Study, info: &DeviceInfo, image_n: u32, seconds: f64) ->
         );
     }
     interpolation_table(&mut md, study);
+    adaptive_table(&mut md, study);
     interval_tables(&mut md, study);
     let _ = writeln!(
         md,
@@ -270,6 +279,57 @@ pub fn markdown(study: &Study, info: &DeviceInfo, image_n: u32, seconds: f64) ->
         if converged { "larger" } else { "not all larger" }
     );
     md
+}
+
+/// The section on adaptive sampling's series (none where the study did
+/// not measure it).
+fn adaptive_table(md: &mut String, study: &Study) {
+    let Some(uniform) = study.adaptive.first() else {
+        return;
+    };
+    let _ = writeln!(
+        md,
+        "## Adaptive sampling (`--oversample auto:E`, `{}`)\n\n\
+         N = 1, 2, 4 or 8 per brick of the empty-space grid, from the variation of extinction and \
+         emission over the brick's values (src/adaptive.rs), interleaved frame by frame with \
+         uniform x{MAX_AUTO_OVERSAMPLE}. Ratio: median of the per-round ratios of GPU frame times \
+         to uniform x{MAX_AUTO_OVERSAMPLE}'s; the error ratio is to its RMSE against the converged \
+         reference. Bricks: the occupied bricks at N = 1 / 2 / 4 / 8.\n",
+        uniform.method.name()
+    );
+    let rows: Vec<Vec<String>> = study
+        .adaptive
+        .iter()
+        .map(|r| {
+            let b = r.bricks_per_level;
+            vec![
+                r.target
+                    .map_or(format!("x{MAX_AUTO_OVERSAMPLE}"), |e| format!("auto:{e}")),
+                format!("{:.2}", r.median_ms),
+                format!("{:.2}", r.ratio_to_uniform),
+                format!("{:.1}", r.samples_per_pixel),
+                sci(r.vs_converged.rmse),
+                format!("{:.2}", r.vs_converged.rmse / uniform.vs_converged.rmse),
+                r.target.map_or("".into(), |_| {
+                    format!("{} / {} / {} / {}", b[0], b[1], b[2], b[3])
+                }),
+            ]
+        })
+        .collect();
+    write_markdown(
+        md,
+        &[
+            "sampling",
+            "GPU ms",
+            "/ uniform",
+            "samples per pixel",
+            "RMSE vs converged",
+            "/ uniform",
+            "bricks",
+        ],
+        &rows,
+    );
+    md.push('\n');
 }
 
 /// The section on pre-integration's interval tables (none where the study

@@ -11,7 +11,6 @@ use voxcast::cpu;
 use voxcast::gpu;
 use voxcast::gradient_opacity::GradientOpacity;
 use voxcast::scene_file::{Defaults, SceneFile};
-use voxcast::skip::{Skipping, BRICK_SIZE};
 use voxcast::transfer::{ControlPoint, TransferFunction};
 use voxcast::volume::{Volume, Voxels};
 use voxcast::{Correction, Projection, Sampling, Scene, VoxelType};
@@ -27,12 +26,7 @@ fn auto(scene: &Scene, error: f32) -> Scene {
 
 /// How many of `scene`'s occupied bricks take each level.
 fn level_counts(scene: &Scene) -> [usize; LEVELS] {
-    let skipping = Skipping::new(scene, BRICK_SIZE).unwrap();
-    let mut params = voxcast::params::RaycastParams::new(scene).unwrap();
-    let maps = skipping.build(&scene.volume, &scene.table(), &mut params);
-    let plain = scene.transfer.table();
-    let target = scene.sampling.adaptive.map(|t| (t, plain.as_slice()));
-    adaptive::level_counts(&skipping.bound_grid(&maps, target, &params))
+    adaptive::bricks_per_level(scene).unwrap()
 }
 
 /// With every occupied brick at one level, adaptive sampling is uniform N =
@@ -236,7 +230,8 @@ fn seams_stay_within_the_target() {
 }
 
 /// What adaptive sampling refuses, with messages that say why: a bad
-/// target, pre-integration, the projections, a fixed N beside it, bricks.
+/// target, pre-integration, the projections, a fixed N beside it, bricks,
+/// fit-error.
 #[test]
 fn refusals_say_why() {
     let parse = |text: &str| SceneFile::parse(text).and_then(|f| f.build(Defaults::RENDER));
@@ -273,4 +268,8 @@ fn refusals_say_why() {
     let scene = auto(&scene, 0.01);
     let error = scene.settings().check_bricks().unwrap_err().to_string();
     assert!(error.contains("fits one device"), "{error}");
+    let error = voxcast::fit_error::fit_error(&scene)
+        .unwrap_err()
+        .to_string();
+    assert!(error.contains("one N"), "{error}");
 }

@@ -544,6 +544,17 @@ fn study_writes_every_output() {
                 r["vs_converged"]["rmse"].as_f64().unwrap(),
             )
         });
+    // Adaptive sampling's series: uniform x8, then each default target.
+    let series = json["adaptive"].as_array().unwrap();
+    assert_eq!(series.len(), 5, "{series:?}");
+    assert!(series[0]["target"].is_null() && series[1]["target"].as_f64().is_some());
+    assert!(md.contains("## Adaptive sampling"));
+    let adaptive = series[1..].iter().map(|r| {
+        (
+            r["median_ms"].as_f64().unwrap(),
+            r["vs_converged"]["rmse"].as_f64().unwrap(),
+        )
+    });
     let measured: Vec<(f64, f64)> = json["timings"]
         .as_array()
         .unwrap()
@@ -560,6 +571,7 @@ fn study_writes_every_output() {
             )
         })
         .chain(hardware)
+        .chain(adaptive)
         .collect();
     for p in front {
         let (t, e) = point(p);
