@@ -10,12 +10,17 @@
 # target that reaches uniform x8's error (within the study's 1% error
 # resolution), its time against uniform x8, and whether every target's RMSE
 # stayed within the target.
+# VOXCAST_BIN names a binary already built (default: build and take the release one).
 #   bash scripts/adaptive-study.sh [OUT] [extra study flags...]
 set -euo pipefail
 cd "$(dirname "$0")/.."
 out=${1:-target/adaptive-study}
 shift || true
-cargo build --release --quiet
+bin=${VOXCAST_BIN:-}
+if [ -z "$bin" ]; then
+  cargo build --release --quiet
+  bin=./target/release/voxcast
+fi
 data=${VOXCAST_DATA:-../shared/data}
 translucent="0:0,0,0,0;0.2:0.2,0.4,0.9,0;0.5:0.9,0.6,0.3,0.03;1:1,1,0.9,0.12"
 mkdir -p "$out"
@@ -23,9 +28,9 @@ for volume in engine hydrogen walnut nucleon mri_head; do
   for tf in ramp translucent; do
     points=$tf
     [ "$tf" = translucent ] && points=$translucent
-    ./target/release/voxcast study --allow-cpu --volume "$data/$volume.nrrd" --tf "$points" \
+    "$bin" study --allow-cpu --volume "$data/$volume.nrrd" --tf "$points" \
       --azimuth 35 --elevation 25 --size 128x128 --methods table --factors 8 \
-      --auto-targets 1,0.3,0.1,0.03,0.01,0.003 --frames 9 --warmup 2 \
+      --auto-targets 0.5,0.2,0.1,0.03,0.01,0.003 --frames 9 --warmup 2 \
       --out "$out/$volume-$tf" "$@" >/dev/null
   done
 done
