@@ -8,8 +8,8 @@ use pyo3::types::{PyDict, PyList, PyTuple};
 use serde::Deserialize;
 use voxcast::cpu::Backend;
 use voxcast::scene_file::{
-    CameraSection, Oversample, ClipSection, LightingSection, MemoryBudget, SamplingSection, SceneFile,
-    TransferSection, VolumeSection,
+    CameraSection, ClipSection, LightingSection, MemoryBudget, Oversample, SamplingSection,
+    SceneFile, TransferSection, VolumeSection,
 };
 
 use crate::errors::bad_argument;

@@ -126,12 +126,23 @@ fn gpu_matches_cpu() {
     let ramp = vec![[0.0, 0.2], [0.1 * full, 1.0]];
     featured.transfer.gradient_opacity = Some(GradientOpacity::new(ramp).unwrap());
     cases.push(("jitter, crop, gradient opacity".into(), featured));
+    let mut worst = (0.0f64, String::new());
     for (label, scene) in &cases {
         let on_gpu = gpu::raycast::render(&gpu, scene).unwrap();
         let on_cpu = cpu::render::<f32>(scene).unwrap();
         let c = FrameComparison::of(&on_gpu, &on_cpu).unwrap();
         bound.check(&c).unwrap_or_else(|e| panic!("{label}: {e}"));
+        let largest = c.matched.max_abs.into_iter().fold(0.0, f64::max);
+        if largest >= worst.0 {
+            worst = (largest, label.clone());
+        }
     }
+    eprintln!(
+        "adaptive, {} cases: worst max |difference| {:.2e} ({})",
+        cases.len(),
+        worst.0,
+        worst.1
+    );
     // Compact segments composite the same image (a per-segment method).
     let scene = &cases
         .iter()
@@ -221,6 +232,7 @@ fn seams_stay_within_the_target() {
                 }
             }
         }
+        eprintln!("auto:{error}: {seams} seams, largest step {worst:.2e}, bricks {counts:?}");
         assert!(seams >= h, "auto:{error}: {seams} seams");
         assert!(
             worst <= error as f64,
