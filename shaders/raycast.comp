@@ -599,12 +599,14 @@ ivec3 cell_of(vec3 v) {
 // `segment_rate` is its reciprocal (per ray: a multiplication here, not a
 // division). The leap only saves tests: it passes no segment the test would
 // sample, so devices that round differently still sample the same segments.
-int empty_segments(ivec3 cell, vec3 v, vec3 segment_voxels, vec3 segment_rate) {
+// `brick` is the grid's byte for the brick (with ADAPTIVE its level too).
+int empty_segments(ivec3 cell, vec3 v, vec3 segment_voxels, vec3 segment_rate, out uint brick) {
     ivec3 b = cell >> params.brick_shift;
+    brick = imageLoad(empty_space, b).r;
 #if ADAPTIVE
-    int d = int(imageLoad(empty_space, b).r & ADAPTIVE_DISTANCE_MASK);
+    int d = int(brick & ADAPTIVE_DISTANCE_MASK);
 #else
-    int d = int(imageLoad(empty_space, b).r);
+    int d = int(brick);
 #endif
     if (d == 0) {
         return 0;
@@ -627,13 +629,6 @@ int empty_segments(ivec3 cell, vec3 v, vec3 segment_voxels, vec3 segment_rate) {
     }
     return 1 + int(max(steps, 0.0));
 }
-
-#if ADAPTIVE
-// The level of the brick of `cell` (N = 2^level for its segments).
-int brick_level(ivec3 cell) {
-    return int(imageLoad(empty_space, cell >> params.brick_shift).r >> ADAPTIVE_LEVEL_SHIFT);
-}
-#endif
 
 // Whether `cell`, the cell of a segment's unit sample, is clear: the segment
 // composites nothing (src/skip/clear_cells.rs: under the paper's target every
@@ -813,9 +808,7 @@ vec4 march(Ray ray, uvec2 pixel, vec4 before, inout uint samples) {
             front_x = table_coordinate(sample_volume(sample_position(ray, span.x, front_sample), cell));
         }
 #endif
-#if ADAPTIVE
-        ivec3 unit_cell = ivec3(0); // segment k's unit sample's cell, whose brick gives its N
-#endif
+        uint unit_brick = 0u; // the grid's byte for segment k's brick (ADAPTIVE: its N's level)
         while (k < end) {
 #if SKIP_EMPTY
             while (k < end) {
@@ -830,10 +823,7 @@ vec4 march(Ray ray, uvec2 pixel, vec4 before, inout uint samples) {
                 vec3 at = v;
                 ivec3 at_cell = cell_of(v);
 #endif
-#if ADAPTIVE
-                unit_cell = at_cell;
-#endif
-                int leap = empty_segments(at_cell, at, segment_voxels, segment_rate);
+                int leap = empty_segments(at_cell, at, segment_voxels, segment_rate, unit_brick);
                 if (leap == 0 && clear_cell(at_cell)) {
                     leap = 1; // the segment composites nothing
                 }
@@ -850,7 +840,7 @@ vec4 march(Ray ray, uvec2 pixel, vec4 before, inout uint samples) {
             // of the sample index j (in units of d0 / OVERSAMPLE) between its
             // samples, 1 / its N, and its samples.
 #if ADAPTIVE
-            int level = brick_level(unit_cell);
+            int level = int(unit_brick >> ADAPTIVE_LEVEL_SHIFT);
             int segment_n = 1 << level;
             int stride = n >> level;
             float segment_inv_n = ldexp(1.0, -level); // exact, as 1 / N on the CPU

@@ -697,27 +697,28 @@ impl<R: Real> Raycaster<'_, R> {
     /// coordinates `v`), is occupied, else 1 plus
     /// the segments after it whose unit samples surely stay in the cube of
     /// empty bricks around it (SKIP_EMPTY; the shader's `empty_segments`, see
-    /// src/skip/bricks.rs).
+    /// src/skip/bricks.rs); and the grid's byte for the brick (ADAPTIVE: its
+    /// level too).
     pub fn empty_segments(
         &self,
         cell: [i32; 3],
         v: V3<R>,
         segment_voxels: V3<R>,
         segment_rate: V3<R>,
-    ) -> usize {
+    ) -> (usize, u8) {
         let p = &self.params;
         let v = [v.x, v.y, v.z];
         let step = [segment_voxels.x, segment_voxels.y, segment_voxels.z];
         let rate = [segment_rate.x, segment_rate.y, segment_rate.z];
         let b = cell.map(|c| c >> p.brick_shift);
         let [bx, by, _] = p.brick_dims;
-        let index = ((b[2] * by + b[1]) * bx + b[0]) as usize; // imageLoad(empty_space, b)
+        let brick = self.empty_space[((b[2] * by + b[1]) * bx + b[0]) as usize]; // imageLoad(empty_space, b)
         let d = match self.spec.adaptive {
-            true => adaptive::distance_of(self.empty_space[index]) as i32,
-            false => self.empty_space[index] as i32,
+            true => adaptive::distance_of(brick) as i32,
+            false => brick as i32,
         };
         if d == 0 {
-            return 0;
+            return (0, brick);
         }
         let size = R::of_int(1 << p.brick_shift);
         let margin = R::of(LEAP_MARGIN);
@@ -740,7 +741,7 @@ impl<R: Real> Raycaster<'_, R> {
                 steps = steps.min((v[a] - lo - margin) * -rate[a]);
             }
         }
-        1 + steps.max(R::zero()).trunc_i32() as usize
+        (1 + steps.max(R::zero()).trunc_i32() as usize, brick)
     }
 
     /// The pixel's offset of the ray start in [0, 1) unit steps (JITTER).
@@ -834,16 +835,6 @@ impl<R: Real> Raycaster<'_, R> {
             m = m.max(self.sample_volume(v, &mut Cell::none(), &mut reads));
         }
         ([m, m, m, R::one()], samples as u32, reads)
-    }
-
-    /// The level of the brick of `cell` (ADAPTIVE; the shader's
-    /// `brick_level`): N = 2^level for its segments.
-    fn brick_level(&self, cell: [i32; 3]) -> u32 {
-        let p = &self.params;
-        let b = cell.map(|c| c >> p.brick_shift);
-        let [bx, by, _] = p.brick_dims;
-        let index = ((b[2] * by + b[1]) * bx + b[0]) as usize;
-        adaptive::level_of(self.empty_space[index]) as u32
     }
 
     /// Whether `cell`, the cell of a segment's unit sample, is clear (the
@@ -1106,7 +1097,8 @@ impl<R: Real> Raycaster<'_, R> {
                 let value = self.sample_volume(v, &mut cache.cell, &mut cache.reads);
                 front_x = self.table_coordinate(value);
             }
-            let mut unit_cell = [0; 3]; // ADAPTIVE: segment k's unit sample's cell
+            // The grid's byte for segment k's brick (ADAPTIVE: its N's level).
+            let mut unit_brick = 0u8;
             while k < end {
                 if self.spec.skip_empty {
                     // Leap over empty segments (their samples would all be transparent).
@@ -1122,8 +1114,8 @@ impl<R: Real> Raycaster<'_, R> {
                         );
                         let c = self.cell_of(v);
                         let at_cell = [c[0] - o[0], c[1] - o[1], c[2] - o[2]];
-                        unit_cell = at_cell;
-                        let mut leap =
+                        let mut leap;
+                        (leap, unit_brick) =
                             self.empty_segments(at_cell, at, segment_voxels, segment_rate);
                         if leap == 0 && self.clear_cell(at_cell) {
                             leap = 1; // the segment composites nothing
@@ -1142,7 +1134,7 @@ impl<R: Real> Raycaster<'_, R> {
                 // and its samples (the shader's comment says more).
                 let (segment_n, stride, segment_inv_n, count) = match self.spec.adaptive {
                     true => {
-                        let level = self.brick_level(unit_cell);
+                        let level = adaptive::level_of(unit_brick) as u32;
                         let segment_n = 1usize << level;
                         cache.table_base = level as usize * self.params.level_table_stride as usize;
                         let count = match k == segments - 1 {
