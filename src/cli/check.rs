@@ -125,6 +125,7 @@ pub fn run(args: CheckArgs) -> Result<ExitCode> {
     let mut sections = Vec::new();
     for (name, cases) in [
         ("matrix", matrix::cases(quick)),
+        ("adaptive sampling", matrix::adaptive_cases(quick)),
         ("extremes", extremes::cases(quick)),
     ] {
         eprintln!("voxcast check: {name}");

@@ -91,3 +91,37 @@ pub fn cases(quick: bool) -> Vec<(String, Scene)> {
     }
     cases
 }
+
+/// The target of the adaptive cases: on the matrix's scene it puts bricks at
+/// N = 2, 4 and 8 (rings' sharp edges ask for more samples than most).
+pub const ADAPTIVE_TARGET: f32 = 0.2;
+
+/// Adaptive sampling's cases (`--oversample auto:0.2`): every correction it
+/// takes (all but `preintegrated`), both projections, every voxel type
+/// (`--quick`: its two), early termination off.
+pub fn adaptive_cases(quick: bool) -> Vec<(String, Scene)> {
+    let types: &[VoxelType] = match quick {
+        true => &QUICK_VOXEL_TYPES,
+        false => &VoxelType::ALL,
+    };
+    let mut cases = Vec::new();
+    for &voxel_type in types {
+        for projection in [Projection::Orthographic, Projection::Perspective] {
+            for correction in Correction::ALL
+                .into_iter()
+                .filter(|c| !c.is_preintegrated())
+            {
+                let mut scene = scene(voxel_type, projection, 1, correction);
+                scene.sampling.termination = Sampling::NO_TERMINATION;
+                (scene.sampling.oversample, scene.sampling.adaptive) =
+                    Sampling::auto(ADAPTIVE_TARGET).expect("a target in (0, 1)");
+                let label = format!(
+                    "{} {projection:?} auto:{ADAPTIVE_TARGET} {correction}",
+                    voxel_type.name()
+                );
+                cases.push((label, scene));
+            }
+        }
+    }
+    cases
+}

@@ -124,13 +124,16 @@ mod tests {
     use super::{extremes, matrix};
 
     /// The counts docs/real-gpus.md states: 8 methods x 7 factors x 2
-    /// projections x 5 voxel types; `--quick`: 3 factors, 2 types.
+    /// projections x 5 voxel types; `--quick`: 3 factors, 2 types; adaptive
+    /// sampling's 7 methods x 2 projections x 5 (`--quick`: 2) types.
     #[test]
     fn the_check_runs_the_cases_it_says() {
         assert_eq!(matrix::cases(false).len(), 560);
         assert_eq!(matrix::cases(true).len(), 96);
         assert_eq!(extremes::cases(false).len(), 208);
         assert_eq!(extremes::cases(true).len(), 104);
+        assert_eq!(matrix::adaptive_cases(false).len(), 70);
+        assert_eq!(matrix::adaptive_cases(true).len(), 28);
         assert_eq!(matrix::hardware_cases(false).len(), 10);
         assert_eq!(matrix::hardware_cases(true).len(), 4);
         // Early termination only where every sample is opaque.

@@ -9,6 +9,7 @@ use voxcast::camera::Camera;
 use voxcast::compare::FrameComparison;
 use voxcast::cpu;
 use voxcast::gpu;
+use voxcast::gpu_check::matrix;
 use voxcast::gradient_opacity::GradientOpacity;
 use voxcast::scene_file::{Defaults, SceneFile};
 use voxcast::transfer::{ControlPoint, TransferFunction};
@@ -90,7 +91,7 @@ fn one_level_renders_uniform_n() {
 fn gpu_matches_cpu() {
     let gpu = common::gpu();
     let bound = bounds::frame_bound(&gpu);
-    let error = 0.2; // rings' sharp edges: levels 1 to 3
+    let error = matrix::ADAPTIVE_TARGET;
     let mixed = auto(
         &common::scene(
             VoxelType::F32,
@@ -102,18 +103,11 @@ fn gpu_matches_cpu() {
     );
     let counts = level_counts(&mixed);
     assert!(counts.iter().filter(|&&c| c > 0).count() >= 3, "{counts:?}");
-    let mut cases = Vec::new();
-    for voxel_type in VoxelType::ALL {
-        for projection in [Projection::Orthographic, Projection::Perspective] {
-            for correction in Correction::ALL
-                .into_iter()
-                .filter(|c| !c.is_preintegrated())
-            {
-                let scene = common::scene(voxel_type, projection, 1, correction);
-                let label = format!("{voxel_type:?} {projection:?} {correction}");
-                cases.push((label, auto(&scene, error)));
-            }
-        }
+    // The check's cases (every voxel type, projection and correction it
+    // takes), with early termination.
+    let mut cases = matrix::adaptive_cases(false);
+    for (_, scene) in &mut cases {
+        scene.sampling.termination = 0.99;
     }
     let base = common::scene(VoxelType::U16, Projection::Perspective, 1, Correction::Pow);
     let mut lit = auto(&base, error);

@@ -767,7 +767,13 @@ fn gpu_check_script_proves_the_device_or_refuses_a_cpu_one() {
         .collect();
     assert_eq!(
         names,
-        ["matrix", "extremes", "hardware interpolation", "goldens"]
+        [
+            "matrix",
+            "adaptive sampling",
+            "extremes",
+            "hardware interpolation",
+            "goldens"
+        ]
     );
     for s in sections {
         assert!(s["cases"].as_u64().unwrap() > 0, "{s}");
