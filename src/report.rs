@@ -25,6 +25,8 @@ pub fn settings_of(settings: &Settings, v: Grid) -> Value {
         "projection": c.projection,
         "size": [c.width, c.height],
         "oversample": settings.sampling.oversample,
+        // Adaptive sampling's error target (`oversample` is then the largest N).
+        "auto_error": settings.sampling.adaptive.map(|a| a.error),
         "correction": settings.sampling.correction,
         "termination": settings.sampling.termination,
         "jitter_seed": settings.sampling.jitter,

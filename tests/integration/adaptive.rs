@@ -279,3 +279,49 @@ fn refusals_say_why() {
         .to_string();
     assert!(error.contains("one N"), "{error}");
 }
+
+/// The command line takes `--oversample auto:E` and reports it: the
+/// settings' `oversample` is the largest N and `auto_error` the target; a
+/// malformed target or one outside (0, 1) is an error message and a
+/// non-zero exit (2 where the flag's parser refuses it, 1 where the scene does).
+#[test]
+fn the_command_line_takes_and_reports_a_target() {
+    let out = common::files::scratch_dir("adaptive-cli").join("auto.png");
+    let run = |args: &[&str]| {
+        std::process::Command::new(env!("CARGO_BIN_EXE_voxcast"))
+            .args(args)
+            .output()
+            .unwrap()
+    };
+    let path = out.to_str().unwrap();
+    let rendered = run(&[
+        "render",
+        "--size",
+        "32x24",
+        "--oversample",
+        "auto:0.05",
+        "--json",
+        "--out",
+        path,
+    ]);
+    let stderr = String::from_utf8_lossy(&rendered.stderr);
+    assert!(rendered.status.success(), "{stderr}");
+    let json: serde_json::Value = serde_json::from_slice(&rendered.stdout).unwrap();
+    assert_eq!(json["settings"]["oversample"], 8, "{json}");
+    assert!(
+        (json["settings"]["auto_error"].as_f64().unwrap() - 0.05).abs() < 1e-6,
+        "{json}"
+    );
+    for bad in ["auto:", "auto:-1", "eight"] {
+        let refused = run(&["render", "--oversample", bad, "--out", path]);
+        let stderr = String::from_utf8_lossy(&refused.stderr);
+        assert!(
+            matches!(refused.status.code(), Some(1 | 2)),
+            "{bad}: {stderr}"
+        );
+        assert!(
+            stderr.contains("auto:E") || stderr.contains("outside (0, 1)"),
+            "{bad}: {stderr}"
+        );
+    }
+}
