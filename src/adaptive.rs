@@ -31,6 +31,7 @@
 
 use crate::params::RaycastParams;
 use crate::scene::Scene;
+use crate::skip::bricks::OpaqueEntries;
 use crate::skip::{BrickRanges, Skipping, BRICK_SIZE};
 use crate::transfer::{TransferFunction, TABLE_SIZE};
 use crate::{Error, Result};
@@ -125,23 +126,22 @@ impl Variation {
 }
 
 /// The level of every brick of `ranges` under the plain `table` (classified
-/// with `scale`, `offset` and `last` as the ray caster's table coordinate):
+/// with `params`' table coordinate, as the empty-space grid's entries are):
 /// the variation over the entries its value range touches, one more on
 /// either side for the linear interpolation between entries.
 pub fn levels(
     ranges: &BrickRanges,
     table: &[[f32; 4]],
-    [scale, offset, last]: [f32; 3],
+    params: &RaycastParams,
     target: Adaptive,
 ) -> Vec<u8> {
     let variation = Variation::new(table);
-    let entry =
-        |v: f32| ((v as f64 * scale as f64 + offset as f64).clamp(0.0, 1.0) * last as f64) as i64;
+    let entries = OpaqueEntries::new(table, params);
     let [nx, ny, nz] = ranges.dims();
     (0..(nx * ny * nz) as usize)
         .map(|index| {
             let [lo, hi] = ranges.range(index);
-            let (a, b) = (entry(lo), entry(hi));
+            let (a, b) = (entries.entry(lo), entries.entry(hi));
             target.level(variation.between(a.min(b), a.max(b) + 1))
         })
         .collect()

@@ -48,14 +48,19 @@ pub fn scene(
     }
 }
 
+/// The voxel types of the cases: all, or `--quick`'s two.
+fn voxel_types(quick: bool) -> &'static [VoxelType] {
+    match quick {
+        true => &QUICK_VOXEL_TYPES,
+        false => &VoxelType::ALL,
+    }
+}
+
 /// Hardware interpolation's cases: `polyfit` at x5, both projections, every
 /// voxel type (`--quick`: its two), early termination off, under
 /// `compare::HARDWARE_FILTER`.
 pub fn hardware_cases(quick: bool) -> Vec<(String, Scene)> {
-    let types: &[VoxelType] = match quick {
-        true => &QUICK_VOXEL_TYPES,
-        false => &VoxelType::ALL,
-    };
+    let types = voxel_types(quick);
     let mut cases = Vec::new();
     for &voxel_type in types {
         for projection in [Projection::Orthographic, Projection::Perspective] {
@@ -100,10 +105,7 @@ pub const ADAPTIVE_TARGET: f32 = 0.2;
 /// takes (all but `preintegrated`), both projections, every voxel type
 /// (`--quick`: its two), early termination off.
 pub fn adaptive_cases(quick: bool) -> Vec<(String, Scene)> {
-    let types: &[VoxelType] = match quick {
-        true => &QUICK_VOXEL_TYPES,
-        false => &VoxelType::ALL,
-    };
+    let types = voxel_types(quick);
     let mut cases = Vec::new();
     for &voxel_type in types {
         for projection in [Projection::Orthographic, Projection::Perspective] {

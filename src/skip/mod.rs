@@ -84,8 +84,7 @@ impl Skipping {
         match adaptive {
             None => distances.to_vec(),
             Some((target, plain)) => {
-                let coordinate = [params.tf_scale, params.tf_offset, params.tf_last];
-                let levels = adaptive::levels(&self.ranges, plain, coordinate, target);
+                let levels = adaptive::levels(&self.ranges, plain, params, target);
                 adaptive::encode(distances, &levels)
             }
         }
