@@ -28,6 +28,7 @@ pub mod report;
 pub mod scene;
 pub mod scene_file;
 pub mod shader;
+pub mod shader_cache;
 pub mod skip;
 pub mod study;
 #[doc(hidden)]

@@ -10,7 +10,9 @@
 //! `segment_methods.glsl` are generated here from the Rust constants and the
 //! correction table, and served to `#include`.
 //!
-//! Modules are compiled once per process and variant and cached. The tests in
+//! Modules are compiled once per process and variant and kept, in memory and
+//! on disk (`crate::shader_cache`: glslang's first compilation in a process
+//! costs about 0.3 s, most of a scene's preparation). The tests in
 //! this module validate every variant with naga and reflect the uniform block.
 
 use std::collections::HashMap;
@@ -26,6 +28,7 @@ use crate::correction::{
 use crate::cpu::real::Real;
 use crate::gradient_opacity::MAX_GRADIENT_POINTS;
 use crate::scene::{Blend, Interpolation, CROP_MARGIN, MAX_CLIP_PLANES};
+use crate::shader_cache::{self, ModuleKey};
 use crate::skip::LEAP_MARGIN;
 use crate::volume::VoxelType;
 use crate::{Error, Result};
@@ -339,17 +342,40 @@ impl RaycastVariant {
 
 /// The ray caster's SPIR-V for a variant (compiled on first use).
 pub fn raycast(variant: RaycastVariant) -> Result<Arc<Vec<u32>>> {
+    raycast_from(variant).map(|(words, _)| words)
+}
+
+/// Where a module's words came from.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ModuleSource {
+    /// glslang compiled it.
+    #[default]
+    Compiled,
+    /// The disk cache had it (`crate::shader_cache`).
+    Disk,
+    /// This process had compiled or read it before.
+    Memory,
+}
+
+/// `raycast`, and where the module came from.
+pub fn raycast_from(variant: RaycastVariant) -> Result<(Arc<Vec<u32>>, ModuleSource)> {
     static CACHE: OnceLock<Mutex<HashMap<RaycastVariant, Arc<Vec<u32>>>>> = OnceLock::new();
     let cache = CACHE.get_or_init(Default::default);
     if let Some(words) = cache.lock().expect("shader cache").get(&variant) {
-        return Ok(words.clone());
+        return Ok((words.clone(), ModuleSource::Memory));
     }
-    let words = Arc::new(compile("raycast.comp", &variant.defines())?);
+    let (words, from_disk) = compile_cached("raycast.comp", &variant.defines())?;
+    let words = Arc::new(words);
     cache
         .lock()
         .expect("shader cache")
         .insert(variant, words.clone());
-    Ok(words)
+    let source = match from_disk {
+        true => ModuleSource::Disk,
+        false => ModuleSource::Compiled,
+    };
+    Ok((words, source))
 }
 
 /// The correction benchmark kernel's SPIR-V (every method, chosen at run time).
@@ -358,8 +384,21 @@ pub fn correction_bench() -> Result<Arc<Vec<u32>>> {
     if let Some(words) = MODULE.get() {
         return Ok(words.clone());
     }
-    let words = Arc::new(compile("correction_bench.comp", &[])?);
+    let words = Arc::new(compile_cached("correction_bench.comp", &[])?.0);
     Ok(MODULE.get_or_init(|| words).clone())
+}
+
+/// `compile`, through the disk cache (`crate::shader_cache`): the bool says
+/// whether the module came from it.
+fn compile_cached(file: &str, defines: &[(&str, String)]) -> Result<(Vec<u32>, bool)> {
+    let sources: Vec<(&str, String)> = SOURCES
+        .iter()
+        .map(|(name, _)| *name)
+        .chain(GENERATED_SOURCES)
+        .map(|name| (name, source(name).unwrap_or_default()))
+        .collect();
+    let key = ModuleKey::new(file, defines, &sources);
+    shader_cache::load_or_compile(&shader_cache::module_dir(), key, || compile(file, defines))
 }
 
 /// Compiles one of the embedded shaders with `#define`s. A failure is a bug in
@@ -387,6 +426,9 @@ pub fn compile(file: &str, defines: &[(&str, String)]) -> Result<Vec<u32>> {
         .map_err(|e| failed(e.to_string()))?;
     shader.compile().map_err(|e| failed(e.to_string()))
 }
+
+/// The sources written here from the Rust constants (`source` serves them).
+const GENERATED_SOURCES: [&str; 2] = ["facts.glsl", "segment_methods.glsl"];
 
 /// An embedded or generated source by its `#include` name. With the
 /// environment variable `VOXCAST_SHADER_DIR` set, the embedded sources are read

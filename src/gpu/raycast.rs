@@ -15,7 +15,7 @@ use crate::correction::{Correction, MAX_OVERSAMPLE};
 use crate::image::Image;
 use crate::params::RaycastParams;
 use crate::scene::{Scene, Settings};
-use crate::shader::{self, RaycastVariant};
+use crate::shader::{self, ModuleSource, RaycastVariant};
 use crate::skip::bricks::OpaqueEntries;
 use crate::skip::screen_rect::rendered_rect;
 use crate::skip::{EmptySpace, PixelRect, Reach, SkipMaps, Skipping, BRICK_SIZE};
@@ -341,8 +341,12 @@ pub struct PrepareTimes {
     pub upload_ms: f64,
     /// The empty-space grid, the clear-cell bits and the culled rectangle.
     pub skipping_ms: f64,
-    /// The module's compilation to SPIR-V and the pipeline's creation (on
-    /// its own thread, while the others run).
+    /// The module's SPIR-V (compiled by glslang, or read from the disk
+    /// cache; on the pipeline's thread, while the others run).
+    pub shader_ms: f64,
+    /// Where the module came from.
+    pub shader_source: ModuleSource,
+    /// The driver's pipeline creation, after the module (on the same thread).
     pub pipeline_ms: f64,
 }
 
@@ -416,13 +420,14 @@ impl PreparedScene {
         // ms) on a thread of its own while this one uploads the volume and
         // builds the skipping structures.
         let (pipeline, volume_image, table, skipping, rect) = std::thread::scope(|threads| {
-            let compiling = threads.spawn(|| -> Result<(Pipeline, f64)> {
+            let compiling = threads.spawn(|| -> Result<(Pipeline, [f64; 2], ModuleSource)> {
                 let mut clock = std::time::Instant::now();
-                let spirv = shader::raycast(variant)?;
+                let (spirv, source) = shader::raycast_from(variant)?;
+                let shader_ms = lap(&mut clock);
                 let interpolation = variant.interpolation;
                 let pipeline =
                     gpu.raycast_pipeline(&spirv, &spec, tuning.workgroup, interpolation)?;
-                Ok((pipeline, lap(&mut clock)))
+                Ok((pipeline, [shader_ms, lap(&mut clock)], source))
             });
             let mut clock = std::time::Instant::now();
             let volume = &scene.volume;
@@ -457,9 +462,11 @@ impl PreparedScene {
             let empty_space = skipping.as_ref().map(|s| &s.empty_space);
             let rect = rendered_rect(&params, perspective(scene), tuning.cull, empty_space);
             times.skipping_ms = lap(&mut clock);
-            let (pipeline, pipeline_ms) = compiling
+            let (pipeline, [shader_ms, pipeline_ms], source) = compiling
                 .join()
                 .map_err(|_| Error::Shader("the pipeline's compilation panicked".into()))??;
+            times.shader_ms = shader_ms;
+            times.shader_source = source;
             times.pipeline_ms = pipeline_ms;
             Ok((pipeline, volume_image, table, skipping, rect))
         })?;

@@ -127,7 +127,14 @@ fn json_reports_device_timing_samples_and_bytes() {
         .sum();
     let whole = json["prepare_ms"].as_f64().unwrap();
     assert!(sum <= whole, "{json}");
-    assert!((0.0..=whole).contains(&part("pipeline_ms")), "{json}");
+    let on_its_thread = part("shader_ms") + part("pipeline_ms");
+    assert!(
+        part("shader_ms") >= 0.0 && part("pipeline_ms") >= 0.0,
+        "{json}"
+    );
+    assert!(on_its_thread <= whole, "{json}");
+    let source = json["prepare"]["shader_source"].as_str().unwrap_or("?");
+    assert!(["compiled", "disk", "memory"].contains(&source), "{json}");
     assert!(json["read_ms"].as_f64().unwrap() >= 0.0, "{json}");
     // A new transfer function's cost, measured on the prepared scene: with
     // the skipping structures rebuilt, and kept.
