@@ -101,15 +101,12 @@ impl BrickRanges {
         // x: per (row, brick), from the voxels.
         let mut along_x = vec![EMPTY_RANGE; bx * ny * nz];
         along_x
-            .par_chunks_mut(bx)
+            .par_chunks_mut(bx * ny)
             .enumerate()
-            .for_each(|(row, out)| {
-                let start = row * nx;
-                let values = voxels.map_normalised(start..start + nx, |v| v);
-                for (b, range) in out.iter_mut().enumerate() {
-                    *range = values[window(b, shift, margin, nx)]
-                        .iter()
-                        .fold(EMPTY_RANGE, |r, &v| fold(r, [v, v]));
+            .for_each(|(z, slice)| {
+                for (y, out) in slice.chunks_exact_mut(bx).enumerate() {
+                    let windows = (0..bx).map(|b| window(b, shift, margin, nx));
+                    voxels.normalised_ranges((z * ny + y) * nx, windows, out);
                 }
             });
         // y: per (z, brick y, brick x).
@@ -183,6 +180,10 @@ impl BrickRanges {
     }
 }
 
+/// The clear label (`OpaqueEntries::clear_labels`) of an entry whose
+/// interval is not transparent.
+pub(crate) const NOT_CLEAR: u16 = u16::MAX;
+
 /// Which entries of a transfer-function table have a non-zero opacity, for
 /// the question the empty-space structures ask: can a value in a range
 /// classify to a non-zero opacity, as the ray caster classifies with the
@@ -240,6 +241,25 @@ impl OpaqueEntries {
     pub(crate) fn slack(&self, magnitude: f32) -> i64 {
         let m = magnitude as f64 * self.scale.abs() + self.offset.abs() + 1.0;
         1 + (self.last * 16.0 * f32::EPSILON as f64 * m).ceil() as i64
+    }
+
+    /// Per table entry e, a label such that the entries of a set of values
+    /// share one label other than `NOT_CLEAR` exactly where
+    /// `touched_between` of their range is false: the transparent run that
+    /// holds e's widened interval (`first = last = e`), or `NOT_CLEAR` where
+    /// that interval touches an entry of non-zero opacity. Transparent runs
+    /// are contiguous, so the hull of intervals that lie in one lies in it.
+    pub(crate) fn clear_labels(&self, slack: i64) -> Vec<u16> {
+        // Every entry `entry` can give.
+        let entries = (self.last as i64).max(self.max_entry);
+        (0..=entries)
+            .map(|e| match self.touched_between(e, e, slack) {
+                true => NOT_CLEAR,
+                // The interval starts in the run whose start is counted by
+                // the non-zero entries before it: runs are told apart by it.
+                false => self.nonzero[(e - slack).clamp(0, self.max_entry) as usize] as u16,
+            })
+            .collect()
     }
 
     /// Whether an entry from `first - slack` to `last + 1 + slack` has

@@ -36,7 +36,7 @@
 
 use rayon::prelude::*;
 
-use super::bricks::OpaqueEntries;
+use super::bricks::{OpaqueEntries, NOT_CLEAR};
 use crate::params::RaycastParams;
 use crate::scene::Sampling;
 use crate::volume::Volume;
@@ -111,107 +111,25 @@ impl ClearCells {
     /// opacity 0. One pass over the volume, a word's slab of cells at a time.
     pub fn new(volume: &Volume, table: &[[f32; 4]], params: &RaycastParams, reach: Reach) -> Self {
         let opacity = OpaqueEntries::new(table, params);
-        let [nx, ny, _] = volume.dims().map(|d| d as usize);
         // Volumes have at least 2 voxels per axis.
         let cell_dims = volume.dims().map(|d| d - 1);
-        let cells = cell_dims.map(|c| c as usize);
         let dims = word_dims(cell_dims);
-        let [wx, wy, _] = dims.map(|d| d as usize);
-        let r = reach.cells();
-        let voxels = volume.voxels();
-        // A voxel slice's table entries (`OpaqueEntries::entry`; a table has
-        // far fewer than 2^31) and the largest magnitude of its values.
-        let entry_slice = |z: usize| -> (Vec<i32>, f32) {
-            let mut magnitude = 0.0f32;
-            let entries = voxels.map_normalised(z * nx * ny..(z + 1) * nx * ny, |v| {
-                magnitude = magnitude.max(v.abs());
-                opacity.entry(v) as i32
-            });
-            (entries, magnitude)
+        let slabs = Slabs {
+            voxels: volume.dims().map(|d| d as usize),
+            cells: cell_dims.map(|c| c as usize),
+            words: dims.map(|d| d as usize),
+            reach: reach.cells(),
         };
-        // Whether each cell of a slice is clear itself, from the entries of
-        // its two voxel slices: the range of its corners' entries (min and max
-        // over z, then x, then y), widened by the slack for the largest
-        // magnitude around (at least that of the cell's own values: never
-        // clear where `touched_by` of their range would say not).
-        let cell_slice = |lower: &[i32], upper: &[i32], slack: i64| -> Vec<bool> {
-            let (cx, cy) = (cells[0], cells[1]);
-            let column: Vec<[i32; 2]> = lower
-                .iter()
-                .zip(upper)
-                .map(|(&a, &b)| [a.min(b), a.max(b)])
-                .collect();
-            let join = |a: [i32; 2], b: [i32; 2]| [a[0].min(b[0]), a[1].max(b[1])];
-            let mut pairs = Vec::with_capacity(cx * ny);
-            for row in column.chunks_exact(nx) {
-                pairs.extend(row.windows(2).map(|w| join(w[0], w[1])));
-            }
-            (0..cx * cy)
-                .map(|i| {
-                    let [first, last] = join(pairs[i], pairs[i + cx]);
-                    !opacity.touched_between(first as i64, last as i64, slack)
-                })
-                .collect()
-        };
-        // Clear within r cells along x and y too (positions past the
-        // volume's faces clamp into its border cells, so the cells next to a
-        // border cell are only those inside).
-        let within_slice = |mut own: Vec<bool>| -> Vec<bool> {
-            let (cx, cy) = (cells[0], cells[1]);
-            // Clear within one more cell, r times.
-            for _ in 0..r {
-                let along_x: Vec<bool> = (0..cx * cy)
-                    .map(|i| {
-                        let x = i % cx;
-                        own[i] && (x == 0 || own[i - 1]) && (x + 1 == cx || own[i + 1])
-                    })
-                    .collect();
-                own = (0..cx * cy)
-                    .map(|i| {
-                        let y = i / cx;
-                        along_x[i]
-                            && (y == 0 || along_x[i - cx])
-                            && (y + 1 == cy || along_x[i + cx])
-                    })
-                    .collect();
-            }
-            own
-        };
+        // 8- and 16-bit voxels take their entries from a table of every raw
+        // value's (a table has far fewer than 2^15 entries).
+        let entry = |v: f32| opacity.entry(v) as i16;
+        let entries = volume.voxels().lookup_table(entry);
         let mut words = vec![0u32; dims.iter().map(|&d| d as usize).product()];
-        // Slabs of SLAB_WORDS words along z per task, so that the slices
-        // within r of a slab's are few next to its own.
-        const SLAB_WORDS: usize = 4;
         words
-            .par_chunks_mut(wx * wy * SLAB_WORDS)
+            .par_chunks_mut(slabs.words[0] * slabs.words[1] * SLAB_WORDS)
             .enumerate()
             .for_each(|(task, slab)| {
-                // This slab's cell slices, those within r of them, and their
-                // voxel slices.
-                let z0 = 2 * SLAB_WORDS * task;
-                let z_last = (z0 + 2 * SLAB_WORDS - 1).min(cells[2] - 1);
-                let first = z0.saturating_sub(r);
-                let last = (z_last + r).min(cells[2] - 1);
-                let voxel_slices: Vec<(Vec<i32>, f32)> =
-                    (first..=last + 1).map(entry_slice).collect();
-                let magnitude = voxel_slices.iter().map(|s| s.1).fold(0.0, f32::max);
-                let slack = opacity.slack(magnitude);
-                let slices: Vec<Vec<bool>> = voxel_slices
-                    .windows(2)
-                    .map(|pair| within_slice(cell_slice(&pair[0].0, &pair[1].0, slack)))
-                    .collect();
-                let slab_start = task * SLAB_WORDS * wx * wy;
-                for cz in z0..=z_last {
-                    let near = cz.saturating_sub(r)..=(cz + r).min(cells[2] - 1);
-                    for cy in 0..cells[1] {
-                        for cx in 0..cells[0] {
-                            let i = cy * cells[0] + cx;
-                            if near.clone().all(|z| slices[z - first][i]) {
-                                let (word, bit) = word_and_bit([cx, cy, cz], [wx, wy]);
-                                slab[word - slab_start] |= 1 << bit;
-                            }
-                        }
-                    }
-                }
+                slabs.fill(task, slab, volume, &opacity, entries.as_deref());
             });
         ClearCells {
             cells: cell_dims,
@@ -241,6 +159,145 @@ impl ClearCells {
         let clear: u32 = self.words.iter().map(|w| w.count_ones()).sum();
         let cells: u64 = self.cells.iter().map(|&c| c as u64).product();
         clear as f64 / cells as f64
+    }
+}
+
+/// Word slices along z per task: few next to the slices within the reach of
+/// a slab's, which each task classifies again.
+const SLAB_WORDS: usize = 4;
+
+/// The shape of one `ClearCells::new` pass, cut into slabs of `SLAB_WORDS`
+/// word slices (`2 * SLAB_WORDS` cell slices) along z.
+struct Slabs {
+    voxels: [usize; 3],
+    cells: [usize; 3],
+    words: [usize; 3],
+    /// Cells around a cell that must be clear too (`Reach::cells`).
+    reach: usize,
+}
+
+impl Slabs {
+    /// The bits of slab `task` into its words `slab`: each cell's own
+    /// clearness per cell slice, kept where every cell within the reach is
+    /// clear too. `lookup` is `Voxels::lookup_table` of the table entries
+    /// (`OpaqueEntries::entry`), where there is one.
+    fn fill(
+        &self,
+        task: usize,
+        slab: &mut [u32],
+        volume: &Volume,
+        opacity: &OpaqueEntries,
+        lookup: Option<&[i16]>,
+    ) {
+        let [nx, ny, _] = self.voxels;
+        let [cx, cy, cz] = self.cells;
+        let [wx, wy, _] = self.words;
+        let r = self.reach;
+        // This slab's cell slices, those within the reach of them, and their
+        // voxel slices.
+        let z0 = 2 * SLAB_WORDS * task;
+        let z_last = (z0 + 2 * SLAB_WORDS - 1).min(cz - 1);
+        let first = z0.saturating_sub(r);
+        let last = (z_last + r).min(cz - 1);
+        let voxel_slice = nx * ny;
+        let voxels = volume.voxels();
+        let start = first * voxel_slice;
+        let mut labels = vec![0u16; (last + 2 - first) * voxel_slice];
+        // The voxels' clear labels (`OpaqueEntries::clear_labels`), under the
+        // slack for the largest magnitude of the slab's values (at least that
+        // of a cell's own: never clear where `touched_by` of their range
+        // would say not).
+        match lookup {
+            Some(entries) => {
+                let mut range = [[0.0f32; 2]];
+                let whole = std::iter::once(0..=labels.len() - 1);
+                voxels.normalised_ranges(start, whole, &mut range);
+                let magnitude = range[0][0].abs().max(range[0][1].abs());
+                let by_entry = opacity.clear_labels(opacity.slack(magnitude));
+                let by_value: Vec<u16> = entries.iter().map(|&e| by_entry[e as usize]).collect();
+                voxels.map_through_into(start, &mut labels, &by_value);
+            }
+            None => {
+                let mut entries = vec![0i16; labels.len()];
+                let mut magnitude = 0.0f32;
+                voxels.map_normalised_into(start, &mut entries, |v| {
+                    magnitude = magnitude.max(v.abs());
+                    opacity.entry(v) as i16
+                });
+                let by_entry = opacity.clear_labels(opacity.slack(magnitude));
+                for (label, &e) in labels.iter_mut().zip(&entries) {
+                    *label = by_entry[e as usize];
+                }
+            }
+        }
+        // A cell is clear where its 8 corners share a label other than
+        // NOT_CLEAR: over z, then x, then y.
+        let same = |a: u16, b: u16| if a == b { a } else { NOT_CLEAR };
+        let cell_slice = cx * cy;
+        let mut clear = vec![false; (last + 1 - first) * cell_slice];
+        let mut column = vec![0u16; voxel_slice];
+        let mut pairs = vec![0u16; cx * ny];
+        let mut scratch = vec![false; cell_slice];
+        for (k, own) in clear.chunks_exact_mut(cell_slice).enumerate() {
+            let lower = &labels[k * voxel_slice..][..voxel_slice];
+            let upper = &labels[(k + 1) * voxel_slice..][..voxel_slice];
+            for ((c, &a), &b) in column.iter_mut().zip(lower).zip(upper) {
+                *c = same(a, b);
+            }
+            for (row, out) in column.chunks_exact(nx).zip(pairs.chunks_exact_mut(cx)) {
+                for ((o, &a), &b) in out.iter_mut().zip(row).zip(&row[1..]) {
+                    *o = same(a, b);
+                }
+            }
+            for (i, c) in own.iter_mut().enumerate() {
+                *c = same(pairs[i], pairs[i + cx]) != NOT_CLEAR;
+            }
+            // Clear within the reach along x and y too, one cell at a time.
+            for _ in 0..r {
+                erode(own, &mut scratch, [cx, cy]);
+            }
+        }
+        // Along z, and into the words.
+        let slab_start = task * SLAB_WORDS * wx * wy;
+        let mut near_clear = vec![false; cell_slice];
+        for z in z0..=z_last {
+            near_clear.fill(true);
+            for n in z.saturating_sub(r)..=(z + r).min(cz - 1) {
+                let slice = &clear[(n - first) * cell_slice..][..cell_slice];
+                for (c, &s) in near_clear.iter_mut().zip(slice) {
+                    *c &= s;
+                }
+            }
+            for y in 0..cy {
+                for x in 0..cx {
+                    if near_clear[y * cx + x] {
+                        let (word, bit) = word_and_bit([x, y, z], [wx, wy]);
+                        slab[word - slab_start] |= 1 << bit;
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// Keeps the cells of a `cx` x `cy` slice that are clear with their
+/// neighbours along x and y (positions past the volume's faces clamp into
+/// its border cells, so the cells next to a border cell are only those
+/// inside); `scratch` is as long as the slice.
+fn erode(own: &mut [bool], scratch: &mut [bool], [cx, cy]: [usize; 2]) {
+    // A cell's neighbour past a face is the cell itself, which is in the AND
+    // anyway.
+    for (row, out) in own.chunks_exact(cx).zip(scratch.chunks_exact_mut(cx)) {
+        for (x, o) in out.iter_mut().enumerate() {
+            *o = row[x] & row[x.saturating_sub(1)] & row[(x + 1).min(cx - 1)];
+        }
+    }
+    for y in 0..cy {
+        let row = |y: usize| &scratch[y * cx..][..cx];
+        let (below, here, above) = (row(y.saturating_sub(1)), row(y), row((y + 1).min(cy - 1)));
+        for (x, o) in own[y * cx..][..cx].iter_mut().enumerate() {
+            *o = below[x] & here[x] & above[x];
+        }
     }
 }
 
@@ -326,6 +383,91 @@ mod tests {
     /// Against the definition, cell by cell, on a volume of several slabs:
     /// a cell is clear where the range of its 8 voxels touches no opaque
     /// entry, and within the neighbourhood where every cell next to it is.
+    #[test]
+    fn every_voxel_type_and_a_table_of_several_transparent_runs_give_the_definition() {
+        let dims = [9u32, 7, 21];
+        let count = dims.iter().product::<u32>() as usize;
+        let mut state = 777u32;
+        let mut random = move || {
+            state = state.wrapping_mul(1664525).wrapping_add(1013904223);
+            state >> 8
+        };
+        // Smooth along x, so that many cells stay within one run.
+        let raw: Vec<u32> = (0..count)
+            .map(|i| (i as u32 % dims[0]) * 1900 + random() % 900)
+            .collect();
+        let volumes = [
+            Voxels::U8(
+                raw.iter()
+                    .map(|&r| (r >> 8) as u8)
+                    .collect::<Vec<_>>()
+                    .into(),
+            ),
+            Voxels::I8(
+                raw.iter()
+                    .map(|&r| (r >> 8) as i8)
+                    .collect::<Vec<_>>()
+                    .into(),
+            ),
+            Voxels::U16(
+                raw.iter()
+                    .map(|&r| (r * 3) as u16)
+                    .collect::<Vec<_>>()
+                    .into(),
+            ),
+            Voxels::I16(
+                raw.iter()
+                    .map(|&r| (r * 3) as i16)
+                    .collect::<Vec<_>>()
+                    .into(),
+            ),
+            Voxels::F32(
+                raw.iter()
+                    .map(|&r| r as f32 / 2e4)
+                    .collect::<Vec<_>>()
+                    .into(),
+            ),
+        ];
+        let (_, ramp_table, params) = ramp(dims, vec![0.0; count]);
+        // Opaque stretches between four transparent runs.
+        let table: Vec<[f32; 4]> = (0..ramp_table.len())
+            .map(|e| [1.0, 1.0, 1.0, ((e / 150) % 2) as f32 * 0.5])
+            .collect();
+        let opacity = OpaqueEntries::new(&table, &params);
+        for voxels in volumes {
+            let volume = Volume::new(dims, [1.0; 3], voxels).unwrap();
+            let values: Vec<f32> = (0..count).map(|i| volume.voxels().normalised(i)).collect();
+            let at = |x: u32, y: u32, z: u32| values[((z * dims[1] + y) * dims[0] + x) as usize];
+            // Bounds the slack of every slab.
+            let magnitude = values.iter().fold(0.0f32, |m, v| m.max(v.abs()));
+            let slack = opacity.slack(magnitude);
+            let own = |[x, y, z]: [u32; 3]| {
+                let corners = (0..8).map(|c| at(x + (c & 1), y + (c >> 1 & 1), z + (c >> 2 & 1)));
+                let entries: Vec<i64> = corners.map(|v| opacity.entry(v)).collect();
+                let (lo, hi) = (entries.iter().min().unwrap(), entries.iter().max().unwrap());
+                !opacity.touched_between(*lo, *hi, slack)
+            };
+            let bits = ClearCells::new(&volume, &table, &params, Reach::Cell);
+            let cells = dims.map(|d| d - 1);
+            let mut clear = 0;
+            for z in 0..cells[2] {
+                for y in 0..cells[1] {
+                    for x in 0..cells[0] {
+                        let expected = own([x, y, z]);
+                        assert_eq!(bits.is_clear([x, y, z]), expected, "cell {x} {y} {z}");
+                        clear += expected as u32;
+                    }
+                }
+            }
+            let all = cells.iter().product::<u32>();
+            assert!(
+                0 < clear && clear < all,
+                "{:?}: {clear} of {all}",
+                volume.voxel_type()
+            );
+        }
+    }
+
     #[test]
     fn the_bits_are_the_definition() {
         let dims = [13u32, 11, 37]; // 36 cells along z: 18 words, 5 slabs of 4

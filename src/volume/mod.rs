@@ -201,6 +201,90 @@ impl Voxels {
         }
     }
 
+    /// `map_normalised` of the voxels from `start` into `out` (one per
+    /// element): the same values, without allocating.
+    pub fn map_normalised_into<T>(&self, start: usize, out: &mut [T], mut f: impl FnMut(f32) -> T) {
+        fn fill<V: Copy, T>(v: &[V], out: &mut [T], mut f: impl FnMut(V) -> T) {
+            for (o, &x) in out.iter_mut().zip(&v[..]) {
+                *o = f(x);
+            }
+        }
+        let range = start..start + out.len();
+        match self {
+            Voxels::U8(v) => fill(&v[range], out, |x| f(unorm8(x))),
+            Voxels::U16(v) => fill(&v[range], out, |x| f(unorm16(x))),
+            Voxels::I8(v) => fill(&v[range], out, |x| f(snorm8(x))),
+            Voxels::I16(v) => fill(&v[range], out, |x| f(snorm16(x))),
+            Voxels::F32(v) => fill(&v[range], out, &mut f),
+        }
+    }
+
+    /// For 8- and 16-bit voxels, `f` of every raw value's normalised value,
+    /// indexed by the value's bits (`map_through_into` looks voxels up in
+    /// it); None for float voxels, whose values are too many.
+    pub fn lookup_table<T>(&self, mut f: impl FnMut(f32) -> T) -> Option<Vec<T>> {
+        match self {
+            Voxels::U8(_) => Some((0..=u8::MAX).map(|x| f(unorm8(x))).collect()),
+            Voxels::U16(_) => Some((0..=u16::MAX).map(|x| f(unorm16(x))).collect()),
+            Voxels::I8(_) => Some((0..=u8::MAX).map(|x| f(snorm8(x as i8))).collect()),
+            Voxels::I16(_) => Some((0..=u16::MAX).map(|x| f(snorm16(x as i16))).collect()),
+            Voxels::F32(_) => None,
+        }
+    }
+
+    /// The voxels from `start` into `out`, each looked up in `table` (from
+    /// `lookup_table`): `map_normalised_into` at one load a voxel.
+    pub fn map_through_into<T: Copy>(&self, start: usize, out: &mut [T], table: &[T]) {
+        fn fill<V: Copy, T: Copy>(v: &[V], out: &mut [T], index: impl Fn(V) -> usize, table: &[T]) {
+            for (o, &x) in out.iter_mut().zip(v) {
+                *o = table[index(x)];
+            }
+        }
+        let range = start..start + out.len();
+        match self {
+            Voxels::U8(v) => fill(&v[range], out, |x| x as usize, table),
+            Voxels::U16(v) => fill(&v[range], out, |x| x as usize, table),
+            Voxels::I8(v) => fill(&v[range], out, |x| x as u8 as usize, table),
+            Voxels::I16(v) => fill(&v[range], out, |x| x as u16 as usize, table),
+            Voxels::F32(_) => panic!("float voxels have no lookup table"),
+        }
+    }
+
+    /// The (min, max) normalised value of each window (indices relative to
+    /// `start`, each non-empty) into `out`. Found in the native type and
+    /// normalised after: normalisation is monotone, so the normalised
+    /// extremes are the extremes' normalised values.
+    pub fn normalised_ranges(
+        &self,
+        start: usize,
+        windows: impl Iterator<Item = std::ops::RangeInclusive<usize>>,
+        out: &mut [[f32; 2]],
+    ) {
+        fn extremes<V: Copy + PartialOrd>(
+            v: &[V],
+            windows: impl Iterator<Item = std::ops::RangeInclusive<usize>>,
+            out: &mut [[f32; 2]],
+            normalise: impl Fn(V) -> f32,
+        ) {
+            for (o, window) in out.iter_mut().zip(windows) {
+                let values = &v[window];
+                let (mut lo, mut hi) = (values[0], values[0]);
+                for &x in values {
+                    lo = if x < lo { x } else { lo };
+                    hi = if x > hi { x } else { hi };
+                }
+                *o = [normalise(lo), normalise(hi)];
+            }
+        }
+        match self {
+            Voxels::U8(v) => extremes(&v[start..], windows, out, unorm8),
+            Voxels::U16(v) => extremes(&v[start..], windows, out, unorm16),
+            Voxels::I8(v) => extremes(&v[start..], windows, out, snorm8),
+            Voxels::I16(v) => extremes(&v[start..], windows, out, snorm16),
+            Voxels::F32(v) => extremes(&v[start..], windows, out, |x| x),
+        }
+    }
+
     /// The raw bytes, little-endian, as uploaded to the GPU: the voxels themselves on a
     /// little-endian host (no copy of a volume that may be gigabytes), a
     /// byte-swapped copy elsewhere.
