@@ -205,7 +205,7 @@ impl Voxels {
     /// element): the same values, without allocating.
     pub fn map_normalised_into<T>(&self, start: usize, out: &mut [T], mut f: impl FnMut(f32) -> T) {
         fn fill<V: Copy, T>(v: &[V], out: &mut [T], mut f: impl FnMut(V) -> T) {
-            for (o, &x) in out.iter_mut().zip(&v[..]) {
+            for (o, &x) in out.iter_mut().zip(v) {
                 *o = f(x);
             }
         }
