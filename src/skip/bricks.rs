@@ -67,12 +67,6 @@ fn window(b: usize, shift: u32, margin: usize, n: usize) -> std::ops::RangeInclu
     lo..=hi
 }
 
-fn fold(range: [f32; 2], value: [f32; 2]) -> [f32; 2] {
-    [range[0].min(value[0]), range[1].max(value[1])]
-}
-
-const EMPTY_RANGE: [f32; 2] = [f32::INFINITY, f32::NEG_INFINITY];
-
 impl BrickRanges {
     /// The ranges a ray caster with `correction` needs: each brick's over
     /// every sample of a segment whose unit sample lies in it, its cells and
@@ -86,7 +80,7 @@ impl BrickRanges {
 
     /// The ranges of `volume`'s bricks of `brick_size` cells per axis (a power
     /// of two, 1..=1024), each over its cells and `margin` more cells on every
-    /// side. Three separable passes (x, y, z) of min/max windows.
+    /// side (`Voxels::box_ranges`).
     pub fn with_margin(volume: &Volume, brick_size: u32, margin: usize) -> Result<Self> {
         if !brick_size.is_power_of_two() || brick_size > 1024 {
             return Err(Error::input(format!(
@@ -97,46 +91,11 @@ impl BrickRanges {
         let [nx, ny, nz] = volume.dims().map(|d| d as usize);
         let dims = volume.dims().map(|d| bricks_along(d, brick_size));
         let [bx, by, bz] = dims.map(|d| d as usize);
-        let voxels = volume.voxels();
-        // x: per (row, brick), from the voxels.
-        let mut along_x = vec![EMPTY_RANGE; bx * ny * nz];
-        along_x
-            .par_chunks_mut(bx * ny)
-            .enumerate()
-            .for_each(|(z, slice)| {
-                for (y, out) in slice.chunks_exact_mut(bx).enumerate() {
-                    let windows = (0..bx).map(|b| window(b, shift, margin, nx));
-                    voxels.normalised_ranges((z * ny + y) * nx, windows, out);
-                }
-            });
-        // y: per (z, brick y, brick x).
-        let mut along_y = vec![EMPTY_RANGE; bx * by * nz];
-        along_y
-            .par_chunks_mut(bx * by)
-            .enumerate()
-            .for_each(|(z, out)| {
-                for b in 0..by {
-                    for y in window(b, shift, margin, ny) {
-                        let row = &along_x[(z * ny + y) * bx..][..bx];
-                        for (r, &v) in out[b * bx..][..bx].iter_mut().zip(row) {
-                            *r = fold(*r, v);
-                        }
-                    }
-                }
-            });
-        // z: per (brick z, brick y, brick x).
-        let mut ranges = vec![EMPTY_RANGE; bx * by * bz];
-        ranges
-            .par_chunks_mut(bx * by)
-            .enumerate()
-            .for_each(|(b, out)| {
-                for z in window(b, shift, margin, nz) {
-                    let slice = &along_y[z * bx * by..][..bx * by];
-                    for (r, &v) in out.iter_mut().zip(slice) {
-                        *r = fold(*r, v);
-                    }
-                }
-            });
+        let windows = |n: usize, bricks: usize| -> Vec<_> {
+            (0..bricks).map(|b| window(b, shift, margin, n)).collect()
+        };
+        let (wx, wy, wz) = (windows(nx, bx), windows(ny, by), windows(nz, bz));
+        let ranges = volume.voxels().box_ranges(volume.dims(), [&wx, &wy, &wz]);
         Ok(BrickRanges {
             shift,
             dims,
@@ -389,6 +348,22 @@ impl EmptySpace {
 mod tests {
     use super::*;
     use crate::volume::Voxels;
+
+    fn fold(range: [f32; 2], value: [f32; 2]) -> [f32; 2] {
+        let lo = if value[0] < range[0] {
+            value[0]
+        } else {
+            range[0]
+        };
+        let hi = if value[1] > range[1] {
+            value[1]
+        } else {
+            range[1]
+        };
+        [lo, hi]
+    }
+
+    const EMPTY_RANGE: [f32; 2] = [f32::INFINITY, f32::NEG_INFINITY];
 
     fn volume(dims: [u32; 3], f: impl Fn(u32, u32, u32) -> f32) -> Volume {
         let mut v = Vec::new();

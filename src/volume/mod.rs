@@ -41,6 +41,7 @@ impl VoxelType {
 
 mod data;
 mod nrrd;
+mod ranges;
 mod raw;
 mod source;
 mod stream;
@@ -247,6 +248,24 @@ impl Voxels {
             Voxels::I8(v) => fill(&v[range], out, |x| x as u8 as usize, table),
             Voxels::I16(v) => fill(&v[range], out, |x| x as u16 as usize, table),
             Voxels::F32(_) => panic!("float voxels have no lookup table"),
+        }
+    }
+
+    /// Per box of voxels (a window per axis; x fastest, then y, then z),
+    /// the (min, max) normalised value inside it (`ranges::box_ranges`).
+    /// Every window is non-empty and inside the volume of `dims`.
+    pub fn box_ranges(
+        &self,
+        dims: [u32; 3],
+        windows: [&[std::ops::RangeInclusive<usize>]; 3],
+    ) -> Vec<[f32; 2]> {
+        let dims = dims.map(|d| d as usize);
+        match self {
+            Voxels::U8(v) => ranges::box_ranges(v, unorm8, dims, windows),
+            Voxels::U16(v) => ranges::box_ranges(v, unorm16, dims, windows),
+            Voxels::I8(v) => ranges::box_ranges(v, snorm8, dims, windows),
+            Voxels::I16(v) => ranges::box_ranges(v, snorm16, dims, windows),
+            Voxels::F32(v) => ranges::box_ranges(v, |x| x, dims, windows),
         }
     }
 
