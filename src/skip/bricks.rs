@@ -252,50 +252,59 @@ pub const MAX_DISTANCE: u8 = 255;
 /// Per brick, the chessboard (L-infinity) distance in bricks to the nearest
 /// occupied brick, 0 for occupied ones, capped at `MAX_DISTANCE` (also where
 /// none is occupied): two raster passes over the 26-neighbourhood, exact for
-/// this metric.
+/// this metric. The grid is padded by one brick of `MAX_DISTANCE` on every
+/// side, which no pass changes, so that every neighbour is an offset away.
 fn chessboard_distances(occupied: &[bool], dims: [u32; 3]) -> Vec<u8> {
-    let [nx, ny, nz] = dims.map(|d| d as i64);
-    let mut d: Vec<u8> = occupied
-        .iter()
-        .map(|&o| if o { 0 } else { MAX_DISTANCE })
-        .collect();
-    let at = |x: i64, y: i64, z: i64| ((z * ny + y) * nx + x) as usize;
-    // The 13 neighbours before a brick in raster order (z, then y, then x).
-    let mut before = Vec::new();
-    for dz in -1..=1i64 {
-        for dy in -1..=1i64 {
-            for dx in -1..=1i64 {
+    let [nx, ny, nz] = dims.map(|d| d as usize);
+    let (px, py) = (nx + 2, ny + 2);
+    let at = |x: usize, y: usize, z: usize| ((z + 1) * py + y + 1) * px + x + 1;
+    let mut d = vec![MAX_DISTANCE; px * py * (nz + 2)];
+    for (i, _) in occupied.iter().enumerate().filter(|(_, &o)| o) {
+        d[at(i % nx, i / nx % ny, i / (nx * ny))] = 0;
+    }
+    // The 13 neighbours before a brick in raster order (z, then y, then x),
+    // as distances back in the padded grid.
+    let mut before = [0usize; 13];
+    let mut count = 0;
+    for dz in -1..=1isize {
+        for dy in -1..=1isize {
+            for dx in -1..=1isize {
                 if (dz, dy, dx) < (0, 0, 0) {
-                    before.push((dx, dy, dz));
+                    before[count] = -((dz * py as isize + dy) * px as isize + dx) as usize;
+                    count += 1;
                 }
             }
         }
     }
-    let relax = |x: i64, y: i64, z: i64, sign: i64, d: &mut Vec<u8>| {
-        let mut best = d[at(x, y, z)];
-        for &(dx, dy, dz) in &before {
-            let (qx, qy, qz) = (x + sign * dx, y + sign * dy, z + sign * dz);
-            if (0..nx).contains(&qx) && (0..ny).contains(&qy) && (0..nz).contains(&qz) {
-                best = best.min(d[at(qx, qy, qz)].saturating_add(1));
-            }
-        }
-        d[at(x, y, z)] = best;
-    };
+    let inside = |z: usize, y: usize| at(0, y, z)..at(0, y, z) + nx;
     for z in 0..nz {
         for y in 0..ny {
-            for x in 0..nx {
-                relax(x, y, z, 1, &mut d);
+            for i in inside(z, y) {
+                let nearest = before
+                    .iter()
+                    .map(|&o| d[i - o])
+                    .min()
+                    .unwrap_or(MAX_DISTANCE);
+                d[i] = d[i].min(nearest.saturating_add(1));
             }
         }
     }
     for z in (0..nz).rev() {
         for y in (0..ny).rev() {
-            for x in (0..nx).rev() {
-                relax(x, y, z, -1, &mut d);
+            for i in inside(z, y).rev() {
+                let nearest = before
+                    .iter()
+                    .map(|&o| d[i + o])
+                    .min()
+                    .unwrap_or(MAX_DISTANCE);
+                d[i] = d[i].min(nearest.saturating_add(1));
             }
         }
     }
-    d
+    (0..nz)
+        .flat_map(|z| (0..ny).map(move |y| (z, y)))
+        .flat_map(|(z, y)| d[inside(z, y)].to_vec())
+        .collect()
 }
 
 /// The empty-space grid: per brick (x fastest), the chessboard distance in

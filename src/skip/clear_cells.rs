@@ -268,12 +268,16 @@ impl Slabs {
                     *c &= s;
                 }
             }
-            for y in 0..cy {
-                for x in 0..cx {
-                    if near_clear[y * cx + x] {
-                        let (word, bit) = word_and_bit([x, y, z], [wx, wy]);
-                        slab[word - slab_start] |= 1 << bit;
-                    }
+            for (y, row) in near_clear.chunks_exact(cx).enumerate() {
+                // A row's 4 cells of a word are 4 bits side by side there
+                // (`word_and_bit`).
+                let (first_word, shift) = word_and_bit([0, y, z], [wx, wy]);
+                let words = &mut slab[first_word - slab_start..][..wx];
+                for (word, cells) in words.iter_mut().zip(row.chunks(4)) {
+                    let bits = (0..)
+                        .zip(cells)
+                        .fold(0u32, |b, (i, &c)| b | (c as u32) << i);
+                    *word |= bits << shift;
                 }
             }
         }
@@ -288,8 +292,12 @@ fn erode(own: &mut [bool], scratch: &mut [bool], [cx, cy]: [usize; 2]) {
     // A cell's neighbour past a face is the cell itself, which is in the AND
     // anyway.
     for (row, out) in own.chunks_exact(cx).zip(scratch.chunks_exact_mut(cx)) {
-        for (x, o) in out.iter_mut().enumerate() {
-            *o = row[x] & row[x.saturating_sub(1)] & row[(x + 1).min(cx - 1)];
+        let last = cx - 1;
+        out[0] = row[0] & row[1.min(last)];
+        out[last] = row[last] & row[last.saturating_sub(1)];
+        let inside = row.iter().zip(&row[1..]).zip(&row[2.min(cx)..]);
+        for (o, ((&before, &here), &after)) in out[1..].iter_mut().zip(inside) {
+            *o = before & here & after;
         }
     }
     for y in 0..cy {
