@@ -139,6 +139,42 @@ impl BrickRanges {
     }
 }
 
+/// Clear labels as a step function of the value (`OpaqueEntries::label_steps`).
+pub(crate) struct LabelSteps {
+    /// The values where the label changes, ascending.
+    values: Vec<f32>,
+    /// The label below the first value, then from each value on.
+    labels: Vec<u16>,
+}
+
+impl LabelSteps {
+    /// The most steps worth comparing a voxel with.
+    const MAX: usize = 8;
+
+    /// The label of `v` (within the range the steps were found over).
+    pub(crate) fn label(&self, v: f32) -> u16 {
+        let passed = self.values.iter().filter(|&&step| v >= step).count();
+        self.labels[passed]
+    }
+}
+
+/// A finite f32 as a u32 in the same order (negative values below positive).
+fn ordered(v: f32) -> u32 {
+    let bits = v.to_bits();
+    match bits >> 31 {
+        1 => !bits,
+        _ => bits | 1 << 31,
+    }
+}
+
+/// The f32 of an `ordered` key.
+fn from_ordered(key: u32) -> f32 {
+    f32::from_bits(match key >> 31 {
+        1 => key & !(1 << 31),
+        _ => !key,
+    })
+}
+
 /// The clear label (`OpaqueEntries::clear_labels`) of an entry whose
 /// interval is not transparent.
 pub(crate) const NOT_CLEAR: u16 = u16::MAX;
@@ -219,6 +255,47 @@ impl OpaqueEntries {
                 false => self.nonzero[(e - slack).clamp(0, self.max_entry) as usize] as u16,
             })
             .collect()
+    }
+
+    /// `labels` (by entry) as a step function of the values in `[lo, hi]`,
+    /// where it has at most `LabelSteps::MAX` steps. The steps are found by
+    /// bisection over the ordered f32 values with `entry` itself, so a value's
+    /// label is exactly its entry's: `entry` is monotone, so once a value
+    /// leaves the entries of one label's run it does not come back.
+    pub(crate) fn label_steps(&self, labels: &[u16], [lo, hi]: [f32; 2]) -> Option<LabelSteps> {
+        let label_of = |key: u32| labels[self.entry(from_ordered(key)) as usize];
+        let (mut at, end) = (ordered(lo), ordered(hi));
+        let mut steps = LabelSteps {
+            values: Vec::new(),
+            labels: vec![label_of(at)],
+        };
+        loop {
+            // The entries around `at`'s with its label.
+            let e = self.entry(from_ordered(at)) as usize;
+            let same = |i: &usize| labels[*i] == labels[e];
+            let first = (0..e).rev().take_while(same).last().unwrap_or(e);
+            let last = (e + 1..labels.len()).take_while(same).last().unwrap_or(e);
+            let left =
+                |key: u32| !(first..=last).contains(&(self.entry(from_ordered(key)) as usize));
+            if !left(end) {
+                return Some(steps);
+            }
+            // The first value past `at` outside them.
+            let (mut inside, mut outside) = (at, end);
+            while outside - inside > 1 {
+                let middle = inside + (outside - inside) / 2;
+                match left(middle) {
+                    true => outside = middle,
+                    false => inside = middle,
+                }
+            }
+            if steps.values.len() == LabelSteps::MAX {
+                return None;
+            }
+            steps.values.push(from_ordered(outside));
+            steps.labels.push(label_of(outside));
+            at = outside;
+        }
     }
 
     /// Whether an entry from `first - slack` to `last + 1 + slack` has
@@ -373,6 +450,42 @@ mod tests {
     }
 
     const EMPTY_RANGE: [f32; 2] = [f32::INFINITY, f32::NEG_INFINITY];
+
+    #[test]
+    fn label_steps_give_each_value_its_entrys_label() {
+        let scene = crate::Scene::default_scene().unwrap();
+        let mut params = RaycastParams::new(&scene).unwrap();
+        // Transparent runs between opaque ones.
+        let table: Vec<[f32; 4]> = (0..1024)
+            .map(|e| [0.0, 0.0, 0.0, ((e / 150) % 2) as f32 * 0.4])
+            .collect();
+        let (lo, hi) = (-1.5f32, 2.5f32);
+        let mut found = 0;
+        for (scale, offset) in [(1.0, 0.0), (0.37, 0.2), (-1.3, 0.9), (40.0, -3.0)] {
+            params.tf_scale = scale;
+            params.tf_offset = offset;
+            let opacity = OpaqueEntries::new(&table, &params);
+            for slack in [1, 3] {
+                let labels = opacity.clear_labels(slack);
+                // Too many steps to be worth it: the caller maps entries.
+                let Some(steps) = opacity.label_steps(&labels, [lo, hi]) else {
+                    continue;
+                };
+                found += 1;
+                let mut values: Vec<f32> = (0..=20_000)
+                    .map(|i| lo + (hi - lo) * i as f32 / 20_000.0)
+                    .collect();
+                for &step in &steps.values {
+                    values.extend([step.next_down(), step, step.next_up()]);
+                }
+                for v in values.into_iter().filter(|v| (lo..=hi).contains(v)) {
+                    let expected = labels[opacity.entry(v) as usize];
+                    assert_eq!(steps.label(v), expected, "{v} at scale {scale}");
+                }
+            }
+        }
+        assert!(found >= 6, "{found}");
+    }
 
     fn volume(dims: [u32; 3], f: impl Fn(u32, u32, u32) -> f32) -> Volume {
         let mut v = Vec::new();

@@ -207,28 +207,24 @@ impl Slabs {
         // slack for the largest magnitude of the slab's values (at least that
         // of a cell's own: never clear where `touched_by` of their range
         // would say not).
+        let mut range = [[0.0f32; 2]];
+        let whole = std::iter::once(0..=labels.len() - 1);
+        voxels.normalised_ranges(start, whole, &mut range);
+        let magnitude = range[0][0].abs().max(range[0][1].abs());
+        let by_entry = opacity.clear_labels(opacity.slack(magnitude));
         match lookup {
             Some(entries) => {
-                let mut range = [[0.0f32; 2]];
-                let whole = std::iter::once(0..=labels.len() - 1);
-                voxels.normalised_ranges(start, whole, &mut range);
-                let magnitude = range[0][0].abs().max(range[0][1].abs());
-                let by_entry = opacity.clear_labels(opacity.slack(magnitude));
                 let by_value: Vec<u16> = entries.iter().map(|&e| by_entry[e as usize]).collect();
                 voxels.map_through_into(start, &mut labels, &by_value);
             }
-            None => {
-                let mut entries = vec![0i16; labels.len()];
-                let mut magnitude = 0.0f32;
-                voxels.map_normalised_into(start, &mut entries, |v| {
-                    magnitude = magnitude.max(v.abs());
-                    opacity.entry(v) as i16
-                });
-                let by_entry = opacity.clear_labels(opacity.slack(magnitude));
-                for (label, &e) in labels.iter_mut().zip(&entries) {
-                    *label = by_entry[e as usize];
-                }
-            }
+            // Float voxels: a few comparisons with the values where the
+            // label changes, where they are few; else each voxel's entry.
+            None => match opacity.label_steps(&by_entry, range[0]) {
+                Some(steps) => voxels.map_normalised_into(start, &mut labels, |v| steps.label(v)),
+                None => voxels.map_normalised_into(start, &mut labels, |v| {
+                    by_entry[opacity.entry(v) as usize]
+                }),
+            },
         }
         // A cell is clear where its 8 corners share a label other than
         // NOT_CLEAR: over z, then x, then y.
