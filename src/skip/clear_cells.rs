@@ -110,6 +110,18 @@ impl ClearCells {
     /// entry), each set where every sample within `reach` classifies to
     /// opacity 0. One pass over the volume, a word's slab of cells at a time.
     pub fn new(volume: &Volume, table: &[[f32; 4]], params: &RaycastParams, reach: Reach) -> Self {
+        Self::with_slice_ranges(volume, &slice_ranges(volume), table, params, reach)
+    }
+
+    /// `new`, given the volume's `slice_ranges` (which depend on the
+    /// volume only).
+    pub fn with_slice_ranges(
+        volume: &Volume,
+        slice_ranges: &[[f32; 2]],
+        table: &[[f32; 4]],
+        params: &RaycastParams,
+        reach: Reach,
+    ) -> Self {
         let opacity = OpaqueEntries::new(table, params);
         // Volumes have at least 2 voxels per axis.
         let cell_dims = volume.dims().map(|d| d - 1);
@@ -129,7 +141,12 @@ impl ClearCells {
             .par_chunks_mut(slabs.words[0] * slabs.words[1] * SLAB_WORDS)
             .enumerate()
             .for_each(|(task, slab)| {
-                slabs.fill(task, slab, volume, &opacity, entries.as_deref());
+                let voxels = SlabVoxels {
+                    volume,
+                    slice_ranges,
+                    entries: entries.as_deref(),
+                };
+                slabs.fill(task, slab, voxels, &opacity);
             });
         ClearCells {
             cells: cell_dims,
@@ -162,6 +179,34 @@ impl ClearCells {
     }
 }
 
+/// Per voxel slice (along z), the (min, max) of its normalised values: what
+/// a slab's slack and float labels need of its values, once per volume.
+pub fn slice_ranges(volume: &Volume) -> Vec<[f32; 2]> {
+    let [nx, ny, nz] = volume.dims().map(|d| d as usize);
+    let slice = nx * ny;
+    (0..nz)
+        .into_par_iter()
+        .map(|z| {
+            let mut range = [[0.0f32; 2]];
+            let whole = std::iter::once(0..=slice - 1);
+            volume
+                .voxels()
+                .normalised_ranges(z * slice, whole, &mut range);
+            range[0]
+        })
+        .collect()
+}
+
+/// What a slab reads of the volume.
+#[derive(Clone, Copy)]
+struct SlabVoxels<'a> {
+    volume: &'a Volume,
+    /// `slice_ranges` of the volume.
+    slice_ranges: &'a [[f32; 2]],
+    /// `Voxels::lookup_table` of the table entries, where there is one.
+    entries: Option<&'a [i16]>,
+}
+
 /// Word slices along z per task: few next to the slices within the reach of
 /// a slab's, which each task classifies again.
 const SLAB_WORDS: usize = 4;
@@ -179,16 +224,8 @@ struct Slabs {
 impl Slabs {
     /// The bits of slab `task` into its words `slab`: each cell's own
     /// clearness per cell slice, kept where every cell within the reach is
-    /// clear too. `lookup` is `Voxels::lookup_table` of the table entries
-    /// (`OpaqueEntries::entry`), where there is one.
-    fn fill(
-        &self,
-        task: usize,
-        slab: &mut [u32],
-        volume: &Volume,
-        opacity: &OpaqueEntries,
-        lookup: Option<&[i16]>,
-    ) {
+    /// clear too.
+    fn fill(&self, task: usize, slab: &mut [u32], read: SlabVoxels, opacity: &OpaqueEntries) {
         let [nx, ny, _] = self.voxels;
         let [cx, cy, cz] = self.cells;
         let [wx, wy, _] = self.words;
@@ -200,26 +237,28 @@ impl Slabs {
         let first = z0.saturating_sub(r);
         let last = (z_last + r).min(cz - 1);
         let voxel_slice = nx * ny;
-        let voxels = volume.voxels();
+        let voxels = read.volume.voxels();
         let start = first * voxel_slice;
         let mut labels = vec![0u16; (last + 2 - first) * voxel_slice];
         // The voxels' clear labels (`OpaqueEntries::clear_labels`), under the
         // slack for the largest magnitude of the slab's values (at least that
         // of a cell's own: never clear where `touched_by` of their range
         // would say not).
-        let mut range = [[0.0f32; 2]];
-        let whole = std::iter::once(0..=labels.len() - 1);
-        voxels.normalised_ranges(start, whole, &mut range);
-        let magnitude = range[0][0].abs().max(range[0][1].abs());
+        let range = read.slice_ranges[first..=last + 1]
+            .iter()
+            .fold([f32::INFINITY, f32::NEG_INFINITY], |r, s| {
+                [r[0].min(s[0]), r[1].max(s[1])]
+            });
+        let magnitude = range[0].abs().max(range[1].abs());
         let by_entry = opacity.clear_labels(opacity.slack(magnitude));
-        match lookup {
+        match read.entries {
             Some(entries) => {
                 let by_value: Vec<u16> = entries.iter().map(|&e| by_entry[e as usize]).collect();
                 voxels.map_through_into(start, &mut labels, &by_value);
             }
             // Float voxels: a few comparisons with the values where the
             // label changes, where they are few; else each voxel's entry.
-            None => match opacity.label_steps(&by_entry, range[0]) {
+            None => match opacity.label_steps(&by_entry, range) {
                 Some(steps) => voxels.map_normalised_into(start, &mut labels, |v| steps.label(v)),
                 None => voxels.map_normalised_into(start, &mut labels, |v| {
                     by_entry[opacity.entry(v) as usize]

@@ -37,6 +37,8 @@ pub const LEAP_MARGIN: f32 = 0.0625;
 #[derive(Debug, Clone)]
 pub struct Skipping {
     ranges: BrickRanges,
+    /// `clear_cells::slice_ranges` of the volume.
+    slice_ranges: Vec<[f32; 2]>,
     reach: Reach,
 }
 
@@ -60,6 +62,7 @@ impl Skipping {
     pub fn of(volume: &Volume, reach: Reach, brick_size: u32) -> Result<Self> {
         Ok(Skipping {
             ranges: BrickRanges::for_reach(volume, brick_size, reach)?,
+            slice_ranges: clear_cells::slice_ranges(volume),
             reach,
         })
     }
@@ -105,7 +108,8 @@ impl Skipping {
         params: &mut RaycastParams,
     ) -> SkipMaps {
         let empty_space = self.ranges.empty_space(table, params);
-        let clear_cells = ClearCells::new(volume, table, params, self.reach);
+        let slices = &self.slice_ranges;
+        let clear_cells = ClearCells::with_slice_ranges(volume, slices, table, params, self.reach);
         self.ranges.describe(params);
         SkipMaps {
             empty_space,

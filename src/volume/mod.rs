@@ -285,13 +285,24 @@ impl Voxels {
             out: &mut [[f32; 2]],
             normalise: impl Fn(V) -> f32,
         ) {
+            let least = |a: V, b: V| if b < a { b } else { a };
+            let most = |a: V, b: V| if b > a { b } else { a };
             for (o, window) in out.iter_mut().zip(windows) {
                 let values = &v[window];
-                let (mut lo, mut hi) = (values[0], values[0]);
-                for &x in values {
-                    lo = if x < lo { x } else { lo };
-                    hi = if x > hi { x } else { hi };
+                // Eight at a time, in lanes the compiler can keep in vectors.
+                let (mut lo, mut hi) = ([values[0]; 8], [values[0]; 8]);
+                let mut eights = values.chunks_exact(8);
+                for eight in &mut eights {
+                    for lane in 0..8 {
+                        lo[lane] = least(lo[lane], eight[lane]);
+                        hi[lane] = most(hi[lane], eight[lane]);
+                    }
                 }
+                for &x in eights.remainder() {
+                    (lo[0], hi[0]) = (least(lo[0], x), most(hi[0], x));
+                }
+                let lo = lo.into_iter().fold(values[0], least);
+                let hi = hi.into_iter().fold(values[0], most);
                 *o = [normalise(lo), normalise(hi)];
             }
         }
