@@ -329,9 +329,9 @@ impl DeviceSkipping {
     }
 }
 
-/// Where preparing a scene spends its time, in milliseconds: conversion,
-/// upload and skipping one after another, the pipeline alongside them on a
-/// thread of its own.
+/// Where preparing a scene spends its time, in milliseconds, on three
+/// threads at once: the conversion then the upload; the skipping
+/// structures; the module then the pipeline.
 #[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
 pub struct PrepareTimes {
     /// The voxels as the bytes of their native type (little-endian; a view,
@@ -429,18 +429,23 @@ impl PreparedScene {
                     gpu.raycast_pipeline(&spirv, &spec, tuning.workgroup, interpolation)?;
                 Ok((pipeline, [shader_ms, lap(&mut clock)], source))
             });
+            // The upload (memory copies and, on lavapipe, page faults) on
+            // another, while this one builds the skipping structures.
+            let uploading = threads.spawn(|| -> Result<(VolumeImage, TableImage, [f64; 2])> {
+                let mut clock = std::time::Instant::now();
+                let volume = &scene.volume;
+                let bytes = volume.voxels().as_le_bytes();
+                let convert_ms = lap(&mut clock);
+                let (dims, voxel_type) = (volume.dims(), volume.voxel_type());
+                let volume_image =
+                    gpu.upload_volume_as(dims, voxel_type, &bytes, variant.interpolation)?;
+                drop(bytes);
+                let bound = scene.bound_table();
+                let table = gpu.upload_tables(&bound, scene.interval_table().as_ref())?;
+                Ok((volume_image, table, [convert_ms, lap(&mut clock)]))
+            });
             let mut clock = std::time::Instant::now();
-            let volume = &scene.volume;
-            let bytes = volume.voxels().as_le_bytes();
-            times.convert_ms = lap(&mut clock);
-            let (dims, voxel_type) = (volume.dims(), volume.voxel_type());
-            let volume_image =
-                gpu.upload_volume_as(dims, voxel_type, &bytes, variant.interpolation)?;
-            drop(bytes);
             let table_entries = scene.table();
-            let bound = scene.bound_table();
-            let table = gpu.upload_tables(&bound, scene.interval_table().as_ref())?;
-            times.upload_ms = lap(&mut clock);
             let skipping = match variant.skip_empty {
                 true => {
                     let brick_size = tuning.brick_size;
@@ -462,6 +467,10 @@ impl PreparedScene {
             let empty_space = skipping.as_ref().map(|s| &s.empty_space);
             let rect = rendered_rect(&params, perspective(scene), tuning.cull, empty_space);
             times.skipping_ms = lap(&mut clock);
+            let (volume_image, table, [convert_ms, upload_ms]) = uploading
+                .join()
+                .unwrap_or_else(|panic| std::panic::resume_unwind(panic))?;
+            (times.convert_ms, times.upload_ms) = (convert_ms, upload_ms);
             let (pipeline, [shader_ms, pipeline_ms], source) = compiling
                 .join()
                 .map_err(|_| Error::Shader("the pipeline's compilation panicked".into()))??;

@@ -116,23 +116,23 @@ fn json_reports_device_timing_samples_and_bytes() {
         "{json}"
     );
     assert_eq!(json["frame_host_bytes"], 64 * 48 * 20, "{json}");
-    // prepare_ms by part: each measured; the parts in sequence no more than
-    // the whole, and the pipeline (alongside them) no more than it either.
+    // prepare_ms by part: each measured; on each of the three threads the
+    // parts in sequence no more than the whole.
     let part = |p: &str| json["prepare"][p].as_f64().unwrap_or(-1.0);
-    let sequence = ["convert_ms", "upload_ms", "skipping_ms"];
-    let sum: f64 = sequence
-        .iter()
-        .map(|p| part(p))
-        .inspect(|&ms| assert!(ms >= 0.0, "{json}"))
-        .sum();
     let whole = json["prepare_ms"].as_f64().unwrap();
-    assert!(sum <= whole, "{json}");
-    let on_its_thread = part("shader_ms") + part("pipeline_ms");
-    assert!(
-        part("shader_ms") >= 0.0 && part("pipeline_ms") >= 0.0,
-        "{json}"
-    );
-    assert!(on_its_thread <= whole, "{json}");
+    let threads = [
+        &["convert_ms", "upload_ms"][..],
+        &["skipping_ms"],
+        &["shader_ms", "pipeline_ms"],
+    ];
+    for parts in threads {
+        let sum: f64 = parts
+            .iter()
+            .map(|p| part(p))
+            .inspect(|&ms| assert!(ms >= 0.0, "{json}"))
+            .sum();
+        assert!(sum <= whole, "{parts:?}: {json}");
+    }
     let source = json["prepare"]["shader_source"].as_str().unwrap_or("?");
     assert!(["compiled", "disk", "memory"].contains(&source), "{json}");
     assert!(json["read_ms"].as_f64().unwrap() >= 0.0, "{json}");
