@@ -208,8 +208,10 @@ struct SlabVoxels<'a> {
 }
 
 /// Word slices along z per task: few next to the slices within the reach of
-/// a slab's, which each task classifies again.
-const SLAB_WORDS: usize = 4;
+/// a slab's, which each task classifies again. 8 built the engine's bits in
+/// about two thirds of the time 4 and 16 took (a task's labels then fit in
+/// the cache).
+const SLAB_WORDS: usize = 8;
 
 /// The shape of one `ClearCells::new` pass, cut into slabs of `SLAB_WORDS`
 /// word slices (`2 * SLAB_WORDS` cell slices) along z.
@@ -513,7 +515,7 @@ mod tests {
 
     #[test]
     fn the_bits_are_the_definition() {
-        let dims = [13u32, 11, 37]; // 36 cells along z: 18 words, 5 slabs of 4
+        let dims = [13u32, 11, 37]; // 36 cells along z: 18 words, 3 slabs of up to 8
         let mut voxels = Vec::new();
         let mut state = 12345u32;
         for _ in 0..dims.iter().product::<u32>() {
