@@ -4,9 +4,12 @@
 # run compare). Each commit is built in a worktree under target/ab/ (the
 # dependencies' build is shared); then every round renders, with each
 # binary in turn and each method, `render <flags> --frames 7 --json` and
-# keeps the median GPU ms of frames 2-7.
+# keeps the median GPU ms of frames 2-7 (`--measure frame`, the default),
+# the scene's preparation (`--measure prepare`: `prepare_ms`) or a
+# transfer-function change that rebuilds the skipping structures
+# (`--measure transfer`: `transfer_change_ms.rebuilt`).
 #
-#   bash scripts/ab-commits.sh [--rounds K] [--methods M1,M2] REV_A REV_B [-- render flags]
+#   bash scripts/ab-commits.sh [--rounds K] [--methods M1,M2] [--measure frame|prepare|transfer] REV_A REV_B [-- render flags]
 #
 # e.g. bash scripts/ab-commits.sh --methods polyfit,none 38da5ce HEAD -- \
 #        --volume ../shared/data/engine.nrrd --size 512x512
@@ -18,17 +21,19 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 
 usage() {
-  echo "usage: bash scripts/ab-commits.sh [--rounds K] [--methods M1,M2] REV_A REV_B [-- render flags]" >&2
+  echo "usage: bash scripts/ab-commits.sh [--rounds K] [--methods M1,M2] [--measure frame|prepare|transfer] REV_A REV_B [-- render flags]" >&2
   exit 2
 }
 
 rounds=5
 methods=polyfit
+measure=frame
 revs=()
 while [ $# -gt 0 ]; do
   case "$1" in
     --rounds) [ $# -ge 2 ] || usage; rounds=$2; shift 2 ;;
     --methods) [ $# -ge 2 ] || usage; methods=$2; shift 2 ;;
+    --measure) [ $# -ge 2 ] || usage; measure=$2; shift 2 ;;
     --) shift; break ;;
     -*) usage ;;
     *) revs+=("$1"); shift ;;
@@ -36,6 +41,10 @@ while [ $# -gt 0 ]; do
 done
 [ ${#revs[@]} -eq 2 ] || usage
 [[ "$rounds" =~ ^[1-9][0-9]*$ ]] || { echo "ab-commits: --rounds needs a positive integer" >&2; exit 2; }
+case "$measure" in
+  frame | prepare | transfer) ;;
+  *) echo "ab-commits: --measure takes frame, prepare or transfer, not $measure" >&2; exit 2 ;;
+esac
 flags=("$@")
 
 bash scripts/setup.sh
@@ -79,17 +88,23 @@ for round in $(seq "$rounds"); do
   echo "ab-commits: round $round/$rounds done" >&2
 done
 
-python3 - "$results" "${revs[0]}" "${revs[1]}" "$rounds" <<'EOF'
+python3 - "$results" "${revs[0]}" "${revs[1]}" "$rounds" "$measure" <<'EOF'
 import json, statistics, sys
-path, rev_a, rev_b, rounds = sys.argv[1], sys.argv[2], sys.argv[3], int(sys.argv[4])
+path, rev_a, rev_b, rounds, measure = sys.argv[1], sys.argv[2], sys.argv[3], int(sys.argv[4]), sys.argv[5]
+value, what = {
+    "frame": (lambda d: d["median_gpu_ms"], "GPU ms: median of frames 2-7, then of rounds"),
+    "prepare": (lambda d: d["prepare_ms"], "ms: prepare_ms, median of rounds"),
+    "transfer": (lambda d: d["transfer_change_ms"]["rebuilt"],
+                 "ms: transfer_change_ms.rebuilt, median of rounds"),
+}[measure]
 ms, samples, device = {}, {}, None
 for line in open(path):
     r, side, method, text = line.split(" ", 3)
     d = json.loads(text)
     device = d["device"] + "; " + d["driver"]
-    ms.setdefault((method, int(side)), []).append(d["median_gpu_ms"])
+    ms.setdefault((method, int(side)), []).append(value(d))
     samples[(method, int(side))] = d["samples"]
-print(f"device: {device}; {rounds} interleaved rounds; GPU ms: median of frames 2-7, then of rounds")
+print(f"device: {device}; {rounds} interleaved rounds; {what}")
 print(f"| method | {rev_a} ms | {rev_a} samples | {rev_b} ms | {rev_b} samples | {rev_b} / {rev_a} (range) |")
 print("|---|---|---|---|---|---|")
 for method in dict.fromkeys(m for m, _ in ms):
