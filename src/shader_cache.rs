@@ -18,6 +18,7 @@
 //! are compiled as if it were absent.
 
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
 
 use xxhash_rust::xxh3::{xxh3_128, xxh3_64};
 
@@ -121,8 +122,12 @@ fn decode(bytes: &[u8], key: ModuleKey) -> Option<Vec<u32>> {
 }
 
 fn store(dir: &Path, path: &Path, key: ModuleKey, words: &[u32]) -> std::io::Result<()> {
+    // A name of this write's own: threads of one process may store the same
+    // module at once.
+    static WRITES: AtomicU64 = AtomicU64::new(0);
+    let write = WRITES.fetch_add(1, Ordering::Relaxed);
     std::fs::create_dir_all(dir)?;
-    let partial = path.with_extension(format!("partial-{}", std::process::id()));
+    let partial = path.with_extension(format!("partial-{}-{write}", std::process::id()));
     let written =
         std::fs::write(&partial, encode(key, words)).and_then(|()| std::fs::rename(&partial, path));
     if written.is_err() {
