@@ -15,7 +15,9 @@
 //! Files are written under a temporary name and renamed when complete, so
 //! concurrent processes (MPI ranks, test binaries) never read a partial one.
 //! The cache is an optimisation: where its folder cannot be written, modules
-//! are compiled as if it were absent.
+//! are compiled as if it were absent. It keeps at most `MAX_MODULES` files
+//! (about 85 MiB): each edit of a shader names new modules, so a store past
+//! that removes the oldest written half.
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -26,6 +28,10 @@ use crate::Result;
 
 /// The first bytes of a cache file, with the format's version.
 const MAGIC: &[u8; 8] = b"VXSPIRV1";
+
+/// The most modules the folder keeps: three builds' worth of the variants
+/// the tests compile (646, 27 MiB, at 5b13560).
+pub const MAX_MODULES: usize = 2048;
 
 /// The dependency versions this binary was built with: a new glslang may
 /// write other words for the same source.
@@ -133,7 +139,27 @@ fn store(dir: &Path, path: &Path, key: ModuleKey, words: &[u32]) -> std::io::Res
     if written.is_err() {
         let _ = std::fs::remove_file(&partial);
     }
-    written
+    written?;
+    prune(dir, MAX_MODULES)
+}
+
+/// Where `dir` holds more than `most` modules, removes the oldest written
+/// until half as many remain.
+fn prune(dir: &Path, most: usize) -> std::io::Result<()> {
+    let mut modules: Vec<(std::time::SystemTime, PathBuf)> = std::fs::read_dir(dir)?
+        .filter_map(|entry| entry.ok())
+        .filter(|entry| entry.path().extension().is_some_and(|e| e == "spv"))
+        .filter_map(|entry| Some((entry.metadata().ok()?.modified().ok()?, entry.path())))
+        .collect();
+    if modules.len() > most {
+        modules.sort();
+        let excess = modules.len() - most / 2;
+        for (_, path) in &modules[..excess] {
+            // Another process may have removed it already.
+            let _ = std::fs::remove_file(path);
+        }
+    }
+    Ok(())
 }
 
 #[cfg(test)]
@@ -220,6 +246,32 @@ mod tests {
         for _ in 0..2 {
             assert_eq!(load(&blocked, key("1")), (MODULE.to_vec(), false, true));
         }
+    }
+
+    #[test]
+    fn past_the_most_modules_the_oldest_written_go() {
+        let dir = tempfile::tempdir().unwrap();
+        let start = std::time::SystemTime::UNIX_EPOCH + std::time::Duration::from_secs(1 << 30);
+        for i in 0..9u64 {
+            let path = dir.path().join(format!("{i}.spv"));
+            std::fs::write(&path, b"").unwrap();
+            let file = std::fs::File::options().write(true).open(&path).unwrap();
+            file.set_modified(start + std::time::Duration::from_secs(i))
+                .unwrap();
+        }
+        std::fs::write(dir.path().join("other.txt"), b"").unwrap();
+        let left = || {
+            let mut names: Vec<String> = std::fs::read_dir(dir.path())
+                .unwrap()
+                .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+                .collect();
+            names.sort();
+            names
+        };
+        prune(dir.path(), 9).unwrap();
+        assert_eq!(left().len(), 10, "at the limit nothing goes");
+        prune(dir.path(), 8).unwrap();
+        assert_eq!(left(), ["5.spv", "6.spv", "7.spv", "8.spv", "other.txt"]);
     }
 
     #[test]
