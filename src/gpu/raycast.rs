@@ -416,9 +416,9 @@ impl PreparedScene {
         }
         let mut times = PrepareTimes::default();
         let spec = spec_constants(scene, tuning.workgroup);
-        // The driver compiles the pipeline (LLVM on lavapipe: a few hundred
-        // ms) on a thread of its own while this one uploads the volume and
-        // builds the skipping structures.
+        // The module and the pipeline (glslang's first compilation in a
+        // process: 0.3 s, unless the module is on disk) on a thread of their
+        // own, while this one builds the skipping structures.
         let (pipeline, volume_image, table, skipping, rect) = std::thread::scope(|threads| {
             let compiling = threads.spawn(|| -> Result<(Pipeline, [f64; 2], ModuleSource)> {
                 let mut clock = std::time::Instant::now();
@@ -473,7 +473,7 @@ impl PreparedScene {
             (times.convert_ms, times.upload_ms) = (convert_ms, upload_ms);
             let (pipeline, [shader_ms, pipeline_ms], source) = compiling
                 .join()
-                .map_err(|_| Error::Shader("the pipeline's compilation panicked".into()))??;
+                .unwrap_or_else(|panic| std::panic::resume_unwind(panic))?;
             times.shader_ms = shader_ms;
             times.shader_source = source;
             times.pipeline_ms = pipeline_ms;

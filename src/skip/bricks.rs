@@ -436,17 +436,7 @@ mod tests {
     use crate::volume::Voxels;
 
     fn fold(range: [f32; 2], value: [f32; 2]) -> [f32; 2] {
-        let lo = if value[0] < range[0] {
-            value[0]
-        } else {
-            range[0]
-        };
-        let hi = if value[1] > range[1] {
-            value[1]
-        } else {
-            range[1]
-        };
-        [lo, hi]
+        [range[0].min(value[0]), range[1].max(value[1])]
     }
 
     const EMPTY_RANGE: [f32; 2] = [f32::INFINITY, f32::NEG_INFINITY];

@@ -125,29 +125,22 @@ impl ClearCells {
         let opacity = OpaqueEntries::new(table, params);
         // Volumes have at least 2 voxels per axis.
         let cell_dims = volume.dims().map(|d| d - 1);
-        let dims = word_dims(cell_dims);
-        let slabs = Slabs {
-            voxels: volume.dims().map(|d| d as usize),
-            cells: cell_dims.map(|c| c as usize),
-            words: dims.map(|d| d as usize),
-            reach: reach.cells(),
-        };
+        let [wx, wy, wz] = word_dims(cell_dims).map(|d| d as usize);
         // 8- and 16-bit voxels take their entries from a table of every raw
         // value's (a table has far fewer than 2^15 entries).
-        let entry = |v: f32| opacity.entry(v) as i16;
-        let entries = volume.voxels().lookup_table(entry);
-        let mut words = vec![0u32; dims.iter().map(|&d| d as usize).product()];
+        let entries = volume.voxels().lookup_table(|v| opacity.entry(v) as i16);
+        let pass = Slabs {
+            volume,
+            slice_ranges,
+            entries: entries.as_deref(),
+            opacity: &opacity,
+            reach: reach.cells(),
+        };
+        let mut words = vec![0u32; wx * wy * wz];
         words
-            .par_chunks_mut(slabs.words[0] * slabs.words[1] * SLAB_WORDS)
+            .par_chunks_mut(wx * wy * SLAB_WORDS)
             .enumerate()
-            .for_each(|(task, slab)| {
-                let voxels = SlabVoxels {
-                    volume,
-                    slice_ranges,
-                    entries: entries.as_deref(),
-                };
-                slabs.fill(task, slab, voxels, &opacity);
-            });
+            .for_each(|(task, slab)| pass.fill(task, slab));
         ClearCells {
             cells: cell_dims,
             words,
@@ -186,25 +179,8 @@ pub fn slice_ranges(volume: &Volume) -> Vec<[f32; 2]> {
     let slice = nx * ny;
     (0..nz)
         .into_par_iter()
-        .map(|z| {
-            let mut range = [[0.0f32; 2]];
-            let whole = std::iter::once(0..=slice - 1);
-            volume
-                .voxels()
-                .normalised_ranges(z * slice, whole, &mut range);
-            range[0]
-        })
+        .map(|z| volume.voxels().normalised_range(z * slice..(z + 1) * slice))
         .collect()
-}
-
-/// What a slab reads of the volume.
-#[derive(Clone, Copy)]
-struct SlabVoxels<'a> {
-    volume: &'a Volume,
-    /// `slice_ranges` of the volume.
-    slice_ranges: &'a [[f32; 2]],
-    /// `Voxels::lookup_table` of the table entries, where there is one.
-    entries: Option<&'a [i16]>,
 }
 
 /// Word slices along z per task: few next to the slices within the reach of
@@ -213,25 +189,29 @@ struct SlabVoxels<'a> {
 /// the cache).
 const SLAB_WORDS: usize = 8;
 
-/// The shape of one `ClearCells::new` pass, cut into slabs of `SLAB_WORDS`
-/// word slices (`2 * SLAB_WORDS` cell slices) along z.
-struct Slabs {
-    voxels: [usize; 3],
-    cells: [usize; 3],
-    words: [usize; 3],
+/// One `ClearCells::new` pass, cut into slabs of `SLAB_WORDS` word slices
+/// (`2 * SLAB_WORDS` cell slices) along z.
+struct Slabs<'a> {
+    volume: &'a Volume,
+    /// `slice_ranges` of the volume.
+    slice_ranges: &'a [[f32; 2]],
+    /// `Voxels::lookup_table` of the table entries, where there is one.
+    entries: Option<&'a [i16]>,
+    opacity: &'a OpaqueEntries,
     /// Cells around a cell that must be clear too (`Reach::cells`).
     reach: usize,
 }
 
-impl Slabs {
+impl Slabs<'_> {
     /// The bits of slab `task` into its words `slab`: each cell's own
     /// clearness per cell slice, kept where every cell within the reach is
     /// clear too.
-    fn fill(&self, task: usize, slab: &mut [u32], read: SlabVoxels, opacity: &OpaqueEntries) {
-        let [nx, ny, _] = self.voxels;
-        let [cx, cy, cz] = self.cells;
-        let [wx, wy, _] = self.words;
-        let r = self.reach;
+    fn fill(&self, task: usize, slab: &mut [u32]) {
+        let [nx, ny, _] = self.volume.dims().map(|d| d as usize);
+        let cells = self.volume.dims().map(|d| d - 1);
+        let [cx, cy, cz] = cells.map(|c| c as usize);
+        let [wx, wy, _] = word_dims(cells).map(|d| d as usize);
+        let (r, opacity) = (self.reach, self.opacity);
         // This slab's cell slices, those within the reach of them, and their
         // voxel slices.
         let z0 = 2 * SLAB_WORDS * task;
@@ -239,21 +219,21 @@ impl Slabs {
         let first = z0.saturating_sub(r);
         let last = (z_last + r).min(cz - 1);
         let voxel_slice = nx * ny;
-        let voxels = read.volume.voxels();
+        let voxels = self.volume.voxels();
         let start = first * voxel_slice;
         let mut labels = vec![0u16; (last + 2 - first) * voxel_slice];
         // The voxels' clear labels (`OpaqueEntries::clear_labels`), under the
         // slack for the largest magnitude of the slab's values (at least that
         // of a cell's own: never clear where `touched_by` of their range
         // would say not).
-        let range = read.slice_ranges[first..=last + 1]
+        let range = self.slice_ranges[first..=last + 1]
             .iter()
             .fold([f32::INFINITY, f32::NEG_INFINITY], |r, s| {
                 [r[0].min(s[0]), r[1].max(s[1])]
             });
         let magnitude = range[0].abs().max(range[1].abs());
         let by_entry = opacity.clear_labels(opacity.slack(magnitude));
-        match read.entries {
+        match self.entries {
             Some(entries) => {
                 let by_value: Vec<u16> = entries.iter().map(|&e| by_entry[e as usize]).collect();
                 voxels.map_through_into(start, &mut labels, &by_value);

@@ -269,49 +269,14 @@ impl Voxels {
         }
     }
 
-    /// The (min, max) normalised value of each window (indices relative to
-    /// `start`, each non-empty) into `out`. Found in the native type and
-    /// normalised after: normalisation is monotone, so the normalised
-    /// extremes are the extremes' normalised values.
-    pub fn normalised_ranges(
-        &self,
-        start: usize,
-        windows: impl Iterator<Item = std::ops::RangeInclusive<usize>>,
-        out: &mut [[f32; 2]],
-    ) {
-        fn extremes<V: Copy + PartialOrd>(
-            v: &[V],
-            windows: impl Iterator<Item = std::ops::RangeInclusive<usize>>,
-            out: &mut [[f32; 2]],
-            normalise: impl Fn(V) -> f32,
-        ) {
-            let least = |a: V, b: V| if b < a { b } else { a };
-            let most = |a: V, b: V| if b > a { b } else { a };
-            for (o, window) in out.iter_mut().zip(windows) {
-                let values = &v[window];
-                // Eight at a time, in lanes the compiler can keep in vectors.
-                let (mut lo, mut hi) = ([values[0]; 8], [values[0]; 8]);
-                let mut eights = values.chunks_exact(8);
-                for eight in &mut eights {
-                    for lane in 0..8 {
-                        lo[lane] = least(lo[lane], eight[lane]);
-                        hi[lane] = most(hi[lane], eight[lane]);
-                    }
-                }
-                for &x in eights.remainder() {
-                    (lo[0], hi[0]) = (least(lo[0], x), most(hi[0], x));
-                }
-                let lo = lo.into_iter().fold(values[0], least);
-                let hi = hi.into_iter().fold(values[0], most);
-                *o = [normalise(lo), normalise(hi)];
-            }
-        }
+    /// The (min, max) normalised value of the voxels `range` (not empty).
+    pub fn normalised_range(&self, range: std::ops::Range<usize>) -> [f32; 2] {
         match self {
-            Voxels::U8(v) => extremes(&v[start..], windows, out, unorm8),
-            Voxels::U16(v) => extremes(&v[start..], windows, out, unorm16),
-            Voxels::I8(v) => extremes(&v[start..], windows, out, snorm8),
-            Voxels::I16(v) => extremes(&v[start..], windows, out, snorm16),
-            Voxels::F32(v) => extremes(&v[start..], windows, out, |x| x),
+            Voxels::U8(v) => ranges::value_range(&v[range], unorm8),
+            Voxels::U16(v) => ranges::value_range(&v[range], unorm16),
+            Voxels::I8(v) => ranges::value_range(&v[range], snorm8),
+            Voxels::I16(v) => ranges::value_range(&v[range], snorm16),
+            Voxels::F32(v) => ranges::value_range(&v[range], |x| x),
         }
     }
 

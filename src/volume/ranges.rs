@@ -1,6 +1,6 @@
-//! The value range of boxes of voxels, a window per axis: per box the
-//! smallest and largest value as the shader reads it (normalised). The
-//! empty-space grid's brick ranges are such boxes.
+//! Value ranges of voxels as the shader reads them (normalised): of a run
+//! of voxels, and of boxes, a window per axis (the empty-space grid's brick
+//! ranges are such boxes).
 //!
 //! Separable, in the voxels' native type: over z a slice at a time (whole
 //! rows, element by element, which vectorises), then over y a row at a time,
@@ -33,21 +33,18 @@ pub(super) fn box_ranges<T: Copy + PartialOrd + Send + Sync>(
             let first = &v[zs.start() * slice..][..slice];
             let (mut lo, mut hi) = (first.to_vec(), first.to_vec());
             for z in zs.clone().skip(1) {
-                extend(&mut lo, &mut hi, &v[z * slice..][..slice]);
+                let values = &v[z * slice..][..slice];
+                widen(&mut lo, &mut hi, values, values);
             }
             for (ys, out) in along_y.iter().zip(out.chunks_exact_mut(bx)) {
                 let row = |values: &[T], y: usize| values[y * nx..][..nx].to_vec();
                 let (mut row_lo, mut row_hi) = (row(&lo, *ys.start()), row(&hi, *ys.start()));
                 for y in ys.clone().skip(1) {
-                    extend(&mut row_lo, &mut row_hi, &lo[y * nx..][..nx]);
-                    extend(&mut row_lo, &mut row_hi, &hi[y * nx..][..nx]);
+                    let (lower, upper) = (&lo[y * nx..][..nx], &hi[y * nx..][..nx]);
+                    widen(&mut row_lo, &mut row_hi, lower, upper);
                 }
                 for (xs, range) in along_x.iter().zip(out.iter_mut()) {
-                    let (mut min, mut max) = (row_lo[*xs.start()], row_hi[*xs.start()]);
-                    for x in xs.clone() {
-                        min = if row_lo[x] < min { row_lo[x] } else { min };
-                        max = if row_hi[x] > max { row_hi[x] } else { max };
-                    }
+                    let (min, max) = (least(&row_lo[xs.clone()]), most(&row_hi[xs.clone()]));
                     *range = [normalise(min), normalise(max)];
                 }
             }
@@ -55,13 +52,57 @@ pub(super) fn box_ranges<T: Copy + PartialOrd + Send + Sync>(
     ranges
 }
 
-/// Widens each (lo, hi) to hold the value beside it. Compares instead of
-/// `f32::min`, whose care for NaN (which volumes refuse) keeps the loop from
-/// vectorising.
-fn extend<T: Copy + PartialOrd>(lo: &mut [T], hi: &mut [T], values: &[T]) {
-    for ((l, h), &x) in lo.iter_mut().zip(hi.iter_mut()).zip(values) {
-        *l = if x < *l { x } else { *l };
-        *h = if x > *h { x } else { *h };
+/// The (min, max) normalised value of the voxels `v` (at least one).
+pub(super) fn value_range<T: Copy + PartialOrd>(v: &[T], normalise: impl Fn(T) -> f32) -> [f32; 2] {
+    // Eight at a time, in lanes the compiler can keep in vectors.
+    let (mut lo, mut hi) = ([v[0]; 8], [v[0]; 8]);
+    let mut eights = v.chunks_exact(8);
+    for eight in &mut eights {
+        widen(&mut lo, &mut hi, eight, eight);
+    }
+    for &x in eights.remainder() {
+        (lo[0], hi[0]) = (min(lo[0], x), max(hi[0], x));
+    }
+    [normalise(least(&lo)), normalise(most(&hi))]
+}
+
+/// The smaller of two values. Compares instead of `f32::min`, whose care
+/// for NaN (which volumes refuse) keeps loops from vectorising.
+fn min<T: Copy + PartialOrd>(a: T, b: T) -> T {
+    if b < a {
+        b
+    } else {
+        a
+    }
+}
+
+/// The larger of two values (as `min`).
+fn max<T: Copy + PartialOrd>(a: T, b: T) -> T {
+    if b > a {
+        b
+    } else {
+        a
+    }
+}
+
+/// The smallest of `values` (at least one).
+fn least<T: Copy + PartialOrd>(values: &[T]) -> T {
+    values.iter().copied().fold(values[0], min)
+}
+
+/// The largest of `values` (at least one).
+fn most<T: Copy + PartialOrd>(values: &[T]) -> T {
+    values.iter().copied().fold(values[0], max)
+}
+
+/// Lowers each of `lo` to the value of `lower` beside it and raises each of
+/// `hi` to `upper`'s, element by element.
+fn widen<T: Copy + PartialOrd>(lo: &mut [T], hi: &mut [T], lower: &[T], upper: &[T]) {
+    for (l, &x) in lo.iter_mut().zip(lower) {
+        *l = min(*l, x);
+    }
+    for (h, &x) in hi.iter_mut().zip(upper) {
+        *h = max(*h, x);
     }
 }
 
