@@ -166,6 +166,12 @@ void composite(inout vec3 color, inout float alpha, vec3 sample_color, float sam
     alpha += weight;
 }
 
+// The opacity of the mean optical depth of opacities a and b, 1 - sqrt((1 -
+// a)(1 - b)), in a form without cancellation for small opacities.
+float mean_depth_opacity(float a, float b) {
+    return (a + b - a * b) / (1.0 + sqrt((1.0 - a) * (1.0 - b)));
+}
+
 // `composite` of a colour already premultiplied by its opacity (an interval's).
 void composite_premultiplied(inout vec3 color, inout float alpha, vec3 premultiplied, float a) {
     float rest = 1.0 - alpha;

@@ -297,18 +297,25 @@ float table_coordinate(float value) {
     return clamp(value * params.tf_scale + params.tf_offset, 0.0, 1.0) * params.tf_last;
 }
 
-// The transfer function at table coordinate x, linear between entries.
-vec4 classify_at(float x) {
+// The transfer function at table coordinate x in the bound table's row that
+// starts at entry `row`, linear between entries.
+vec4 classify_in_row(float x, int row) {
     int i = min(int(x), int(params.tf_last) - 1);
     float f = x - float(i);
-#if ADAPTIVE
-    int at = table_base + i;
-#else
-    int at = i;
-#endif
+    int at = row + i;
     vec4 lo = imageLoad(transfer_table, at);
     vec4 hi = imageLoad(transfer_table, at + 1);
     return lo + f * (hi - lo);
+}
+
+// The transfer function at table coordinate x (ADAPTIVE: in the row of the
+// segment's level), linear between entries.
+vec4 classify_at(float x) {
+#if ADAPTIVE
+    return classify_in_row(x, table_base);
+#else
+    return classify_in_row(x, 0);
+#endif
 }
 
 // Transfer function: the value's table coordinate, linear between entries.
@@ -513,6 +520,42 @@ void composite_sample(inout vec3 color, inout float alpha, Ray ray, float t_star
     take_depth(alpha, t_start + float(j) * params.sample_step);
 #endif
 }
+
+#if ADAPTIVE
+// Composites sample j, a segment's first, as `composite_sample` does, for a
+// weight of inv_n voxel lengths: the trapezoid rule's (1 / N_before + 1 / N)
+// / 2 at a seam, where the segment before was sampled at another N, else
+// 1 / N (docs/adaptive.md says why). A correction baked into the table takes
+// the opacity of that weight from the two levels' rows, the row of the
+// segment's level and the one at `other_row` (the same row but at a seam).
+void composite_first_sample(inout vec3 color, inout float alpha, Ray ray, float t_start, int j, float inv_n,
+                            int other_row, inout Cell cell) {
+    vec3 p = sample_point(ray, t_start, j);
+    vec3 v = voxel_of(p);
+    vec4 rgba = vec4(0.0); // dropped by CLIP: transparent, and no read
+#if CLIP
+    if (kept(p, v))
+#endif
+    {
+        float x = table_coordinate(sample_volume(v, cell));
+        rgba = classify_at(x);
+        if (other_row != table_base) {
+            rgba.a = mean_depth_opacity(rgba.a, classify_in_row(x, other_row).a);
+        }
+        rgba = lit(rgba, v, ray.dir);
+    }
+    float a = rgba.a;
+#ifdef SAMPLE_CORRECTION
+    if (inv_n < 1.0) {
+        a = SAMPLE_CORRECTION(a, inv_n);
+    }
+#endif
+    composite(color, alpha, rgba.rgb, a);
+#if DEPTH
+    take_depth(alpha, t_start + float(j) * params.sample_step);
+#endif
+}
+#endif
 
 #if PREINTEGRATED
 // The interval from table coordinate `front` to `back`, bilinear between the
@@ -809,6 +852,10 @@ vec4 march(Ray ray, uvec2 pixel, vec4 before, inout uint samples) {
         }
 #endif
         uint unit_brick = 0u; // the grid's byte for segment k's brick (ADAPTIVE: its N's level)
+#if ADAPTIVE
+        int sampled_segment = -1; // the last segment sampled (-1: none yet) and its level
+        int sampled_level = 0;
+#endif
         while (k < end) {
 #if SKIP_EMPTY
             while (k < end) {
@@ -940,12 +987,22 @@ vec4 march(Ray ray, uvec2 pixel, vec4 before, inout uint samples) {
                 front_sample = j + count - 1;
             }
 #elif ADAPTIVE
-            // The segment's own count: a loop runs until its last lane is
-            // done, where the unrolled loop below would run OVERSAMPLE
-            // times on lavapipe, which executes both sides of an `if`.
-            for (int s = 0; s < count; ++s) {
+            // The first sample takes the trapezoid rule's weight where the
+            // segment before it was sampled at another N. After a leap it
+            // takes its own: the leapt segment's brick (or clear cell) holds
+            // this sample's value too, so it composites nothing either way.
+            bool seam = sampled_segment >= 0 && sampled_segment == k - 1 && sampled_level != level;
+            float first_inv_n = seam ? 0.5 * (segment_inv_n + ldexp(1.0, -sampled_level)) : segment_inv_n;
+            int other_row = seam ? sampled_level * params.level_table_stride : table_base;
+            composite_first_sample(color, alpha, ray, span.x, k * n, first_inv_n, other_row, cell);
+            // The rest in a loop of the segment's own count: it runs until
+            // its last lane is done, where the unrolled loop below would run
+            // OVERSAMPLE times on lavapipe, which executes both sides of an `if`.
+            for (int s = 1; s < count; ++s) {
                 composite_sample(color, alpha, ray, span.x, k * n + s * stride, segment_n, segment_inv_n, cell);
             }
+            sampled_segment = k;
+            sampled_level = level;
 #else
             // The constant trip count N (with the samples past a partial
             // segment's end skipped) lets the driver unroll this loop as it

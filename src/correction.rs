@@ -544,6 +544,13 @@ pub fn composite<R: Real>(color: &mut V3<R>, alpha: &mut R, sample_color: V3<R>,
     *alpha = *alpha + weight;
 }
 
+/// The opacity of the mean optical depth of opacities a and b, `1 - sqrt((1
+/// - a)(1 - b))`, in a form without cancellation for small opacities
+/// (adaptive sampling's weight at a seam, from two levels' baked rows).
+pub fn mean_depth_opacity<R: Real>(a: R, b: R) -> R {
+    (a + b - a * b) / (R::one() + ((R::one() - a) * (R::one() - b)).sqrt())
+}
+
 /// `composite` of a colour already premultiplied by its opacity (an interval's).
 pub fn composite_premultiplied<R: Real>(
     color: &mut V3<R>,
@@ -681,5 +688,27 @@ mod tests {
         // A single sample (N = 1 or a partial last segment) keeps its opacity.
         assert_eq!(polyfit_factor::<f32>(&[0.37]), 1.0);
         assert_eq!(exact_factor::<f32>(&[0.37]), 1.0);
+    }
+
+    /// The opacity of the mean optical depth: pow at the mean exponent, to
+    /// a few f32 ulps relative even for tiny opacities (where 1 - sqrt
+    /// would keep none of their digits), and 1 where either is opaque.
+    #[test]
+    fn mean_depth_opacity_is_pow_at_the_mean_exponent() {
+        for (n_a, n_b) in [(1.0f64, 2.0), (8.0, 1.0), (2.0, 4.0)] {
+            for a in [1e-7f64, 1e-4, 0.01, 0.3, 0.99] {
+                let (alpha_a, alpha_b) = (
+                    1.0 - (1.0 - a).powf(1.0 / n_a),
+                    1.0 - (1.0 - a).powf(1.0 / n_b),
+                );
+                let expected = 1.0 - (1.0 - a).powf(0.5 / n_a + 0.5 / n_b);
+                let got = mean_depth_opacity(alpha_a as f32, alpha_b as f32) as f64;
+                assert!(
+                    (got - expected).abs() <= 4.0 * f32::EPSILON as f64 * expected,
+                    "{a} {n_a} {n_b}: {got} against {expected}"
+                );
+            }
+        }
+        assert_eq!(mean_depth_opacity(1.0f32, 0.2), 1.0);
     }
 }

@@ -5,7 +5,9 @@
 
 use super::real::{Real, V3};
 use crate::adaptive;
-use crate::correction::{composite, composite_premultiplied, Correction, Scheme, MAX_OVERSAMPLE};
+use crate::correction::{
+    composite, composite_premultiplied, mean_depth_opacity, Correction, Scheme, MAX_OVERSAMPLE,
+};
 use crate::gradient_opacity::{factor_of, MAX_GRADIENT_POINTS};
 use crate::params::RaycastParams;
 use crate::scene::{Blend, CROP_MARGIN, MAX_CLIP_PLANES};
@@ -406,8 +408,15 @@ impl<R: Real> Raycaster<'_, R> {
         clamp(value * p.tf_scale + p.tf_offset, R::zero(), R::one()) * p.tf_last
     }
 
-    /// The transfer function at table coordinate x, linear between entries.
+    /// The transfer function at table coordinate x (ADAPTIVE: in the row of
+    /// the segment's level), linear between entries.
     fn classify_at(&self, x: R, cache: &mut RayCache<R>) -> [R; 4] {
+        self.classify_in_row(x, cache.table_base, cache)
+    }
+
+    /// The transfer function at table coordinate x in the bound table's row
+    /// that starts at entry `row`, linear between entries.
+    fn classify_in_row(&self, x: R, row: usize, cache: &mut RayCache<R>) -> [R; 4] {
         let p = &self.params;
         let i = x.trunc_i32().min(p.tf_last.trunc_i32() - 1);
         let f = x - R::of_int(i as i64);
@@ -415,7 +424,7 @@ impl<R: Real> Raycaster<'_, R> {
         if cache.table_entry.replace(i) == Some(i) {
             cache.reads.table_repeats += 1;
         }
-        let at = cache.table_base + i as usize; // ADAPTIVE: the segment's level's row
+        let at = row + i as usize;
         let lo = self.table[at];
         let hi = self.table[at + 1];
         std::array::from_fn(|c| self.lerp(lo[c], hi[c], f))
@@ -597,6 +606,34 @@ impl<R: Real> Raycaster<'_, R> {
         }
         let value = self.sample_volume(v, &mut cache.cell, &mut cache.reads);
         let rgba = self.classify(value, cache);
+        self.lit(rgba, v, ray.dir, &mut cache.reads)
+    }
+
+    /// ADAPTIVE: sample j, a segment's first, classified and lit as
+    /// `sample_ray` does; a correction baked into the table takes the
+    /// opacity of the trapezoid weight from the segment's level's row and
+    /// the one at `other_row` (the same row but at a seam; the shader's
+    /// `composite_first_sample` says more).
+    fn first_sample(
+        &self,
+        ray: &Ray<R>,
+        t_start: R,
+        j: usize,
+        other_row: usize,
+        cache: &mut RayCache<R>,
+    ) -> [R; 4] {
+        let pos = self.sample_point(ray, t_start, j);
+        let v = self.voxel_of(pos);
+        if self.spec.clip && !self.kept(pos, v) {
+            return [R::zero(); 4]; // dropped: transparent, and no read
+        }
+        let value = self.sample_volume(v, &mut cache.cell, &mut cache.reads);
+        let x = self.table_coordinate(value);
+        let mut rgba = self.classify_at(x, cache);
+        if other_row != cache.table_base {
+            let other = self.classify_in_row(x, other_row, cache)[3];
+            rgba[3] = mean_depth_opacity(rgba[3], other);
+        }
         self.lit(rgba, v, ray.dir, &mut cache.reads)
     }
 
@@ -1099,6 +1136,8 @@ impl<R: Real> Raycaster<'_, R> {
             }
             // The grid's byte for segment k's brick (ADAPTIVE: its N's level).
             let mut unit_brick = 0u8;
+            // ADAPTIVE: the last segment sampled and its level.
+            let mut sampled: Option<(usize, u32)> = None;
             while k < end {
                 if self.spec.skip_empty {
                     // Leap over empty segments (their samples would all be transparent).
@@ -1132,9 +1171,9 @@ impl<R: Real> Raycaster<'_, R> {
                 // The segment's N (ADAPTIVE: its brick's, 2^level), the
                 // steps of the sample index between its samples, 1 / its N,
                 // and its samples (the shader's comment says more).
+                let level = adaptive::level_of(unit_brick) as u32;
                 let (segment_n, stride, segment_inv_n, count) = match self.spec.adaptive {
                     true => {
-                        let level = adaptive::level_of(unit_brick) as u32;
                         let segment_n = 1usize << level;
                         cache.table_base = level as usize * self.params.level_table_stride as usize;
                         let count = match k == segments - 1 {
@@ -1232,17 +1271,42 @@ impl<R: Real> Raycaster<'_, R> {
                     }
                     front_sample = Some(j + count - 1);
                 } else {
-                    // The shader's `composite_sample`.
+                    // ADAPTIVE: the first sample's weight, the trapezoid
+                    // rule's where the segment before was sampled at
+                    // another N, and the other row it reads (the shader's
+                    // comment says why not after a leap).
+                    let seam = match sampled {
+                        Some((segment, before)) if segment + 1 == k && before != level => {
+                            Some(before)
+                        }
+                        _ => None,
+                    };
+                    let (first_inv_n, other_row) = match seam {
+                        Some(before) => {
+                            let inv_before = R::one() / R::of_int(1 << before);
+                            let row = before as usize * self.params.level_table_stride as usize;
+                            (R::of(0.5) * (segment_inv_n + inv_before), row)
+                        }
+                        None => (segment_inv_n, cache.table_base),
+                    };
+                    // The shader's `composite_first_sample` (ADAPTIVE) and
+                    // `composite_sample`.
                     for s in 0..count {
                         let j = k * n + s * stride;
-                        let rgba = self.sample_ray(ray, t_enter, j, &mut cache);
+                        let first = self.spec.adaptive && s == 0;
+                        let rgba = match first {
+                            true => self.first_sample(ray, t_enter, j, other_row, &mut cache),
+                            false => self.sample_ray(ray, t_enter, j, &mut cache),
+                        };
                         let mut a = rgba[3];
                         if let Scheme::PerSample {
                             cpu: sample_correction,
                             ..
                         } = scheme
                         {
-                            if segment_n > 1 {
+                            if first && first_inv_n < R::one() {
+                                a = sample_correction(a, first_inv_n);
+                            } else if !first && segment_n > 1 {
                                 a = sample_correction(a, segment_inv_n);
                             }
                         }
@@ -1254,6 +1318,7 @@ impl<R: Real> Raycaster<'_, R> {
                     }
                 }
                 samples += count as u32;
+                sampled = Some((k, level));
                 k += 1;
                 if alpha >= self.params.termination {
                     break;

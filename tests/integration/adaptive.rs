@@ -235,6 +235,102 @@ fn seams_stay_within_the_target() {
     }
 }
 
+/// A column whose value rises linearly along z, seen along z, under a
+/// transfer function whose opacity rises steeply, falls slowly over most of
+/// the column, then steeply to 0: the steep parts' bricks take N = 8 (and
+/// 4), the slow part's N = 1, so every ray crosses seams inside matter where
+/// the extinction differs at the two ends of a level's run, and enters and
+/// leaves in empty space.
+fn rising_column() -> Scene {
+    let dims = [8u32, 8, 64];
+    let mut voxels = Vec::with_capacity((dims[0] * dims[1] * dims[2]) as usize);
+    for z in 0..dims[2] {
+        voxels.extend(std::iter::repeat_n(z as f32 / (dims[2] - 1) as f32, 64));
+    }
+    let volume = Volume::new(dims, [1.0; 3], Voxels::F32(voxels.into())).unwrap();
+    let point = |x: f32, a: f32| ControlPoint {
+        x,
+        rgba: [x, 0.5, 1.0 - x, a],
+    };
+    let points = vec![
+        point(0.0, 0.0),
+        point(0.1, 0.0),
+        point(0.2, 0.05),
+        point(0.8, 0.02),
+        point(0.85, 0.0),
+        point(1.0, 0.0),
+    ];
+    let transfer = TransferFunction::new(points, [0.0, 1.0]).unwrap();
+    let camera = Camera::orbit(volume.extent(), 0.0, 89.9, Projection::Orthographic, 64, 64);
+    Scene {
+        transfer,
+        camera,
+        volume,
+        sampling: Sampling {
+            correction: Correction::Table,
+            termination: Sampling::NO_TERMINATION,
+            ..Sampling::default()
+        },
+        lighting: None,
+    }
+}
+
+/// Along a ray that crosses seams inside matter, adaptive sampling stays a
+/// second-order sum: a seam's first sample takes the trapezoid rule's
+/// weight, so the first-order terms still cancel between the ray's empty
+/// ends. Its error against the converged reference is then of uniform x1's
+/// order: at most 4x it, since what is left are second-order terms at the
+/// ray's 4 seams and the transfer function's 4 knots, each of at most the
+/// coarser step's (x1's) size; measured, 1.9x. A left Riemann sum across
+/// the seams (each first sample weighted 1 / N) leaves (h_a - h_b) / 2 sigma
+/// per seam, a first-order error: 133x x1's here. For `table` and `pow`, on
+/// the CPU and the GPU.
+#[test]
+fn seams_along_a_ray_stay_second_order() {
+    let gpu = common::gpu();
+    let bound = bounds::frame_bound(&gpu);
+    let base = rising_column();
+    let reference = {
+        let mut s = base.clone();
+        s.sampling.oversample = 64;
+        s.sampling.correction = Correction::Pow;
+        cpu::render::<f64>(&s).unwrap().image
+    };
+    let rmse = |image: &voxcast::image::Image| {
+        let pairs = image.pixels.iter().zip(&reference.pixels);
+        let squares: f64 = pairs
+            .flat_map(|(a, b)| (0..4).map(move |c| (a[c] as f64 - b[c] as f64).powi(2)))
+            .sum();
+        (squares / (4 * image.pixels.len()) as f64).sqrt()
+    };
+    for correction in [Correction::Table, Correction::Pow] {
+        let mut scene = auto(&base, 0.005);
+        scene.sampling.correction = correction;
+        let counts = level_counts(&scene);
+        assert!(counts.iter().filter(|&&c| c > 0).count() >= 3, "{counts:?}");
+        let mut x1 = base.clone();
+        (x1.sampling.oversample, x1.sampling.correction) = (1, correction);
+        let on_cpu = cpu::render::<f32>(&scene).unwrap();
+        let (adaptive, uniform) = (
+            rmse(&on_cpu.image),
+            rmse(&cpu::render::<f32>(&x1).unwrap().image),
+        );
+        eprintln!(
+            "{correction}: auto:0.005 RMSE {adaptive:.3e}, x1 {uniform:.3e}, bricks {counts:?}"
+        );
+        assert!(
+            adaptive <= 4.0 * uniform,
+            "{correction}: auto {adaptive:e} against x1 {uniform:e}"
+        );
+        let on_gpu = gpu::raycast::render(&gpu, &scene).unwrap();
+        let c = FrameComparison::of(&on_gpu, &on_cpu).unwrap();
+        bound
+            .check(&c)
+            .unwrap_or_else(|e| panic!("{correction}: {e}"));
+    }
+    common::assert_no_validation_errors(&gpu);
+}
+
 /// What adaptive sampling refuses, with messages that say why: a bad
 /// target, pre-integration, the projections, a fixed N beside it, bricks,
 /// fit-error.
