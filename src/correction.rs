@@ -544,9 +544,10 @@ pub fn composite<R: Real>(color: &mut V3<R>, alpha: &mut R, sample_color: V3<R>,
     *alpha = *alpha + weight;
 }
 
-/// The opacity of the mean optical depth of opacities a and b, `1 - sqrt((1
-/// - a)(1 - b))`, in a form without cancellation for small opacities
-/// (adaptive sampling's weight at a seam, from two levels' baked rows).
+/// The opacity of the mean optical depth of opacities a and b,
+/// `1 - sqrt((1 - a)(1 - b))`, in a form without cancellation for small
+/// opacities (adaptive sampling's weight at a seam, from two levels' baked
+/// rows).
 pub fn mean_depth_opacity<R: Real>(a: R, b: R) -> R {
     (a + b - a * b) / (R::one() + ((R::one() - a) * (R::one() - b)).sqrt())
 }
