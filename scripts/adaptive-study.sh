@@ -30,7 +30,7 @@ for volume in engine hydrogen walnut nucleon mri_head; do
     [ "$tf" = translucent ] && points=$translucent
     "$bin" study --allow-cpu --volume "$data/$volume.nrrd" --tf "$points" \
       --azimuth 35 --elevation 25 --size 128x128 --methods table --factors 8 \
-      --auto-targets 0.5,0.2,0.1,0.03,0.01,0.003 --frames 9 --warmup 2 \
+      --auto-targets 0.01,0.003,0.001,0.0003,0.0001,0.00003 --frames 9 --warmup 2 \
       --out "$out/$volume-$tf" "$@" >/dev/null
   done
 done

@@ -4,21 +4,26 @@
 //!
 //! The estimate. A ray composites, per voxel length d0, the extinction
 //! `sigma = -ln(1 - a)` of the transfer function's opacity a (and the colour
-//! it emits); N samples per voxel length are a left Riemann sum of that
-//! integral with step h = 1/N voxel lengths. For a run along which the
-//! integrand is monotone, a left Riemann sum is off by at most h times the
-//! run's change, and by h/2 times it to first order. Inside a brick a
-//! sample's value lies in the brick's value range (`BrickRanges`: its cells
-//! and one more on every side), so where the value runs monotonically
-//! through the brick, its sigma (and sigma times each colour channel)
-//! changes by at most the total variation V of those functions over the
-//! table entries of that range. The brick takes the smallest N = 2^L with
-//! `V / (2N) <= E`, capped: E bounds the optical depth (so the opacity, and
-//! the premultiplied colour) a ray's crossing of one brick can be off by, to
-//! first order. A ray's error is at most the sum over the occupied bricks
-//! it crosses before it saturates; in practice far less, since a ray sees
-//! only part of a brick's range and signs alternate. V costs two look-ups
-//! per brick in prefix sums over the table.
+//! it emits); N samples per voxel length are a sum of that integral with
+//! step h = 1/N voxel lengths. At one N it is a left Riemann sum whose
+//! first-order terms cancel between the ray's empty ends, and across bricks
+//! of different N the seam's sample takes the trapezoid rule's weight so
+//! that they still cancel (docs/adaptive.md): what is left is the trapezoid
+//! rule's second-order error, (h^2 / 12) times the integral of |f''| over a
+//! run. Inside a brick a sample's value lies in the brick's value range
+//! (`BrickRanges`: its cells and one more on every side), so its sigma (and
+//! sigma times each colour channel) changes by at most the total variation
+//! V of those functions over the table entries of that range. A change of V
+//! spread over a voxel length (trilinear data change over a cell) has |f''|
+//! of about V per voxel length squared over about a voxel length, so a
+//! crossing of the brick is off by about `V h^2 / 12`. The brick takes the
+//! smallest N = 2^L with `V / (12 N^2) <= E`, capped. It is an estimate to
+//! second order, not a bound: a change sharper than a cell, or a kink
+//! where a ray meets a cell face, is off by more, and E below what the cap
+//! leaves cannot be met. A ray's error is a sum over the occupied bricks it
+//! crosses before it saturates; in practice far less, since a ray sees only
+//! part of a brick's range and signs alternate. V costs two look-ups per
+//! brick in prefix sums over the table.
 //!
 //! N per brick is a power of two: a segment of N = 2^L samples then takes
 //! the very positions uniform N would (the sample step d0 / 2^L is exact),
@@ -74,11 +79,12 @@ impl Adaptive {
         Ok(Adaptive { error })
     }
 
-    /// The level (N = 2^level) of a brick whose signal varies by `variation`.
+    /// The level (N = 2^level) of a brick whose signal varies by
+    /// `variation`: the smallest N with `variation / (12 N^2) <= E`.
     pub fn level(&self, variation: f64) -> u8 {
         let mut level = 0;
         while (level as usize) + 1 < LEVELS
-            && variation / (2.0 * (1u32 << level) as f64) > self.error as f64
+            && variation / (12.0 * ((1u32 << level) as f64).powi(2)) > self.error as f64
         {
             level += 1;
         }
@@ -224,10 +230,12 @@ mod tests {
     fn levels_are_the_smallest_power_of_two_within_the_target() {
         let target = Adaptive::new(0.01).unwrap();
         assert_eq!(target.level(0.0), 0);
-        assert_eq!(target.level(0.019), 0); // 0.019 / 2 < 0.01
-        assert_eq!(target.level(0.03), 1); // / 4 = 0.0075
-        assert_eq!(target.level(0.079), 2); // / 8 < 0.01
-        assert_eq!(target.level(0.1), 3);
+        assert_eq!(target.level(0.119), 0); // 0.119 / 12 < 0.01
+        assert_eq!(target.level(0.121), 1); // / 12 > 0.01, / 48 < 0.01
+        assert_eq!(target.level(0.47), 1);
+        assert_eq!(target.level(0.49), 2); // / 48 > 0.01, / 192 < 0.01
+        assert_eq!(target.level(1.9), 2);
+        assert_eq!(target.level(1.93), 3); // / 192 > 0.01
         assert_eq!(target.level(100.0), 3); // capped
     }
 

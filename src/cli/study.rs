@@ -40,7 +40,7 @@ pub struct StudyArgs {
     reference_n: u32,
     /// Error targets E of adaptive sampling's series (`auto:E`), comma
     /// separated; none: no series.
-    #[arg(long, value_delimiter = ',', default_values_t = [0.3f32, 0.1, 0.03, 0.01])]
+    #[arg(long, value_delimiter = ',', default_values_t = [0.01f32, 0.003, 0.001, 0.0003])]
     auto_targets: Vec<f32>,
     /// The method of adaptive sampling's series (timed against it at
     /// uniform N = 8).

@@ -98,10 +98,11 @@ pub fn cases(quick: bool) -> Vec<(String, Scene)> {
 }
 
 /// The target of the adaptive cases: on the matrix's scene it puts bricks at
-/// N = 2, 4 and 8 (rings' sharp edges ask for more samples than most).
-pub const ADAPTIVE_TARGET: f32 = 0.2;
+/// N = 2 and 4, a quarter at 2 (rings' sharp edges ask for more samples than
+/// most), so rays cross seams both ways.
+pub const ADAPTIVE_TARGET: f32 = 0.02;
 
-/// Adaptive sampling's cases (`--oversample auto:0.2`): every correction it
+/// Adaptive sampling's cases (`--oversample auto:0.02`): every correction it
 /// takes (all but `preintegrated`), both projections, every voxel type
 /// (`--quick`: its two), early termination off.
 pub fn adaptive_cases(quick: bool) -> Vec<(String, Scene)> {

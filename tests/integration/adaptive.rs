@@ -84,7 +84,7 @@ fn one_level_renders_uniform_n() {
     common::assert_no_validation_errors(&gpu);
 }
 
-/// GPU = CPU for adaptive sampling under a target that mixes every level:
+/// GPU = CPU for adaptive sampling under a target that mixes levels:
 /// every correction it takes, both projections, every voxel type; lit, with
 /// jitter, a cut, gradient opacity and compact segments.
 #[test]
@@ -102,7 +102,7 @@ fn gpu_matches_cpu() {
         error,
     );
     let counts = level_counts(&mixed);
-    assert!(counts.iter().filter(|&&c| c > 0).count() >= 3, "{counts:?}");
+    assert!(counts.iter().filter(|&&c| c > 0).count() >= 2, "{counts:?}");
     // The check's cases (every voxel type, projection and correction it
     // takes), with early termination.
     let mut cases = matrix::adaptive_cases(false);
@@ -175,7 +175,7 @@ fn graded_slab() -> Scene {
     }
     let volume = Volume::new(dims, [1.0; 3], Voxels::F32(voxels.into())).unwrap();
     let transfer = TransferFunction::preset("ramp", [0.0, 1.0]).unwrap();
-    let camera = Camera::orbit(volume.extent(), 0.0, 89.9, Projection::Orthographic, 96, 24);
+    let camera = Camera::orbit(volume.extent(), 0.0, 89.9, Projection::Orthographic, 96, 96);
     Scene {
         transfer,
         camera,
@@ -193,8 +193,9 @@ fn graded_slab() -> Scene {
 /// than its neighbour across it by more than the error target, beyond what
 /// the image itself changes there: the error against the converged
 /// reference (f64, N = 64) of two neighbouring rays differs by at most E.
-/// The seams are found where neighbouring rays took different numbers of
-/// samples; the test needs some.
+/// The seams are found where neighbouring rays (to the right and below:
+/// the slab's x runs down the image) both took samples, different numbers
+/// of them; the test needs some.
 #[test]
 fn seams_stay_within_the_target() {
     let base = graded_slab();
@@ -204,7 +205,7 @@ fn seams_stay_within_the_target() {
         s.sampling.correction = Correction::Pow;
         cpu::render::<f64>(&s).unwrap().image
     };
-    for error in [0.01f32, 0.05, 0.2] {
+    for error in [0.002f32, 0.01, 0.05] {
         let scene = auto(&base, error);
         let counts = level_counts(&scene);
         assert!(counts.iter().filter(|&&c| c > 0).count() >= 2, "{counts:?}");
@@ -213,21 +214,27 @@ fn seams_stay_within_the_target() {
         let err =
             |i: usize, c: usize| frame.image.pixels[i][c] as f64 - reference.pixels[i][c] as f64;
         let (mut seams, mut worst) = (0, 0.0f64);
-        for y in 0..h {
-            for x in 0..w - 1 {
-                let (i, j) = (y * w + x, y * w + x + 1);
-                let (a, b) = (frame.sample_counts[i], frame.sample_counts[j]);
-                if a.abs_diff(b) <= 2 {
-                    continue; // not a seam: the same N (counts within rounding)
-                }
-                seams += 1;
-                for c in 0..4 {
-                    worst = worst.max((err(i, c) - err(j, c)).abs());
-                }
+        // Each pixel and its neighbours to the right and below.
+        let pairs = (0..h)
+            .flat_map(|y| (0..w).map(move |x| (x, y)))
+            .flat_map(|(x, y)| {
+                let i = y * w + x;
+                let right = (x + 1 < w).then_some((i, i + 1));
+                let below = (y + 1 < h).then_some((i, i + w));
+                right.into_iter().chain(below)
+            });
+        for (i, j) in pairs {
+            let (a, b) = (frame.sample_counts[i], frame.sample_counts[j]);
+            if a == 0 || b == 0 || a.abs_diff(b) <= 2 {
+                continue; // not a seam: the silhouette, or the same N (counts within rounding)
+            }
+            seams += 1;
+            for c in 0..4 {
+                worst = worst.max((err(i, c) - err(j, c)).abs());
             }
         }
         eprintln!("auto:{error}: {seams} seams, largest step {worst:.2e}, bricks {counts:?}");
-        assert!(seams >= h, "auto:{error}: {seams} seams");
+        assert!(seams >= 16, "auto:{error}: {seams} seams"); // a seam crosses the slab's footprint, 16 pixels wide
         assert!(
             worst <= error as f64,
             "auto:{error}: a seam's step {worst:e}"
@@ -279,11 +286,11 @@ fn rising_column() -> Scene {
 /// second-order sum: a seam's first sample takes the trapezoid rule's
 /// weight, so the first-order terms still cancel between the ray's empty
 /// ends. Its error against the converged reference is then of uniform x1's
-/// order: at most 4x it, since what is left are second-order terms at the
-/// ray's 4 seams and the transfer function's 4 knots, each of at most the
-/// coarser step's (x1's) size; measured, 1.9x. A left Riemann sum across
+/// order: at most 4x it, since what is left are second-order terms at a
+/// handful of seams and of the transfer function's knots, each of at most
+/// the coarser step's (x1's) size; measured, 1.7x. A left Riemann sum across
 /// the seams (each first sample weighted 1 / N) leaves (h_a - h_b) / 2 sigma
-/// per seam, a first-order error: 133x x1's here. For `table` and `pow`, on
+/// per seam, a first-order error: 67x x1's here. For `table` and `pow`, on
 /// the CPU and the GPU.
 #[test]
 fn seams_along_a_ray_stay_second_order() {
@@ -304,7 +311,7 @@ fn seams_along_a_ray_stay_second_order() {
         (squares / (4 * image.pixels.len()) as f64).sqrt()
     };
     for correction in [Correction::Table, Correction::Pow] {
-        let mut scene = auto(&base, 0.005);
+        let mut scene = auto(&base, 0.0005);
         scene.sampling.correction = correction;
         let counts = level_counts(&scene);
         assert!(counts.iter().filter(|&&c| c > 0).count() >= 3, "{counts:?}");
@@ -316,7 +323,7 @@ fn seams_along_a_ray_stay_second_order() {
             rmse(&cpu::render::<f32>(&x1).unwrap().image),
         );
         eprintln!(
-            "{correction}: auto:0.005 RMSE {adaptive:.3e}, x1 {uniform:.3e}, bricks {counts:?}"
+            "{correction}: auto:0.0005 RMSE {adaptive:.3e}, x1 {uniform:.3e}, bricks {counts:?}"
         );
         assert!(
             adaptive <= 4.0 * uniform,
