@@ -294,7 +294,9 @@ fn adaptive_table(md: &mut String, study: &Study) {
          emission over the brick's values (src/adaptive.rs), interleaved frame by frame with \
          uniform x{MAX_AUTO_OVERSAMPLE}. Ratio: median of the per-round ratios of GPU frame times \
          to uniform x{MAX_AUTO_OVERSAMPLE}'s; the error ratio is to its RMSE against the converged \
-         reference. Bricks: the occupied bricks at N = 1 / 2 / 4 / 8.\n",
+         reference. RMSE / E: the error against its target; a target below uniform \
+         x{MAX_AUTO_OVERSAMPLE}'s own RMSE cannot be met, since N stops there. Bricks: the \
+         occupied bricks at N = 1 / 2 / 4 / 8.\n",
         uniform.method.name()
     );
     let rows: Vec<Vec<String>> = study
@@ -310,6 +312,9 @@ fn adaptive_table(md: &mut String, study: &Study) {
                 format!("{:.1}", r.samples_per_pixel),
                 sci(r.vs_converged.rmse),
                 format!("{:.2}", r.vs_converged.rmse / uniform.vs_converged.rmse),
+                r.target.map_or("".into(), |e| {
+                    format!("{:.2}", r.vs_converged.rmse / e as f64)
+                }),
                 r.target.map_or("".into(), |_| {
                     format!("{} / {} / {} / {}", b[0], b[1], b[2], b[3])
                 }),
@@ -325,6 +330,7 @@ fn adaptive_table(md: &mut String, study: &Study) {
             "samples per pixel",
             "RMSE vs converged",
             "/ uniform",
+            "RMSE / E",
             "bricks",
         ],
         &rows,

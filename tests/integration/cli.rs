@@ -555,7 +555,7 @@ fn study_writes_every_output() {
     let series = json["adaptive"].as_array().unwrap();
     assert_eq!(series.len(), 5, "{series:?}");
     assert!(series[0]["target"].is_null() && series[1]["target"].as_f64().is_some());
-    assert!(md.contains("## Adaptive sampling"));
+    assert!(md.contains("## Adaptive sampling") && md.contains("| RMSE / E |"));
     let adaptive = series[1..].iter().map(|r| {
         (
             r["median_ms"].as_f64().unwrap(),
