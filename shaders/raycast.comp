@@ -502,16 +502,15 @@ vec4 sample_ray(Ray ray, float t_start, int j, inout Cell cell) {
     return lit(classify(sample_volume(v, cell)), v, ray.dir);
 }
 
-// Composites sample number j along the ray, which last read `cell`, in a
-// segment of n samples (1 / n: inv_n): corrected per sample (where
-// SAMPLE_CORRECTION is defined) or as the table holds it (a baked
-// correction's table holds corrected opacities).
-void composite_sample(inout vec3 color, inout float alpha, Ray ray, float t_start, int j, int n, float inv_n,
-                      inout Cell cell) {
-    vec4 rgba = sample_ray(ray, t_start, j, cell);
+// Composites sample number j along the ray, classified (and lit) as `rgba`,
+// for a weight of inv_n voxel lengths (1 / N, or ADAPTIVE's weight at a
+// seam): corrected per sample (where SAMPLE_CORRECTION is defined; a weight
+// of 1, N = 1, is the identity and takes no arithmetic) or as the table
+// holds it (a baked correction's table holds corrected opacities).
+void composite_weighted(inout vec3 color, inout float alpha, vec4 rgba, float inv_n, float t_start, int j) {
     float a = rgba.a;
 #ifdef SAMPLE_CORRECTION
-    if (n > 1) {
+    if (inv_n < 1.0) {
         a = SAMPLE_CORRECTION(a, inv_n);
     }
 #endif
@@ -521,15 +520,21 @@ void composite_sample(inout vec3 color, inout float alpha, Ray ray, float t_star
 #endif
 }
 
+// Composites sample number j along the ray, which last read `cell`, in a
+// segment of 1 / inv_n samples.
+void composite_sample(inout vec3 color, inout float alpha, Ray ray, float t_start, int j, float inv_n,
+                      inout Cell cell) {
+    composite_weighted(color, alpha, sample_ray(ray, t_start, j, cell), inv_n, t_start, j);
+}
+
 #if ADAPTIVE
-// Composites sample j, a segment's first, as `composite_sample` does, for a
-// weight of inv_n voxel lengths: the trapezoid rule's (1 / N_before + 1 / N)
-// / 2 at a seam, where the segment before was sampled at another N, else
-// 1 / N (docs/adaptive.md says why). A correction baked into the table takes
-// the opacity of that weight from the two levels' rows, the row of the
-// segment's level and the one at `other_row` (the same row but at a seam).
-void composite_first_sample(inout vec3 color, inout float alpha, Ray ray, float t_start, int j, float inv_n,
-                            int other_row, inout Cell cell) {
+// Sample j, a segment's first, classified and lit as `sample_ray` does. It
+// takes the trapezoid rule's weight, (1 / N_before + 1 / N) / 2, at a seam,
+// where the segment before was sampled at another N (docs/adaptive.md says
+// why): a correction baked into the table takes the opacity of that weight
+// from the two levels' rows, the row of the segment's level and the one at
+// `other_row` (the same row but at a seam).
+vec4 first_sample(Ray ray, float t_start, int j, int other_row, inout Cell cell) {
     vec3 p = sample_point(ray, t_start, j);
     vec3 v = voxel_of(p);
     vec4 rgba = vec4(0.0); // dropped by CLIP: transparent, and no read
@@ -544,16 +549,7 @@ void composite_first_sample(inout vec3 color, inout float alpha, Ray ray, float 
         }
         rgba = lit(rgba, v, ray.dir);
     }
-    float a = rgba.a;
-#ifdef SAMPLE_CORRECTION
-    if (inv_n < 1.0) {
-        a = SAMPLE_CORRECTION(a, inv_n);
-    }
-#endif
-    composite(color, alpha, rgba.rgb, a);
-#if DEPTH
-    take_depth(alpha, t_start + float(j) * params.sample_step);
-#endif
+    return rgba;
 }
 #endif
 
@@ -994,12 +990,12 @@ vec4 march(Ray ray, uvec2 pixel, vec4 before, inout uint samples) {
             bool seam = sampled_segment >= 0 && sampled_segment == k - 1 && sampled_level != level;
             float first_inv_n = seam ? 0.5 * (segment_inv_n + ldexp(1.0, -sampled_level)) : segment_inv_n;
             int other_row = seam ? sampled_level * params.level_table_stride : table_base;
-            composite_first_sample(color, alpha, ray, span.x, k * n, first_inv_n, other_row, cell);
+            composite_weighted(color, alpha, first_sample(ray, span.x, k * n, other_row, cell), first_inv_n, span.x, k * n);
             // The rest in a loop of the segment's own count: it runs until
             // its last lane is done, where the unrolled loop below would run
             // OVERSAMPLE times on lavapipe, which executes both sides of an `if`.
             for (int s = 1; s < count; ++s) {
-                composite_sample(color, alpha, ray, span.x, k * n + s * stride, segment_n, segment_inv_n, cell);
+                composite_sample(color, alpha, ray, span.x, k * n + s * stride, segment_inv_n, cell);
             }
             sampled_segment = k;
             sampled_level = level;
@@ -1009,7 +1005,7 @@ vec4 march(Ray ray, uvec2 pixel, vec4 before, inout uint samples) {
             // does the per-segment ones, so the methods are timed alike.
             [[unroll]] for (int s = 0; s < n; ++s) {
                 if (s < count) {
-                    composite_sample(color, alpha, ray, span.x, k * n + s, n, inv_n, cell);
+                    composite_sample(color, alpha, ray, span.x, k * n + s, inv_n, cell);
                 }
             }
 #endif

@@ -613,7 +613,7 @@ impl<R: Real> Raycaster<'_, R> {
     /// `sample_ray` does; a correction baked into the table takes the
     /// opacity of the trapezoid weight from the segment's level's row and
     /// the one at `other_row` (the same row but at a seam; the shader's
-    /// `composite_first_sample` says more).
+    /// `first_sample` says more).
     fn first_sample(
         &self,
         ray: &Ray<R>,
@@ -1289,14 +1289,17 @@ impl<R: Real> Raycaster<'_, R> {
                         }
                         None => (segment_inv_n, cache.table_base),
                     };
-                    // The shader's `composite_first_sample` (ADAPTIVE) and
-                    // `composite_sample`.
+                    // The shader's `composite_sample`, and for a segment's
+                    // first sample (ADAPTIVE) `first_sample`: each then
+                    // `composite_weighted`.
                     for s in 0..count {
                         let j = k * n + s * stride;
-                        let first = self.spec.adaptive && s == 0;
-                        let rgba = match first {
-                            true => self.first_sample(ray, t_enter, j, other_row, &mut cache),
-                            false => self.sample_ray(ray, t_enter, j, &mut cache),
+                        let (rgba, sample_inv_n) = match self.spec.adaptive && s == 0 {
+                            true => (
+                                self.first_sample(ray, t_enter, j, other_row, &mut cache),
+                                first_inv_n,
+                            ),
+                            false => (self.sample_ray(ray, t_enter, j, &mut cache), segment_inv_n),
                         };
                         let mut a = rgba[3];
                         if let Scheme::PerSample {
@@ -1304,10 +1307,9 @@ impl<R: Real> Raycaster<'_, R> {
                             ..
                         } = scheme
                         {
-                            if first && first_inv_n < R::one() {
-                                a = sample_correction(a, first_inv_n);
-                            } else if !first && segment_n > 1 {
-                                a = sample_correction(a, segment_inv_n);
+                            // A weight of 1 (N = 1) is the identity: no arithmetic.
+                            if sample_inv_n < R::one() {
+                                a = sample_correction(a, sample_inv_n);
                             }
                         }
                         // A baked correction: the table itself holds corrected opacities.

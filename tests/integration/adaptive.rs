@@ -11,6 +11,7 @@ use voxcast::cpu;
 use voxcast::gpu;
 use voxcast::gpu_check::matrix;
 use voxcast::gradient_opacity::GradientOpacity;
+use voxcast::image::Image;
 use voxcast::scene_file::{Defaults, SceneFile};
 use voxcast::transfer::{ControlPoint, TransferFunction};
 use voxcast::volume::{Volume, Voxels};
@@ -175,7 +176,20 @@ fn graded_slab() -> Scene {
     }
     let volume = Volume::new(dims, [1.0; 3], Voxels::F32(voxels.into())).unwrap();
     let transfer = TransferFunction::preset("ramp", [0.0, 1.0]).unwrap();
-    let camera = Camera::orbit(volume.extent(), 0.0, 89.9, Projection::Orthographic, 96, 96);
+    seen_along_z(volume, transfer, 96)
+}
+
+/// `volume` under `transfer`, seen along z (all but: the orbit's up is z)
+/// at `size` x `size` orthographic rays, `table` without early termination.
+fn seen_along_z(volume: Volume, transfer: TransferFunction, size: u32) -> Scene {
+    let camera = Camera::orbit(
+        volume.extent(),
+        0.0,
+        89.9,
+        Projection::Orthographic,
+        size,
+        size,
+    );
     Scene {
         transfer,
         camera,
@@ -189,6 +203,14 @@ fn graded_slab() -> Scene {
     }
 }
 
+/// The converged reference of `scene`: the CPU in f64, `pow` at N = 64.
+fn converged(scene: &Scene) -> Image {
+    let mut s = scene.clone();
+    s.sampling.oversample = 64;
+    s.sampling.correction = Correction::Pow;
+    cpu::render::<f64>(&s).unwrap().image
+}
+
 /// At a seam between bricks of different N no ray is brighter or darker
 /// than its neighbour across it by more than the error target, beyond what
 /// the image itself changes there: the error against the converged
@@ -199,12 +221,7 @@ fn graded_slab() -> Scene {
 #[test]
 fn seams_stay_within_the_target() {
     let base = graded_slab();
-    let reference = {
-        let mut s = base.clone();
-        s.sampling.oversample = 64;
-        s.sampling.correction = Correction::Pow;
-        cpu::render::<f64>(&s).unwrap().image
-    };
+    let reference = converged(&base);
     for error in [0.002f32, 0.01, 0.05] {
         let scene = auto(&base, error);
         let counts = level_counts(&scene);
@@ -268,18 +285,7 @@ fn rising_column() -> Scene {
         point(1.0, 0.0),
     ];
     let transfer = TransferFunction::new(points, [0.0, 1.0]).unwrap();
-    let camera = Camera::orbit(volume.extent(), 0.0, 89.9, Projection::Orthographic, 64, 64);
-    Scene {
-        transfer,
-        camera,
-        volume,
-        sampling: Sampling {
-            correction: Correction::Table,
-            termination: Sampling::NO_TERMINATION,
-            ..Sampling::default()
-        },
-        lighting: None,
-    }
+    seen_along_z(volume, transfer, 64)
 }
 
 /// Along a ray that crosses seams inside matter, adaptive sampling stays a
@@ -297,13 +303,8 @@ fn seams_along_a_ray_stay_second_order() {
     let gpu = common::gpu();
     let bound = bounds::frame_bound(&gpu);
     let base = rising_column();
-    let reference = {
-        let mut s = base.clone();
-        s.sampling.oversample = 64;
-        s.sampling.correction = Correction::Pow;
-        cpu::render::<f64>(&s).unwrap().image
-    };
-    let rmse = |image: &voxcast::image::Image| {
+    let reference = converged(&base);
+    let rmse = |image: &Image| {
         let pairs = image.pixels.iter().zip(&reference.pixels);
         let squares: f64 = pairs
             .flat_map(|(a, b)| (0..4).map(move |c| (a[c] as f64 - b[c] as f64).powi(2)))
