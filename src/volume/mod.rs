@@ -52,7 +52,7 @@ pub use nrrd::{read_nrrd, read_nrrd_bytes};
 pub use raw::{read_raw, RawLayout};
 pub use source::{Grid, VolumeSource};
 pub use stream::{cache_dir, VolumeFile};
-pub use synthetic::{marschner_lobb, marschner_lobb_as, marschner_lobb_value};
+pub use synthetic::{marschner_lobb, marschner_lobb_as, marschner_lobb_value, MarschnerLobb};
 
 use crate::{Error, Result};
 

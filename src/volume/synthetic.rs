@@ -2,7 +2,7 @@
 
 use rayon::prelude::*;
 
-use super::{Volume, VoxelType, Voxels};
+use super::{Grid, Volume, VolumeSource, VoxelType, Voxels};
 use crate::{Error, Result};
 
 /// The largest synthetic volume voxcast builds in memory (a 1024^3 float volume).
@@ -20,9 +20,9 @@ pub fn marschner_lobb(n: u32) -> Result<Volume> {
 /// as `marschner_lobb(n).converted(voxel_type)`, without the float volume in
 /// between: a 1024^3 uint8 volume takes 1 GiB, not 5).
 pub fn marschner_lobb_as(n: u32, voxel_type: VoxelType) -> Result<Volume> {
-    let count = super::checked_voxel_count([n, n, n])?;
+    let source = MarschnerLobb::new(n, voxel_type)?;
     // Made in memory (a file's size bounds a read volume).
-    let bytes = count * voxel_type.size() as u64;
+    let bytes = source.grid().bytes();
     if bytes > MAX_SYNTHETIC_BYTES {
         return Err(Error::input(format!(
             "a {n}^3 {} volume needs {} GiB; voxcast makes synthetic volumes up to {} GiB",
@@ -31,73 +31,131 @@ pub fn marschner_lobb_as(n: u32, voxel_type: VoxelType) -> Result<Volume> {
             MAX_SYNTHETIC_BYTES >> 30
         )));
     }
-    let coordinate = |i: u32| -1.0 + 2.0 * i as f64 / (n - 1) as f64;
-    let slice = |k: u32| -> Vec<f32> {
-        let mut values = Vec::with_capacity((n * n) as usize);
-        for j in 0..n {
-            for i in 0..n {
-                let v = marschner_lobb_value(coordinate(i), coordinate(j), coordinate(k));
-                values.push(v as f32);
-            }
+    source.read_box([0; 3], [n; 3])
+}
+
+/// The Marschner-Lobb volume as a `VolumeSource`: any box of it made on
+/// demand, so that a render that streams its volume (`PreparedScene::streamed`)
+/// never holds all of it in host memory.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MarschnerLobb {
+    n: u32,
+    voxel_type: VoxelType,
+}
+
+impl MarschnerLobb {
+    /// The n^3 volume (n at least 2) in `voxel_type`, as `marschner_lobb_as`.
+    pub fn new(n: u32, voxel_type: VoxelType) -> Result<Self> {
+        super::checked_voxel_count([n, n, n])?;
+        if n < 2 {
+            return Err(Error::input(format!(
+                "a Marschner-Lobb volume needs at least 2 voxels a side, not {n}"
+            )));
         }
-        values
-    };
-    // One z slice per task; each slice is converted as `Volume::converted` does.
-    fn collect<T: Send>(n: u32, make: impl Fn(u32) -> Vec<T> + Sync + Send) -> Vec<T> {
-        let slices: Vec<Vec<T>> = (0..n).into_par_iter().map(make).collect();
-        slices.into_iter().flatten().collect()
+        Ok(MarschnerLobb { n, voxel_type })
     }
-    let unit = |v: f32| v.clamp(0.0, 1.0);
-    let voxels = match voxel_type {
-        VoxelType::F32 => Voxels::F32(collect(n, slice).into()),
-        VoxelType::U8 => Voxels::U8(
-            collect(n, |k| {
-                slice(k)
-                    .into_iter()
-                    .map(|v| (unit(v) * 255.0).round() as u8)
-                    .collect()
-            })
-            .into(),
-        ),
-        VoxelType::U16 => Voxels::U16(
-            collect(n, |k| {
-                slice(k)
-                    .into_iter()
-                    .map(|v| (unit(v) * 65535.0).round() as u16)
-                    .collect()
-            })
-            .into(),
-        ),
-        VoxelType::I8 => Voxels::I8(
-            collect(n, |k| {
-                slice(k)
-                    .into_iter()
-                    .map(|v| (unit(v) * 127.0).round() as i8)
-                    .collect()
-            })
-            .into(),
-        ),
-        VoxelType::I16 => Voxels::I16(
-            collect(n, |k| {
-                slice(k)
-                    .into_iter()
-                    .map(|v| (unit(v) * 32767.0).round() as i16)
-                    .collect()
-            })
-            .into(),
-        ),
-    };
-    Volume::new([n, n, n], [1.0; 3], voxels)
+
+    /// The coordinate in [-1, 1] of voxel `i` along an axis.
+    fn coordinate(&self, i: u32) -> f64 {
+        -1.0 + 2.0 * i as f64 / (self.n - 1) as f64
+    }
+}
+
+impl VolumeSource for MarschnerLobb {
+    fn grid(&self) -> Grid {
+        Grid {
+            dims: [self.n; 3],
+            spacing: [1.0; 3],
+            voxel_type: self.voxel_type,
+        }
+    }
+
+    fn read_box(&self, origin: [u32; 3], size: [u32; 3]) -> Result<Volume> {
+        let [ox, oy, oz] = origin;
+        let [sx, sy, sz] = size;
+        if (0..3).any(|a| origin[a] as u64 + size[a] as u64 > self.n as u64) {
+            return Err(Error::input(format!(
+                "box {origin:?} + {size:?} is outside the {}^3 volume",
+                self.n
+            )));
+        }
+        let count = super::checked_voxel_count(size)? as usize;
+        // The signal is a term of z plus a term of (x, y): each made once,
+        // with the same operations as `marschner_lobb_value` (the same bits).
+        let radial: Vec<f64> = (0..sy)
+            .flat_map(|j| (0..sx).map(move |i| (ox + i, oy + j)))
+            .map(|(i, j)| radial_term(self.coordinate(i), self.coordinate(j)))
+            .collect();
+        let axial: Vec<f64> = (0..sz)
+            .map(|k| axial_term(self.coordinate(oz + k)))
+            .collect();
+        let slice = |k: usize, i: usize| combine(axial[k], radial[i]) as f32;
+        let len = radial.len();
+        let unit = |v: f32| v.clamp(0.0, 1.0);
+        let voxels = match self.voxel_type {
+            VoxelType::F32 => Voxels::F32(slices(count, len, slice, |v| v).into()),
+            VoxelType::U8 => {
+                Voxels::U8(slices(count, len, slice, |v| (unit(v) * 255.0).round() as u8).into())
+            }
+            VoxelType::U16 => Voxels::U16(
+                slices(count, len, slice, |v| (unit(v) * 65535.0).round() as u16).into(),
+            ),
+            VoxelType::I8 => {
+                Voxels::I8(slices(count, len, slice, |v| (unit(v) * 127.0).round() as i8).into())
+            }
+            VoxelType::I16 => Voxels::I16(
+                slices(count, len, slice, |v| (unit(v) * 32767.0).round() as i16).into(),
+            ),
+        };
+        Volume::new(size, [1.0; 3], voxels)
+    }
+}
+
+/// `count` voxels, a slice of them per task made by `value(k, i)` (the
+/// slice's index and the voxel's within it), each value converted as
+/// `Volume::converted` does.
+fn slices<T: Send + Default + Clone>(
+    count: usize,
+    slice_len: usize,
+    value: impl Fn(usize, usize) -> f32 + Sync,
+    convert: impl Fn(f32) -> T + Sync,
+) -> Vec<T> {
+    let mut voxels = vec![T::default(); count];
+    voxels
+        .par_chunks_mut(slice_len.max(1))
+        .enumerate()
+        .for_each(|(k, out)| {
+            for (i, v) in out.iter_mut().enumerate() {
+                *v = convert(value(k, i));
+            }
+        });
+    voxels
+}
+
+const F_M: f64 = 6.0;
+const ALPHA: f64 = 0.25;
+
+/// The signal's term of z: `1 - sin(pi z / 2)`.
+fn axial_term(z: f64) -> f64 {
+    1.0 - (std::f64::consts::PI * z / 2.0).sin()
+}
+
+/// The signal's term of (x, y): `alpha (1 + rho_r(r))`.
+fn radial_term(x: f64, y: f64) -> f64 {
+    use std::f64::consts::PI;
+    let r = (x * x + y * y).sqrt();
+    let rho_r = (2.0 * PI * F_M * (PI * r / 2.0).cos()).cos();
+    ALPHA * (1.0 + rho_r)
+}
+
+/// The signal from its two terms.
+fn combine(axial: f64, radial: f64) -> f64 {
+    (axial + radial) / (2.0 * (1.0 + ALPHA))
 }
 
 /// The continuous Marschner-Lobb signal at (x, y, z) in [-1, 1]^3.
 pub fn marschner_lobb_value(x: f64, y: f64, z: f64) -> f64 {
-    use std::f64::consts::PI;
-    const F_M: f64 = 6.0;
-    const ALPHA: f64 = 0.25;
-    let r = (x * x + y * y).sqrt();
-    let rho_r = (2.0 * PI * F_M * (PI * r / 2.0).cos()).cos();
-    ((1.0 - (PI * z / 2.0).sin()) + ALPHA * (1.0 + rho_r)) / (2.0 * (1.0 + ALPHA))
+    combine(axial_term(z), radial_term(x, y))
 }
 
 #[cfg(test)]
@@ -113,6 +171,18 @@ mod tests {
         let v = marschner_lobb(16).unwrap();
         let (lo, hi) = v.voxels().range();
         assert!(lo >= 0.0 && hi <= 1.0, "{lo} {hi}");
+    }
+
+    #[test]
+    fn a_box_of_the_source_is_the_crop_of_the_volume() {
+        let whole = marschner_lobb_as(11, VoxelType::U16).unwrap();
+        let source = MarschnerLobb::new(11, VoxelType::U16).unwrap();
+        let (origin, size) = ([1, 3, 4], [9, 2, 7]);
+        assert_eq!(
+            source.read_box(origin, size).unwrap(),
+            whole.read_box(origin, size).unwrap()
+        );
+        assert!(source.read_box([5, 0, 0], [7, 2, 2]).is_err());
     }
 
     #[test]
