@@ -35,7 +35,7 @@ use rayon::prelude::*;
 
 use super::Reach;
 use crate::params::RaycastParams;
-use crate::volume::Volume;
+use crate::volume::{Volume, Voxels};
 use crate::{Error, Result};
 
 /// The default brick size in cells per axis, chosen by measurement (README,
@@ -82,25 +82,65 @@ impl BrickRanges {
     /// of two, 1..=1024), each over its cells and `margin` more cells on every
     /// side (`Voxels::box_ranges`).
     pub fn with_margin(volume: &Volume, brick_size: u32, margin: usize) -> Result<Self> {
+        let mut ranges = Self::unfilled(volume.dims(), brick_size)?;
+        let all = 0..ranges.dims[2] as usize;
+        ranges.fill(volume.voxels(), volume.dims(), 0, all, margin);
+        Ok(ranges)
+    }
+
+    /// The bricks of a volume of `dims` voxels, each range still to be
+    /// filled (`fill`).
+    pub(crate) fn unfilled(dims: [u32; 3], brick_size: u32) -> Result<Self> {
         if !brick_size.is_power_of_two() || brick_size > 1024 {
             return Err(Error::input(format!(
                 "brick size {brick_size} is not a power of two in 1..=1024"
             )));
         }
-        let shift = brick_size.trailing_zeros();
-        let [nx, ny, nz] = volume.dims().map(|d| d as usize);
-        let dims = volume.dims().map(|d| bricks_along(d, brick_size));
-        let [bx, by, bz] = dims.map(|d| d as usize);
-        let windows = |n: usize, bricks: usize| -> Vec<_> {
-            (0..bricks).map(|b| window(b, shift, margin, n)).collect()
-        };
-        let (wx, wy, wz) = (windows(nx, bx), windows(ny, by), windows(nz, bz));
-        let ranges = volume.voxels().box_ranges(volume.dims(), [&wx, &wy, &wz]);
+        let bricks = dims.map(|d| bricks_along(d, brick_size));
+        let count = bricks.iter().map(|&b| b as usize).product();
         Ok(BrickRanges {
-            shift,
-            dims,
-            ranges,
+            shift: brick_size.trailing_zeros(),
+            dims: bricks,
+            ranges: vec![[0.0; 2]; count],
         })
+    }
+
+    /// Fills the ranges of the bricks `along_z` (their index along z), each
+    /// over its cells and `margin` more cells on every side, from `voxels`:
+    /// the voxel slices from `first` on of a volume of `dims` voxels, which
+    /// must hold every slice those bricks' windows cover.
+    pub(crate) fn fill(
+        &mut self,
+        voxels: &Voxels,
+        dims: [u32; 3],
+        first: usize,
+        along_z: std::ops::Range<usize>,
+        margin: usize,
+    ) {
+        let [nx, ny, nz] = dims.map(|d| d as usize);
+        let [bx, by, _] = self.dims.map(|d| d as usize);
+        let shift = self.shift;
+        let windows = |n: usize, bricks: std::ops::Range<usize>, from: usize| -> Vec<_> {
+            bricks
+                .map(|b| {
+                    let w = window(b, shift, margin, n);
+                    w.start() - from..=w.end() - from
+                })
+                .collect()
+        };
+        let (wx, wy, wz) = (
+            windows(nx, 0..bx, 0),
+            windows(ny, 0..by, 0),
+            windows(nz, along_z.clone(), first),
+        );
+        let held = [nx, ny, voxels.len() / (nx * ny)].map(|d| d as u32);
+        let filled = voxels.box_ranges(held, [&wx, &wy, &wz]);
+        self.ranges[along_z.start * bx * by..along_z.end * bx * by].copy_from_slice(&filled);
+    }
+
+    /// Cells per brick along each axis.
+    pub fn brick_size(&self) -> u32 {
+        1 << self.shift
     }
 
     /// Bricks along x, y, z.

@@ -39,7 +39,7 @@ use rayon::prelude::*;
 use super::bricks::{OpaqueEntries, NOT_CLEAR};
 use crate::params::RaycastParams;
 use crate::scene::Sampling;
-use crate::volume::Volume;
+use crate::volume::{Volume, Voxels};
 
 /// The clear-cell bits of a volume under a transfer function.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -122,29 +122,60 @@ impl ClearCells {
         params: &RaycastParams,
         reach: Reach,
     ) -> Self {
-        let opacity = OpaqueEntries::new(table, params);
+        let mut bits = Self::unfilled(volume.dims());
+        let held = HeldSlices {
+            voxels: volume.voxels(),
+            first: 0,
+            slice_ranges,
+        };
+        let cell_slices = 0..bits.cells[2] as usize;
+        bits.fill(&held, cell_slices, table, params, reach);
+        bits
+    }
+
+    /// The bits of a volume of `dims` voxels, all still 0 (`fill`).
+    pub(crate) fn unfilled(dims: [u32; 3]) -> Self {
         // Volumes have at least 2 voxels per axis.
-        let cell_dims = volume.dims().map(|d| d - 1);
-        let [wx, wy, wz] = word_dims(cell_dims).map(|d| d as usize);
+        let cells = dims.map(|d| d - 1);
+        let [wx, wy, wz] = word_dims(cells).map(|d| d as usize);
+        ClearCells {
+            cells,
+            words: vec![0u32; wx * wy * wz],
+        }
+    }
+
+    /// Sets the bits of the cell slices `cell_slices` (whose start is a
+    /// multiple of `SLAB_CELLS`, as is their end unless it is the last
+    /// slice's) from the voxels of `held`, which must hold every voxel slice
+    /// within the reach of them.
+    pub(crate) fn fill(
+        &mut self,
+        held: &HeldSlices,
+        cell_slices: std::ops::Range<usize>,
+        table: &[[f32; 4]],
+        params: &RaycastParams,
+        reach: Reach,
+    ) {
+        let opacity = OpaqueEntries::new(table, params);
+        let [wx, wy, _] = word_dims(self.cells).map(|d| d as usize);
         // 8- and 16-bit voxels take their entries from a table of every raw
         // value's (a table has far fewer than 2^15 entries).
-        let entries = volume.voxels().lookup_table(|v| opacity.entry(v) as i16);
+        let entries = held.voxels.lookup_table(|v| opacity.entry(v) as i16);
         let pass = Slabs {
-            volume,
-            slice_ranges,
+            cells: self.cells,
+            held,
             entries: entries.as_deref(),
             opacity: &opacity,
             reach: reach.cells(),
         };
-        let mut words = vec![0u32; wx * wy * wz];
-        words
-            .par_chunks_mut(wx * wy * SLAB_WORDS)
+        let slab_words = wx * wy * SLAB_WORDS;
+        let tasks = cell_slices.start / SLAB_CELLS..cell_slices.end.div_ceil(SLAB_CELLS);
+        let words = &mut self.words[tasks.start * slab_words..];
+        let end = (tasks.len() * slab_words).min(words.len());
+        words[..end]
+            .par_chunks_mut(slab_words)
             .enumerate()
-            .for_each(|(task, slab)| pass.fill(task, slab));
-        ClearCells {
-            cells: cell_dims,
-            words,
-        }
+            .for_each(|(task, slab)| pass.fill(tasks.start + task, slab));
     }
 
     /// Words along x, y, z (the R32_UINT image's size).
@@ -189,12 +220,26 @@ pub fn slice_ranges(volume: &Volume) -> Vec<[f32; 2]> {
 /// the cache).
 const SLAB_WORDS: usize = 8;
 
+/// Cell slices along z per task (a word holds 2).
+pub(crate) const SLAB_CELLS: usize = 2 * SLAB_WORDS;
+
+/// Consecutive voxel slices of a volume, as a pass over its cells reads
+/// them: the whole volume, or a slab of a volume read a slab at a time.
+pub(crate) struct HeldSlices<'a> {
+    /// The slices' voxels, x fastest.
+    pub voxels: &'a Voxels,
+    /// The volume's index of the first of them.
+    pub first: usize,
+    /// Per slice, `slice_ranges` of its voxels.
+    pub slice_ranges: &'a [[f32; 2]],
+}
+
 /// One `ClearCells::new` pass, cut into slabs of `SLAB_WORDS` word slices
 /// (`2 * SLAB_WORDS` cell slices) along z.
 struct Slabs<'a> {
-    volume: &'a Volume,
-    /// `slice_ranges` of the volume.
-    slice_ranges: &'a [[f32; 2]],
+    /// Cells along x, y, z of the whole volume.
+    cells: [u32; 3],
+    held: &'a HeldSlices<'a>,
     /// `Voxels::lookup_table` of the table entries, where there is one.
     entries: Option<&'a [i16]>,
     opacity: &'a OpaqueEntries,
@@ -207,26 +252,27 @@ impl Slabs<'_> {
     /// clearness per cell slice, kept where every cell within the reach is
     /// clear too.
     fn fill(&self, task: usize, slab: &mut [u32]) {
-        let [nx, ny, _] = self.volume.dims().map(|d| d as usize);
-        let cells = self.volume.dims().map(|d| d - 1);
+        let cells = self.cells;
         let [cx, cy, cz] = cells.map(|c| c as usize);
+        let (nx, ny) = (cx + 1, cy + 1);
         let [wx, wy, _] = word_dims(cells).map(|d| d as usize);
         let (r, opacity) = (self.reach, self.opacity);
         // This slab's cell slices, those within the reach of them, and their
         // voxel slices.
-        let z0 = 2 * SLAB_WORDS * task;
-        let z_last = (z0 + 2 * SLAB_WORDS - 1).min(cz - 1);
+        let z0 = SLAB_CELLS * task;
+        let z_last = (z0 + SLAB_CELLS - 1).min(cz - 1);
         let first = z0.saturating_sub(r);
         let last = (z_last + r).min(cz - 1);
         let voxel_slice = nx * ny;
-        let voxels = self.volume.voxels();
-        let start = first * voxel_slice;
+        let held = self.held;
+        let voxels = held.voxels;
+        let start = (first - held.first) * voxel_slice;
         let mut labels = vec![0u16; (last + 2 - first) * voxel_slice];
         // The voxels' clear labels (`OpaqueEntries::clear_labels`), under the
         // slack for the largest magnitude of the slab's values (at least that
         // of a cell's own: never clear where `touched_by` of their range
         // would say not).
-        let range = self.slice_ranges[first..=last + 1]
+        let range = held.slice_ranges[first - held.first..=last + 1 - held.first]
             .iter()
             .fold([f32::INFINITY, f32::NEG_INFINITY], |r, s| {
                 [r[0].min(s[0]), r[1].max(s[1])]

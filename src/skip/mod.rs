@@ -24,7 +24,7 @@ pub use screen_rect::PixelRect;
 use crate::adaptive::{self, Adaptive};
 use crate::params::RaycastParams;
 use crate::scene::Scene;
-use crate::volume::Volume;
+use crate::volume::{Volume, VolumeSource};
 use crate::Result;
 
 /// How far a leap past an empty brick stays inside it, in voxels: a bound on
@@ -93,6 +93,100 @@ impl Skipping {
         }
     }
 
+    /// `of` and `build` in one pass over a volume that `source` reads a slab
+    /// of voxel slices at a time (`slabs`), so that the volume is never all
+    /// in host memory. `each` is handed every slab's voxels and the slices
+    /// of them that it owns: each voxel slice is owned by one slab, in
+    /// order (the upload takes those).
+    pub fn streamed(
+        source: &dyn VolumeSource,
+        reach: Reach,
+        brick_size: u32,
+        table: &[[f32; 4]],
+        params: &mut RaycastParams,
+        each: impl FnMut(&Volume, std::ops::Range<usize>) -> Result<()>,
+    ) -> Result<(Self, SkipMaps)> {
+        Self::streamed_in(source, reach, brick_size, table, params, SLAB_BYTES, each)
+    }
+
+    /// `streamed` in slabs of about `slab_bytes`.
+    fn streamed_in(
+        source: &dyn VolumeSource,
+        reach: Reach,
+        brick_size: u32,
+        table: &[[f32; 4]],
+        params: &mut RaycastParams,
+        slab_bytes: u64,
+        mut each: impl FnMut(&Volume, std::ops::Range<usize>) -> Result<()>,
+    ) -> Result<(Self, SkipMaps)> {
+        let dims = source.grid().dims;
+        let margin = reach.cells();
+        let mut ranges = BrickRanges::unfilled(dims, brick_size)?;
+        let mut slice_ranges = Vec::with_capacity(dims[2] as usize);
+        let mut clear_cells = ClearCells::unfilled(dims);
+        slabs(source, brick_size, margin, slab_bytes, |slab| {
+            let voxels = slab.volume.voxels();
+            let bricks = slab.cells.start / brick_size as usize
+                ..slab.cells.end.div_ceil(brick_size as usize);
+            ranges.fill(voxels, dims, slab.first, bricks, margin);
+            let held = slab.held();
+            clear_cells.fill(&held, slab.cells.clone(), table, params, reach);
+            let owned = slab.owned.start - slab.first..slab.owned.end - slab.first;
+            slice_ranges.extend_from_slice(&slab.slice_ranges[owned.clone()]);
+            each(&slab.volume, owned)
+        })?;
+        let skipping = Skipping {
+            ranges,
+            slice_ranges,
+            reach,
+        };
+        let empty_space = skipping.ranges.empty_space(table, params);
+        skipping.ranges.describe(params);
+        let maps = SkipMaps {
+            empty_space,
+            clear_cells,
+        };
+        Ok((skipping, maps))
+    }
+
+    /// `build` for the volume `source` reads (the one `new`, `of` or
+    /// `streamed` saw): from the volume itself where it is in memory, else
+    /// in one more pass a slab at a time.
+    pub fn build_from(
+        &self,
+        source: &dyn VolumeSource,
+        table: &[[f32; 4]],
+        params: &mut RaycastParams,
+    ) -> Result<SkipMaps> {
+        self.build_in(source, table, params, SLAB_BYTES)
+    }
+
+    /// `build_from` in slabs of about `slab_bytes`.
+    fn build_in(
+        &self,
+        source: &dyn VolumeSource,
+        table: &[[f32; 4]],
+        params: &mut RaycastParams,
+        slab_bytes: u64,
+    ) -> Result<SkipMaps> {
+        if let Some(volume) = source.as_volume() {
+            return Ok(self.build(volume, table, params));
+        }
+        let dims = source.grid().dims;
+        let mut clear_cells = ClearCells::unfilled(dims);
+        let brick_size = self.ranges.brick_size();
+        slabs(source, brick_size, self.reach.cells(), slab_bytes, |slab| {
+            clear_cells.fill(&slab.held(), slab.cells.clone(), table, params, self.reach);
+            Ok(())
+        })?;
+        let empty_space = self.ranges.empty_space(table, params);
+        self.ranges.describe(params);
+        Ok(SkipMaps {
+            empty_space,
+            clear_cells,
+        })
+    }
+
     /// Writes the brick grid's shape into `params` (as `build` does).
     pub(crate) fn describe(&self, params: &mut RaycastParams) {
         self.ranges.describe(params);
@@ -114,6 +208,175 @@ impl Skipping {
         SkipMaps {
             empty_space,
             clear_cells,
+        }
+    }
+}
+
+/// Voxel bytes a slab of a streamed pass owns, about: large enough that a
+/// read of the source is long next to its overhead, small next to volumes
+/// that need streaming.
+const SLAB_BYTES: u64 = 32 << 20;
+
+/// A slab of voxel slices of a streamed pass (`slabs`).
+struct Slab {
+    /// The voxels held: the slices `first..` of the volume.
+    volume: Volume,
+    /// The volume's index of the first slice held.
+    first: usize,
+    /// The voxel slices the slab owns (the last slab also owns the last
+    /// slice, which starts no cell).
+    owned: std::ops::Range<usize>,
+    /// The cell slices the slab owns; it holds every voxel slice within the
+    /// pass's margin of them.
+    cells: std::ops::Range<usize>,
+    /// Per slice held, the (min, max) of its normalised values.
+    slice_ranges: Vec<[f32; 2]>,
+}
+
+impl Slab {
+    /// Its voxels as a pass over cells reads them.
+    fn held(&self) -> clear_cells::HeldSlices<'_> {
+        clear_cells::HeldSlices {
+            voxels: self.volume.voxels(),
+            first: self.first,
+            slice_ranges: &self.slice_ranges,
+        }
+    }
+}
+
+/// Reads the volume of `source` a slab at a time, in order along z, and
+/// hands each to `each`. Each slab owns about `slab_bytes` of voxels, in
+/// whole bricks of `brick_size` and whole tasks of the clear-cell pass (its
+/// cell slices start at multiples of both, powers of two), and holds the
+/// voxel slices within `margin` cells of them.
+fn slabs(
+    source: &dyn VolumeSource,
+    brick_size: u32,
+    margin: usize,
+    slab_bytes: u64,
+    mut each: impl FnMut(&Slab) -> Result<()>,
+) -> Result<()> {
+    use rayon::prelude::*;
+    let grid = source.grid();
+    let [nx, ny, nz] = grid.dims;
+    let cell_slices = nz as usize - 1;
+    let slice_bytes = grid.bytes() / nz as u64;
+    let align = (brick_size as usize).max(clear_cells::SLAB_CELLS);
+    let per = ((slab_bytes / slice_bytes.max(1)) as usize)
+        .max(1)
+        .next_multiple_of(align);
+    for start in (0..cell_slices).step_by(per) {
+        let cells = start..(start + per).min(cell_slices);
+        let first = start.saturating_sub(margin);
+        let end = (cells.end + margin).min(cell_slices) + 1;
+        let last_slab = cells.end == cell_slices;
+        let owned = start..if last_slab { nz as usize } else { cells.end };
+        let depth = (end - first) as u32;
+        let volume = source.read_box([0, 0, first as u32], [nx, ny, depth])?;
+        let slice = nx as usize * ny as usize;
+        let slice_ranges = (0..depth as usize)
+            .into_par_iter()
+            .map(|z| volume.voxels().normalised_range(z * slice..(z + 1) * slice))
+            .collect();
+        each(&Slab {
+            volume,
+            first,
+            owned,
+            cells,
+            slice_ranges,
+        })?;
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::transfer::TransferFunction;
+    use crate::volume::{marschner_lobb_as, MarschnerLobb, VoxelType};
+
+    /// A volume that is not a `Volume` in memory: read a box at a time.
+    struct Boxes(MarschnerLobb);
+
+    impl VolumeSource for Boxes {
+        fn grid(&self) -> crate::volume::Grid {
+            self.0.grid()
+        }
+        fn read_box(&self, origin: [u32; 3], size: [u32; 3]) -> Result<Volume> {
+            self.0.read_box(origin, size)
+        }
+    }
+
+    #[test]
+    fn streamed_structures_equal_those_of_the_volume_in_memory() {
+        // 37 slices: slabs of 16 or 32 cell slices leave a short last one.
+        let side = 37;
+        for (voxel_type, reach, brick_size) in [
+            (VoxelType::U8, Reach::Cell, 4),
+            (VoxelType::F32, Reach::Neighbourhood, 8),
+            (VoxelType::U16, Reach::Intervals, 32),
+        ] {
+            let volume = marschner_lobb_as(side, voxel_type).unwrap();
+            let mut scene = crate::scene::Scene::default_scene().unwrap();
+            scene.volume = volume.clone();
+            scene.camera = crate::camera::Camera::orbit(
+                volume.extent(),
+                30.0,
+                45.0,
+                crate::camera::Projection::Orthographic,
+                16,
+                16,
+            );
+            scene.transfer = TransferFunction::preset("rings", [0.0, 1.0]).unwrap();
+            let table = scene.table();
+            let mut expected_params = RaycastParams::new(&scene).unwrap();
+            let whole = Skipping::of(&volume, reach, brick_size).unwrap();
+            let expected = whole.build(&volume, &table, &mut expected_params);
+            let source = Boxes(MarschnerLobb::new(side, voxel_type).unwrap());
+            // Two slices' bytes: slabs of the alignment's minimum.
+            let slab_bytes = 2 * side as u64 * side as u64 * voxel_type.size() as u64;
+            let mut params = RaycastParams::new(&scene).unwrap();
+            // Each slab's owned slices are the volume's next ones.
+            let (mut slabs, mut next) = (0, 0);
+            let slice = (side * side) as usize;
+            let (streamed, maps) = Skipping::streamed_in(
+                &source,
+                reach,
+                brick_size,
+                &table,
+                &mut params,
+                slab_bytes,
+                |slab, own| {
+                    let held = slab.voxels();
+                    for (k, z) in own.clone().enumerate() {
+                        let (at, was) = ((next + k) * slice, z * slice);
+                        assert_eq!(held.normalised(was), volume.voxels().normalised(at));
+                    }
+                    (slabs, next) = (slabs + 1, next + own.len());
+                    Ok(())
+                },
+            )
+            .unwrap();
+            let case = format!("{voxel_type:?} {reach:?} bricks of {brick_size}");
+            assert!(slabs > 1, "{case}: one slab");
+            assert_eq!(next, side as usize, "{case}");
+            assert_eq!(streamed.ranges, whole.ranges, "{case}");
+            assert_eq!(streamed.slice_ranges, whole.slice_ranges, "{case}");
+            assert_eq!(maps.clear_cells, expected.clear_cells, "{case}");
+            assert_eq!(
+                maps.empty_space.distances(),
+                expected.empty_space.distances(),
+                "{case}"
+            );
+            assert_eq!(params.brick_dims, expected_params.brick_dims, "{case}");
+            let rebuilt = streamed
+                .build_in(&source, &table, &mut params, slab_bytes)
+                .unwrap();
+            assert_eq!(rebuilt.clear_cells, expected.clear_cells, "{case}");
+            assert!(
+                expected.clear_cells.clear_fraction() > 0.0,
+                "{case}: no clear cells"
+            );
         }
     }
 }

@@ -41,6 +41,12 @@ pub trait VolumeSource: Send + Sync {
     /// The voxels `origin .. origin + size` (within the volume, at least 2 a
     /// side) as a volume of their own, with the same spacing.
     fn read_box(&self, origin: [u32; 3], size: [u32; 3]) -> Result<Volume>;
+
+    /// The whole volume, where it is in memory: passes over it then read it
+    /// in place instead of a box at a time.
+    fn as_volume(&self) -> Option<&Volume> {
+        None
+    }
 }
 
 impl VolumeSource for Volume {
@@ -70,6 +76,10 @@ impl VolumeSource for Volume {
             Voxels::F32(v) => Voxels::F32(crop(v, rows, sx).into()),
         };
         Volume::new(size, self.spacing(), voxels)
+    }
+
+    fn as_volume(&self) -> Option<&Volume> {
+        Some(self)
     }
 }
 
