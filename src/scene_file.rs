@@ -41,7 +41,8 @@ use crate::scene::{
 };
 use crate::transfer::TransferFunction;
 use crate::volume::{
-    marschner_lobb, read_volume, Grid, RawLayout, Volume, VolumeFile, VolumeSource, VoxelType,
+    marschner_lobb_as, read_volume, Grid, MarschnerLobb, RawLayout, Volume, VolumeFile,
+    VolumeSource, VoxelType,
 };
 use crate::{Error, Result};
 
@@ -451,6 +452,18 @@ impl SceneFile {
             .transpose()
     }
 
+    /// The scene's settings and its volume as a source to read a box at a
+    /// time: the file (`build_streamed`), or the built-in signal made box by
+    /// box (`MarschnerLobb`), never all of it in memory.
+    pub fn build_source(&self, defaults: Defaults) -> Result<(Settings, Box<dyn VolumeSource>)> {
+        if let Some((file, settings)) = self.build_streamed(defaults)? {
+            return Ok((settings, Box::new(file)));
+        }
+        let (source, window) = self.built_in()?;
+        let settings = self.settings(defaults, source.grid(), true, || Ok(window))?;
+        Ok((settings, Box::new(source)))
+    }
+
     /// The volume file opened for reading a brick at a time, and the
     /// scene's settings for it (its default window from one pass over the
     /// file, where none is given); `None` for the built-in volume, which
@@ -540,19 +553,15 @@ impl SceneFile {
     /// The volume and its default window.
     fn volume(&self) -> Result<(Volume, [f64; 2])> {
         let v = &self.volume;
-        let voxel_type: Option<VoxelType> = v.voxel_type.as_deref().map(str::parse).transpose()?;
         let Some(path) = &v.path else {
             if v.dims.is_some() || v.spacing.is_some() || v.big_endian.is_some() {
                 return Err(Error::input(
                     "a raw volume's dims, spacing and byte order need a volume path too",
                 ));
             }
-            // The built-in signal lies in [0, 1] by definition: its window is
-            // that range in the chosen type's units.
-            let to = voxel_type.unwrap_or(VoxelType::F32);
-            let side = v.marschner_lobb_size.unwrap_or(DEFAULT_VOLUME_SIDE);
-            let volume = marschner_lobb(side)?.converted(to);
-            return Ok((volume, [0.0, to.normalisation() as f64]));
+            let (source, window) = self.built_in()?;
+            let volume = marschner_lobb_as(source.grid().dims[0], source.grid().voxel_type)?;
+            return Ok((volume, window));
         };
         if v.marschner_lobb_size.is_some() {
             return Err(Error::input(
@@ -562,6 +571,23 @@ impl SceneFile {
         let volume = read_volume(path, self.raw_layout(path)?.as_ref())?;
         let (lo, hi) = volume.voxels().range();
         Ok((volume, usable_window(lo, hi)))
+    }
+
+    /// The built-in signal and its window, for a scene without a volume path.
+    fn built_in(&self) -> Result<(MarschnerLobb, [f64; 2])> {
+        let v = &self.volume;
+        if v.dims.is_some() || v.spacing.is_some() || v.big_endian.is_some() {
+            return Err(Error::input(
+                "a raw volume's dims, spacing and byte order need a volume path too",
+            ));
+        }
+        let voxel_type: Option<VoxelType> = v.voxel_type.as_deref().map(str::parse).transpose()?;
+        // The built-in signal lies in [0, 1] by definition: its window is
+        // that range in the chosen type's units.
+        let to = voxel_type.unwrap_or(VoxelType::F32);
+        let side = v.marschner_lobb_size.unwrap_or(DEFAULT_VOLUME_SIDE);
+        let source = MarschnerLobb::new(side, to)?;
+        Ok((source, [0.0, to.normalisation() as f64]))
     }
 
     fn transfer(&self, window: [f64; 2], built_in: bool) -> Result<TransferFunction> {

@@ -29,7 +29,8 @@ use serde_json::json;
 use scene_args::SceneArgs;
 use voxcast::cpu::Backend;
 use voxcast::gpu::{self, DeviceSelector, Gpu, GpuOptions};
-use voxcast::{cpu, report, Scene};
+use voxcast::volume::VolumeSource;
+use voxcast::{cpu, report};
 
 /// Headless Vulkan volume ray caster with oversampling and opacity correction.
 #[derive(Parser)]
@@ -220,6 +221,13 @@ struct RenderArgs {
     /// second against; the image is the maximum value in grey).
     #[arg(long)]
     probe: bool,
+    /// GPU: stream the volume from its file (or the built-in signal) into
+    /// the device a slab of slices at a time, the skipping structures built
+    /// along the way, so that host memory holds a slab (about 32 MiB), never
+    /// the whole volume (lavapipe's device memory is host memory: without
+    /// this the volume is there twice). The same image.
+    #[arg(long)]
+    stream: bool,
 }
 
 /// The pixel stride of `--count-reads`.
@@ -303,6 +311,12 @@ fn render(args: RenderArgs) -> Result<ExitCode> {
     if args.out_depth.is_some() && (args.probe || launched_by_mpi() || budget.is_some()) {
         bail!("--out-depth renders a composited volume on one device: without --probe, mpirun and --memory-budget");
     }
+    if args.stream && (args.backend != Backend::Gpu || args.probe || args.count_reads) {
+        bail!("--stream renders on the GPU backend, without --probe and --count-reads (which need the volume in memory)");
+    }
+    if args.stream && (args.orbit.is_some() || launched_by_mpi() || budget.is_some()) {
+        bail!("--stream renders frames of one scene on one device: without --orbit, and without mpirun and --memory-budget, whose bricks stream from the file already");
+    }
     if let Some(turns) = args.orbit {
         if launched_by_mpi() || budget.is_some() {
             bail!("--orbit renders on one device: without mpirun and --memory-budget");
@@ -328,7 +342,22 @@ fn render(args: RenderArgs) -> Result<ExitCode> {
         |p| p.display().to_string(),
     );
     let read_started = Instant::now();
-    let scene = file.build(voxcast::scene_file::Defaults::RENDER)?;
+    // A streamed volume's source, and otherwise the volume read.
+    let (settings, streamed, scene) = match args.stream {
+        true => {
+            let (settings, source) = file.build_source(voxcast::scene_file::Defaults::RENDER)?;
+            (settings, Some(source), None)
+        }
+        false => {
+            let scene = file.build(voxcast::scene_file::Defaults::RENDER)?;
+            (scene.settings(), None, Some(scene))
+        }
+    };
+    let volume: &dyn VolumeSource = match (&streamed, &scene) {
+        (Some(source), _) => source.as_ref(),
+        (None, Some(scene)) => &scene.volume,
+        (None, None) => unreachable!("a volume read or streamed"),
+    };
     let read_ms = read_started.elapsed().as_secs_f64() * 1e3;
     let frames = args.frames as usize;
     let started = Instant::now();
@@ -349,8 +378,7 @@ fn render(args: RenderArgs) -> Result<ExitCode> {
     let (image, samples, device_bytes, device) = match args.backend {
         Backend::Gpu => {
             let gpu = args.device.open()?;
-            let settings = scene.settings();
-            if !args.probe && gpu::bricked::needs_bricks(&gpu, &settings, &scene.volume, None)? {
+            if !args.probe && gpu::bricked::needs_bricks(&gpu, &settings, volume, None)? {
                 // Longer than the device's 3D images, or past one allocation.
                 if args.out_depth.is_some() {
                     bail!(
@@ -358,7 +386,11 @@ fn render(args: RenderArgs) -> Result<ExitCode> {
                     );
                 }
                 drop(gpu);
-                return bricked::render(&args, bricked::Source::Loaded(Box::new(scene)), None);
+                let source = match scene {
+                    Some(scene) => bricked::Source::Loaded(Box::new(scene)),
+                    None => bricked::Source::File(Box::new(file)),
+                };
+                return bricked::render(&args, source, None);
             }
             let prepare_started = Instant::now();
             let tuning = gpu::raycast::Tuning {
@@ -366,9 +398,12 @@ fn render(args: RenderArgs) -> Result<ExitCode> {
                 depth: args.out_depth.is_some(),
                 ..Default::default()
             };
-            let mut prepared = match args.probe {
-                true => gpu::raycast::PreparedScene::probe(&gpu, &scene),
-                false => gpu::raycast::PreparedScene::with_tuning(&gpu, &scene, tuning),
+            let mut prepared = match (&scene, args.probe) {
+                (Some(scene), true) => gpu::raycast::PreparedScene::probe(&gpu, scene),
+                (Some(scene), false) => {
+                    gpu::raycast::PreparedScene::with_tuning(&gpu, scene, tuning)
+                }
+                (None, _) => gpu::raycast::PreparedScene::streamed(&gpu, &settings, volume, tuning),
             }
             .with_context(|| format!("{volume_name} on {}", gpu.info().name))?;
             rendered_pixels = Some(prepared.rect().pixels());
@@ -385,7 +420,7 @@ fn render(args: RenderArgs) -> Result<ExitCode> {
                 // entries move; then kept, as for one whose do not.
                 let mut timed = |rebuild| -> Result<f64> {
                     let started = Instant::now();
-                    prepared.set_transfer_with(&gpu, &scene, rebuild)?;
+                    prepared.set_transfer_from(&gpu, &settings, volume, rebuild)?;
                     Ok(started.elapsed().as_secs_f64() * 1e3)
                 };
                 use gpu::raycast::Rebuild;
@@ -415,24 +450,25 @@ fn render(args: RenderArgs) -> Result<ExitCode> {
             )
         }
         Backend::Cpu | Backend::CpuF64 => {
+            let scene = scene.as_ref().expect("read: --stream is for the GPU");
             let mut last = None;
             for _ in 0..frames {
                 let frame_started = Instant::now();
                 let frame = match (args.backend, args.probe) {
                     (Backend::Cpu, false) if args.out_depth.is_some() => {
-                        let (frame, taken) = cpu::render_with_depths::<f32>(&scene)?;
+                        let (frame, taken) = cpu::render_with_depths::<f32>(scene)?;
                         depths = Some(taken);
                         frame
                     }
                     (_, false) if args.out_depth.is_some() => {
-                        let (frame, taken) = cpu::render_with_depths::<f64>(&scene)?;
+                        let (frame, taken) = cpu::render_with_depths::<f64>(scene)?;
                         depths = Some(taken);
                         frame
                     }
-                    (Backend::Cpu, false) => cpu::render::<f32>(&scene)?,
-                    (_, false) => cpu::render::<f64>(&scene)?,
-                    (Backend::Cpu, true) => cpu::probe::<f32>(&scene)?,
-                    (_, true) => cpu::probe::<f64>(&scene)?,
+                    (Backend::Cpu, false) => cpu::render::<f32>(scene)?,
+                    (_, false) => cpu::render::<f64>(scene)?,
+                    (Backend::Cpu, true) => cpu::probe::<f32>(scene)?,
+                    (_, true) => cpu::probe::<f64>(scene)?,
                 };
                 frame_ms.push(frame_started.elapsed().as_secs_f64() * 1e3);
                 frame_gpu_ms.push(None);
@@ -484,7 +520,10 @@ fn render(args: RenderArgs) -> Result<ExitCode> {
         let peak_host_bytes = peak_host_bytes();
         if args.count_reads && reads.is_none() {
             let compact = variant.is_some_and(|v| v.compact_segments);
-            let (counted, samples) = cpu::count_reads(&scene, COUNT_READS_STRIDE, compact)?;
+            let scene = scene
+                .as_ref()
+                .expect("read: --stream refuses --count-reads");
+            let (counted, samples) = cpu::count_reads(scene, COUNT_READS_STRIDE, compact)?;
             reads = Some((counted, samples, COUNT_READS_STRIDE));
         }
         let per_sample = |n: u64, samples: u64| n as f64 / samples.max(1) as f64;
@@ -504,7 +543,8 @@ fn render(args: RenderArgs) -> Result<ExitCode> {
             "device_type": device.as_ref().map(|d| d.device_type.clone()),
             "driver": device.as_ref().map(|d| format!("{} {}", d.driver_name, d.driver_info)),
             "api_version": device.as_ref().map(|d| d.api_version.clone()),
-            "settings": report::settings(&scene),
+            "settings": report::settings_of(&settings, volume.grid()),
+            "streamed": args.stream,
             "gpu_ms": gpu_ms,
             "wall_ms": wall_ms,
             "frames": frames,
@@ -530,7 +570,13 @@ fn render(args: RenderArgs) -> Result<ExitCode> {
             "peak_host_bytes": peak_host_bytes,
             // Image reads as the shader makes them, counted by the CPU port.
             "reads": reads,
-            "shader": shader_json(&scene, variant, args.probe)?,
+            "shader": shader_json(variant.unwrap_or_else(|| {
+                let scene = scene.as_ref().expect("read: a CPU backend");
+                match args.probe {
+                    true => gpu::raycast::probe_variant(scene),
+                    false => gpu::raycast::variant(scene),
+                }
+            }))?,
             // VK_KHR_pipeline_executable_properties, where the driver has it.
             "driver_statistics": driver_statistics,
             "out": args.out.display().to_string(),
@@ -560,16 +606,7 @@ fn peak_host_bytes() -> Option<u64> {
 
 /// The module's variant and what it holds: the GPU's where it rendered
 /// (`gpu`), else the one a device would compile for the scene.
-fn shader_json(
-    scene: &Scene,
-    gpu: Option<voxcast::shader::RaycastVariant>,
-    probe: bool,
-) -> Result<serde_json::Value> {
-    let variant = match (gpu, probe) {
-        (Some(variant), _) => variant,
-        (None, true) => gpu::raycast::probe_variant(scene),
-        (None, false) => gpu::raycast::variant(scene),
-    };
+fn shader_json(variant: voxcast::shader::RaycastVariant) -> Result<serde_json::Value> {
     let words = voxcast::shader::raycast(variant)?;
     Ok(json!({
         "voxel_format": variant.voxel_type.name(),

@@ -141,13 +141,29 @@ impl Gpu {
         bytes: &[u8],
         interpolation: Interpolation,
     ) -> Result<VolumeImage> {
+        let expected = self.volume_shape(dims, voxel_type)?;
+        if bytes.len() as u64 != expected {
+            let [x, y, z] = dims;
+            return Err(Error::input(format!(
+                "volume {x}x{y}x{z} of {voxel_type:?} needs {expected} bytes, got {}",
+                bytes.len()
+            )));
+        }
+        let filled = self
+            .upload_volume_in_slabs(dims, voxel_type, interpolation, |upload| upload.push(bytes));
+        filled.map(|(image, ())| image)
+    }
+
+    /// The bytes of a volume of `dims` voxels of `voxel_type`, or why it is
+    /// none this device can hold in one image.
+    fn volume_shape(&self, dims: [u32; 3], voxel_type: VoxelType) -> Result<u64> {
         let [x, y, z] = dims;
         if dims.contains(&0) {
             return Err(Error::input(format!(
                 "volume dims {x}x{y}x{z} have a zero side"
             )));
         }
-        let expected = (x as u64)
+        let bytes = (x as u64)
             .checked_mul(y as u64)
             .and_then(|n| n.checked_mul(z as u64))
             .and_then(|n| n.checked_mul(voxel_type.size() as u64))
@@ -158,12 +174,22 @@ impl Gpu {
                 "volume {x}x{y}x{z} exceeds maxImageDimension3D {max}"
             )));
         }
-        if bytes.len() as u64 != expected {
-            return Err(Error::input(format!(
-                "volume {x}x{y}x{z} of {voxel_type:?} needs {expected} bytes, got {}",
-                bytes.len()
-            )));
-        }
+        Ok(bytes)
+    }
+
+    /// `upload_volume_as` for voxels that arrive a slab of whole z slices at
+    /// a time (a volume streamed from its source): `fill` pushes them into
+    /// the upload, in order, through one bounded staging buffer, and must
+    /// push every slice. Returns the image and what `fill` returned.
+    pub fn upload_volume_in_slabs<T>(
+        &self,
+        dims: [u32; 3],
+        voxel_type: VoxelType,
+        interpolation: Interpolation,
+        fill: impl FnOnce(&mut VolumeUpload) -> Result<T>,
+    ) -> Result<(VolumeImage, T)> {
+        let [x, y, z] = dims;
+        self.volume_shape(dims, voxel_type)?;
         let format = pipeline::voxel_format(voxel_type);
         if voxel_type != VoxelType::F32 && !self.ctx.extended_formats {
             return Err(Error::Unsupported(format!(
@@ -176,8 +202,8 @@ impl Gpu {
             depth: z,
         };
         let filtered = interpolation == Interpolation::Hardware;
+        use vk::FormatFeatureFlags as F;
         if filtered {
-            use vk::FormatFeatureFlags as F;
             let what = "hardware interpolation of the volume";
             self.ctx.check_format(
                 format,
@@ -189,17 +215,38 @@ impl Gpu {
             true => vk::ImageUsageFlags::SAMPLED,
             false => vk::ImageUsageFlags::empty(),
         };
+        let what = "volume";
+        self.ctx
+            .check_format(format, F::STORAGE_IMAGE | F::TRANSFER_DST, what)?;
+        let usage = sampled | vk::ImageUsageFlags::STORAGE | vk::ImageUsageFlags::TRANSFER_DST;
         let ty = vk::ImageType::TYPE_3D;
-        let image = self.upload_image(ty, format, extent, bytes, "volume", sampled)?;
+        let image = Image::new(&self.ctx, ty, format, extent, usage, what)?;
+        let row_bytes = x as u64 * voxel_type.size() as u64;
+        let staging = resources::STAGING_BYTES;
+        let mut upload = VolumeUpload {
+            gpu: self,
+            slices: resources::SliceUpload::new(&self.ctx, &image, row_bytes, what, staging)?,
+            pushed: 0,
+            slice_bytes: row_bytes * y as u64,
+        };
+        let filled = fill(&mut upload)?;
+        if upload.pushed != z {
+            return Err(Error::input(format!(
+                "volume {x}x{y}x{z}: {} of its {z} slices were uploaded",
+                upload.pushed
+            )));
+        }
+        drop(upload);
         let sampler = match filtered {
             true => Some(Sampler::trilinear(&self.ctx)?),
             false => None,
         };
-        Ok(VolumeImage {
+        let image = VolumeImage {
             image,
             voxel_type,
             sampler,
-        })
+        };
+        Ok((image, filled))
     }
 
     /// The device memory `upload_volume_as` takes for a volume of `dims`
@@ -542,5 +589,23 @@ impl Gpu {
             invocations,
         )?;
         run.submit(&mut self.state().commands)
+    }
+}
+
+/// A volume image being filled a slab at a time (`Gpu::upload_volume_in_slabs`).
+pub struct VolumeUpload<'a> {
+    gpu: &'a Gpu,
+    slices: resources::SliceUpload<'a>,
+    pushed: u32,
+    slice_bytes: u64,
+}
+
+impl VolumeUpload<'_> {
+    /// Uploads the next whole z slices: `bytes` x fastest, tightly packed,
+    /// little-endian (`Voxels::as_le_bytes`).
+    pub fn push(&mut self, bytes: &[u8]) -> Result<()> {
+        self.slices.push(&mut self.gpu.state().commands, bytes)?;
+        self.pushed += (bytes.len() as u64 / self.slice_bytes.max(1)) as u32;
+        Ok(())
     }
 }

@@ -18,8 +18,10 @@ use crate::scene::{Scene, Settings};
 use crate::shader::{self, ModuleSource, RaycastVariant};
 use crate::skip::bricks::OpaqueEntries;
 use crate::skip::screen_rect::rendered_rect;
-use crate::skip::{EmptySpace, PixelRect, Reach, SkipMaps, Skipping, BRICK_SIZE};
-use crate::volume::{Volume, VoxelType};
+use crate::skip::{
+    EmptySpace, PixelRect, Reach, SkipMaps, Skipping, BRICK_SIZE, STREAM_SLAB_BYTES,
+};
+use crate::volume::{Volume, VolumeSource, VoxelType};
 use crate::{Error, Result};
 
 /// Workgroup shape (pixels), chosen by measurement on lavapipe (README,
@@ -124,10 +126,6 @@ pub fn probe_variant(scene: &Scene) -> RaycastVariant {
     RaycastVariant::probe(scene.volume.voxel_type())
 }
 
-fn perspective(scene: &Scene) -> bool {
-    scene.camera.projection == Projection::Perspective
-}
-
 /// The specialization constants of a scene's pipeline with a workgroup shape
 /// (`WORKGROUP` unless a `Tuning` says otherwise).
 pub fn spec_constants(scene: &Scene, workgroup: [u32; 2]) -> Vec<(u32, u32)> {
@@ -200,6 +198,9 @@ pub struct Tuning {
     /// Each ray's depth too (DEPTH; `GpuFrame::depths`): the same image,
     /// with a depth buffer and its readback.
     pub depth: bool,
+    /// Voxel bytes a streamed volume (`PreparedScene::streamed`) passes
+    /// through host memory at a time, about.
+    pub slab_bytes: u64,
 }
 
 impl Default for Tuning {
@@ -212,6 +213,7 @@ impl Default for Tuning {
             cull: true,
             compact_segments: None,
             depth: false,
+            slab_bytes: STREAM_SLAB_BYTES,
         }
     }
 }
@@ -275,6 +277,19 @@ impl DeviceSkipping {
     ) -> Result<Self> {
         let skipping = Skipping::of(volume, reach, brick_size)?;
         let maps = skipping.build(volume, table, params);
+        Self::upload(gpu, skipping, maps, table, adaptive, params)
+    }
+
+    /// Uploads the structures `maps` that `skipping` built under the
+    /// transfer-function `table`.
+    fn upload(
+        gpu: &Gpu,
+        skipping: Skipping,
+        maps: SkipMaps,
+        table: &[[f32; 4]],
+        adaptive: Option<(Adaptive, &[[f32; 4]])>,
+        params: &RaycastParams,
+    ) -> Result<Self> {
         let bound = skipping.bound_grid(&maps, adaptive, params);
         let SkipMaps {
             empty_space,
@@ -297,7 +312,7 @@ impl DeviceSkipping {
     fn update(
         &mut self,
         gpu: &Gpu,
-        scene: &Scene,
+        (scene, volume, slab_bytes): (&Settings, &dyn VolumeSource, u64),
         table: &[[f32; 4]],
         params: &mut RaycastParams,
         rebuild: Rebuild,
@@ -310,7 +325,9 @@ impl DeviceSkipping {
             self.skipping.describe(params);
             return Ok(());
         }
-        let maps = self.skipping.build(&scene.volume, table, params);
+        let maps = self
+            .skipping
+            .build_from(volume, table, params, slab_bytes)?;
         let plain = scene.transfer.table();
         let levels = scene
             .sampling
@@ -386,7 +403,23 @@ impl PreparedScene {
     /// `new` with another workgroup, brick size or submission budget (for
     /// measurements; the image is the same for any tuning).
     pub fn with_tuning(gpu: &Gpu, scene: &Scene, tuning: Tuning) -> Result<Self> {
-        Self::build(gpu, scene, tuning, device_variant(gpu, scene, &tuning))
+        let variant = device_variant(gpu, scene, &tuning);
+        Self::build(gpu, &scene.settings(), &scene.volume, tuning, variant)
+    }
+
+    /// `with_tuning` for a volume that stays in `source`: read a slab of
+    /// slices at a time (`Tuning::slab_bytes`) into the upload and the skipping
+    /// structures, so that host memory holds a slab, never the volume.
+    /// A transfer-function change (`set_transfer_from`) reads it once more.
+    pub fn streamed(
+        gpu: &Gpu,
+        settings: &Settings,
+        source: &dyn VolumeSource,
+        tuning: Tuning,
+    ) -> Result<Self> {
+        let base = variant_of(settings, source.grid().voxel_type);
+        let variant = device_variant_of(gpu, base, &tuning);
+        Self::build(gpu, settings, source, tuning, variant)
     }
 
     /// The probe for `scene`: a limit to measure the ray caster against. Its
@@ -397,11 +430,25 @@ impl PreparedScene {
     /// maximum value in grey). Its samples per second are what the device
     /// gives the loads and the loop alone.
     pub fn probe(gpu: &Gpu, scene: &Scene) -> Result<Self> {
-        Self::build(gpu, scene, Tuning::default(), probe_variant(scene))
+        let variant = probe_variant(scene);
+        Self::build(
+            gpu,
+            &scene.settings(),
+            &scene.volume,
+            Tuning::default(),
+            variant,
+        )
     }
 
-    fn build(gpu: &Gpu, scene: &Scene, tuning: Tuning, variant: RaycastVariant) -> Result<Self> {
-        let mut params = RaycastParams::new(scene)?;
+    fn build(
+        gpu: &Gpu,
+        scene: &Settings,
+        volume: &dyn VolumeSource,
+        tuning: Tuning,
+        variant: RaycastVariant,
+    ) -> Result<Self> {
+        let grid = volume.grid();
+        let mut params = RaycastParams::with_grid(scene, grid)?;
         if variant.depth && scene.sampling.blend.is_projection() {
             return Err(crate::cpu::depth_of_a_projection(scene.sampling.blend));
         }
@@ -415,7 +462,12 @@ impl PreparedScene {
             )));
         }
         let mut times = PrepareTimes::default();
-        let spec = spec_constants(scene, tuning.workgroup);
+        let spec = spec_constants_of(scene, tuning.workgroup);
+        let perspective = scene.camera.projection == Projection::Perspective;
+        let table_entries = scene.table();
+        let plain = scene.transfer.table();
+        let adaptive = scene.sampling.adaptive.map(|t| (t, plain.as_slice()));
+        let reach = Reach::of(&scene.sampling);
         // The module and the pipeline (glslang's first compilation in a
         // process: 0.3 s, unless the module is on disk) on a thread of their
         // own, while this one builds the skipping structures.
@@ -429,48 +481,104 @@ impl PreparedScene {
                     gpu.raycast_pipeline(&spirv, &spec, tuning.workgroup, interpolation)?;
                 Ok((pipeline, [shader_ms, lap(&mut clock)], source))
             });
-            // The upload (memory copies and, on lavapipe, page faults) on
-            // another, while this one builds the skipping structures.
-            let uploading = threads.spawn(|| -> Result<(VolumeImage, TableImage, [f64; 2])> {
-                let mut clock = std::time::Instant::now();
-                let volume = &scene.volume;
-                let bytes = volume.voxels().as_le_bytes();
-                let convert_ms = lap(&mut clock);
-                let (dims, voxel_type) = (volume.dims(), volume.voxel_type());
-                let volume_image =
-                    gpu.upload_volume_as(dims, voxel_type, &bytes, variant.interpolation)?;
-                drop(bytes);
-                let bound = scene.bound_table();
-                let table = gpu.upload_tables(&bound, scene.interval_table().as_ref())?;
-                Ok((volume_image, table, [convert_ms, lap(&mut clock)]))
-            });
-            let mut clock = std::time::Instant::now();
-            let table_entries = scene.table();
-            let skipping = match variant.skip_empty {
-                true => {
-                    let brick_size = tuning.brick_size;
-                    let plain = scene.transfer.table();
-                    let adaptive = scene.sampling.adaptive.map(|t| (t, plain.as_slice()));
-                    let s = DeviceSkipping::new(
-                        gpu,
-                        &scene.volume,
-                        Reach::of(&scene.sampling),
-                        &table_entries,
-                        adaptive,
-                        &mut params,
-                        brick_size,
-                    )?;
-                    Some(s)
+            let (volume_image, skipping) = match volume.as_volume() {
+                Some(volume) => {
+                    // The upload (memory copies and, on lavapipe, page
+                    // faults) on another, while this one builds the skipping
+                    // structures.
+                    let uploading = threads.spawn(|| -> Result<(VolumeImage, [f64; 2])> {
+                        let mut clock = std::time::Instant::now();
+                        let bytes = volume.voxels().as_le_bytes();
+                        let convert_ms = lap(&mut clock);
+                        let (dims, voxel_type) = (volume.dims(), volume.voxel_type());
+                        let volume_image =
+                            gpu.upload_volume_as(dims, voxel_type, &bytes, variant.interpolation)?;
+                        Ok((volume_image, [convert_ms, lap(&mut clock)]))
+                    });
+                    let mut clock = std::time::Instant::now();
+                    let skipping = match variant.skip_empty {
+                        true => {
+                            let s = DeviceSkipping::new(
+                                gpu,
+                                volume,
+                                reach,
+                                &table_entries,
+                                adaptive,
+                                &mut params,
+                                tuning.brick_size,
+                            )?;
+                            Some(s)
+                        }
+                        false => None,
+                    };
+                    times.skipping_ms = lap(&mut clock);
+                    let (volume_image, [convert_ms, upload_ms]) = uploading
+                        .join()
+                        .unwrap_or_else(|panic| std::panic::resume_unwind(panic))?;
+                    (times.convert_ms, times.upload_ms) = (convert_ms, upload_ms);
+                    (volume_image, skipping)
                 }
-                false => None,
+                None => {
+                    // One pass, a slab at a time: each read, its structures
+                    // built and its slices uploaded.
+                    let mut clock = std::time::Instant::now();
+                    let (dims, voxel_type) = (grid.dims, grid.voxel_type);
+                    let interpolation = variant.interpolation;
+                    let slice_bytes = grid.bytes() / dims[2] as u64;
+                    let (volume_image, built) =
+                        gpu.upload_volume_in_slabs(dims, voxel_type, interpolation, |upload| {
+                            let mut push = |slab: &Volume, owned: std::ops::Range<usize>| {
+                                let bytes = slab.voxels().as_le_bytes();
+                                let [start, end] = [owned.start, owned.end]
+                                    .map(|z| (z as u64 * slice_bytes) as usize);
+                                upload.push(&bytes[start..end])
+                            };
+                            match variant.skip_empty {
+                                true => Skipping::streamed(
+                                    volume,
+                                    reach,
+                                    tuning.brick_size,
+                                    &table_entries,
+                                    &mut params,
+                                    tuning.slab_bytes,
+                                    push,
+                                )
+                                .map(Some),
+                                false => {
+                                    let slabs = tuning.slab_bytes;
+                                    for_each_slab(volume, slabs, |slab| {
+                                        push(slab, 0..slab.dims()[2] as usize)
+                                    })?;
+                                    Ok(None)
+                                }
+                            }
+                        })?;
+                    times.upload_ms = lap(&mut clock);
+                    let skipping = match built {
+                        Some((skipping, maps)) => {
+                            let s = DeviceSkipping::upload(
+                                gpu,
+                                skipping,
+                                maps,
+                                &table_entries,
+                                adaptive,
+                                &params,
+                            )?;
+                            Some(s)
+                        }
+                        None => None,
+                    };
+                    times.skipping_ms = lap(&mut clock);
+                    (volume_image, skipping)
+                }
             };
+            let mut clock = std::time::Instant::now();
+            let bound = scene.bound_table();
+            let table = gpu.upload_tables(&bound, scene.interval_table().as_ref())?;
+            times.upload_ms += lap(&mut clock);
             let empty_space = skipping.as_ref().map(|s| &s.empty_space);
-            let rect = rendered_rect(&params, perspective(scene), tuning.cull, empty_space);
-            times.skipping_ms = lap(&mut clock);
-            let (volume_image, table, [convert_ms, upload_ms]) = uploading
-                .join()
-                .unwrap_or_else(|panic| std::panic::resume_unwind(panic))?;
-            (times.convert_ms, times.upload_ms) = (convert_ms, upload_ms);
+            let rect = rendered_rect(&params, perspective, tuning.cull, empty_space);
+            times.skipping_ms += lap(&mut clock);
             let (pipeline, [shader_ms, pipeline_ms], source) = compiling
                 .join()
                 .unwrap_or_else(|panic| std::panic::resume_unwind(panic))?;
@@ -526,27 +634,45 @@ impl PreparedScene {
     /// even where the transparent table entries did not change (to measure
     /// what a change that moves them costs).
     pub fn set_transfer_with(&mut self, gpu: &Gpu, scene: &Scene, rebuild: Rebuild) -> Result<()> {
-        let same_pipeline = device_variant(gpu, scene, &self.tuning) == self.variant
-            && spec_constants(scene, self.tuning.workgroup) == self.spec;
-        if !same_pipeline || scene.volume.dims() != self.volume.dims() {
+        self.set_transfer_from(gpu, &scene.settings(), &scene.volume, rebuild)
+    }
+
+    /// `set_transfer_with` for a scene of `settings` over the volume that
+    /// `source` reads (the one it was prepared with: `streamed`'s source).
+    pub fn set_transfer_from(
+        &mut self,
+        gpu: &Gpu,
+        settings: &Settings,
+        source: &dyn VolumeSource,
+        rebuild: Rebuild,
+    ) -> Result<()> {
+        let grid = source.grid();
+        let base = variant_of(settings, grid.voxel_type);
+        let same_pipeline = device_variant_of(gpu, base, &self.tuning) == self.variant
+            && spec_constants_of(settings, self.tuning.workgroup) == self.spec;
+        if !same_pipeline || grid.dims != self.volume.dims() {
             return Err(Error::input(
                 "set_transfer needs a scene with the same volume and pipeline",
             ));
         }
-        let mut params = RaycastParams::new(scene)?;
-        let table_entries = scene.table();
-        let table = gpu.upload_tables(&scene.bound_table(), scene.interval_table().as_ref())?;
+        let mut params = RaycastParams::with_grid(settings, grid)?;
+        let table_entries = settings.table();
+        let table =
+            gpu.upload_tables(&settings.bound_table(), settings.interval_table().as_ref())?;
         if let Some(s) = &mut self.skipping {
-            s.update(gpu, scene, &table_entries, &mut params, rebuild)?;
+            let slab_bytes = self.tuning.slab_bytes;
+            let volume = (settings, source, slab_bytes);
+            s.update(gpu, volume, &table_entries, &mut params, rebuild)?;
         }
         let empty_space = self.skipping.as_ref().map(|s| &s.empty_space);
         let cull = self.tuning.cull;
-        self.rect = rendered_rect(&params, perspective(scene), cull, empty_space);
+        let perspective = settings.camera.projection == Projection::Perspective;
+        self.rect = rendered_rect(&params, perspective, cull, empty_space);
         self.table = table;
         (self.tile_rows, self.target_ms) = submission_plan(
             gpu,
             &params,
-            scene.sampling.oversample,
+            settings.sampling.oversample,
             self.tuning.submissions,
         );
         self.params = params;
@@ -659,4 +785,28 @@ impl PreparedScene {
 /// Renders one frame of a scene on the GPU.
 pub fn render(gpu: &Gpu, scene: &Scene) -> Result<GpuFrame> {
     PreparedScene::new(gpu, scene)?.frame(gpu)
+}
+
+/// Hands `each` the volume of `source` a slab of whole slices (about
+/// `slab_bytes`) at a time, in order along z.
+fn for_each_slab(
+    source: &dyn VolumeSource,
+    slab_bytes: u64,
+    mut each: impl FnMut(&Volume) -> Result<()>,
+) -> Result<()> {
+    let grid = source.grid();
+    let [nx, ny, nz] = grid.dims;
+    let slice_bytes = grid.bytes() / nz as u64;
+    // At least 2 slices (a volume's least), the last slab taking a lone last one.
+    let per = (slab_bytes / slice_bytes.max(1)).clamp(2, nz as u64) as u32;
+    let mut z = 0;
+    while z < nz {
+        let depth = match nz - z {
+            left if left < 2 * per => left,
+            _ => per,
+        };
+        each(&source.read_box([0, 0, z], [nx, ny, depth])?)?;
+        z += depth;
+    }
+    Ok(())
 }

@@ -557,59 +557,128 @@ pub(crate) fn upload_chunked(
             e.depth
         )));
     }
-    let plan = chunks(e, row_bytes, staging);
-    let largest = plan
-        .iter()
-        .map(|c| c.depth as u64 * c.rows as u64 * row_bytes)
-        .max()
-        .unwrap_or(0);
-    let name = format!("staging buffer for {what}");
-    let usage = vk::BufferUsageFlags::TRANSFER_SRC;
-    let mut buffer = Buffer::new(ctx, largest.max(1), usage, UPLOAD, &name)?;
-    for (k, chunk) in plan.iter().enumerate() {
-        let (first, last) = (k == 0, k + 1 == plan.len());
-        let start = (chunk.z as u64 * e.height as u64 + chunk.y as u64) * row_bytes;
-        let len = chunk.depth as u64 * chunk.rows as u64 * row_bytes;
-        buffer.write(&bytes[start as usize..(start + len) as usize])?;
-        let region = [vk::BufferImageCopy::default()
-            .image_subresource(LAYERS)
-            .image_offset(vk::Offset3D {
-                x: 0,
-                y: chunk.y as i32,
-                z: chunk.z as i32,
-            })
-            .image_extent(vk::Extent3D {
-                width: e.width,
-                height: chunk.rows,
-                depth: chunk.depth,
-            })];
-        commands.submit(|d, cb| {
-            use vk::{AccessFlags as A, ImageLayout as L, PipelineStageFlags as S};
-            let layout = L::TRANSFER_DST_OPTIMAL;
-            // The first chunk's barrier also moves the image into TRANSFER_DST;
-            // later chunks keep it there (the host waits between submissions).
-            let to_dst = image.barrier((A::empty(), A::TRANSFER_WRITE), (L::UNDEFINED, layout));
-            let transitions = if first { &[to_dst][..] } else { &[] };
-            barrier(
-                d,
-                cb,
-                (S::HOST, S::TRANSFER),
-                (A::HOST_WRITE, A::TRANSFER_READ),
-                transitions,
+    let mut upload = SliceUpload::new(ctx, image, row_bytes, what, staging)?;
+    upload.push(commands, bytes)
+}
+
+/// An image filled a run of whole z slices at a time, in order, through
+/// one staging buffer: `upload` for texels that arrive in pieces (a volume
+/// read a slab at a time). The first piece moves the image into
+/// TRANSFER_DST; the one that fills its last slice leaves it in GENERAL,
+/// visible to compute shaders.
+pub(crate) struct SliceUpload<'a> {
+    image: &'a Image,
+    buffer: Buffer,
+    row_bytes: u64,
+    staging: u64,
+    /// The first slice the next piece fills.
+    next_z: u32,
+    what: String,
+}
+
+impl<'a> SliceUpload<'a> {
+    /// An upload into `image`, whose rows are `row_bytes` long, through a
+    /// staging buffer of at most `staging` bytes (at least a row).
+    pub(crate) fn new(
+        ctx: &Arc<Context>,
+        image: &'a Image,
+        row_bytes: u64,
+        what: &str,
+        staging: u64,
+    ) -> Result<Self> {
+        let largest = chunks(image.extent, row_bytes, staging)
+            .iter()
+            .map(|c| c.depth as u64 * c.rows as u64 * row_bytes)
+            .max()
+            .unwrap_or(0);
+        let name = format!("staging buffer for {what}");
+        let usage = vk::BufferUsageFlags::TRANSFER_SRC;
+        let buffer = Buffer::new(ctx, largest.max(1), usage, UPLOAD, &name)?;
+        Ok(SliceUpload {
+            image,
+            buffer,
+            row_bytes,
+            staging,
+            next_z: 0,
+            what: what.to_string(),
+        })
+    }
+
+    /// Fills the next slices with `bytes`, whole slices of texels.
+    pub(crate) fn push(&mut self, commands: &mut Commands, bytes: &[u8]) -> Result<()> {
+        let e = self.image.extent;
+        let slice_bytes = self.row_bytes * e.height as u64;
+        let depth = bytes.len() as u64 / slice_bytes.max(1);
+        if depth * slice_bytes != bytes.len() as u64 || self.next_z as u64 + depth > e.depth as u64
+        {
+            return Err(Error::input(format!(
+                "{} bytes are not whole slices of the {}x{}x{} {} from slice {} on",
+                bytes.len(),
+                e.width,
+                e.height,
+                e.depth,
+                self.what,
+                self.next_z
+            )));
+        }
+        let piece = vk::Extent3D {
+            depth: depth as u32,
+            ..e
+        };
+        let plan = chunks(piece, self.row_bytes, self.staging);
+        let image = self.image;
+        for (k, chunk) in plan.iter().enumerate() {
+            let z = self.next_z + chunk.z;
+            let (first, last) = (
+                z == 0 && chunk.y == 0,
+                k + 1 == plan.len() && self.next_z + piece.depth == e.depth,
             );
-            unsafe { d.cmd_copy_buffer_to_image(cb, buffer.buffer, image.image, layout, &region) };
-            if last {
-                let to_general =
-                    image.barrier((A::TRANSFER_WRITE, A::SHADER_READ), (layout, L::GENERAL));
+            let start = (chunk.z as u64 * e.height as u64 + chunk.y as u64) * self.row_bytes;
+            let len = chunk.depth as u64 * chunk.rows as u64 * self.row_bytes;
+            self.buffer
+                .write(&bytes[start as usize..(start + len) as usize])?;
+            let region = [vk::BufferImageCopy::default()
+                .image_subresource(LAYERS)
+                .image_offset(vk::Offset3D {
+                    x: 0,
+                    y: chunk.y as i32,
+                    z: z as i32,
+                })
+                .image_extent(vk::Extent3D {
+                    width: e.width,
+                    height: chunk.rows,
+                    depth: chunk.depth,
+                })];
+            let buffer = self.buffer.buffer;
+            commands.submit(|d, cb| {
+                use vk::{AccessFlags as A, ImageLayout as L, PipelineStageFlags as S};
+                let layout = L::TRANSFER_DST_OPTIMAL;
+                // The first chunk's barrier also moves the image into TRANSFER_DST;
+                // later chunks keep it there (the host waits between submissions).
+                let to_dst = image.barrier((A::empty(), A::TRANSFER_WRITE), (L::UNDEFINED, layout));
+                let transitions = if first { &[to_dst][..] } else { &[] };
                 barrier(
                     d,
                     cb,
-                    (S::TRANSFER, S::COMPUTE_SHADER),
-                    (A::TRANSFER_WRITE, A::SHADER_READ),
-                    &[to_general],
+                    (S::HOST, S::TRANSFER),
+                    (A::HOST_WRITE, A::TRANSFER_READ),
+                    transitions,
                 );
-            }
-        })?;
+                unsafe { d.cmd_copy_buffer_to_image(cb, buffer, image.image, layout, &region) };
+                if last {
+                    let to_general =
+                        image.barrier((A::TRANSFER_WRITE, A::SHADER_READ), (layout, L::GENERAL));
+                    barrier(
+                        d,
+                        cb,
+                        (S::TRANSFER, S::COMPUTE_SHADER),
+                        (A::TRANSFER_WRITE, A::SHADER_READ),
+                        &[to_general],
+                    );
+                }
+            })?;
+        }
+        self.next_z += piece.depth;
+        Ok(())
     }
-    Ok(())
 }

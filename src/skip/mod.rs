@@ -94,8 +94,9 @@ impl Skipping {
     }
 
     /// `of` and `build` in one pass over a volume that `source` reads a slab
-    /// of voxel slices at a time (`slabs`), so that the volume is never all
-    /// in host memory. `each` is handed every slab's voxels and the slices
+    /// of voxel slices at a time, each of about `slab_bytes`
+    /// (`STREAM_SLAB_BYTES` unless measuring), so that the volume is never
+    /// all in host memory. `each` is handed every slab's voxels and the slices
     /// of them that it owns: each voxel slice is owned by one slab, in
     /// order (the upload takes those).
     pub fn streamed(
@@ -104,20 +105,8 @@ impl Skipping {
         brick_size: u32,
         table: &[[f32; 4]],
         params: &mut RaycastParams,
-        each: impl FnMut(&Volume, std::ops::Range<usize>) -> Result<()>,
-    ) -> Result<(Self, SkipMaps)> {
-        Self::streamed_in(source, reach, brick_size, table, params, SLAB_BYTES, each)
-    }
-
-    /// `streamed` in slabs of about `slab_bytes`.
-    fn streamed_in(
-        source: &dyn VolumeSource,
-        reach: Reach,
-        brick_size: u32,
-        table: &[[f32; 4]],
-        params: &mut RaycastParams,
         slab_bytes: u64,
-        mut each: impl FnMut(&Volume, std::ops::Range<usize>) -> Result<()>,
+        mut each: impl FnMut(&Volume, std::ops::Range<usize>) -> Result<()> + Send,
     ) -> Result<(Self, SkipMaps)> {
         let dims = source.grid().dims;
         let margin = reach.cells();
@@ -125,15 +114,19 @@ impl Skipping {
         let mut slice_ranges = Vec::with_capacity(dims[2] as usize);
         let mut clear_cells = ClearCells::unfilled(dims);
         slabs(source, brick_size, margin, slab_bytes, |slab| {
-            let voxels = slab.volume.voxels();
-            let bricks = slab.cells.start / brick_size as usize
-                ..slab.cells.end.div_ceil(brick_size as usize);
-            ranges.fill(voxels, dims, slab.first, bricks, margin);
-            let held = slab.held();
-            clear_cells.fill(&held, slab.cells.clone(), table, params, reach);
             let owned = slab.owned.start - slab.first..slab.owned.end - slab.first;
-            slice_ranges.extend_from_slice(&slab.slice_ranges[owned.clone()]);
-            each(&slab.volume, owned)
+            // The slab's structures beside its upload.
+            let build = || {
+                let voxels = slab.volume.voxels();
+                let bricks = slab.cells.start / brick_size as usize
+                    ..slab.cells.end.div_ceil(brick_size as usize);
+                ranges.fill(voxels, dims, slab.first, bricks, margin);
+                let held = slab.held();
+                clear_cells.fill(&held, slab.cells.clone(), table, params, reach);
+                slice_ranges.extend_from_slice(&slab.slice_ranges[owned.clone()]);
+            };
+            let ((), uploaded) = rayon::join(build, || each(&slab.volume, owned.clone()));
+            uploaded
         })?;
         let skipping = Skipping {
             ranges,
@@ -151,18 +144,8 @@ impl Skipping {
 
     /// `build` for the volume `source` reads (the one `new`, `of` or
     /// `streamed` saw): from the volume itself where it is in memory, else
-    /// in one more pass a slab at a time.
+    /// in one more pass a slab (of about `slab_bytes`) at a time.
     pub fn build_from(
-        &self,
-        source: &dyn VolumeSource,
-        table: &[[f32; 4]],
-        params: &mut RaycastParams,
-    ) -> Result<SkipMaps> {
-        self.build_in(source, table, params, SLAB_BYTES)
-    }
-
-    /// `build_from` in slabs of about `slab_bytes`.
-    fn build_in(
         &self,
         source: &dyn VolumeSource,
         table: &[[f32; 4]],
@@ -214,8 +197,9 @@ impl Skipping {
 
 /// Voxel bytes a slab of a streamed pass owns, about: large enough that a
 /// read of the source is long next to its overhead, small next to volumes
-/// that need streaming.
-const SLAB_BYTES: u64 = 32 << 20;
+/// that need streaming. 16 MiB prepared a 512^3 float volume in about the
+/// time 32 MiB and 8 MiB took, with a smaller peak.
+pub const STREAM_SLAB_BYTES: u64 = 16 << 20;
 
 /// A slab of voxel slices of a streamed pass (`slabs`).
 struct Slab {
@@ -265,7 +249,7 @@ fn slabs(
     let per = ((slab_bytes / slice_bytes.max(1)) as usize)
         .max(1)
         .next_multiple_of(align);
-    for start in (0..cell_slices).step_by(per) {
+    let read = |start: usize| -> Result<Slab> {
         let cells = start..(start + per).min(cell_slices);
         let first = start.saturating_sub(margin);
         let end = (cells.end + margin).min(cell_slices) + 1;
@@ -278,15 +262,40 @@ fn slabs(
             .into_par_iter()
             .map(|z| volume.voxels().normalised_range(z * slice..(z + 1) * slice))
             .collect();
-        each(&Slab {
+        Ok(Slab {
             volume,
             first,
             owned,
             cells,
             slice_ranges,
-        })?;
-    }
-    Ok(())
+        })
+    };
+    // The next slab read while `each` takes this one (two slabs in memory).
+    std::thread::scope(|threads| {
+        let (ready, slabs) = std::sync::mpsc::sync_channel(0);
+        let reader = threads.spawn(move || {
+            for start in (0..cell_slices).step_by(per) {
+                let slab = read(start);
+                let failed = slab.is_err();
+                if ready.send(slab).is_err() || failed {
+                    break;
+                }
+            }
+        });
+        let mut outcome = Ok(());
+        for slab in slabs.iter() {
+            outcome = slab.and_then(|slab| each(&slab));
+            if outcome.is_err() {
+                break;
+            }
+        }
+        // Dropping the receiver ends the reader's next send.
+        drop(slabs);
+        reader
+            .join()
+            .unwrap_or_else(|panic| std::panic::resume_unwind(panic));
+        outcome
+    })
 }
 
 #[cfg(test)]
@@ -339,7 +348,7 @@ mod tests {
             // Each slab's owned slices are the volume's next ones.
             let (mut slabs, mut next) = (0, 0);
             let slice = (side * side) as usize;
-            let (streamed, maps) = Skipping::streamed_in(
+            let (streamed, maps) = Skipping::streamed(
                 &source,
                 reach,
                 brick_size,
@@ -370,7 +379,7 @@ mod tests {
             );
             assert_eq!(params.brick_dims, expected_params.brick_dims, "{case}");
             let rebuilt = streamed
-                .build_in(&source, &table, &mut params, slab_bytes)
+                .build_from(&source, &table, &mut params, slab_bytes)
                 .unwrap();
             assert_eq!(rebuilt.clear_cells, expected.clear_cells, "{case}");
             assert!(

@@ -79,7 +79,7 @@ impl VolumeSource for MarschnerLobb {
                 self.n
             )));
         }
-        let count = super::checked_voxel_count(size)? as usize;
+        super::checked_voxel_count(size)?;
         // The signal is a term of z plus a term of (x, y): each made once,
         // with the same operations as `marschner_lobb_value` (the same bits).
         let radial: Vec<f64> = (0..sy)
@@ -89,44 +89,38 @@ impl VolumeSource for MarschnerLobb {
         let axial: Vec<f64> = (0..sz)
             .map(|k| axial_term(self.coordinate(oz + k)))
             .collect();
-        let slice = |k: usize, i: usize| combine(axial[k], radial[i]) as f32;
-        let len = radial.len();
+        let (a, r) = (&axial[..], &radial[..]);
         let unit = |v: f32| v.clamp(0.0, 1.0);
         let voxels = match self.voxel_type {
-            VoxelType::F32 => Voxels::F32(slices(count, len, slice, |v| v).into()),
-            VoxelType::U8 => {
-                Voxels::U8(slices(count, len, slice, |v| (unit(v) * 255.0).round() as u8).into())
+            VoxelType::F32 => Voxels::F32(slices(a, r, |v| v).into()),
+            VoxelType::U8 => Voxels::U8(slices(a, r, |v| (unit(v) * 255.0).round() as u8).into()),
+            VoxelType::U16 => {
+                Voxels::U16(slices(a, r, |v| (unit(v) * 65535.0).round() as u16).into())
             }
-            VoxelType::U16 => Voxels::U16(
-                slices(count, len, slice, |v| (unit(v) * 65535.0).round() as u16).into(),
-            ),
-            VoxelType::I8 => {
-                Voxels::I8(slices(count, len, slice, |v| (unit(v) * 127.0).round() as i8).into())
+            VoxelType::I8 => Voxels::I8(slices(a, r, |v| (unit(v) * 127.0).round() as i8).into()),
+            VoxelType::I16 => {
+                Voxels::I16(slices(a, r, |v| (unit(v) * 32767.0).round() as i16).into())
             }
-            VoxelType::I16 => Voxels::I16(
-                slices(count, len, slice, |v| (unit(v) * 32767.0).round() as i16).into(),
-            ),
         };
         Volume::new(size, [1.0; 3], voxels)
     }
 }
 
-/// `count` voxels, a slice of them per task made by `value(k, i)` (the
-/// slice's index and the voxel's within it), each value converted as
+/// The voxels of `axial.len()` slices, one per task, each voxel the signal
+/// of its slice's axial term and its place's `radial` term, converted as
 /// `Volume::converted` does.
 fn slices<T: Send + Default + Clone>(
-    count: usize,
-    slice_len: usize,
-    value: impl Fn(usize, usize) -> f32 + Sync,
+    axial: &[f64],
+    radial: &[f64],
     convert: impl Fn(f32) -> T + Sync,
 ) -> Vec<T> {
-    let mut voxels = vec![T::default(); count];
+    let mut voxels = vec![T::default(); axial.len() * radial.len()];
     voxels
-        .par_chunks_mut(slice_len.max(1))
-        .enumerate()
-        .for_each(|(k, out)| {
-            for (i, v) in out.iter_mut().enumerate() {
-                *v = convert(value(k, i));
+        .par_chunks_mut(radial.len().max(1))
+        .zip(axial)
+        .for_each(|(out, &a)| {
+            for (v, &r) in out.iter_mut().zip(radial) {
+                *v = convert(combine(a, r) as f32);
             }
         });
     voxels

@@ -29,4 +29,5 @@ mod python;
 #[cfg(feature = "mpi")]
 mod ranks;
 mod speed;
+mod streaming;
 mod variants;
