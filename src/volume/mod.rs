@@ -305,17 +305,33 @@ impl Voxels {
 
     /// The smallest and largest raw value.
     pub fn range(&self) -> (f64, f64) {
-        fn fold(it: impl Iterator<Item = f64>) -> (f64, f64) {
-            it.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), x| {
-                (lo.min(x), hi.max(x))
-            })
+        use rayon::prelude::*;
+        // Integers by comparisons that vectorise, in chunks on every core
+        // (every value is exact in f32); floats by f64::min and max, which
+        // pass over NaN (refused later, with its place).
+        const CHUNK: usize = 1 << 16;
+        fn integers<T: Copy + PartialOrd + Sync + Into<f32>>(v: &[T]) -> (f64, f64) {
+            v.par_chunks(CHUNK)
+                .map(|c| ranges::value_range(c, |x| x.into()))
+                .map(|[lo, hi]| (lo as f64, hi as f64))
+                .reduce(|| (f64::INFINITY, f64::NEG_INFINITY), union)
+        }
+        fn union(a: (f64, f64), b: (f64, f64)) -> (f64, f64) {
+            (a.0.min(b.0), a.1.max(b.1))
         }
         match self {
-            Voxels::U8(v) => fold(v.iter().map(|&x| x as f64)),
-            Voxels::U16(v) => fold(v.iter().map(|&x| x as f64)),
-            Voxels::I8(v) => fold(v.iter().map(|&x| x as f64)),
-            Voxels::I16(v) => fold(v.iter().map(|&x| x as f64)),
-            Voxels::F32(v) => fold(v.iter().map(|&x| x as f64)),
+            Voxels::U8(v) => integers(v),
+            Voxels::U16(v) => integers(v),
+            Voxels::I8(v) => integers(v),
+            Voxels::I16(v) => integers(v),
+            Voxels::F32(v) => v
+                .par_chunks(CHUNK)
+                .map(|c| {
+                    c.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |r, &x| {
+                        union(r, (x as f64, x as f64))
+                    })
+                })
+                .reduce(|| (f64::INFINITY, f64::NEG_INFINITY), union),
         }
     }
 }

@@ -11,7 +11,6 @@ use std::fs::File;
 use std::os::unix::fs::FileExt;
 use std::path::{Path, PathBuf};
 
-use super::raw::decode;
 use super::{checked_voxel_count, nrrd, Grid, RawLayout, Volume, VolumeSource, Voxels};
 use crate::{Error, Result};
 
@@ -149,24 +148,66 @@ impl VolumeFile {
         Ok(range)
     }
 
-    /// The voxels `origin .. origin + size`, x fastest, a row per read.
+    /// The voxels `origin .. origin + size`, x fastest, read straight into
+    /// their own memory (byte-swapped there where the file's order is not
+    /// the host's).
     fn read_voxels(&self, origin: [u32; 3], size: [u32; 3]) -> Result<Voxels> {
+        use super::VoxelType as T;
+        Ok(match self.grid.voxel_type {
+            T::U8 => Voxels::U8(self.read_typed(origin, size, |x: u8| x)?.into()),
+            T::I8 => Voxels::I8(self.read_typed(origin, size, |x: i8| x)?.into()),
+            T::U16 => Voxels::U16(self.read_typed(origin, size, u16::swap_bytes)?.into()),
+            T::I16 => Voxels::I16(self.read_typed(origin, size, i16::swap_bytes)?.into()),
+            T::F32 => Voxels::F32(
+                self.read_typed(origin, size, |x: f32| {
+                    f32::from_bits(x.to_bits().swap_bytes())
+                })?
+                .into(),
+            ),
+        })
+    }
+
+    /// `read_voxels` of voxels of type `V`, `swap` reversing one's bytes.
+    fn read_typed<V: bytemuck::Pod>(
+        &self,
+        origin: [u32; 3],
+        size: [u32; 3],
+        swap: impl Fn(V) -> V,
+    ) -> Result<Vec<V>> {
         let [nx, ny, _] = self.grid.dims.map(|d| d as u64);
-        let voxel = self.grid.voxel_type.size() as u64;
-        let row = size[0] as u64 * voxel;
-        let total = row * size[1] as u64 * size[2] as u64;
-        let mut bytes = Vec::new();
-        bytes
-            .try_reserve_exact(total as usize)
-            .map_err(|_| Error::OutOfMemory(format!("{}: a brick of {total} bytes", self.label)))?;
-        bytes.resize(total as usize, 0);
-        for (i, out) in bytes.chunks_exact_mut(row as usize).enumerate() {
-            let (y, z) = (i as u64 % size[1] as u64, i as u64 / size[1] as u64);
+        let voxel = std::mem::size_of::<V>() as u64;
+        let count = size.iter().map(|&s| s as u64).product::<u64>();
+        let mut voxels: Vec<V> = Vec::new();
+        voxels.try_reserve_exact(count as usize).map_err(|_| {
+            Error::OutOfMemory(format!(
+                "{}: a brick of {} bytes",
+                self.label,
+                count * voxel
+            ))
+        })?;
+        voxels.resize(count as usize, V::zeroed());
+        // Rows the box spans whole lie one after another in the file: whole
+        // slices as one read, else whole rows as one read per slice.
+        let row = size[0] as u64;
+        let (run, runs_per_slice) = match (row == nx, size[1] as u64 == ny) {
+            (true, true) => (count, 1),
+            (true, false) => (row * size[1] as u64, 1),
+            (false, _) => (row, size[1] as u64),
+        };
+        let bytes: &mut [u8] = bytemuck::cast_slice_mut(&mut voxels);
+        for (i, out) in bytes
+            .chunks_exact_mut((run * voxel).max(1) as usize)
+            .enumerate()
+        {
+            let (y, z) = (i as u64 % runs_per_slice, i as u64 / runs_per_slice);
             let first =
                 ((origin[2] as u64 + z) * ny + origin[1] as u64 + y) * nx + origin[0] as u64;
             self.read_at(out, first * voxel)?;
         }
-        Ok(decode(&bytes, self.grid.voxel_type, self.big_endian))
+        if self.big_endian != cfg!(target_endian = "big") && voxel > 1 {
+            voxels.iter_mut().for_each(|v| *v = swap(*v));
+        }
+        Ok(voxels)
     }
 
     /// Reads `len` bytes at `offset` of the voxels, or says where the file ended.
@@ -280,4 +321,62 @@ fn decompressed(located: &nrrd::Located, grid: &Grid) -> Result<PathBuf> {
         let _ = std::fs::remove_file(&partial);
     }
     result.map(|()| cached)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::volume::{read_volume, VoxelType};
+
+    /// A box read from the file, in either byte order and any shape (whole
+    /// slices, whole rows, parts of rows), holds the voxels of the volume
+    /// read whole.
+    #[test]
+    fn a_box_of_the_file_is_the_crop_of_the_volume_read_whole() {
+        let dir = std::env::temp_dir().join(format!("voxcast-stream-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let volume = crate::volume::marschner_lobb_as(7, VoxelType::U16).unwrap();
+        for (voxel_type, endian) in [
+            (VoxelType::U16, "little"),
+            (VoxelType::I16, "big"),
+            (VoxelType::F32, "big"),
+            (VoxelType::U8, "big"),
+        ] {
+            let typed = volume.converted(voxel_type);
+            let mut bytes = typed.voxels().as_le_bytes().into_owned();
+            if endian == "big" {
+                bytes
+                    .chunks_exact_mut(voxel_type.size())
+                    .for_each(|c| c.reverse());
+            }
+            let name = match voxel_type {
+                VoxelType::U8 => "uint8",
+                VoxelType::U16 => "uint16",
+                VoxelType::I8 => "int8",
+                VoxelType::I16 => "int16",
+                VoxelType::F32 => "float",
+            };
+            let header = format!(
+                "NRRD0004\ntype: {name}\ndimension: 3\nsizes: 7 7 7\nendian: {endian}\nencoding: raw\n\n"
+            );
+            let path = dir.join(format!("{name}-{endian}.nrrd"));
+            std::fs::write(&path, [header.as_bytes(), &bytes].concat()).unwrap();
+            let whole = read_volume(&path, None).unwrap();
+            assert_eq!(whole, typed, "{name} {endian}");
+            let file = VolumeFile::open(&path, None).unwrap();
+            for (origin, size) in [
+                ([0, 0, 0], [7, 7, 7]),
+                ([0, 0, 2], [7, 7, 3]),
+                ([0, 1, 2], [7, 5, 3]),
+                ([1, 1, 2], [4, 5, 3]),
+            ] {
+                assert_eq!(
+                    file.read_box(origin, size).unwrap(),
+                    whole.read_box(origin, size).unwrap(),
+                    "{name} {endian} {origin:?} {size:?}"
+                );
+            }
+        }
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 }
