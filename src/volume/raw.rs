@@ -69,49 +69,22 @@ pub fn read_raw(path: &Path, layout: &RawLayout) -> Result<Volume> {
         .map_err(|e| Error::input(format!("{shown}: {e}")))
 }
 
-/// Decodes packed voxels of one type and byte order.
+/// Decodes packed voxels of one type and byte order: one copy, the bytes
+/// swapped in place where the order is not the host's.
 pub(crate) fn decode(bytes: &[u8], voxel_type: VoxelType, big_endian: bool) -> Voxels {
+    fn copied<V: bytemuck::Pod>(bytes: &[u8], big_endian: bool, swap: fn(V) -> V) -> Vec<V> {
+        let mut voxels: Vec<V> = bytemuck::pod_collect_to_vec(bytes);
+        if big_endian != cfg!(target_endian = "big") {
+            voxels.iter_mut().for_each(|v| *v = swap(*v));
+        }
+        voxels
+    }
+    let float = |x: f32| f32::from_bits(x.to_bits().swap_bytes());
     match voxel_type {
         VoxelType::U8 => Voxels::U8(bytes.to_vec().into()),
-        VoxelType::U16 => Voxels::U16(
-            bytes
-                .chunks_exact(2)
-                .map(|c| {
-                    let b = [c[0], c[1]];
-                    if big_endian {
-                        u16::from_be_bytes(b)
-                    } else {
-                        u16::from_le_bytes(b)
-                    }
-                })
-                .collect(),
-        ),
+        VoxelType::U16 => Voxels::U16(copied(bytes, big_endian, u16::swap_bytes).into()),
         VoxelType::I8 => Voxels::I8(bytes.iter().map(|&b| b as i8).collect()),
-        VoxelType::I16 => Voxels::I16(
-            bytes
-                .chunks_exact(2)
-                .map(|c| {
-                    let b = [c[0], c[1]];
-                    if big_endian {
-                        i16::from_be_bytes(b)
-                    } else {
-                        i16::from_le_bytes(b)
-                    }
-                })
-                .collect(),
-        ),
-        VoxelType::F32 => Voxels::F32(
-            bytes
-                .chunks_exact(4)
-                .map(|c| {
-                    let b = [c[0], c[1], c[2], c[3]];
-                    if big_endian {
-                        f32::from_be_bytes(b)
-                    } else {
-                        f32::from_le_bytes(b)
-                    }
-                })
-                .collect(),
-        ),
+        VoxelType::I16 => Voxels::I16(copied(bytes, big_endian, i16::swap_bytes).into()),
+        VoxelType::F32 => Voxels::F32(copied(bytes, big_endian, float).into()),
     }
 }
