@@ -141,6 +141,10 @@ pub fn run(args: CheckArgs) -> Result<ExitCode> {
         cases,
         &HARDWARE_FILTER,
     ));
+    // The volume streamed a slab at a time: the frames of the volume read whole.
+    eprintln!("voxcast check: streamed volumes");
+    let cases = matrix::streamed_cases(quick);
+    sections.push(gpu_check::streamed_scenes("streamed volumes", &gpu, cases));
     eprintln!("voxcast check: goldens");
     let (goldens_section, golden_results) = goldens::section(&gpu, quick);
     sections.push(goldens_section);

@@ -97,6 +97,32 @@ pub fn cases(quick: bool) -> Vec<(String, Scene)> {
     cases
 }
 
+/// The streamed cases (`gpu_check::streamed_scenes`): per voxel type
+/// (`--quick`: its two), a per-segment method in perspective, `table` and
+/// pre-integration orthographic, and adaptive levels.
+pub fn streamed_cases(quick: bool) -> Vec<(String, Scene)> {
+    let mut cases = Vec::new();
+    for &voxel_type in voxel_types(quick) {
+        for (projection, correction) in [
+            (Projection::Perspective, Correction::Polyfit),
+            (Projection::Orthographic, Correction::Table),
+            (Projection::Orthographic, Correction::Preintegrated),
+        ] {
+            let label = format!("{} {projection:?} x3 {correction}", voxel_type.name());
+            cases.push((label, scene(voxel_type, projection, 3, correction)));
+        }
+        let mut adaptive = scene(voxel_type, Projection::Perspective, 1, Correction::Pow);
+        (adaptive.sampling.oversample, adaptive.sampling.adaptive) =
+            Sampling::auto(ADAPTIVE_TARGET).expect("a target in (0, 1)");
+        let label = format!(
+            "{} Perspective auto:{ADAPTIVE_TARGET} pow",
+            voxel_type.name()
+        );
+        cases.push((label, adaptive));
+    }
+    cases
+}
+
 /// The target of the adaptive cases: on the matrix's scene it puts bricks at
 /// N = 2 and 4, a quarter at 2 (rings' sharp edges ask for more samples than
 /// most), so rays cross seams both ways.

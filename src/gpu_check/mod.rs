@@ -10,7 +10,7 @@ pub mod matrix;
 
 use std::time::Instant;
 
-use crate::compare::{FrameBound, FrameComparison};
+use crate::compare::{FrameBound, FrameComparison, ImageBound};
 use crate::gpu::Gpu;
 use crate::{cpu, Result, Scene};
 
@@ -119,6 +119,56 @@ pub fn compare_scenes(
     section
 }
 
+/// A streamed volume's frame against the frame of the volume read whole:
+/// no difference at all.
+pub const SAME_FRAME: FrameBound = FrameBound {
+    image: ImageBound {
+        max_abs: 0.0,
+        mean_abs: 0.0,
+    },
+    count_mismatch_share: 0.0,
+};
+
+/// Renders `scenes` (label, scene) with each volume streamed
+/// (`PreparedScene::streamed`, in slabs of the fewest slices, read a box at
+/// a time) and read whole, as a section under `SAME_FRAME`.
+pub fn streamed_scenes(
+    name: &str,
+    gpu: &Gpu,
+    scenes: impl IntoIterator<Item = (String, Scene)>,
+) -> Section {
+    use crate::gpu::raycast::{PreparedScene, Tuning};
+    let (mut section, started) = Section::start(name);
+    let thin = Tuning {
+        slab_bytes: 1,
+        ..Tuning::default()
+    };
+    for (label, scene) in scenes {
+        let source = crate::volume::ReadByBox(&scene.volume);
+        let compared = PreparedScene::streamed(gpu, &scene.settings(), &source, thin)
+            .and_then(|p| p.frame(gpu))
+            .and_then(|streamed| {
+                let whole = crate::gpu::raycast::render(gpu, &scene)?;
+                let (a, b) = (&streamed, &whole);
+                FrameComparison::new(&a.image, &a.sample_counts, &b.image, &b.sample_counts)
+            });
+        match compared {
+            Ok(compared) => section.record(&label, &compared, &SAME_FRAME),
+            Err(e) => {
+                section.cases += 1;
+                section.failures.push(format!("{label}: {e}"));
+            }
+        }
+        for error in gpu.take_validation_errors() {
+            section
+                .failures
+                .push(format!("{label}: validation: {error}"));
+        }
+    }
+    section.seconds = started.elapsed().as_secs_f64();
+    section
+}
+
 #[cfg(test)]
 mod tests {
     use super::{extremes, matrix};
@@ -136,6 +186,8 @@ mod tests {
         assert_eq!(matrix::adaptive_cases(true).len(), 28);
         assert_eq!(matrix::hardware_cases(false).len(), 10);
         assert_eq!(matrix::hardware_cases(true).len(), 4);
+        assert_eq!(matrix::streamed_cases(false).len(), 20);
+        assert_eq!(matrix::streamed_cases(true).len(), 8);
         // Early termination only where every sample is opaque.
         for (label, scene) in extremes::cases(false) {
             let terminates = scene.sampling.termination <= 1.0;

@@ -83,6 +83,21 @@ impl VolumeSource for Volume {
     }
 }
 
+/// A volume in memory read a box at a time, as a file is (never in place):
+/// what checks the streamed path (`PreparedScene::streamed`) against the
+/// volume read whole.
+pub struct ReadByBox<'a>(pub &'a Volume);
+
+impl VolumeSource for ReadByBox<'_> {
+    fn grid(&self) -> Grid {
+        self.0.grid()
+    }
+
+    fn read_box(&self, origin: [u32; 3], size: [u32; 3]) -> Result<Volume> {
+        self.0.read_box(origin, size)
+    }
+}
+
 impl Volume {
     /// Its shape.
     pub fn grid(&self) -> Grid {

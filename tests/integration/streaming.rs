@@ -7,25 +7,12 @@ use std::process::Command;
 use voxcast::camera::Projection;
 use voxcast::correction::Correction;
 use voxcast::gpu::raycast::{GpuFrame, PreparedScene, Rebuild, Tuning};
-use voxcast::scene::{Blend, Sampling};
+use voxcast::scene::Blend;
 use voxcast::transfer::TransferFunction;
-use voxcast::volume::{Grid, Volume, VolumeSource, VoxelType};
-use voxcast::{Result, Scene};
+use voxcast::volume::{ReadByBox, VoxelType};
+use voxcast::Scene;
 
 use crate::common;
-
-/// A volume read a box at a time, as a file is: never the whole in place.
-struct Boxes<'a>(&'a Volume);
-
-impl VolumeSource for Boxes<'_> {
-    fn grid(&self) -> Grid {
-        self.0.grid()
-    }
-
-    fn read_box(&self, origin: [u32; 3], size: [u32; 3]) -> Result<Volume> {
-        self.0.read_box(origin, size)
-    }
-}
 
 /// The fewest slices a slab may hold: every slab of the 32^3 test volume
 /// is one of the alignment's least (16 cell slices with skipping, 2 voxel
@@ -35,14 +22,6 @@ fn thin_slabs() -> Tuning {
         slab_bytes: 1,
         ..Tuning::default()
     }
-}
-
-fn streamed(gpu: &voxcast::gpu::Gpu, scene: &Scene) -> GpuFrame {
-    let source = Boxes(&scene.volume);
-    PreparedScene::streamed(gpu, &scene.settings(), &source, thin_slabs())
-        .unwrap()
-        .frame(gpu)
-        .unwrap()
 }
 
 fn loaded(gpu: &voxcast::gpu::Gpu, scene: &Scene) -> GpuFrame {
@@ -55,48 +34,28 @@ fn assert_same_frame(a: &GpuFrame, b: &GpuFrame, label: &str) {
     assert_eq!(a.rect, b.rect, "{label}");
 }
 
+/// The check's streamed cases (`voxcast check`), and scenes without
+/// skipping (the upload alone streams) and a projection (no skipping
+/// either): the same frames as the volume read whole.
 #[test]
 fn a_streamed_volume_renders_the_volume_in_memory() {
     let gpu = common::gpu();
-    let mut cases = Vec::new();
-    for voxel_type in [VoxelType::U8, VoxelType::I16, VoxelType::F32] {
-        for (projection, correction) in [
-            (Projection::Perspective, Correction::Polyfit),
-            (Projection::Orthographic, Correction::Table),
-            (Projection::Orthographic, Correction::Preintegrated),
-        ] {
-            cases.push(common::scene(voxel_type, projection, 3, correction));
-        }
-    }
-    // Without skipping (the upload alone streams), a projection (no
-    // skipping either) and adaptive levels (the grid holds them).
+    let mut cases = voxcast::gpu_check::matrix::streamed_cases(false);
     let base = common::scene(VoxelType::U16, Projection::Perspective, 2, Correction::Pow);
     let mut unskipped = base.clone();
     unskipped.sampling.skip_empty = false;
     let mut projection = base.clone();
     projection.sampling.blend = Blend::Maximum;
     projection.sampling.correction = Correction::None;
-    let mut adaptive = base.clone();
-    let target = voxcast::gpu_check::matrix::ADAPTIVE_TARGET;
-    (adaptive.sampling.oversample, adaptive.sampling.adaptive) = Sampling::auto(target).unwrap();
-    cases.extend([unskipped, projection, adaptive]);
-    for scene in &cases {
-        let label = format!(
-            "{} {:?} {:?} skip {} {:?} {:?}",
-            scene.volume.voxel_type().name(),
-            scene.camera.projection,
-            scene.sampling.correction,
-            scene.sampling.skip_empty,
-            scene.sampling.blend,
-            scene.sampling.adaptive,
-        );
-        let (a, b) = (streamed(&gpu, scene), loaded(&gpu, scene));
-        assert!(
-            a.sample_counts.iter().any(|&n| n > 0),
-            "{label}: no samples"
-        );
-        assert_same_frame(&a, &b, &label);
-    }
+    cases.extend([
+        ("unskipped".into(), unskipped),
+        ("maximum".into(), projection),
+    ]);
+    let count = cases.len();
+    let section = voxcast::gpu_check::streamed_scenes("streamed", &gpu, cases);
+    assert!(section.passed(), "{:#?}", section.failures);
+    assert_eq!(section.cases, count);
+    assert!(section.pixels > 0);
     common::assert_no_validation_errors(&gpu);
 }
 
@@ -109,7 +68,7 @@ fn a_streamed_scene_takes_a_new_transfer_function() {
         4,
         Correction::Polyfit,
     );
-    let source = Boxes(&scene.volume);
+    let source = ReadByBox(&scene.volume);
     let mut other = scene.clone();
     other.transfer = TransferFunction::preset("ramp", scene.transfer.window).unwrap();
     let mut prepared =
