@@ -100,23 +100,9 @@ pub fn compare_scenes(
     scenes: impl IntoIterator<Item = (String, Scene)>,
     bound: &FrameBound,
 ) -> Section {
-    let (mut section, started) = Section::start(name);
-    for (label, scene) in scenes {
-        match gpu_against_cpu(gpu, &scene) {
-            Ok(compared) => section.record(&label, &compared, bound),
-            Err(e) => {
-                section.cases += 1;
-                section.failures.push(format!("{label}: {e}"));
-            }
-        }
-        for error in gpu.take_validation_errors() {
-            section
-                .failures
-                .push(format!("{label}: validation: {error}"));
-        }
-    }
-    section.seconds = started.elapsed().as_secs_f64();
-    section
+    section_of(name, gpu, scenes, bound, |scene| {
+        gpu_against_cpu(gpu, scene)
+    })
 }
 
 /// A streamed volume's frame against the frame of the volume read whole:
@@ -138,22 +124,34 @@ pub fn streamed_scenes(
     scenes: impl IntoIterator<Item = (String, Scene)>,
 ) -> Section {
     use crate::gpu::raycast::{PreparedScene, Tuning};
-    let (mut section, started) = Section::start(name);
     let thin = Tuning {
         slab_bytes: 1,
         ..Tuning::default()
     };
-    for (label, scene) in scenes {
+    section_of(name, gpu, scenes, &SAME_FRAME, |scene| {
         let source = crate::volume::ReadByBox(&scene.volume);
-        let compared = PreparedScene::streamed(gpu, &scene.settings(), &source, thin)
-            .and_then(|p| p.frame(gpu))
-            .and_then(|streamed| {
-                let whole = crate::gpu::raycast::render(gpu, &scene)?;
-                let (a, b) = (&streamed, &whole);
-                FrameComparison::new(&a.image, &a.sample_counts, &b.image, &b.sample_counts)
-            });
-        match compared {
-            Ok(compared) => section.record(&label, &compared, &SAME_FRAME),
+        let streamed = PreparedScene::streamed(gpu, &scene.settings(), &source, thin)?;
+        let (a, b) = (
+            &streamed.frame(gpu)?,
+            &crate::gpu::raycast::render(gpu, scene)?,
+        );
+        FrameComparison::new(&a.image, &a.sample_counts, &b.image, &b.sample_counts)
+    })
+}
+
+/// A section of `scenes`, each case's frames compared by `compare` under
+/// `bound`: a render that fails, or a validation error, is a failed case.
+fn section_of(
+    name: &str,
+    gpu: &Gpu,
+    scenes: impl IntoIterator<Item = (String, Scene)>,
+    bound: &FrameBound,
+    compare: impl Fn(&Scene) -> Result<FrameComparison>,
+) -> Section {
+    let (mut section, started) = Section::start(name);
+    for (label, scene) in scenes {
+        match compare(&scene) {
+            Ok(compared) => section.record(&label, &compared, bound),
             Err(e) => {
                 section.cases += 1;
                 section.failures.push(format!("{label}: {e}"));
