@@ -354,9 +354,12 @@ pub struct PrepareTimes {
     /// The voxels as the bytes of their native type (little-endian; a view,
     /// no copy, on a little-endian host).
     pub convert_ms: f64,
-    /// The volume's and the table's uploads (the table built first).
+    /// The volume's and the table's uploads (the table built first); for a
+    /// streamed volume the one pass: the reads, the skipping structures
+    /// built beside the upload.
     pub upload_ms: f64,
-    /// The empty-space grid, the clear-cell bits and the culled rectangle.
+    /// The empty-space grid, the clear-cell bits and the culled rectangle
+    /// (for a streamed volume: their upload, after the pass).
     pub skipping_ms: f64,
     /// The module's SPIR-V (compiled by glslang, or read from the disk
     /// cache; on the pipeline's thread, while the others run).
@@ -365,6 +368,109 @@ pub struct PrepareTimes {
     pub shader_source: ModuleSource,
     /// The driver's pipeline creation, after the module (on the same thread).
     pub pipeline_ms: f64,
+}
+
+/// What preparing a scene needs to upload its volume and build its
+/// skipping structures (`PreparedScene::build`).
+struct VolumeJob<'a> {
+    gpu: &'a Gpu,
+    variant: RaycastVariant,
+    tuning: Tuning,
+    reach: Reach,
+    /// The transfer-function table the structures are built for.
+    table: &'a [[f32; 4]],
+    adaptive: Option<(Adaptive, &'a [[f32; 4]])>,
+}
+
+impl VolumeJob<'_> {
+    /// A volume in memory: the upload (memory copies and, on lavapipe, page
+    /// faults) on a thread of its own, while this one builds the skipping
+    /// structures.
+    fn whole(
+        &self,
+        volume: &Volume,
+        params: &mut RaycastParams,
+        times: &mut PrepareTimes,
+    ) -> Result<(VolumeImage, Option<DeviceSkipping>)> {
+        let (gpu, interpolation) = (self.gpu, self.variant.interpolation);
+        std::thread::scope(|threads| {
+            let uploading = threads.spawn(|| -> Result<(VolumeImage, [f64; 2])> {
+                let mut clock = std::time::Instant::now();
+                let bytes = volume.voxels().as_le_bytes();
+                let convert_ms = lap(&mut clock);
+                let (dims, voxel_type) = (volume.dims(), volume.voxel_type());
+                let volume_image = gpu.upload_volume_as(dims, voxel_type, &bytes, interpolation)?;
+                Ok((volume_image, [convert_ms, lap(&mut clock)]))
+            });
+            let mut clock = std::time::Instant::now();
+            let skipping = match self.variant.skip_empty {
+                true => Some(DeviceSkipping::new(
+                    gpu,
+                    volume,
+                    self.reach,
+                    self.table,
+                    self.adaptive,
+                    params,
+                    self.tuning.brick_size,
+                )?),
+                false => None,
+            };
+            times.skipping_ms = lap(&mut clock);
+            let (volume_image, [convert_ms, upload_ms]) = uploading
+                .join()
+                .unwrap_or_else(|panic| std::panic::resume_unwind(panic))?;
+            (times.convert_ms, times.upload_ms) = (convert_ms, upload_ms);
+            Ok((volume_image, skipping))
+        })
+    }
+
+    /// A volume that `source` reads: one pass, a slab at a time, each slab
+    /// read, its share of the skipping structures built and its slices
+    /// uploaded (`Skipping::streamed`).
+    fn streamed(
+        &self,
+        source: &dyn VolumeSource,
+        params: &mut RaycastParams,
+        times: &mut PrepareTimes,
+    ) -> Result<(VolumeImage, Option<DeviceSkipping>)> {
+        let mut clock = std::time::Instant::now();
+        let grid = source.grid();
+        let slice_bytes = grid.bytes() / grid.dims[2] as u64;
+        let interpolation = self.variant.interpolation;
+        let slabs = self.tuning.slab_bytes;
+        let (volume_image, built) = self.gpu.upload_volume_in_slabs(
+            grid.dims,
+            grid.voxel_type,
+            interpolation,
+            |upload| {
+                let mut push = |slab: &Volume, owned: std::ops::Range<usize>| {
+                    let bytes = slab.voxels().as_le_bytes();
+                    let [start, end] =
+                        [owned.start, owned.end].map(|z| (z as u64 * slice_bytes) as usize);
+                    upload.push(&bytes[start..end])
+                };
+                if !self.variant.skip_empty {
+                    for_each_slab(source, slabs, |slab| push(slab, 0..slab.dims()[2] as usize))?;
+                    return Ok(None);
+                }
+                let brick_size = self.tuning.brick_size;
+                let table = self.table;
+                Skipping::streamed(source, self.reach, brick_size, table, params, slabs, push)
+                    .map(Some)
+            },
+        )?;
+        times.upload_ms = lap(&mut clock);
+        let skipping = match built {
+            Some((skipping, maps)) => {
+                let (table, adaptive) = (self.table, self.adaptive);
+                let s = DeviceSkipping::upload(self.gpu, skipping, maps, table, adaptive, params)?;
+                Some(s)
+            }
+            None => None,
+        };
+        times.skipping_ms = lap(&mut clock);
+        Ok((volume_image, skipping))
+    }
 }
 
 /// Milliseconds since `start`, and restarts it.
@@ -470,7 +576,8 @@ impl PreparedScene {
         let reach = Reach::of(&scene.sampling);
         // The module and the pipeline (glslang's first compilation in a
         // process: 0.3 s, unless the module is on disk) on a thread of their
-        // own, while this one builds the skipping structures.
+        // own, while this one uploads the volume and builds the skipping
+        // structures.
         let (pipeline, volume_image, table, skipping, rect) = std::thread::scope(|threads| {
             let compiling = threads.spawn(|| -> Result<(Pipeline, [f64; 2], ModuleSource)> {
                 let mut clock = std::time::Instant::now();
@@ -481,96 +588,17 @@ impl PreparedScene {
                     gpu.raycast_pipeline(&spirv, &spec, tuning.workgroup, interpolation)?;
                 Ok((pipeline, [shader_ms, lap(&mut clock)], source))
             });
+            let job = VolumeJob {
+                gpu,
+                variant,
+                tuning,
+                reach,
+                table: &table_entries,
+                adaptive,
+            };
             let (volume_image, skipping) = match volume.as_volume() {
-                Some(volume) => {
-                    // The upload (memory copies and, on lavapipe, page
-                    // faults) on another, while this one builds the skipping
-                    // structures.
-                    let uploading = threads.spawn(|| -> Result<(VolumeImage, [f64; 2])> {
-                        let mut clock = std::time::Instant::now();
-                        let bytes = volume.voxels().as_le_bytes();
-                        let convert_ms = lap(&mut clock);
-                        let (dims, voxel_type) = (volume.dims(), volume.voxel_type());
-                        let volume_image =
-                            gpu.upload_volume_as(dims, voxel_type, &bytes, variant.interpolation)?;
-                        Ok((volume_image, [convert_ms, lap(&mut clock)]))
-                    });
-                    let mut clock = std::time::Instant::now();
-                    let skipping = match variant.skip_empty {
-                        true => {
-                            let s = DeviceSkipping::new(
-                                gpu,
-                                volume,
-                                reach,
-                                &table_entries,
-                                adaptive,
-                                &mut params,
-                                tuning.brick_size,
-                            )?;
-                            Some(s)
-                        }
-                        false => None,
-                    };
-                    times.skipping_ms = lap(&mut clock);
-                    let (volume_image, [convert_ms, upload_ms]) = uploading
-                        .join()
-                        .unwrap_or_else(|panic| std::panic::resume_unwind(panic))?;
-                    (times.convert_ms, times.upload_ms) = (convert_ms, upload_ms);
-                    (volume_image, skipping)
-                }
-                None => {
-                    // One pass, a slab at a time: each read, its structures
-                    // built and its slices uploaded.
-                    let mut clock = std::time::Instant::now();
-                    let (dims, voxel_type) = (grid.dims, grid.voxel_type);
-                    let interpolation = variant.interpolation;
-                    let slice_bytes = grid.bytes() / dims[2] as u64;
-                    let (volume_image, built) =
-                        gpu.upload_volume_in_slabs(dims, voxel_type, interpolation, |upload| {
-                            let mut push = |slab: &Volume, owned: std::ops::Range<usize>| {
-                                let bytes = slab.voxels().as_le_bytes();
-                                let [start, end] = [owned.start, owned.end]
-                                    .map(|z| (z as u64 * slice_bytes) as usize);
-                                upload.push(&bytes[start..end])
-                            };
-                            match variant.skip_empty {
-                                true => Skipping::streamed(
-                                    volume,
-                                    reach,
-                                    tuning.brick_size,
-                                    &table_entries,
-                                    &mut params,
-                                    tuning.slab_bytes,
-                                    push,
-                                )
-                                .map(Some),
-                                false => {
-                                    let slabs = tuning.slab_bytes;
-                                    for_each_slab(volume, slabs, |slab| {
-                                        push(slab, 0..slab.dims()[2] as usize)
-                                    })?;
-                                    Ok(None)
-                                }
-                            }
-                        })?;
-                    times.upload_ms = lap(&mut clock);
-                    let skipping = match built {
-                        Some((skipping, maps)) => {
-                            let s = DeviceSkipping::upload(
-                                gpu,
-                                skipping,
-                                maps,
-                                &table_entries,
-                                adaptive,
-                                &params,
-                            )?;
-                            Some(s)
-                        }
-                        None => None,
-                    };
-                    times.skipping_ms = lap(&mut clock);
-                    (volume_image, skipping)
-                }
+                Some(volume) => job.whole(volume, &mut params, &mut times)?,
+                None => job.streamed(volume, &mut params, &mut times)?,
             };
             let mut clock = std::time::Instant::now();
             let bound = scene.bound_table();
