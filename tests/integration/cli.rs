@@ -779,6 +779,7 @@ fn gpu_check_script_proves_the_device_or_refuses_a_cpu_one() {
             "adaptive sampling",
             "extremes",
             "hardware interpolation",
+            "streamed volumes",
             "goldens"
         ]
     );
