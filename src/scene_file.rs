@@ -41,8 +41,7 @@ use crate::scene::{
 };
 use crate::transfer::TransferFunction;
 use crate::volume::{
-    marschner_lobb_as, read_volume, Grid, MarschnerLobb, RawLayout, Volume, VolumeFile,
-    VolumeSource, VoxelType,
+    read_volume, Grid, MarschnerLobb, RawLayout, Volume, VolumeFile, VolumeSource, VoxelType,
 };
 use crate::{Error, Result};
 
@@ -554,14 +553,8 @@ impl SceneFile {
     fn volume(&self) -> Result<(Volume, [f64; 2])> {
         let v = &self.volume;
         let Some(path) = &v.path else {
-            if v.dims.is_some() || v.spacing.is_some() || v.big_endian.is_some() {
-                return Err(Error::input(
-                    "a raw volume's dims, spacing and byte order need a volume path too",
-                ));
-            }
             let (source, window) = self.built_in()?;
-            let volume = marschner_lobb_as(source.grid().dims[0], source.grid().voxel_type)?;
-            return Ok((volume, window));
+            return Ok((source.volume()?, window));
         };
         if v.marschner_lobb_size.is_some() {
             return Err(Error::input(

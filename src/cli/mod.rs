@@ -223,9 +223,9 @@ struct RenderArgs {
     probe: bool,
     /// GPU: stream the volume from its file (or the built-in signal) into
     /// the device a slab of slices at a time, the skipping structures built
-    /// along the way, so that host memory holds a slab (about 32 MiB), never
-    /// the whole volume (lavapipe's device memory is host memory: without
-    /// this the volume is there twice). The same image.
+    /// along the way, so that host memory holds two slabs (about 16 MiB
+    /// each), never the whole volume (lavapipe's device memory is host
+    /// memory: without this the volume is there twice). The same image.
     #[arg(long)]
     stream: bool,
 }

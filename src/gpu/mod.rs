@@ -202,8 +202,8 @@ impl Gpu {
             depth: z,
         };
         let filtered = interpolation == Interpolation::Hardware;
-        use vk::FormatFeatureFlags as F;
         if filtered {
+            use vk::FormatFeatureFlags as F;
             let what = "hardware interpolation of the volume";
             self.ctx.check_format(
                 format,
@@ -216,24 +216,18 @@ impl Gpu {
             false => vk::ImageUsageFlags::empty(),
         };
         let what = "volume";
-        self.ctx
-            .check_format(format, F::STORAGE_IMAGE | F::TRANSFER_DST, what)?;
-        let usage = sampled | vk::ImageUsageFlags::STORAGE | vk::ImageUsageFlags::TRANSFER_DST;
-        let ty = vk::ImageType::TYPE_3D;
-        let image = Image::new(&self.ctx, ty, format, extent, usage, what)?;
+        let image = self.upload_target(vk::ImageType::TYPE_3D, format, extent, what, sampled)?;
         let row_bytes = x as u64 * voxel_type.size() as u64;
         let staging = resources::STAGING_BYTES;
         let mut upload = VolumeUpload {
             gpu: self,
             slices: resources::SliceUpload::new(&self.ctx, &image, row_bytes, what, staging)?,
-            pushed: 0,
-            slice_bytes: row_bytes * y as u64,
         };
         let filled = fill(&mut upload)?;
-        if upload.pushed != z {
+        let uploaded = upload.slices.filled();
+        if uploaded != z {
             return Err(Error::input(format!(
-                "volume {x}x{y}x{z}: {} of its {z} slices were uploaded",
-                upload.pushed
+                "volume {x}x{y}x{z}: {uploaded} of its {z} slices were uploaded"
             )));
         }
         drop(upload);
@@ -439,12 +433,25 @@ impl Gpu {
         what: &str,
         usage: vk::ImageUsageFlags,
     ) -> Result<Image> {
+        let image = self.upload_target(ty, format, extent, what, usage)?;
+        resources::upload(&self.ctx, &mut self.state().commands, &image, bytes, what)?;
+        Ok(image)
+    }
+
+    /// A storage image that uploads fill (a transfer destination), with
+    /// `usage` beyond those; refused where the format cannot be both.
+    fn upload_target(
+        &self,
+        ty: vk::ImageType,
+        format: vk::Format,
+        extent: vk::Extent3D,
+        what: &str,
+        usage: vk::ImageUsageFlags,
+    ) -> Result<Image> {
         let features = vk::FormatFeatureFlags::STORAGE_IMAGE | vk::FormatFeatureFlags::TRANSFER_DST;
         self.ctx.check_format(format, features, what)?;
         let usage = usage | vk::ImageUsageFlags::STORAGE | vk::ImageUsageFlags::TRANSFER_DST;
-        let image = Image::new(&self.ctx, ty, format, extent, usage, what)?;
-        resources::upload(&self.ctx, &mut self.state().commands, &image, bytes, what)?;
-        Ok(image)
+        Image::new(&self.ctx, ty, format, extent, usage, what)
     }
 
     /// Creates a compute pipeline. `spec` holds (constant_id, 32-bit value) pairs; the
@@ -596,16 +603,12 @@ impl Gpu {
 pub struct VolumeUpload<'a> {
     gpu: &'a Gpu,
     slices: resources::SliceUpload<'a>,
-    pushed: u32,
-    slice_bytes: u64,
 }
 
 impl VolumeUpload<'_> {
     /// Uploads the next whole z slices: `bytes` x fastest, tightly packed,
     /// little-endian (`Voxels::as_le_bytes`).
     pub fn push(&mut self, bytes: &[u8]) -> Result<()> {
-        self.slices.push(&mut self.gpu.state().commands, bytes)?;
-        self.pushed += (bytes.len() as u64 / self.slice_bytes.max(1)) as u32;
-        Ok(())
+        self.slices.push(&mut self.gpu.state().commands, bytes)
     }
 }

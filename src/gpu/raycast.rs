@@ -21,7 +21,7 @@ use crate::skip::screen_rect::rendered_rect;
 use crate::skip::{
     EmptySpace, PixelRect, Reach, SkipMaps, Skipping, BRICK_SIZE, STREAM_SLAB_BYTES,
 };
-use crate::volume::{Volume, VolumeSource, VoxelType};
+use crate::volume::{self, Slab, Volume, VolumeSource, VoxelType};
 use crate::{Error, Result};
 
 /// Workgroup shape (pixels), chosen by measurement on lavapipe (README,
@@ -443,14 +443,16 @@ impl VolumeJob<'_> {
             grid.voxel_type,
             interpolation,
             |upload| {
-                let mut push = |slab: &Volume, owned: std::ops::Range<usize>| {
-                    let bytes = slab.voxels().as_le_bytes();
+                // Each slab's own slices (a slab holds some of its neighbours' too).
+                let push = |slab: &Slab| {
+                    let bytes = slab.volume.voxels().as_le_bytes();
+                    let owned = slab.owned_here();
                     let [start, end] =
                         [owned.start, owned.end].map(|z| (z as u64 * slice_bytes) as usize);
                     upload.push(&bytes[start..end])
                 };
                 if !self.variant.skip_empty {
-                    for_each_slab(source, slabs, |slab| push(slab, 0..slab.dims()[2] as usize))?;
+                    volume::slabs(source, 1, 0, slabs, push)?;
                     return Ok(None);
                 }
                 let brick_size = self.tuning.brick_size;
@@ -813,28 +815,4 @@ impl PreparedScene {
 /// Renders one frame of a scene on the GPU.
 pub fn render(gpu: &Gpu, scene: &Scene) -> Result<GpuFrame> {
     PreparedScene::new(gpu, scene)?.frame(gpu)
-}
-
-/// Hands `each` the volume of `source` a slab of whole slices (about
-/// `slab_bytes`) at a time, in order along z.
-fn for_each_slab(
-    source: &dyn VolumeSource,
-    slab_bytes: u64,
-    mut each: impl FnMut(&Volume) -> Result<()>,
-) -> Result<()> {
-    let grid = source.grid();
-    let [nx, ny, nz] = grid.dims;
-    let slice_bytes = grid.bytes() / nz as u64;
-    // At least 2 slices (a volume's least), the last slab taking a lone last one.
-    let per = (slab_bytes / slice_bytes.max(1)).clamp(2, nz as u64) as u32;
-    let mut z = 0;
-    while z < nz {
-        let depth = match nz - z {
-            left if left < 2 * per => left,
-            _ => per,
-        };
-        each(&source.read_box([0, 0, z], [nx, ny, depth])?)?;
-        z += depth;
-    }
-    Ok(())
 }

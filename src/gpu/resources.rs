@@ -604,6 +604,11 @@ impl<'a> SliceUpload<'a> {
         })
     }
 
+    /// The slices filled so far (the first `filled` of the image).
+    pub(crate) fn filled(&self) -> u32 {
+        self.next_z
+    }
+
     /// Fills the next slices with `bytes`, whole slices of texels.
     pub(crate) fn push(&mut self, commands: &mut Commands, bytes: &[u8]) -> Result<()> {
         let e = self.image.extent;

@@ -24,7 +24,7 @@ pub use screen_rect::PixelRect;
 use crate::adaptive::{self, Adaptive};
 use crate::params::RaycastParams;
 use crate::scene::Scene;
-use crate::volume::{Volume, VolumeSource};
+use crate::volume::{slabs, Slab, Volume, VolumeSource};
 use crate::Result;
 
 /// How far a leap past an empty brick stays inside it, in voxels: a bound on
@@ -94,11 +94,11 @@ impl Skipping {
     }
 
     /// `of` and `build` in one pass over a volume that `source` reads a slab
-    /// of voxel slices at a time, each of about `slab_bytes`
-    /// (`STREAM_SLAB_BYTES` unless measuring), so that the volume is never
-    /// all in host memory. `each` is handed every slab's voxels and the slices
-    /// of them that it owns: each voxel slice is owned by one slab, in
-    /// order (the upload takes those).
+    /// of voxel slices at a time (`volume::slabs`), each of about
+    /// `slab_bytes` (`STREAM_SLAB_BYTES` unless measuring), so that the
+    /// volume is never all in host memory. `each` is handed every slab
+    /// beside its share of the structures (the upload takes the slices the
+    /// slab owns).
     pub fn streamed(
         source: &dyn VolumeSource,
         reach: Reach,
@@ -106,26 +106,27 @@ impl Skipping {
         table: &[[f32; 4]],
         params: &mut RaycastParams,
         slab_bytes: u64,
-        mut each: impl FnMut(&Volume, std::ops::Range<usize>) -> Result<()> + Send,
+        mut each: impl FnMut(&Slab) -> Result<()> + Send,
     ) -> Result<(Self, SkipMaps)> {
         let dims = source.grid().dims;
         let margin = reach.cells();
         let mut ranges = BrickRanges::unfilled(dims, brick_size)?;
         let mut slice_ranges = Vec::with_capacity(dims[2] as usize);
         let mut clear_cells = ClearCells::unfilled(dims);
-        slabs(source, brick_size, margin, slab_bytes, |slab| {
-            let owned = slab.owned.start - slab.first..slab.owned.end - slab.first;
-            // The slab's structures beside its upload.
+        // Slabs of whole bricks and whole tasks of the clear-cell pass.
+        let align = (brick_size as usize).max(clear_cells::SLAB_CELLS);
+        slabs(source, align, margin, slab_bytes, |slab| {
             let build = || {
                 let voxels = slab.volume.voxels();
                 let bricks = slab.cells.start / brick_size as usize
                     ..slab.cells.end.div_ceil(brick_size as usize);
                 ranges.fill(voxels, dims, slab.first, bricks, margin);
-                let held = slab.held();
+                let held_ranges = clear_cells::slice_ranges(&slab.volume);
+                let held = held_slices(slab, &held_ranges);
                 clear_cells.fill(&held, slab.cells.clone(), table, params, reach);
-                slice_ranges.extend_from_slice(&slab.slice_ranges[owned.clone()]);
+                slice_ranges.extend_from_slice(&held_ranges[slab.owned_here()]);
             };
-            let ((), uploaded) = rayon::join(build, || each(&slab.volume, owned.clone()));
+            let ((), uploaded) = rayon::join(build, || each(slab));
             uploaded
         })?;
         let skipping = Skipping {
@@ -133,12 +134,7 @@ impl Skipping {
             slice_ranges,
             reach,
         };
-        let empty_space = skipping.ranges.empty_space(table, params);
-        skipping.ranges.describe(params);
-        let maps = SkipMaps {
-            empty_space,
-            clear_cells,
-        };
+        let maps = skipping.maps(clear_cells, table, params);
         Ok((skipping, maps))
     }
 
@@ -155,19 +151,31 @@ impl Skipping {
         if let Some(volume) = source.as_volume() {
             return Ok(self.build(volume, table, params));
         }
-        let dims = source.grid().dims;
-        let mut clear_cells = ClearCells::unfilled(dims);
-        let brick_size = self.ranges.brick_size();
-        slabs(source, brick_size, self.reach.cells(), slab_bytes, |slab| {
-            clear_cells.fill(&slab.held(), slab.cells.clone(), table, params, self.reach);
+        let mut clear_cells = ClearCells::unfilled(source.grid().dims);
+        let align = (self.ranges.brick_size() as usize).max(clear_cells::SLAB_CELLS);
+        slabs(source, align, self.reach.cells(), slab_bytes, |slab| {
+            let held_ranges = clear_cells::slice_ranges(&slab.volume);
+            let held = held_slices(slab, &held_ranges);
+            clear_cells.fill(&held, slab.cells.clone(), table, params, self.reach);
             Ok(())
         })?;
+        Ok(self.maps(clear_cells, table, params))
+    }
+
+    /// The structures with `clear_cells`: the empty-space grid from the
+    /// brick ranges under `table`; writes the grid's shape into `params`.
+    fn maps(
+        &self,
+        clear_cells: ClearCells,
+        table: &[[f32; 4]],
+        params: &mut RaycastParams,
+    ) -> SkipMaps {
         let empty_space = self.ranges.empty_space(table, params);
         self.ranges.describe(params);
-        Ok(SkipMaps {
+        SkipMaps {
             empty_space,
             clear_cells,
-        })
+        }
     }
 
     /// Writes the brick grid's shape into `params` (as `build` does).
@@ -184,14 +192,9 @@ impl Skipping {
         table: &[[f32; 4]],
         params: &mut RaycastParams,
     ) -> SkipMaps {
-        let empty_space = self.ranges.empty_space(table, params);
         let slices = &self.slice_ranges;
         let clear_cells = ClearCells::with_slice_ranges(volume, slices, table, params, self.reach);
-        self.ranges.describe(params);
-        SkipMaps {
-            empty_space,
-            clear_cells,
-        }
+        self.maps(clear_cells, table, params)
     }
 }
 
@@ -201,101 +204,14 @@ impl Skipping {
 /// time 32 MiB and 8 MiB took, with a smaller peak.
 pub const STREAM_SLAB_BYTES: u64 = 16 << 20;
 
-/// A slab of voxel slices of a streamed pass (`slabs`).
-struct Slab {
-    /// The voxels held: the slices `first..` of the volume.
-    volume: Volume,
-    /// The volume's index of the first slice held.
-    first: usize,
-    /// The voxel slices the slab owns (the last slab also owns the last
-    /// slice, which starts no cell).
-    owned: std::ops::Range<usize>,
-    /// The cell slices the slab owns; it holds every voxel slice within the
-    /// pass's margin of them.
-    cells: std::ops::Range<usize>,
-    /// Per slice held, the (min, max) of its normalised values.
-    slice_ranges: Vec<[f32; 2]>,
-}
-
-impl Slab {
-    /// Its voxels as a pass over cells reads them.
-    fn held(&self) -> clear_cells::HeldSlices<'_> {
-        clear_cells::HeldSlices {
-            voxels: self.volume.voxels(),
-            first: self.first,
-            slice_ranges: &self.slice_ranges,
-        }
+/// A slab's voxels as a pass over cells reads them, with `slice_ranges`
+/// of the slices it holds.
+fn held_slices<'a>(slab: &'a Slab, slice_ranges: &'a [[f32; 2]]) -> clear_cells::HeldSlices<'a> {
+    clear_cells::HeldSlices {
+        voxels: slab.volume.voxels(),
+        first: slab.first,
+        slice_ranges,
     }
-}
-
-/// Reads the volume of `source` a slab at a time, in order along z, and
-/// hands each to `each`. Each slab owns about `slab_bytes` of voxels, in
-/// whole bricks of `brick_size` and whole tasks of the clear-cell pass (its
-/// cell slices start at multiples of both, powers of two), and holds the
-/// voxel slices within `margin` cells of them.
-fn slabs(
-    source: &dyn VolumeSource,
-    brick_size: u32,
-    margin: usize,
-    slab_bytes: u64,
-    mut each: impl FnMut(&Slab) -> Result<()>,
-) -> Result<()> {
-    use rayon::prelude::*;
-    let grid = source.grid();
-    let [nx, ny, nz] = grid.dims;
-    let cell_slices = nz as usize - 1;
-    let slice_bytes = grid.bytes() / nz as u64;
-    let align = (brick_size as usize).max(clear_cells::SLAB_CELLS);
-    let per = ((slab_bytes / slice_bytes.max(1)) as usize)
-        .max(1)
-        .next_multiple_of(align);
-    let read = |start: usize| -> Result<Slab> {
-        let cells = start..(start + per).min(cell_slices);
-        let first = start.saturating_sub(margin);
-        let end = (cells.end + margin).min(cell_slices) + 1;
-        let last_slab = cells.end == cell_slices;
-        let owned = start..if last_slab { nz as usize } else { cells.end };
-        let depth = (end - first) as u32;
-        let volume = source.read_box([0, 0, first as u32], [nx, ny, depth])?;
-        let slice = nx as usize * ny as usize;
-        let slice_ranges = (0..depth as usize)
-            .into_par_iter()
-            .map(|z| volume.voxels().normalised_range(z * slice..(z + 1) * slice))
-            .collect();
-        Ok(Slab {
-            volume,
-            first,
-            owned,
-            cells,
-            slice_ranges,
-        })
-    };
-    // The next slab read while `each` takes this one (two slabs in memory).
-    std::thread::scope(|threads| {
-        let (ready, slabs) = std::sync::mpsc::sync_channel(0);
-        let reader = threads.spawn(move || {
-            for start in (0..cell_slices).step_by(per) {
-                let slab = read(start);
-                let failed = slab.is_err();
-                if ready.send(slab).is_err() || failed {
-                    break;
-                }
-            }
-        });
-        let mut outcome = Ok(());
-        for slab in slabs.iter() {
-            outcome = slab.and_then(|slab| each(&slab));
-            if outcome.is_err() {
-                break;
-            }
-        }
-        // Dropping the receiver ends the reader's next send.
-        drop(slabs);
-        reader
-            .join()
-            .unwrap_or_else(|panic| std::panic::resume_unwind(panic));
-        outcome
-    })
 }
 
 #[cfg(test)]
@@ -303,18 +219,6 @@ mod tests {
     use super::*;
     use crate::transfer::TransferFunction;
     use crate::volume::{marschner_lobb_as, MarschnerLobb, VoxelType};
-
-    /// A volume that is not a `Volume` in memory: read a box at a time.
-    struct Boxes(MarschnerLobb);
-
-    impl VolumeSource for Boxes {
-        fn grid(&self) -> crate::volume::Grid {
-            self.0.grid()
-        }
-        fn read_box(&self, origin: [u32; 3], size: [u32; 3]) -> Result<Volume> {
-            self.0.read_box(origin, size)
-        }
-    }
 
     #[test]
     fn streamed_structures_equal_those_of_the_volume_in_memory() {
@@ -341,7 +245,8 @@ mod tests {
             let mut expected_params = RaycastParams::new(&scene).unwrap();
             let whole = Skipping::of(&volume, reach, brick_size).unwrap();
             let expected = whole.build(&volume, &table, &mut expected_params);
-            let source = Boxes(MarschnerLobb::new(side, voxel_type).unwrap());
+            // Not in memory: read a box at a time.
+            let source = MarschnerLobb::new(side, voxel_type).unwrap();
             // Two slices' bytes: slabs of the alignment's minimum.
             let slab_bytes = 2 * side as u64 * side as u64 * voxel_type.size() as u64;
             let mut params = RaycastParams::new(&scene).unwrap();
@@ -355,13 +260,14 @@ mod tests {
                 &table,
                 &mut params,
                 slab_bytes,
-                |slab, own| {
-                    let held = slab.voxels();
-                    for (k, z) in own.clone().enumerate() {
+                |slab| {
+                    let held = slab.volume.voxels();
+                    assert_eq!(slab.owned.start, next, "{voxel_type:?}");
+                    for (k, z) in slab.owned_here().enumerate() {
                         let (at, was) = ((next + k) * slice, z * slice);
                         assert_eq!(held.normalised(was), volume.voxels().normalised(at));
                     }
-                    (slabs, next) = (slabs + 1, next + own.len());
+                    (slabs, next) = (slabs + 1, slab.owned.end);
                     Ok(())
                 },
             )

@@ -50,7 +50,7 @@ mod synthetic;
 pub use data::VoxelData;
 pub use nrrd::{read_nrrd, read_nrrd_bytes};
 pub use raw::{read_raw, RawLayout};
-pub use source::{Grid, ReadByBox, VolumeSource};
+pub use source::{slabs, Grid, ReadByBox, Slab, VolumeSource};
 pub use stream::{cache_dir, VolumeFile};
 pub use synthetic::{marschner_lobb, marschner_lobb_as, marschner_lobb_value, MarschnerLobb};
 

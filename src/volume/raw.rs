@@ -72,19 +72,26 @@ pub fn read_raw(path: &Path, layout: &RawLayout) -> Result<Volume> {
 /// Decodes packed voxels of one type and byte order: one copy, the bytes
 /// swapped in place where the order is not the host's.
 pub(crate) fn decode(bytes: &[u8], voxel_type: VoxelType, big_endian: bool) -> Voxels {
-    fn copied<V: bytemuck::Pod>(bytes: &[u8], big_endian: bool, swap: fn(V) -> V) -> Vec<V> {
+    fn copied<V: bytemuck::Pod>(bytes: &[u8], big_endian: bool) -> Vec<V> {
         let mut voxels: Vec<V> = bytemuck::pod_collect_to_vec(bytes);
-        if big_endian != cfg!(target_endian = "big") {
-            voxels.iter_mut().for_each(|v| *v = swap(*v));
-        }
+        to_host_order(&mut voxels, big_endian);
         voxels
     }
-    let float = |x: f32| f32::from_bits(x.to_bits().swap_bytes());
     match voxel_type {
         VoxelType::U8 => Voxels::U8(bytes.to_vec().into()),
-        VoxelType::U16 => Voxels::U16(copied(bytes, big_endian, u16::swap_bytes).into()),
+        VoxelType::U16 => Voxels::U16(copied(bytes, big_endian).into()),
         VoxelType::I8 => Voxels::I8(bytes.iter().map(|&b| b as i8).collect()),
-        VoxelType::I16 => Voxels::I16(copied(bytes, big_endian, i16::swap_bytes).into()),
-        VoxelType::F32 => Voxels::F32(copied(bytes, big_endian, float).into()),
+        VoxelType::I16 => Voxels::I16(copied(bytes, big_endian).into()),
+        VoxelType::F32 => Voxels::F32(copied(bytes, big_endian).into()),
+    }
+}
+
+/// Reverses the bytes of each of `voxels`, read in the file's order
+/// (`big_endian`), where that is not the host's.
+pub(crate) fn to_host_order<V: bytemuck::Pod>(voxels: &mut [V], big_endian: bool) {
+    let size = std::mem::size_of::<V>();
+    if big_endian != cfg!(target_endian = "big") && size > 1 {
+        let bytes: &mut [u8] = bytemuck::cast_slice_mut(voxels);
+        bytes.chunks_exact_mut(size).for_each(<[u8]>::reverse);
     }
 }

@@ -98,6 +98,89 @@ impl VolumeSource for ReadByBox<'_> {
     }
 }
 
+/// A slab of a pass over a volume read a slab of slices at a time
+/// (`slabs`).
+pub struct Slab {
+    /// The voxels held: the slices `first..` of the volume.
+    pub volume: Volume,
+    /// The volume's index of the first slice held.
+    pub first: usize,
+    /// The voxel slices the slab owns: each slice is owned by one slab (the
+    /// last slab also owns the last slice, which starts no cell).
+    pub owned: std::ops::Range<usize>,
+    /// The cell slices the slab owns; it holds every voxel slice within the
+    /// pass's margin of them.
+    pub cells: std::ops::Range<usize>,
+}
+
+impl Slab {
+    /// The slices it owns, counted from the first it holds.
+    pub fn owned_here(&self) -> std::ops::Range<usize> {
+        self.owned.start - self.first..self.owned.end - self.first
+    }
+}
+
+/// Reads the volume of `source` a slab at a time, in order along z, and
+/// hands each to `each`; the next slab is read on another thread meanwhile
+/// (two slabs in memory). Each slab owns about `slab_bytes` of voxels in
+/// a multiple of `align` cell slices (its cell slices start at multiples of
+/// `align`), and holds the voxel slices within `margin` cells of them.
+pub fn slabs(
+    source: &dyn VolumeSource,
+    align: usize,
+    margin: usize,
+    slab_bytes: u64,
+    mut each: impl FnMut(&Slab) -> Result<()>,
+) -> Result<()> {
+    let grid = source.grid();
+    let [nx, ny, nz] = grid.dims;
+    let cell_slices = nz as usize - 1;
+    let slice_bytes = grid.bytes() / nz as u64;
+    let per = ((slab_bytes / slice_bytes.max(1)) as usize)
+        .max(1)
+        .next_multiple_of(align.max(1));
+    let read = |start: usize| -> Result<Slab> {
+        let cells = start..(start + per).min(cell_slices);
+        let first = start.saturating_sub(margin);
+        let end = (cells.end + margin).min(cell_slices) + 1;
+        let last_slab = cells.end == cell_slices;
+        let owned = start..if last_slab { nz as usize } else { cells.end };
+        let depth = (end - first) as u32;
+        let volume = source.read_box([0, 0, first as u32], [nx, ny, depth])?;
+        Ok(Slab {
+            volume,
+            first,
+            owned,
+            cells,
+        })
+    };
+    std::thread::scope(|threads| {
+        let (ready, slabs) = std::sync::mpsc::sync_channel(0);
+        let reader = threads.spawn(move || {
+            for start in (0..cell_slices).step_by(per) {
+                let slab = read(start);
+                let failed = slab.is_err();
+                if ready.send(slab).is_err() || failed {
+                    break;
+                }
+            }
+        });
+        let mut outcome = Ok(());
+        for slab in slabs.iter() {
+            outcome = slab.and_then(|slab| each(&slab));
+            if outcome.is_err() {
+                break;
+            }
+        }
+        // Dropping the receiver ends the reader's next send.
+        drop(slabs);
+        reader
+            .join()
+            .unwrap_or_else(|panic| std::panic::resume_unwind(panic));
+        outcome
+    })
+}
+
 impl Volume {
     /// Its shape.
     pub fn grid(&self) -> Grid {

@@ -11,6 +11,7 @@ use std::fs::File;
 use std::os::unix::fs::FileExt;
 use std::path::{Path, PathBuf};
 
+use super::raw::to_host_order;
 use super::{checked_voxel_count, nrrd, Grid, RawLayout, Volume, VolumeSource, Voxels};
 use crate::{Error, Result};
 
@@ -154,26 +155,16 @@ impl VolumeFile {
     fn read_voxels(&self, origin: [u32; 3], size: [u32; 3]) -> Result<Voxels> {
         use super::VoxelType as T;
         Ok(match self.grid.voxel_type {
-            T::U8 => Voxels::U8(self.read_typed(origin, size, |x: u8| x)?.into()),
-            T::I8 => Voxels::I8(self.read_typed(origin, size, |x: i8| x)?.into()),
-            T::U16 => Voxels::U16(self.read_typed(origin, size, u16::swap_bytes)?.into()),
-            T::I16 => Voxels::I16(self.read_typed(origin, size, i16::swap_bytes)?.into()),
-            T::F32 => Voxels::F32(
-                self.read_typed(origin, size, |x: f32| {
-                    f32::from_bits(x.to_bits().swap_bytes())
-                })?
-                .into(),
-            ),
+            T::U8 => Voxels::U8(self.read_typed(origin, size)?.into()),
+            T::I8 => Voxels::I8(self.read_typed(origin, size)?.into()),
+            T::U16 => Voxels::U16(self.read_typed(origin, size)?.into()),
+            T::I16 => Voxels::I16(self.read_typed(origin, size)?.into()),
+            T::F32 => Voxels::F32(self.read_typed(origin, size)?.into()),
         })
     }
 
-    /// `read_voxels` of voxels of type `V`, `swap` reversing one's bytes.
-    fn read_typed<V: bytemuck::Pod>(
-        &self,
-        origin: [u32; 3],
-        size: [u32; 3],
-        swap: impl Fn(V) -> V,
-    ) -> Result<Vec<V>> {
+    /// `read_voxels` of voxels of type `V`.
+    fn read_typed<V: bytemuck::Pod>(&self, origin: [u32; 3], size: [u32; 3]) -> Result<Vec<V>> {
         let [nx, ny, _] = self.grid.dims.map(|d| d as u64);
         let voxel = std::mem::size_of::<V>() as u64;
         let count = size.iter().map(|&s| s as u64).product::<u64>();
@@ -204,9 +195,7 @@ impl VolumeFile {
                 ((origin[2] as u64 + z) * ny + origin[1] as u64 + y) * nx + origin[0] as u64;
             self.read_at(out, first * voxel)?;
         }
-        if self.big_endian != cfg!(target_endian = "big") && voxel > 1 {
-            voxels.iter_mut().for_each(|v| *v = swap(*v));
-        }
+        to_host_order(&mut voxels, self.big_endian);
         Ok(voxels)
     }
 

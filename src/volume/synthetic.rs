@@ -20,18 +20,7 @@ pub fn marschner_lobb(n: u32) -> Result<Volume> {
 /// as `marschner_lobb(n).converted(voxel_type)`, without the float volume in
 /// between: a 1024^3 uint8 volume takes 1 GiB, not 5).
 pub fn marschner_lobb_as(n: u32, voxel_type: VoxelType) -> Result<Volume> {
-    let source = MarschnerLobb::new(n, voxel_type)?;
-    // Made in memory (a file's size bounds a read volume).
-    let bytes = source.grid().bytes();
-    if bytes > MAX_SYNTHETIC_BYTES {
-        return Err(Error::input(format!(
-            "a {n}^3 {} volume needs {} GiB; voxcast makes synthetic volumes up to {} GiB",
-            voxel_type.name(),
-            bytes >> 30,
-            MAX_SYNTHETIC_BYTES >> 30
-        )));
-    }
-    source.read_box([0; 3], [n; 3])
+    MarschnerLobb::new(n, voxel_type)?.volume()
 }
 
 /// The Marschner-Lobb volume as a `VolumeSource`: any box of it made on
@@ -53,6 +42,22 @@ impl MarschnerLobb {
             )));
         }
         Ok(MarschnerLobb { n, voxel_type })
+    }
+
+    /// The whole volume in memory (up to `MAX_SYNTHETIC_BYTES`; a file's
+    /// size bounds a read volume, nothing bounds this one).
+    pub fn volume(&self) -> Result<Volume> {
+        let bytes = self.grid().bytes();
+        if bytes > MAX_SYNTHETIC_BYTES {
+            return Err(Error::input(format!(
+                "a {}^3 {} volume needs {} GiB; voxcast makes synthetic volumes up to {} GiB",
+                self.n,
+                self.voxel_type.name(),
+                bytes >> 30,
+                MAX_SYNTHETIC_BYTES >> 30
+            )));
+        }
+        self.read_box([0; 3], [self.n; 3])
     }
 
     /// The coordinate in [-1, 1] of voxel `i` along an axis.

@@ -8,7 +8,7 @@
 
 use crate::common::scenes::{engine, marschner_lobb_scene, total, without_skipping};
 use crate::common::{self, bounds};
-use voxcast::gpu::raycast::{GpuFrame, PreparedScene, Rebuild, Submissions, Tuning};
+use voxcast::gpu::raycast::{PreparedScene, Rebuild, Submissions, Tuning};
 use voxcast::metrics::difference;
 use voxcast::transfer::TransferFunction;
 use voxcast::{cpu, gpu, Camera, Correction, Lighting, Projection, Sampling, Scene, VoxelType};
@@ -113,13 +113,6 @@ fn engine_takes_several_times_fewer_samples_with_skipping() {
     }
 }
 
-/// Two frames that must be the same frame: every pixel bit for bit, and
-/// every pixel's sample count.
-fn assert_same_frame(a: &GpuFrame, b: &GpuFrame, label: &str) {
-    assert_eq!(a.image.pixels, b.image.pixels, "{label}");
-    assert_eq!(a.sample_counts, b.sample_counts, "{label}");
-}
-
 #[test]
 fn split_frames_are_the_same_frame() {
     let gpu = common::gpu();
@@ -146,7 +139,7 @@ fn split_frames_are_the_same_frame() {
         ] {
             let split = prepared.frame_tiled(&gpu, rows).unwrap();
             assert_eq!(split.tiles, tiles, "{rows} rows");
-            assert_same_frame(&split, &whole, &format!("{rows} rows"));
+            common::assert_same_frame(&split, &whole, &format!("{rows} rows"));
         }
         common::assert_no_validation_errors(&gpu);
     }
@@ -174,12 +167,12 @@ fn large_frames_are_split_by_the_work_budget() {
     if !gpu.info().may_drive_a_display() {
         assert_eq!(whole.tiles, 1, "no display: one submission");
     }
-    assert_same_frame(&split, &whole, "split by the budget");
+    common::assert_same_frame(&split, &whole, "split by the budget");
     // Bands sized by time: at a target far below any band's time, 16 rows
     // and then a quarter of the band before, at least one workgroup row (8).
     let timed = small.frame_planned(&gpu, 16, Some(1e-6)).unwrap();
     assert!(timed.tiles >= 4, "{} bands", timed.tiles);
-    assert_same_frame(&timed, &whole, "split by time");
+    common::assert_same_frame(&timed, &whole, "split by time");
     common::assert_no_validation_errors(&gpu);
 }
 
@@ -286,7 +279,7 @@ fn culling_changes_no_pixel() {
         let culled = PreparedScene::new(&gpu, &scene).unwrap();
         let whole = PreparedScene::with_tuning(&gpu, &scene, no_cull).unwrap();
         let (a, b) = (culled.frame(&gpu).unwrap(), whole.frame(&gpu).unwrap());
-        assert_same_frame(&a, &b, label);
+        common::assert_same_frame(&a, &b, label);
         assert_eq!(
             b.rect,
             voxcast::skip::PixelRect::full([b.image.width, b.image.height])
@@ -338,7 +331,7 @@ fn workgroup_shapes_give_the_same_image() {
                 voxel_type.name(),
                 tuning.permute_rows
             );
-            assert_same_frame(&other, &reference, &label);
+            common::assert_same_frame(&other, &reference, &label);
         }
         common::assert_no_validation_errors(&gpu);
     }
@@ -363,7 +356,7 @@ fn a_new_transfer_function_rebuilds_the_empty_space() {
         .unwrap()
         .frame(&gpu)
         .unwrap();
-    assert_same_frame(&after, &fresh, "new transfer function");
+    common::assert_same_frame(&after, &fresh, "new transfer function");
     assert_ne!(after.sample_counts, before.sample_counts);
     assert_eq!(
         after.rect, fresh.rect,
@@ -406,7 +399,7 @@ fn a_transfer_function_with_the_same_transparent_entries_keeps_the_structures() 
             prepared.set_transfer_with(&gpu, &other, rebuild).unwrap();
             let after = prepared.frame(&gpu).unwrap();
             let label = format!("{correction} {rebuild:?}");
-            assert_same_frame(&after, &fresh, &label);
+            common::assert_same_frame(&after, &fresh, &label);
             assert_ne!(after.image.pixels, before.image.pixels, "{label}");
         }
     }

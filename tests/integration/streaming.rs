@@ -6,11 +6,10 @@ use std::process::Command;
 
 use voxcast::camera::Projection;
 use voxcast::correction::Correction;
-use voxcast::gpu::raycast::{GpuFrame, PreparedScene, Rebuild, Tuning};
+use voxcast::gpu::raycast::{PreparedScene, Rebuild, Tuning};
 use voxcast::scene::Blend;
 use voxcast::transfer::TransferFunction;
 use voxcast::volume::{ReadByBox, VoxelType};
-use voxcast::Scene;
 
 use crate::common;
 
@@ -22,16 +21,6 @@ fn thin_slabs() -> Tuning {
         slab_bytes: 1,
         ..Tuning::default()
     }
-}
-
-fn loaded(gpu: &voxcast::gpu::Gpu, scene: &Scene) -> GpuFrame {
-    PreparedScene::new(gpu, scene).unwrap().frame(gpu).unwrap()
-}
-
-fn assert_same_frame(a: &GpuFrame, b: &GpuFrame, label: &str) {
-    assert_eq!(a.image.pixels, b.image.pixels, "{label}");
-    assert_eq!(a.sample_counts, b.sample_counts, "{label}");
-    assert_eq!(a.rect, b.rect, "{label}");
 }
 
 /// The check's streamed cases (`voxcast check`), and scenes without
@@ -79,7 +68,15 @@ fn a_streamed_scene_takes_a_new_transfer_function() {
             .set_transfer_from(&gpu, &other.settings(), &source, rebuild)
             .unwrap();
         let after = prepared.frame(&gpu).unwrap();
-        assert_same_frame(&after, &loaded(&gpu, &other), &format!("{rebuild:?}"));
+        let fresh = PreparedScene::new(&gpu, &other)
+            .unwrap()
+            .frame(&gpu)
+            .unwrap();
+        common::assert_same_frame(&after, &fresh, &format!("{rebuild:?}"));
+        assert_eq!(
+            after.rect, fresh.rect,
+            "the culled rectangle follows the grid"
+        );
         assert_ne!(after.sample_counts, before.sample_counts);
     }
     // Not a volume of another shape.

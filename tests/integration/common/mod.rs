@@ -7,6 +7,7 @@ pub mod scenes;
 
 pub use scenes::scene;
 
+use voxcast::gpu::raycast::GpuFrame;
 use voxcast::gpu::Gpu;
 
 /// The library's test GPU and validation check, shared with its unit tests.
@@ -15,4 +16,11 @@ pub use voxcast::testing::{assert_no_validation_errors, gpu};
 /// True on Mesa's lavapipe, where the shader's arithmetic is IEEE and unfused.
 pub fn is_lavapipe(gpu: &Gpu) -> bool {
     gpu.info().name.starts_with("llvmpipe")
+}
+
+/// Two frames that must be the same frame: every pixel bit for bit, and
+/// every pixel's sample count.
+pub fn assert_same_frame(a: &GpuFrame, b: &GpuFrame, label: &str) {
+    assert_eq!(a.image.pixels, b.image.pixels, "{label}");
+    assert_eq!(a.sample_counts, b.sample_counts, "{label}");
 }
