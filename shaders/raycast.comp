@@ -7,8 +7,11 @@
 //
 // The host (src/shader.rs, RaycastVariant::defines) compiles one module per
 // variant, defining:
-//   VOXEL_FORMAT       r8, r16, r8_snorm, r16_snorm or r32f: storage images
-//                      that are read need a format qualifier, a compile-time token;
+//   VOXEL_FORMAT       r8, r16, r8_snorm, r16_snorm or r32f (with QUADS
+//                      rgba8, ...): storage images that are read need a
+//                      format qualifier, a compile-time token;
+//   QUADS              1: each volume texel holds 4 voxels, its own and the
+//                      three after it in x and y (src/gpu/quads.rs);
 //   PER_SEGMENT        1: the correction is one factor per voxel segment,
 //                      SEGMENT_FACTOR (a function of correction.glsl);
 //   PREINTEGRATED      1: pre-integration: the intervals between samples
@@ -273,6 +276,12 @@ float sample_volume(vec3 v, inout Cell cell) {
 #else
         ivec3 at = i;
 #endif
+#if QUADS
+        // Each texel holds its voxel's quad, the voxel and the three after
+        // it in x and y (src/gpu/quads.rs): the cell's 8 corners in 2 loads.
+        cell.z0 = imageLoad(volume, at);
+        cell.z1 = imageLoad(volume, at + ivec3(0, 0, 1));
+#else
         cell.z0 = vec4(imageLoad(volume, at).r,
                        imageLoad(volume, at + ivec3(1, 0, 0)).r,
                        imageLoad(volume, at + ivec3(0, 1, 0)).r,
@@ -281,6 +290,7 @@ float sample_volume(vec3 v, inout Cell cell) {
                        imageLoad(volume, at + ivec3(1, 0, 1)).r,
                        imageLoad(volume, at + ivec3(0, 1, 1)).r,
                        imageLoad(volume, at + ivec3(1, 1, 1)).r);
+#endif
     }
     float c00 = cell.z0.x + f.x * (cell.z0.y - cell.z0.x);
     float c10 = cell.z0.z + f.x * (cell.z0.w - cell.z0.z);

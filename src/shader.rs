@@ -65,6 +65,10 @@ pub struct RaycastVariant {
     pub probe: bool,
     /// Exact trilinear reconstruction from 8 loads, or the device's filter.
     pub interpolation: Interpolation,
+    /// The volume image holds quads (`QUADS`, src/gpu/quads.rs): each texel
+    /// its voxel and the three after it in x and y, so exact interpolation
+    /// loads a cell in 2 texels, not 8 (exact interpolation only).
+    pub quads: bool,
     /// Per-segment methods keep 2 floats a sample and classify again when
     /// they composite (`Tuning::compact_segments`; the same image).
     pub compact_segments: bool,
@@ -100,6 +104,7 @@ impl RaycastVariant {
                 skip_empty: true,
                 probe: false,
                 interpolation: Interpolation::Exact,
+                quads: false,
                 compact_segments: false,
                 bricked: false,
                 blend: Blend::Composite,
@@ -257,6 +262,40 @@ impl RaycastVariant {
                     });
                 }
             }
+            // Quad texels (src/gpu/quads.rs): every method; lit, with
+            // gradient opacity, a cut and jitter; adaptive; a projection; the probe.
+            for correction in Correction::ALL {
+                all.push(RaycastVariant {
+                    correction,
+                    quads: true,
+                    ..plain
+                });
+            }
+            let quads = RaycastVariant {
+                quads: true,
+                ..plain
+            };
+            all.push(RaycastVariant {
+                lighting: true,
+                gradient_opacity: true,
+                clip: true,
+                jitter: true,
+                ..quads
+            });
+            all.push(RaycastVariant {
+                adaptive: true,
+                ..quads
+            });
+            all.push(RaycastVariant {
+                correction: Correction::None,
+                skip_empty: false,
+                blend: Blend::Maximum,
+                ..quads
+            });
+            all.push(RaycastVariant {
+                quads: true,
+                ..RaycastVariant::probe(voxel_type)
+            });
         }
         all
     }
@@ -272,6 +311,7 @@ impl RaycastVariant {
             skip_empty: false,
             probe: true,
             interpolation: Interpolation::Exact,
+            quads: false,
             compact_segments: false,
             bricked: false,
             blend: Blend::Composite,
@@ -285,12 +325,18 @@ impl RaycastVariant {
     /// The preprocessor definitions of this variant (see the head of
     /// shaders/raycast.comp).
     pub fn defines(&self) -> Vec<(&'static str, String)> {
-        let format = match self.voxel_type {
-            VoxelType::U8 => "r8",
-            VoxelType::U16 => "r16",
-            VoxelType::I8 => "r8_snorm",
-            VoxelType::I16 => "r16_snorm",
-            VoxelType::F32 => "r32f",
+        // A voxel a texel, or (QUADS) four, of the same type.
+        let format = match (self.voxel_type, self.quads) {
+            (VoxelType::U8, false) => "r8",
+            (VoxelType::U16, false) => "r16",
+            (VoxelType::I8, false) => "r8_snorm",
+            (VoxelType::I16, false) => "r16_snorm",
+            (VoxelType::F32, false) => "r32f",
+            (VoxelType::U8, true) => "rgba8",
+            (VoxelType::U16, true) => "rgba16",
+            (VoxelType::I8, true) => "rgba8_snorm",
+            (VoxelType::I16, true) => "rgba16_snorm",
+            (VoxelType::F32, true) => "rgba32f",
         };
         let flag = |on: bool| (on as u32).to_string();
         let mut defines = vec![
@@ -299,6 +345,7 @@ impl RaycastVariant {
             ("JITTER", flag(self.jitter)),
             ("SKIP_EMPTY", flag(self.skip_empty)),
             ("PROBE", flag(self.probe)),
+            ("QUADS", flag(self.quads)),
             (
                 "HARDWARE_INTERPOLATION",
                 flag(self.interpolation == Interpolation::Hardware),
@@ -639,8 +686,9 @@ pub(crate) mod tests {
         // corrections; five clipped; gradient opacity with every correction,
         // lit and unlit, and compact, bricked and filtered; adaptive
         // sampling with every correction but pre-integration, two of them
-        // lit, and two with more features; and the three projections with
-        // jitter and without.
+        // lit, and two with more features; the three projections with
+        // jitter and without; and quad texels with every correction, lit
+        // with more features, adaptive, a projection and the probe.
         let per_segment = Correction::ALL
             .iter()
             .filter(|c| c.is_per_segment())
@@ -661,7 +709,9 @@ pub(crate) mod tests {
                     + (corrections - 1)
                     + 2
                     + 2
-                    + 3 * 2)
+                    + 3 * 2
+                    + corrections
+                    + 4)
         );
         for variant in all {
             raycast(variant).unwrap();
@@ -682,6 +732,7 @@ pub(crate) mod tests {
             skip_empty: true,
             probe: false,
             interpolation: Interpolation::Exact,
+            quads: false,
             compact_segments: false,
             bricked: false,
             blend: crate::scene::Blend::Composite,
@@ -733,6 +784,7 @@ pub(crate) mod tests {
                 skip_empty: false,
                 probe: false,
                 interpolation: Interpolation::Exact,
+                quads: false,
                 compact_segments: false,
                 bricked: false,
                 blend: crate::scene::Blend::Composite,

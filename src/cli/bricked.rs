@@ -59,6 +59,9 @@ pub(super) fn render(args: &RenderArgs, source: Source, budget: Option<u64>) -> 
     if args.probe {
         bail!("the probe renders whole volumes only: drop --memory-budget, or --probe");
     }
+    if args.quads == super::Quads::On {
+        bail!("bricks take a voxel a texel: drop --quads on, or --memory-budget and mpirun");
+    }
     let read_started = Instant::now();
     let (settings, volume) = source.open()?;
     let read_ms = read_started.elapsed().as_secs_f64() * 1e3;

@@ -145,6 +145,10 @@ pub fn run(args: CheckArgs) -> Result<ExitCode> {
     eprintln!("voxcast check: streamed volumes");
     let cases = matrix::streamed_cases(quick);
     sections.push(gpu_check::streamed_scenes("streamed volumes", &gpu, cases));
+    // Quad texels: the frames of voxel texels.
+    eprintln!("voxcast check: quad texels");
+    let cases = matrix::quad_cases(quick);
+    sections.push(gpu_check::quad_scenes("quad texels", &gpu, cases));
     eprintln!("voxcast check: goldens");
     let (goldens_section, golden_results) = goldens::section(&gpu, quick);
     sections.push(goldens_section);

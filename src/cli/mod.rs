@@ -157,6 +157,30 @@ enum Compositing {
     BinarySwap,
 }
 
+/// Whether the volume's texels are quads (`Tuning::quads`, src/gpu/quads.rs).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
+enum Quads {
+    /// On CPU devices (lavapipe), for volumes whose quads take at most 256
+    /// MiB, unless streamed; off on GPUs, and for --probe.
+    #[default]
+    Auto,
+    /// Quads (exact interpolation only).
+    On,
+    /// A voxel a texel.
+    Off,
+}
+
+impl Quads {
+    /// `Tuning::quads`.
+    fn tuning(self) -> Option<bool> {
+        match self {
+            Quads::Auto => None,
+            Quads::On => Some(true),
+            Quads::Off => Some(false),
+        }
+    }
+}
+
 #[derive(clap::Args)]
 struct RenderArgs {
     #[command(flatten)]
@@ -228,6 +252,11 @@ struct RenderArgs {
     /// memory: without this the volume is there twice). The same image.
     #[arg(long)]
     stream: bool,
+    /// GPU: the volume image's texels: quads hold a voxel and the three
+    /// after it in x and y, so that a cell's 8 voxels are 2 loads, for 4
+    /// times the device memory. The same image.
+    #[arg(long, value_enum, default_value_t = Quads::Auto)]
+    quads: Quads,
 }
 
 /// The pixel stride of `--count-reads`.
@@ -310,6 +339,9 @@ fn render(args: RenderArgs) -> Result<ExitCode> {
     let budget = file.memory_budget()?;
     if args.out_depth.is_some() && (args.probe || launched_by_mpi() || budget.is_some()) {
         bail!("--out-depth renders a composited volume on one device: without --probe, mpirun and --memory-budget");
+    }
+    if args.quads != Quads::Auto && args.backend != Backend::Gpu {
+        bail!("--quads lays out the GPU's volume image: it takes --backend gpu");
     }
     if args.stream && (args.backend != Backend::Gpu || args.probe || args.count_reads) {
         bail!("--stream renders on the GPU backend, without --probe and --count-reads (which need the volume in memory)");
@@ -396,10 +428,17 @@ fn render(args: RenderArgs) -> Result<ExitCode> {
             let tuning = gpu::raycast::Tuning {
                 cull: !args.no_cull,
                 depth: args.out_depth.is_some(),
+                quads: args.quads.tuning(),
                 ..Default::default()
             };
             let mut prepared = match (&scene, args.probe) {
-                (Some(scene), true) => gpu::raycast::PreparedScene::probe(&gpu, scene),
+                (Some(scene), true) => {
+                    let quads = gpu::raycast::Tuning {
+                        quads: tuning.quads,
+                        ..Default::default()
+                    };
+                    gpu::raycast::PreparedScene::probe_with_tuning(&gpu, scene, quads)
+                }
                 (Some(scene), false) => {
                     gpu::raycast::PreparedScene::with_tuning(&gpu, scene, tuning)
                 }
@@ -616,6 +655,7 @@ fn shader_json(variant: voxcast::shader::RaycastVariant) -> Result<serde_json::V
         "probe": variant.probe,
         "interpolation": variant.interpolation.name(),
         "compact_segments": variant.compact_segments,
+        "quads": variant.quads,
         "spirv_words": words.len(),
         "inventory": voxcast::shader::inventory(&words),
     }))

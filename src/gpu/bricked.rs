@@ -494,8 +494,13 @@ impl BrickedScene {
         brick.describe(&mut params);
         let bytes = voxels.voxels().as_le_bytes();
         let interpolation = self.sampling.interpolation;
-        let volume =
-            gpu.upload_volume_as(brick.size, voxels.voxel_type(), &bytes, interpolation)?;
+        let volume = gpu.upload_volume_as(
+            brick.size,
+            voxels.voxel_type(),
+            &bytes,
+            interpolation,
+            false,
+        )?;
         drop(bytes);
         let sampling = &self.sampling;
         let skipping = match sampling.skip_empty {

@@ -24,6 +24,8 @@ use crate::{Error, Result};
 pub struct VolumeImage {
     pub(super) image: Image,
     pub(super) voxel_type: VoxelType,
+    /// Its texels are quads (src/gpu/quads.rs), not voxels.
+    pub(super) quads: bool,
     /// The device's trilinear filter over the image (bindings 7 and 8),
     /// where it was uploaded for hardware interpolation.
     pub(super) sampler: Option<Sampler>,
@@ -42,6 +44,10 @@ impl VolumeImage {
     /// The voxel type it was uploaded as.
     pub fn voxel_type(&self) -> VoxelType {
         self.voxel_type
+    }
+    /// Whether its texels are quads (src/gpu/quads.rs), not voxels.
+    pub fn quads(&self) -> bool {
+        self.quads
     }
 }
 

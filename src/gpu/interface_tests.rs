@@ -57,6 +57,10 @@ fn storage_format(format: naga::StorageFormat) -> (vk::Format, &'static str) {
         F::R8Snorm => (vk::Format::R8_SNORM, "r8_snorm"),
         F::R16Snorm => (vk::Format::R16_SNORM, "r16_snorm"),
         F::R32Float => (vk::Format::R32_SFLOAT, "r32f"),
+        F::Rgba8Unorm => (vk::Format::R8G8B8A8_UNORM, "rgba8"),
+        F::Rgba16Unorm => (vk::Format::R16G16B16A16_UNORM, "rgba16"),
+        F::Rgba8Snorm => (vk::Format::R8G8B8A8_SNORM, "rgba8_snorm"),
+        F::Rgba16Snorm => (vk::Format::R16G16B16A16_SNORM, "rgba16_snorm"),
         F::Rgba32Float => (vk::Format::R32G32B32A32_SFLOAT, "rgba32f"),
         F::R8Uint => (vk::Format::R8_UINT, "r8ui"),
         F::R32Uint => (vk::Format::R32_UINT, "r32ui"),
@@ -155,7 +159,7 @@ fn define<'a>(defines: &'a [(&str, String)], name: &str) -> &'a str {
 }
 
 /// What the table says the shader compiled with `defines` declares at `binding`.
-fn expected(binding: &Binding, defines: &[(&str, String)], voxel: Option<VoxelType>) -> Declared {
+fn expected(binding: &Binding, defines: &[(&str, String)], volume: Option<vk::Format>) -> Declared {
     match binding.resource {
         Resource::StorageImage {
             dim,
@@ -164,8 +168,8 @@ fn expected(binding: &Binding, defines: &[(&str, String)], voxel: Option<VoxelTy
         } => {
             let (format, glsl) = match texels {
                 Texels::Voxel => {
-                    let voxel = voxel.expect("a voxel format in an interface without volume");
-                    (voxel_format(voxel), define(defines, "VOXEL_FORMAT"))
+                    let format = volume.expect("a voxel format in an interface without volume");
+                    (format, define(defines, "VOXEL_FORMAT"))
                 }
                 Texels::Fixed { glsl, format } => (format, glsl),
             };
@@ -183,12 +187,12 @@ fn expected(binding: &Binding, defines: &[(&str, String)], voxel: Option<VoxelTy
     }
 }
 
-/// Checks `module` (compiled with `defines`, for volumes of `voxel`) against `table`.
+/// Checks `module` (compiled with `defines`, for a volume image of format `volume`) against `table`.
 fn check_interface(
     module: &naga::Module,
     table: &[Binding],
     defines: &[(&str, String)],
-    voxel: Option<VoxelType>,
+    volume: Option<vk::Format>,
     what: &str,
 ) {
     for (i, binding) in table.iter().enumerate() {
@@ -207,7 +211,7 @@ fn check_interface(
             .unwrap_or_else(|| panic!("{what}: binding {number} ({found:?}) is not in the table"));
         assert_eq!(
             found,
-            &expected(binding, defines, voxel),
+            &expected(binding, defines, volume),
             "{what}: binding {number}, {}",
             binding.holds
         );
@@ -247,6 +251,7 @@ fn variants() -> Vec<RaycastVariant> {
                     true => Interpolation::Hardware,
                     false => Interpolation::Exact,
                 },
+                quads: !skip_empty && i % 2 == 0,
                 compact_segments: !skip_empty,
                 bricked: skip_empty,
                 blend: crate::scene::Blend::Composite,
@@ -267,6 +272,7 @@ fn variants() -> Vec<RaycastVariant> {
             lighting: false,
             skip_empty: false,
             interpolation: Interpolation::Exact,
+            quads: false,
             compact_segments: false,
             bricked: false,
             blend,
@@ -285,8 +291,8 @@ fn the_ray_casters_bindings_are_its_table() {
         let defines = variant.defines();
         let module = validate(&twin("raycast.comp", &defines));
         let what = format!("shaders/raycast.comp with {defines:?}");
-        let voxel = Some(variant.voxel_type);
-        check_interface(&module, &RAYCAST_BINDINGS, &defines, voxel, &what);
+        let volume = Some(voxel_format(variant.voxel_type, variant.quads));
+        check_interface(&module, &RAYCAST_BINDINGS, &defines, volume, &what);
         assert_eq!(
             push_constant_bytes(&module),
             Some(TILE_PUSH_BYTES),

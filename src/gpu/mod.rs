@@ -15,6 +15,7 @@
 //! (instance and device); `options`.
 
 pub mod bricked;
+pub mod quads;
 pub mod raycast;
 
 mod commands;
@@ -128,18 +129,20 @@ impl Gpu {
         voxel_type: VoxelType,
         bytes: &[u8],
     ) -> Result<VolumeImage> {
-        self.upload_volume_as(dims, voxel_type, bytes, Interpolation::Exact)
+        self.upload_volume_as(dims, voxel_type, bytes, Interpolation::Exact, false)
     }
 
     /// `upload_volume` for `interpolation`: `Hardware` makes the image a
     /// sampled one too, with a trilinear sampler (bindings 7 and 8), where
-    /// the device filters the format linearly.
+    /// the device filters the format linearly. With `quads` (exact
+    /// interpolation only) its texels are quads (src/gpu/quads.rs).
     pub fn upload_volume_as(
         &self,
         dims: [u32; 3],
         voxel_type: VoxelType,
         bytes: &[u8],
         interpolation: Interpolation,
+        quads: bool,
     ) -> Result<VolumeImage> {
         let expected = self.volume_shape(dims, voxel_type)?;
         if bytes.len() as u64 != expected {
@@ -149,8 +152,10 @@ impl Gpu {
                 bytes.len()
             )));
         }
-        let filled = self
-            .upload_volume_in_slabs(dims, voxel_type, interpolation, |upload| upload.push(bytes));
+        let filled =
+            self.upload_volume_in_slabs(dims, voxel_type, interpolation, quads, |upload| {
+                upload.push(bytes)
+            });
         filled.map(|(image, ())| image)
     }
 
@@ -186,11 +191,17 @@ impl Gpu {
         dims: [u32; 3],
         voxel_type: VoxelType,
         interpolation: Interpolation,
+        quads: bool,
         fill: impl FnOnce(&mut VolumeUpload) -> Result<T>,
     ) -> Result<(VolumeImage, T)> {
         let [x, y, z] = dims;
         self.volume_shape(dims, voxel_type)?;
-        let format = pipeline::voxel_format(voxel_type);
+        if quads && (interpolation == Interpolation::Hardware || dims.contains(&1)) {
+            return Err(Error::input(
+                "quad texels need exact interpolation and a volume of at least 2 voxels a side",
+            ));
+        }
+        let format = pipeline::voxel_format(voxel_type, quads);
         if voxel_type != VoxelType::F32 && !self.ctx.extended_formats {
             return Err(Error::Unsupported(format!(
                 "{voxel_type:?} volumes need shaderStorageImageExtendedFormats"
@@ -217,12 +228,19 @@ impl Gpu {
         };
         let what = "volume";
         let image = self.upload_target(vk::ImageType::TYPE_3D, format, extent, what, sampled)?;
-        let row_bytes = x as u64 * voxel_type.size() as u64;
-        let staging = resources::STAGING_BYTES;
-        let mut upload = VolumeUpload {
-            gpu: self,
-            slices: resources::SliceUpload::new(&self.ctx, &image, row_bytes, what, staging)?,
+        let voxel_bytes = voxel_type.size();
+        let texel_bytes = match quads {
+            true => voxel_bytes as u64 * quads::VOXELS_PER_QUAD,
+            false => voxel_bytes as u64,
         };
+        let staging = resources::STAGING_BYTES;
+        let slices =
+            resources::SliceUpload::new(&self.ctx, &image, x as u64 * texel_bytes, what, staging)?;
+        let slices = match quads {
+            true => slices.packing_quads_of(voxel_bytes),
+            false => slices,
+        };
+        let mut upload = VolumeUpload { gpu: self, slices };
         let filled = fill(&mut upload)?;
         let uploaded = upload.slices.filled();
         if uploaded != z {
@@ -238,6 +256,7 @@ impl Gpu {
         let image = VolumeImage {
             image,
             voxel_type,
+            quads,
             sampler,
         };
         Ok((image, filled))
@@ -264,7 +283,7 @@ impl Gpu {
             Interpolation::Hardware => vk::ImageUsageFlags::SAMPLED,
             Interpolation::Exact => vk::ImageUsageFlags::empty(),
         };
-        let format = pipeline::voxel_format(voxel_type);
+        let format = pipeline::voxel_format(voxel_type, false);
         let mut bytes =
             Image::required_bytes(&self.ctx, format, extent(dims), usage | sampled, "volume")?;
         if let Some(brick_size) = skip {

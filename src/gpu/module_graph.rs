@@ -19,6 +19,7 @@ const SOURCES: &[(&str, &str)] = &[
     ("module_graph", include_str!("module_graph.rs")),
     ("options", include_str!("options.rs")),
     ("pipeline", include_str!("pipeline.rs")),
+    ("quads", include_str!("quads.rs")),
     ("raycast", include_str!("raycast.rs")),
     ("resources", include_str!("resources.rs")),
     ("tests", include_str!("tests.rs")),

@@ -106,14 +106,21 @@ impl Binding {
 }
 
 /// The Vulkan format of a volume of `voxel_type` (binding 0, `Texels::Voxel`):
-/// normalised integers read as floats in [0, 1] or [-1, 1].
-pub(crate) fn voxel_format(voxel_type: VoxelType) -> vk::Format {
-    match voxel_type {
-        VoxelType::U8 => vk::Format::R8_UNORM,
-        VoxelType::U16 => vk::Format::R16_UNORM,
-        VoxelType::I8 => vk::Format::R8_SNORM,
-        VoxelType::I16 => vk::Format::R16_SNORM,
-        VoxelType::F32 => vk::Format::R32_SFLOAT,
+/// normalised integers read as floats in [0, 1] or [-1, 1]; with `quads`
+/// four of them a texel (src/gpu/quads.rs).
+pub(crate) fn voxel_format(voxel_type: VoxelType, quads: bool) -> vk::Format {
+    use vk::Format as F;
+    match (voxel_type, quads) {
+        (VoxelType::U8, false) => F::R8_UNORM,
+        (VoxelType::U16, false) => F::R16_UNORM,
+        (VoxelType::I8, false) => F::R8_SNORM,
+        (VoxelType::I16, false) => F::R16_SNORM,
+        (VoxelType::F32, false) => F::R32_SFLOAT,
+        (VoxelType::U8, true) => F::R8G8B8A8_UNORM,
+        (VoxelType::U16, true) => F::R16G16B16A16_UNORM,
+        (VoxelType::I8, true) => F::R8G8B8A8_SNORM,
+        (VoxelType::I16, true) => F::R16G16B16A16_SNORM,
+        (VoxelType::F32, true) => F::R32G32B32A32_SFLOAT,
     }
 }
 

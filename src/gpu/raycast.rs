@@ -6,22 +6,22 @@
 
 pub use super::pipeline::SpecId;
 use super::{
-    ClearCellsImage, EmptySpaceImage, ExecutableStatistics, FrameInputs, FramePlan, Gpu, Pipeline,
-    TableImage, VolumeImage,
+    quads, ClearCellsImage, EmptySpaceImage, ExecutableStatistics, FrameInputs, FramePlan, Gpu,
+    Pipeline, TableImage, VolumeImage,
 };
 use crate::adaptive::Adaptive;
 use crate::camera::{Camera, Projection};
 use crate::correction::{Correction, MAX_OVERSAMPLE};
 use crate::image::Image;
 use crate::params::RaycastParams;
-use crate::scene::{Scene, Settings};
+use crate::scene::{Interpolation, Scene, Settings};
 use crate::shader::{self, ModuleSource, RaycastVariant};
 use crate::skip::bricks::OpaqueEntries;
 use crate::skip::screen_rect::rendered_rect;
 use crate::skip::{
     EmptySpace, PixelRect, Reach, SkipMaps, Skipping, BRICK_SIZE, STREAM_SLAB_BYTES,
 };
-use crate::volume::{self, Slab, Volume, VolumeSource, VoxelType};
+use crate::volume::{self, Grid, Slab, Volume, VolumeSource, VoxelType};
 use crate::{Error, Result};
 
 /// Workgroup shape (pixels), chosen by measurement on lavapipe (README,
@@ -83,6 +83,7 @@ pub fn variant_of(settings: &Settings, voxel_type: VoxelType) -> RaycastVariant 
         skip_empty: sampling.skips_empty(),
         probe: false,
         interpolation: sampling.interpolation,
+        quads: false,
         compact_segments: false,
         bricked: false,
         blend: sampling.blend,
@@ -201,6 +202,14 @@ pub struct Tuning {
     /// Voxel bytes a streamed volume (`PreparedScene::streamed`) passes
     /// through host memory at a time, about.
     pub slab_bytes: u64,
+    /// The volume image's texels are quads (src/gpu/quads.rs): a cell in 2
+    /// loads, not 8, for 4 times the device memory; the same image. `None`:
+    /// on CPU devices, where loads are most of a frame, for volumes whose
+    /// quads stay within `quads::QUADS_MAX_BYTES`, unless the volume is
+    /// streamed (to save memory). A GPU loads only for the lanes that leave
+    /// their cell, and filters in its texture units; it is not measured
+    /// there yet. Exact interpolation only.
+    pub quads: Option<bool>,
 }
 
 impl Default for Tuning {
@@ -214,6 +223,7 @@ impl Default for Tuning {
             compact_segments: None,
             depth: false,
             slab_bytes: STREAM_SLAB_BYTES,
+            quads: None,
         }
     }
 }
@@ -392,14 +402,16 @@ impl VolumeJob<'_> {
         params: &mut RaycastParams,
         times: &mut PrepareTimes,
     ) -> Result<(VolumeImage, Option<DeviceSkipping>)> {
-        let (gpu, interpolation) = (self.gpu, self.variant.interpolation);
+        let (gpu, interpolation, quads) =
+            (self.gpu, self.variant.interpolation, self.variant.quads);
         std::thread::scope(|threads| {
             let uploading = threads.spawn(|| -> Result<(VolumeImage, [f64; 2])> {
                 let mut clock = std::time::Instant::now();
                 let bytes = volume.voxels().as_le_bytes();
                 let convert_ms = lap(&mut clock);
                 let (dims, voxel_type) = (volume.dims(), volume.voxel_type());
-                let volume_image = gpu.upload_volume_as(dims, voxel_type, &bytes, interpolation)?;
+                let volume_image =
+                    gpu.upload_volume_as(dims, voxel_type, &bytes, interpolation, quads)?;
                 Ok((volume_image, [convert_ms, lap(&mut clock)]))
             });
             let mut clock = std::time::Instant::now();
@@ -442,6 +454,7 @@ impl VolumeJob<'_> {
             grid.dims,
             grid.voxel_type,
             interpolation,
+            self.variant.quads,
             |upload| {
                 // Each slab's own slices (a slab holds some of its neighbours' too).
                 let push = |slab: &Slab| {
@@ -473,6 +486,24 @@ impl VolumeJob<'_> {
         times.skipping_ms = lap(&mut clock);
         Ok((volume_image, skipping))
     }
+}
+
+/// Whether the volume of `grid` (`streamed` or in memory) takes quad texels
+/// for `variant` on `gpu` (`Tuning::quads`).
+fn takes_quads(
+    gpu: &Gpu,
+    variant: &RaycastVariant,
+    grid: &Grid,
+    tuning: &Tuning,
+    streamed: bool,
+) -> bool {
+    let by_default = gpu.info().is_cpu()
+        && !streamed
+        && !variant.bricked
+        && !variant.probe
+        && variant.interpolation == Interpolation::Exact
+        && quads::quads_by_default(grid.dims, grid.voxel_type);
+    tuning.quads.unwrap_or(by_default)
 }
 
 /// Milliseconds since `start`, and restarts it.
@@ -538,14 +569,14 @@ impl PreparedScene {
     /// maximum value in grey). Its samples per second are what the device
     /// gives the loads and the loop alone.
     pub fn probe(gpu: &Gpu, scene: &Scene) -> Result<Self> {
+        Self::probe_with_tuning(gpu, scene, Tuning::default())
+    }
+
+    /// `probe` with `tuning`: with `Tuning::quads` on, its fresh cells are
+    /// the 2 loads of quad texels (it takes voxel texels unless told).
+    pub fn probe_with_tuning(gpu: &Gpu, scene: &Scene, tuning: Tuning) -> Result<Self> {
         let variant = probe_variant(scene);
-        Self::build(
-            gpu,
-            &scene.settings(),
-            &scene.volume,
-            Tuning::default(),
-            variant,
-        )
+        Self::build(gpu, &scene.settings(), &scene.volume, tuning, variant)
     }
 
     fn build(
@@ -569,6 +600,11 @@ impl PreparedScene {
                 scene.sampling.oversample
             )));
         }
+        let streamed = volume.as_volume().is_none();
+        let variant = RaycastVariant {
+            quads: takes_quads(gpu, &variant, &grid, &tuning, streamed),
+            ..variant
+        };
         let mut times = PrepareTimes::default();
         let spec = spec_constants_of(scene, tuning.workgroup);
         let perspective = scene.camera.projection == Projection::Perspective;
@@ -678,7 +714,11 @@ impl PreparedScene {
     ) -> Result<()> {
         let grid = source.grid();
         let base = variant_of(settings, grid.voxel_type);
-        let same_pipeline = device_variant_of(gpu, base, &self.tuning) == self.variant
+        let variant = RaycastVariant {
+            quads: self.volume.quads(),
+            ..device_variant_of(gpu, base, &self.tuning)
+        };
+        let same_pipeline = variant == self.variant
             && spec_constants_of(settings, self.tuning.workgroup) == self.spec;
         if !same_pipeline || grid.dims != self.volume.dims() {
             return Err(Error::input(

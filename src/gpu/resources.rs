@@ -8,6 +8,7 @@ use ash::vk;
 
 use super::commands::{barrier, Commands};
 use super::context::Context;
+use super::quads;
 use crate::error::VkContext;
 use crate::{Error, Result};
 
@@ -174,16 +175,22 @@ impl Buffer {
 
     /// Copies `data` to the start of the buffer and makes it visible to the device.
     pub fn write(&mut self, data: &[u8]) -> Result<()> {
-        if data.len() as u64 > self.size {
+        self.write_with(data.len(), |bytes| bytes.copy_from_slice(data))
+    }
+
+    /// Lets `fill` write the first `len` bytes of the buffer in place and
+    /// makes them visible to the device.
+    pub fn write_with(&mut self, len: usize, fill: impl FnOnce(&mut [u8])) -> Result<()> {
+        if len as u64 > self.size {
             return Err(Error::input("buffer write past the end"));
         }
         let (coherent, range) = (self.coherent, self.range());
         self.mapped(|d, ptr| {
-            // SAFETY: the mapping holds `self.size` >= `data.len()` bytes
-            // (checked above); no Rust reference points into it, so it cannot
-            // overlap `data`; no submission is in flight to touch it
-            // (`Commands::submit` waits for each).
-            unsafe { std::ptr::copy_nonoverlapping(data.as_ptr(), ptr, data.len()) };
+            // SAFETY: the mapping holds `self.size` >= `len` bytes (checked
+            // above); nothing else points into it while `fill` runs; no
+            // submission is in flight to touch it (`Commands::submit` waits
+            // for each).
+            fill(unsafe { std::slice::from_raw_parts_mut(ptr, len) });
             if !coherent {
                 unsafe { d.flush_mapped_memory_ranges(&range) }
                     .vk_context("vkFlushMappedMemoryRanges")?;
@@ -478,8 +485,11 @@ const LAYERS: vk::ImageSubresourceLayers = vk::ImageSubresourceLayers {
 
 /// The most bytes an upload stages at once: larger images are filled in
 /// chunks of whole slices or rows (a 4 GiB volume needs no 4 GiB staging
-/// buffer), each a submission the host waits for.
-pub(crate) const STAGING_BYTES: u64 = 64 << 20;
+/// buffer), each a submission the host waits for. One buffer serves every
+/// chunk, so a smaller one takes fewer page faults where it is fresh host
+/// memory (lavapipe; docs/speed.md, "Quad texels"); a GPU's fence round
+/// trip a chunk (tens of microseconds) is small beside 8 MiB of copying.
+pub(crate) const STAGING_BYTES: u64 = 8 << 20;
 
 /// Fills `image` from `bytes` (x fastest, tightly packed) through a staging
 /// buffer of at most STAGING_BYTES and leaves it in GENERAL, visible to
@@ -569,8 +579,12 @@ pub(crate) fn upload_chunked(
 pub(crate) struct SliceUpload<'a> {
     image: &'a Image,
     buffer: Buffer,
+    /// Bytes of a row of the image's texels.
     row_bytes: u64,
     staging: u64,
+    /// Where the image's texels are quads (src/gpu/quads.rs), packed from
+    /// pieces of voxels of this many bytes.
+    quads_of: Option<usize>,
     /// The first slice the next piece fills.
     next_z: u32,
     what: String,
@@ -599,9 +613,19 @@ impl<'a> SliceUpload<'a> {
             buffer,
             row_bytes,
             staging,
+            quads_of: None,
             next_z: 0,
             what: what.to_string(),
         })
+    }
+
+    /// Pieces are voxels of `size` bytes, packed into the image's quad
+    /// texels (`4 * size` bytes each) on their way into the staging buffer.
+    pub(crate) fn packing_quads_of(self, size: usize) -> Self {
+        SliceUpload {
+            quads_of: Some(size),
+            ..self
+        }
     }
 
     /// The slices filled so far (the first `filled` of the image).
@@ -609,10 +633,15 @@ impl<'a> SliceUpload<'a> {
         self.next_z
     }
 
-    /// Fills the next slices with `bytes`, whole slices of texels.
+    /// Fills the next slices with `bytes`, whole slices of texels (of
+    /// voxels, where they are packed into quads).
     pub(crate) fn push(&mut self, commands: &mut Commands, bytes: &[u8]) -> Result<()> {
         let e = self.image.extent;
-        let slice_bytes = self.row_bytes * e.height as u64;
+        let per_texel = match self.quads_of {
+            Some(_) => quads::VOXELS_PER_QUAD,
+            None => 1,
+        };
+        let slice_bytes = self.row_bytes / per_texel * e.height as u64;
         let depth = bytes.len() as u64 / slice_bytes.max(1);
         if depth * slice_bytes != bytes.len() as u64 || self.next_z as u64 + depth > e.depth as u64
         {
@@ -638,10 +667,27 @@ impl<'a> SliceUpload<'a> {
                 z == 0 && chunk.y == 0,
                 k + 1 == plan.len() && self.next_z + piece.depth == e.depth,
             );
-            let start = (chunk.z as u64 * e.height as u64 + chunk.y as u64) * self.row_bytes;
-            let len = chunk.depth as u64 * chunk.rows as u64 * self.row_bytes;
-            self.buffer
-                .write(&bytes[start as usize..(start + len) as usize])?;
+            let len = (chunk.depth as u64 * chunk.rows as u64 * self.row_bytes) as usize;
+            match self.quads_of {
+                None => {
+                    let start =
+                        (chunk.z as u64 * e.height as u64 + chunk.y as u64) * self.row_bytes;
+                    self.buffer
+                        .write(&bytes[start as usize..start as usize + len])?
+                }
+                Some(size) => self.buffer.write_with(len, |out| {
+                    let (shape, rows) =
+                        ([e.width as usize, e.height as usize], chunk.rows as usize);
+                    let slices = bytes
+                        .chunks_exact(slice_bytes as usize)
+                        .skip(chunk.z as usize);
+                    let texels = out.chunks_exact_mut(len / chunk.depth as usize);
+                    for (slice, out) in slices.zip(texels) {
+                        let rows = chunk.y as usize..chunk.y as usize + rows;
+                        quads::pack_rows(slice, shape, size, rows, out);
+                    }
+                })?,
+            }
             let region = [vk::BufferImageCopy::default()
                 .image_subresource(LAYERS)
                 .image_offset(vk::Offset3D {

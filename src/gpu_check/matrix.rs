@@ -2,6 +2,8 @@
 //! projections, every native voxel type, on a small Marschner-Lobb scene.
 
 use crate::correction::Correction;
+use crate::gradient_opacity::GradientOpacity;
+use crate::scene::{Blend, Lighting};
 use crate::transfer::TransferFunction;
 use crate::volume::marschner_lobb;
 use crate::{Camera, Projection, Sampling, Scene, VoxelType};
@@ -120,6 +122,36 @@ pub fn streamed_cases(quick: bool) -> Vec<(String, Scene)> {
         );
         cases.push((label, adaptive));
     }
+    cases
+}
+
+/// The quad-texel cases (`gpu_check::quad_scenes`): the streamed cases, a
+/// scene lit, with gradient opacity and a crop box (whose gradients and
+/// dropped samples read the volume too) and a maximum-intensity projection.
+pub fn quad_cases(quick: bool) -> Vec<(String, Scene)> {
+    let mut cases = streamed_cases(quick);
+    let mut lit = scene(
+        VoxelType::U16,
+        Projection::Perspective,
+        3,
+        Correction::Polyfit,
+    );
+    lit.lighting = Some(Lighting::default());
+    lit.transfer.gradient_opacity =
+        Some(GradientOpacity::new(vec![[0.0, 0.2], [2.0, 1.0]]).expect("valid points"));
+    lit.sampling.cutaway.crop = Some([[4.0, 27.0], [0.0, 31.0], [6.5, 31.0]]);
+    let mut maximum = scene(
+        VoxelType::F32,
+        Projection::Orthographic,
+        5,
+        Correction::None,
+    );
+    maximum.sampling.blend = Blend::Maximum;
+    cases.push((
+        "uint16 Perspective x3 polyfit lit, gradient opacity, cropped".into(),
+        lit,
+    ));
+    cases.push(("float32 Orthographic x5 maximum".into(), maximum));
     cases
 }
 

@@ -105,8 +105,8 @@ pub fn compare_scenes(
     })
 }
 
-/// A streamed volume's frame against the frame of the volume read whole:
-/// no difference at all.
+/// A streamed volume's frame against the frame of the volume read whole,
+/// and quad texels' against voxel texels': no difference at all.
 pub const SAME_FRAME: FrameBound = FrameBound {
     image: ImageBound {
         max_abs: 0.0,
@@ -134,6 +134,28 @@ pub fn streamed_scenes(
         let (a, b) = (
             &streamed.frame(gpu)?,
             &crate::gpu::raycast::render(gpu, scene)?,
+        );
+        FrameComparison::new(&a.image, &a.sample_counts, &b.image, &b.sample_counts)
+    })
+}
+
+/// Renders `scenes` (label, scene) with the volume's texels as quads and as
+/// voxels (`Tuning::quads`, src/gpu/quads.rs), as a section under
+/// `SAME_FRAME`: the same loads' values, so the same frames.
+pub fn quad_scenes(
+    name: &str,
+    gpu: &Gpu,
+    scenes: impl IntoIterator<Item = (String, Scene)>,
+) -> Section {
+    use crate::gpu::raycast::{PreparedScene, Tuning};
+    let texels = |quads| Tuning {
+        quads: Some(quads),
+        ..Tuning::default()
+    };
+    section_of(name, gpu, scenes, &SAME_FRAME, |scene| {
+        let (a, b) = (
+            &PreparedScene::with_tuning(gpu, scene, texels(true))?.frame(gpu)?,
+            &PreparedScene::with_tuning(gpu, scene, texels(false))?.frame(gpu)?,
         );
         FrameComparison::new(&a.image, &a.sample_counts, &b.image, &b.sample_counts)
     })
@@ -186,6 +208,8 @@ mod tests {
         assert_eq!(matrix::hardware_cases(true).len(), 4);
         assert_eq!(matrix::streamed_cases(false).len(), 20);
         assert_eq!(matrix::streamed_cases(true).len(), 8);
+        assert_eq!(matrix::quad_cases(false).len(), 22);
+        assert_eq!(matrix::quad_cases(true).len(), 10);
         // Early termination only where every sample is opaque.
         for (label, scene) in extremes::cases(false) {
             let terminates = scene.sampling.termination <= 1.0;

@@ -780,6 +780,7 @@ fn gpu_check_script_proves_the_device_or_refuses_a_cpu_one() {
             "extremes",
             "hardware interpolation",
             "streamed volumes",
+            "quad texels",
             "goldens"
         ]
     );

@@ -26,6 +26,7 @@ mod preintegration;
 mod projections;
 mod properties;
 mod python;
+mod quads;
 #[cfg(feature = "mpi")]
 mod ranks;
 mod speed;

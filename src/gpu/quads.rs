@@ -1,0 +1,121 @@
+//! Quad texels: a volume image whose texel (x, y, z) holds four voxels of
+//! slice z, in this order: (x, y), (x + 1, y), (x, y + 1), (x + 1, y + 1),
+//! the last row and column repeated at the far faces (no cell reads them).
+//! The trilinear cell at (x, y, z) is then two texels, (x, y, z) and
+//! (x, y, z + 1), where a voxel a texel takes eight loads: the same voxels
+//! and weights, so the same values, for four times the device memory.
+//!
+//! Lavapipe runs every load of a sample whether or not a lane's ray left its
+//! cell (it masks branches, docs/lavapipe.md) and emulates each texel load
+//! with a scalar load per lane, so loads are most of its frame; quads are on
+//! there by default (`Tuning::quads`). The quads are packed on the host, a
+//! slice at a time into the staging buffer, so no copy of the volume is made.
+
+use std::ops::Range;
+
+use rayon::prelude::*;
+
+use crate::volume::VoxelType;
+
+/// Device bytes of quads (four times the voxels') up to which `Tuning::quads`
+/// turns them on by itself: the engine CT's 256^3 bytes take 64 MiB, a 512^3
+/// volume of 16-bit voxels would take 1 GiB and stays a voxel a texel.
+pub const QUADS_MAX_BYTES: u64 = 256 << 20;
+
+/// Voxels a quad texel holds.
+pub const VOXELS_PER_QUAD: u64 = 4;
+
+/// Whether a volume of `dims` voxels of `voxel_type` takes quads by default
+/// (see `QUADS_MAX_BYTES`): every side at least 2 voxels (a cell), and the
+/// quads within the bound.
+pub fn quads_by_default(dims: [u32; 3], voxel_type: VoxelType) -> bool {
+    let voxels = dims.iter().map(|&d| d as u64).product::<u64>();
+    let bytes = voxels * voxel_type.size() as u64 * VOXELS_PER_QUAD;
+    dims.iter().all(|&d| d >= 2) && bytes <= QUADS_MAX_BYTES
+}
+
+/// Writes into `out` the quad texels of rows `rows` of one slice, whose
+/// voxels (`size` bytes each, x fastest, `width` x `height`) are `slice`:
+/// `rows.len()` rows of `width` texels of `4 * size` bytes. Rows in parallel.
+pub(crate) fn pack_rows(
+    slice: &[u8],
+    [width, height]: [usize; 2],
+    size: usize,
+    rows: Range<usize>,
+    out: &mut [u8],
+) {
+    match size {
+        1 => pack::<1>(slice, [width, height], rows, out),
+        2 => pack::<2>(slice, [width, height], rows, out),
+        4 => pack::<4>(slice, [width, height], rows, out),
+        _ => unreachable!("voxels are 1, 2 or 4 bytes"),
+    }
+}
+
+fn pack<const S: usize>(
+    slice: &[u8],
+    [width, height]: [usize; 2],
+    rows: Range<usize>,
+    out: &mut [u8],
+) {
+    let voxel_row = width * S;
+    let out_rows = out.par_chunks_exact_mut(voxel_row * VOXELS_PER_QUAD as usize);
+    out_rows.zip(rows.into_par_iter()).for_each(|(texels, y)| {
+        let row = |y: usize| slice[y * voxel_row..(y + 1) * voxel_row].as_chunks::<S>().0;
+        let (near, far) = (row(y), row((y + 1).min(height - 1)));
+        let texels = texels.as_chunks_mut::<S>().0.chunks_exact_mut(4);
+        // Pairs of neighbours in x, then the last column with itself: whole
+        // fixed-size steps, which the compiler turns into vector shuffles.
+        let pairs = near.windows(2).zip(far.windows(2));
+        let ends = ([near[width - 1]; 2], [far[width - 1]; 2]);
+        let last = std::iter::once((&ends.0[..], &ends.1[..]));
+        for (texel, (near, far)) in texels.zip(pairs.chain(last)) {
+            texel.copy_from_slice(&[near[0], near[1], far[0], far[1]]);
+        }
+    });
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Each texel holds its voxel, the next in x, the next in y and the
+    /// next in both, clamped at the far faces, for every voxel size.
+    #[test]
+    fn a_quad_holds_its_voxel_and_the_three_after_it() {
+        let [width, height] = [5usize, 3];
+        for size in [1usize, 2, 4] {
+            // Voxel (x, y)'s bytes: its index and the byte's number.
+            let voxel = |x: usize, y: usize| -> Vec<u8> {
+                (0..size)
+                    .map(|b| (y * width + x) as u8 * 4 + b as u8)
+                    .collect()
+            };
+            let slice: Vec<u8> = (0..height)
+                .flat_map(|y| (0..width).flat_map(move |x| voxel(x, y)))
+                .collect();
+            let rows = 1..3;
+            let mut out = vec![0u8; rows.len() * width * 4 * size];
+            pack_rows(&slice, [width, height], size, rows.clone(), &mut out);
+            let mut expected = Vec::new();
+            for y in rows {
+                for x in 0..width {
+                    let (x1, y1) = ((x + 1).min(width - 1), (y + 1).min(height - 1));
+                    for (vx, vy) in [(x, y), (x1, y), (x, y1), (x1, y1)] {
+                        expected.extend(voxel(vx, vy));
+                    }
+                }
+            }
+            assert_eq!(out, expected, "{size}-byte voxels");
+        }
+    }
+
+    /// Quads by default for volumes of cells whose quads stay in the bound.
+    #[test]
+    fn quads_by_default_within_the_bound_only() {
+        assert!(quads_by_default([256, 256, 256], VoxelType::U8));
+        assert!(quads_by_default([2, 2, 2], VoxelType::F32));
+        assert!(!quads_by_default([512, 512, 512], VoxelType::U16));
+        assert!(!quads_by_default([64, 64, 1], VoxelType::U8));
+    }
+}
