@@ -61,18 +61,23 @@ fn pack<const S: usize>(
     let voxel_row = width * S;
     let out_rows = out.par_chunks_exact_mut(voxel_row * VOXELS_PER_QUAD as usize);
     out_rows.zip(rows.into_par_iter()).for_each(|(texels, y)| {
-        let row = |y: usize| slice[y * voxel_row..(y + 1) * voxel_row].as_chunks::<S>().0;
+        let row = |y: usize| voxels::<S>(&slice[y * voxel_row..(y + 1) * voxel_row]);
         let (near, far) = (row(y), row((y + 1).min(height - 1)));
-        let texels = texels.as_chunks_mut::<S>().0.chunks_exact_mut(4);
+        let texels = texels.chunks_exact_mut(4 * S);
         // Pairs of neighbours in x, then the last column with itself: whole
         // fixed-size steps, which the compiler turns into vector shuffles.
         let pairs = near.windows(2).zip(far.windows(2));
         let ends = ([near[width - 1]; 2], [far[width - 1]; 2]);
         let last = std::iter::once((&ends.0[..], &ends.1[..]));
         for (texel, (near, far)) in texels.zip(pairs.chain(last)) {
-            texel.copy_from_slice(&[near[0], near[1], far[0], far[1]]);
+            texel.copy_from_slice([near[0], near[1], far[0], far[1]].as_flattened());
         }
     });
+}
+
+/// `bytes` (whole voxels) as voxels of `S` bytes.
+fn voxels<const S: usize>(bytes: &[u8]) -> &[[u8; S]] {
+    bytemuck::cast_slice(bytes)
 }
 
 #[cfg(test)]
