@@ -21,6 +21,7 @@ pub mod raycast;
 mod commands;
 mod context;
 mod frame;
+mod host_pages;
 #[cfg(test)]
 mod interface_tests;
 mod kernel;

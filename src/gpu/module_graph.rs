@@ -13,6 +13,7 @@ const SOURCES: &[(&str, &str)] = &[
     ("commands", include_str!("commands.rs")),
     ("context", include_str!("context.rs")),
     ("frame", include_str!("frame.rs")),
+    ("host_pages", include_str!("host_pages.rs")),
     ("interface_tests", include_str!("interface_tests.rs")),
     ("kernel", include_str!("kernel.rs")),
     ("mod", include_str!("mod.rs")),

@@ -8,7 +8,7 @@ use ash::vk;
 
 use super::commands::{barrier, Commands};
 use super::context::Context;
-use super::quads;
+use super::{host_pages, quads};
 use crate::error::VkContext;
 use crate::{Error, Result};
 
@@ -97,7 +97,12 @@ fn allocate(
         }
         result => result.vk_context(&format!("allocating {} bytes for {what}", req.size))?,
     };
-    let coherent = types[index].property_flags.contains(Flags::HOST_COHERENT);
+    let flags = types[index].property_flags;
+    let large = req.size >= host_pages::HUGE_PAGES_FROM_BYTES;
+    if ctx.info.is_cpu() && flags.contains(Flags::HOST_VISIBLE) && large {
+        host_pages::advise(&ctx.device, memory, req.size);
+    }
+    let coherent = flags.contains(Flags::HOST_COHERENT);
     Ok(Allocation { memory, coherent })
 }
 
