@@ -75,6 +75,15 @@ def voxcast_tf(name):
         return name
     return ";".join(f"{x:.6g}:{r:.6g},{g:.6g},{b:.6g},{a:.6g}" for x, (r, g, b, a) in PRESETS[name])
 
+# voxcast's probes (`render --probe`): name -> flags, and how the report names them.
+PROBES = {"probe": [], "probe over quads": ["--quads", "on"]}
+PROBE_TEXTS = {
+    "probe": "probe (`render --probe`: the same rays, every sample's 8 volume loads and a max; no skipping or "
+             "termination)",
+    "probe over quads": "probe over quad texels (`render --probe --quads on`: a fresh cell is 2 loads, as "
+                        "voxcast's cells on lavapipe)",
+}
+
 MAPPERS = {
     "vtk-fixed-point": "vtkFixedPointVolumeRayCastMapper (CPU)",
     "vtk-gpu": "vtkGPUVolumeRayCastMapper (OpenGL)",
@@ -469,7 +478,7 @@ def main():
 
     # times[(scene, renderer)] = list per round of lists of frame ms
     times, gpu_times, samples, voxcast_first = {}, {}, {}, {}
-    probes, probe_samples = {}, {}  # per scene: per round the probe's frame ms; its samples
+    probes, probe_samples = {}, {}  # per (scene, probe): per round the probe's frame ms; per scene its samples
     base_args = ["render", "--size", f"{args.size}x{args.size}", "--oversample", str(args.oversample)]
     loads = [os.getloadavg()[0]]
 
@@ -485,13 +494,15 @@ def main():
             voxcast_first.setdefault(key, []).append(d["frame_ms"][0])
             samples[key] = d["samples"]
             log(f"round {rnd + 1}/{args.rounds} {scene.name} voxcast {method}: median {statistics.median(d['frame_ms'][1:]):.0f} ms (first {d['frame_ms'][0]:.0f})")
-        # The probe: the same rays, every sample's 8 loads and a max (`render --probe`).
-        d, _ = voxcast_json([*base_args, *scene.voxcast_volume_args, *tf_args, "--probe",
-                             "--frames", str(args.frames + 1), "--out", str(work / f"{scene.name}-probe.png")],
-                            {"VOXCAST_VALIDATION": "0"})
-        probes.setdefault(scene.name, []).append(d["frame_ms"][1:])
-        probe_samples[scene.name] = d["samples"]
-        log(f"round {rnd + 1}/{args.rounds} {scene.name} voxcast probe: median {statistics.median(d['frame_ms'][1:]):.0f} ms")
+        # The probe: the same rays, every sample's 8 loads and a max (`render --probe`),
+        # and the same over quad texels, a cell in 2 loads (`--quads on`).
+        for probe, flags in PROBES.items():
+            d, _ = voxcast_json([*base_args, *scene.voxcast_volume_args, *tf_args, "--probe", *flags,
+                                 "--frames", str(args.frames + 1), "--out", str(work / f"{scene.name}-probe.png")],
+                                {"VOXCAST_VALIDATION": "0"})
+            probes.setdefault((scene.name, probe), []).append(d["frame_ms"][1:])
+            probe_samples[scene.name] = d["samples"]
+            log(f"round {rnd + 1}/{args.rounds} {scene.name} voxcast {probe}: median {statistics.median(d['frame_ms'][1:]):.0f} ms")
 
     def run_vtk(rnd, scene):
         for kind in MAPPERS:
@@ -601,17 +612,18 @@ def main():
                           for a, b in zip(times[(scene.name, fastest)], times[(scene.name, f"voxcast {m}")])]
                 bar.append(f"{m} {statistics.median(ratios):.2f}x ({'met' if statistics.median(ratios) >= 3.0 else 'not met'})")
             say(f"Against the bar (voxcast at least 3x faster per frame than VTK's fastest mapper): {'; '.join(bar)}.")
-        if scene.name in probes:
+        for probe, what in PROBE_TEXTS.items():
+            if (scene.name, probe) not in probes:
+                continue
             shares = []
             for m in methods:
                 # Per round: voxcast's samples/s over the probe's, both from that round's medians.
                 per_round = [(samples[(scene.name, f"voxcast {m}")] / statistics.median(v)) /
                              (probe_samples[scene.name] / statistics.median(p))
-                             for v, p in zip(times[(scene.name, f"voxcast {m}")], probes[scene.name])]
+                             for v, p in zip(times[(scene.name, f"voxcast {m}")], probes[(scene.name, probe)])]
                 shares.append(f"{m} {100 * statistics.median(per_round):.0f}%")
-            flat = [ms for r in probes[scene.name] for ms in r]
-            say(f"The probe (`render --probe`: the same rays, every sample's 8 volume loads and a max; no skipping or "
-                f"termination): {statistics.median(flat):.1f} ms per frame, {probe_samples[scene.name]} samples, "
+            flat = [ms for r in probes[(scene.name, probe)] for ms in r]
+            say(f"The {what}: {statistics.median(flat):.1f} ms per frame, {probe_samples[scene.name]} samples, "
                 f"{probe_samples[scene.name] / statistics.median(flat) / 1e3:.0f} M samples/s. voxcast's samples/s as a share "
                 f"of the probe's (median of rounds): {'; '.join(shares)}.")
         say("")
@@ -645,7 +657,7 @@ def main():
         "voxcast_gpu_ms": {f"{s}/{r}": v for (s, r), v in gpu_times.items()},
         "voxcast_first_frame_ms": {f"{s}/{r}": v for (s, r), v in voxcast_first.items()},
         "voxcast_samples": {f"{s}/{r}": v for (s, r), v in samples.items()},
-        "probe_ms": probes,
+        "probe_ms": {f"{scene} {probe}": ms for (scene, probe), ms in probes.items()},
         "probe_samples": probe_samples,
         "differences": {f"{s}/{a}/{b}": d for (s, a, b), d in diffs.items()},
         "vtk_notes": vtk_notes,
