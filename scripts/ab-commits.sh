@@ -9,10 +9,13 @@
 # transfer-function change that rebuilds the skipping structures
 # (`--measure transfer`: `transfer_change_ms.rebuilt`).
 #
-#   bash scripts/ab-commits.sh [--rounds K] [--methods M1,M2] [--measure frame|prepare|transfer] REV_A REV_B [-- render flags]
+#   bash scripts/ab-commits.sh [--rounds K] [--methods M1,M2] [--measure frame|prepare|transfer]
+#        [--flags-a "FLAGS"] [--flags-b "FLAGS"] REV_A REV_B [-- render flags]
 #
 # e.g. bash scripts/ab-commits.sh --methods polyfit,none 38da5ce HEAD -- \
 #        --volume ../shared/data/engine.nrrd --size 512x512
+# --flags-a and --flags-b add render flags (split at spaces) to one side
+# only, so that one commit times two settings: --flags-b "--quads off" HEAD HEAD.
 # Prints, per method, each commit's median over rounds, its samples per
 # frame, and B / A as the median (and range) of the per-round ratios.
 # VOXCAST_BIN_A and VOXCAST_BIN_B, if both set, are the binaries to time
@@ -21,11 +24,12 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 
 usage() {
-  echo "usage: bash scripts/ab-commits.sh [--rounds K] [--methods M1,M2] [--measure frame|prepare|transfer] REV_A REV_B [-- render flags]" >&2
+  echo "usage: bash scripts/ab-commits.sh [--rounds K] [--methods M1,M2] [--measure frame|prepare|transfer] [--flags-a FLAGS] [--flags-b FLAGS] REV_A REV_B [-- render flags]" >&2
   exit 2
 }
 
 rounds=5
+side_flags=("" "")
 methods=polyfit
 measure=frame
 revs=()
@@ -34,6 +38,8 @@ while [ $# -gt 0 ]; do
     --rounds) [ $# -ge 2 ] || usage; rounds=$2; shift 2 ;;
     --methods) [ $# -ge 2 ] || usage; methods=$2; shift 2 ;;
     --measure) [ $# -ge 2 ] || usage; measure=$2; shift 2 ;;
+    --flags-a) [ $# -ge 2 ] || usage; side_flags[0]=$2; shift 2 ;;
+    --flags-b) [ $# -ge 2 ] || usage; side_flags[1]=$2; shift 2 ;;
     --) shift; break ;;
     -*) usage ;;
     *) revs+=("$1"); shift ;;
@@ -76,8 +82,9 @@ trap 'rm -f "$results"' EXIT
 IFS=, read -r -a method_list <<<"$methods"
 for round in $(seq "$rounds"); do
   for side in 0 1; do
+    read -r -a extra <<<"${side_flags[$side]}"
     for method in "${method_list[@]}"; do
-      json=$("${bins[$side]}" render "${flags[@]}" --correction "$method" --frames 7 --json \
+      json=$("${bins[$side]}" render "${flags[@]}" ${extra[@]+"${extra[@]}"} --correction "$method" --frames 7 --json \
         --out "$root/target/ab/frame.png" 2>/dev/null) || {
         echo "ab-commits: ${revs[$side]} failed to render with $method" >&2
         exit 1
@@ -88,7 +95,8 @@ for round in $(seq "$rounds"); do
   echo "ab-commits: round $round/$rounds done" >&2
 done
 
-python3 - "$results" "${revs[0]}" "${revs[1]}" "$rounds" "$measure" <<'EOF'
+label() { echo "$1${2:+ $2}"; } # a side's commit and its own flags
+python3 - "$results" "$(label "${revs[0]}" "${side_flags[0]}")" "$(label "${revs[1]}" "${side_flags[1]}")" "$rounds" "$measure" <<'EOF'
 import json, statistics, sys
 path, rev_a, rev_b, rounds, measure = sys.argv[1], sys.argv[2], sys.argv[3], int(sys.argv[4]), sys.argv[5]
 value, what = {

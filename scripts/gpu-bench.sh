@@ -54,7 +54,9 @@ else
     [[ -f $data/engine.nrrd ]] && scenes+=("engine|--scene examples/scenes/engine.toml --no-lighting")
     size=512x512
 fi
-methods=(none pow polyfit)
+# The methods, and polyfit again over quad texels (`--quads on`: off by
+# default on GPUs, where it is not measured yet).
+methods=(none pow polyfit polyfit+quads)
 
 echo "gpu-bench: study" >&2
 "$bin" study "${device[@]}" "${allow_cpu[@]}" "${study[@]}" --out "$out/study" > /dev/null
@@ -70,8 +72,10 @@ for ((round = 1; round <= rounds; round++)); do
         name="${entry%%|*}"
         read -r -a flags <<< "${entry#*|}"
         for method in "${methods[@]}"; do
-            "$bin" render "${device[@]}" "${flags[@]}" --size "$size" --oversample 5 \
-                --correction "$method" --frames "$((frames + 1))" --json \
+            texels=()
+            [[ $method == *+quads ]] && texels=(--quads on)
+            "$bin" render "${device[@]}" "${flags[@]}" "${texels[@]}" --size "$size" --oversample 5 \
+                --correction "${method%+quads}" --frames "$((frames + 1))" --json \
                 --out "$out/frames/$name-$method.png" \
                 > "$out/frames/$name-$method-$round.json" 2> /dev/null
         done
@@ -93,7 +97,7 @@ lines = [
     f"Device: {first['device']} ({first['device_type']}); driver: {first['driver']}; Vulkan {first['api_version']}.",
     "`" + ("bash scripts/gpu-bench.sh " + args).strip() + f"`: {rounds} interleaved rounds; per run one untimed frame, then the timed ones (GPU timestamps).",
     "", "## Benchmark frames (x5)", "",
-    "| scene | method | median ms | samples | samples/s | vs none | pow / polyfit |",
+    "| scene | method | median ms | samples | samples/s | vs none | pow / polyfit, polyfit+quads / polyfit |",
     "|---|---|---|---|---|---|---|",
 ]
 for name in sorted({n for n, _ in runs}):
@@ -107,7 +111,9 @@ for name in sorted({n for n, _ in runs}):
         samples = run["samples"]
         size = "x".join(map(str, run["settings"]["size"]))
         ratio = ms / medians["none"] if "none" in medians else float("nan")
-        pow_poly = medians["pow"] / medians["polyfit"] if method == "polyfit" and "pow" in medians else None
+        # pow / polyfit on polyfit's row, polyfit+quads / polyfit on its own.
+        over = {"polyfit": medians.get("pow"), "polyfit+quads": ms}.get(method)
+        pow_poly = over / medians["polyfit"] if over and "polyfit" in medians else None
         lines.append(f"| {name} {size} | {method} | {ms:.3f} | {samples} | {samples / ms * 1e3:.3e} | {ratio:.2f} | "
                      + (f"{pow_poly:.2f}" if pow_poly else "") + " |")
 lines += ["", "## Study", "", (out / "study" / "study.md").read_text(), "", (out / "scaling" / "scaling.md").read_text(),

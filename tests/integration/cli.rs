@@ -686,6 +686,23 @@ fn ab_commits_script_compares_two_builds() {
         let cells: Vec<&str> = row.split('|').map(str::trim).collect();
         assert_eq!(cells[3], cells[5], "{row}");
     }
+    // One side's own flags (one build, two settings): B without skipping
+    // takes more samples, and its label names the flags.
+    let run = Command::new("bash")
+        .arg(script)
+        .args(["--rounds", "1", "--methods", "none", "--flags-b", "--no-skip-empty --no-cull"])
+        .args(["this", "this", "--", "--ml-size", "16", "--size", "24x16"])
+        .env("VOXCAST_BIN_A", bin)
+        .env("VOXCAST_BIN_B", bin)
+        .output()
+        .unwrap();
+    assert!(run.status.success(), "{}", stderr(&run));
+    let table = String::from_utf8_lossy(&run.stdout);
+    let row = table.lines().find(|l| l.starts_with("| none |")).unwrap();
+    let cells: Vec<&str> = row.split('|').map(str::trim).collect();
+    let samples = |i: usize| cells[i].parse::<u64>().unwrap();
+    assert!(samples(5) > samples(3), "{table}");
+    assert!(table.contains("this --no-skip-empty --no-cull ms"), "{table}");
     for args in [
         &["only-one"][..],
         &["--rounds", "0", "a", "b"],
@@ -724,6 +741,7 @@ fn gpu_bench_script_writes_a_report() {
         "# voxcast on ",
         "samples/s",
         "| polyfit |",
+        "| polyfit+quads |",
         "## Time against N",
         "Devices:",
     ] {
