@@ -160,8 +160,9 @@ enum Compositing {
 /// Whether the volume's texels are quads (`Tuning::quads`, src/gpu/quads.rs).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
 enum Quads {
-    /// On CPU devices (lavapipe), for volumes whose quads take at most 256
-    /// MiB, unless streamed; off on GPUs, and for --probe.
+    /// On CPU devices (lavapipe), for more than one frame of a volume whose
+    /// quads take at most 256 MiB, unless streamed; off on GPUs, and for
+    /// --probe.
     #[default]
     Auto,
     /// Quads (exact interpolation only).
@@ -171,9 +172,13 @@ enum Quads {
 }
 
 impl Quads {
-    /// `Tuning::quads`.
-    fn tuning(self) -> Option<bool> {
+    /// `Tuning::quads` for a scene that renders `frames` frames: `auto`
+    /// leaves one frame a voxel a texel, since packing the quads costs more
+    /// than one frame gains (the engine CT on lavapipe: about 40-80 ms more
+    /// to prepare, 10-25 ms less a frame; docs/speed.md, "Quad texels").
+    fn tuning_for(self, frames: usize) -> Option<bool> {
         match self {
+            Quads::Auto if frames == 1 => Some(false),
             Quads::Auto => None,
             Quads::On => Some(true),
             Quads::Off => Some(false),
@@ -428,7 +433,7 @@ fn render(args: RenderArgs) -> Result<ExitCode> {
             let tuning = gpu::raycast::Tuning {
                 cull: !args.no_cull,
                 depth: args.out_depth.is_some(),
-                quads: args.quads.tuning(),
+                quads: args.quads.tuning_for(frames),
                 ..Default::default()
             };
             let mut prepared = match (&scene, args.probe) {

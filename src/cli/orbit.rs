@@ -97,7 +97,7 @@ pub(super) fn render(args: &RenderArgs, mut scene: Scene, turns: u32) -> Result<
             }
             let tuning = gpu::raycast::Tuning {
                 cull: !args.no_cull,
-                quads: args.quads.tuning(),
+                quads: args.quads.tuning_for(cameras.len()),
                 ..Default::default()
             };
             let mut prepared = gpu::raycast::PreparedScene::with_tuning(&gpu, &scene, tuning)?;

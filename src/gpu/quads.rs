@@ -63,15 +63,15 @@ fn pack<const S: usize>(
     out_rows.zip(rows.into_par_iter()).for_each(|(texels, y)| {
         let row = |y: usize| voxels::<S>(&slice[y * voxel_row..(y + 1) * voxel_row]);
         let (near, far) = (row(y), row((y + 1).min(height - 1)));
-        let texels = texels.chunks_exact_mut(4 * S);
-        // Pairs of neighbours in x, then the last column with itself: whole
-        // fixed-size steps, which the compiler turns into vector shuffles.
-        let pairs = near.windows(2).zip(far.windows(2));
-        let ends = ([near[width - 1]; 2], [far[width - 1]; 2]);
-        let last = std::iter::once((&ends.0[..], &ends.1[..]));
-        for (texel, (near, far)) in texels.zip(pairs.chain(last)) {
-            texel.copy_from_slice([near[0], near[1], far[0], far[1]].as_flattened());
+        let texels: &mut [[[u8; S]; 4]] = bytemuck::cast_slice_mut(texels);
+        // Slices of the row's length, so that the loop has no bounds
+        // checks and the compiler turns it into vector shuffles.
+        let last = width - 1;
+        let (near, far, texels) = (&near[..width], &far[..width], &mut texels[..width]);
+        for x in 0..last {
+            texels[x] = [near[x], near[x + 1], far[x], far[x + 1]];
         }
+        texels[last] = [near[last], near[last], far[last], far[last]];
     });
 }
 

@@ -690,7 +690,14 @@ fn ab_commits_script_compares_two_builds() {
     // takes more samples, and its label names the flags.
     let run = Command::new("bash")
         .arg(script)
-        .args(["--rounds", "1", "--methods", "none", "--flags-b", "--no-skip-empty --no-cull"])
+        .args([
+            "--rounds",
+            "1",
+            "--methods",
+            "none",
+            "--flags-b",
+            "--no-skip-empty --no-cull",
+        ])
         .args(["this", "this", "--", "--ml-size", "16", "--size", "24x16"])
         .env("VOXCAST_BIN_A", bin)
         .env("VOXCAST_BIN_B", bin)
@@ -702,7 +709,10 @@ fn ab_commits_script_compares_two_builds() {
     let cells: Vec<&str> = row.split('|').map(str::trim).collect();
     let samples = |i: usize| cells[i].parse::<u64>().unwrap();
     assert!(samples(5) > samples(3), "{table}");
-    assert!(table.contains("this --no-skip-empty --no-cull ms"), "{table}");
+    assert!(
+        table.contains("this --no-skip-empty --no-cull ms"),
+        "{table}"
+    );
     for args in [
         &["only-one"][..],
         &["--rounds", "0", "a", "b"],

@@ -35,8 +35,8 @@ fn voxcast_json(args: &[&str]) -> serde_json::Value {
 }
 
 /// `--quads on` and `off` give the same image and samples; `auto` takes
-/// quads on lavapipe, but not for a streamed volume or the probe; what
-/// cannot take quads refuses `--quads on` with the reason.
+/// quads on lavapipe for more than one frame, but not for a streamed volume
+/// or the probe; what cannot take quads refuses `--quads on` with the reason.
 #[test]
 fn render_quads_lays_out_the_volume_image_and_refuses_what_cannot_take_it() {
     let gpu = common::gpu();
@@ -62,9 +62,15 @@ fn render_quads_lays_out_the_volume_image_and_refuses_what_cannot_take_it() {
     assert_eq!(on["image_digest"], off["image_digest"]);
     assert_eq!(on["samples"], off["samples"]);
     let lavapipe = common::is_lavapipe(&gpu);
-    assert_eq!(render(&[])["shader"]["quads"], lavapipe);
-    assert_eq!(render(&["--stream"])["shader"]["quads"], false);
-    assert_eq!(render(&["--probe"])["shader"]["quads"], false);
+    assert_eq!(render(&["--frames", "2"])["shader"]["quads"], lavapipe);
+    for one_frame_or_no_quads in [
+        &[][..],
+        &["--frames", "2", "--stream"],
+        &["--frames", "2", "--probe"],
+    ] {
+        let json = render(one_frame_or_no_quads);
+        assert_eq!(json["shader"]["quads"], false, "{one_frame_or_no_quads:?}");
+    }
     let probes = [render(&["--probe", "--quads", "on"]), render(&["--probe"])];
     assert_eq!(probes[0]["shader"]["quads"], true);
     assert_eq!(probes[0]["image_digest"], probes[1]["image_digest"]);
