@@ -3,8 +3,8 @@
 //! image or staging buffer is a page fault when an upload first writes it,
 //! about half of an upload's time on lavapipe. Advised for transparent huge
 //! pages (2 MiB), the same memory takes 512 times fewer faults: the engine
-//! CT's upload went from 37-73 to 9-33 ms (docs/speed.md). The kernel may
-//! decline the advice; nothing depends on it but time.
+//! CT's upload went from 47-70 to 16-23 ms (docs/speed.md, "Huge pages").
+//! The kernel may decline the advice; nothing depends on it but time.
 
 use ash::vk;
 
