@@ -97,7 +97,7 @@ fn pipelines_hold_only_what_their_scene_uses() {
 
 /// Volumes keep their native type on the GPU: each voxel type has its own
 /// module (its storage-image format), and the device holds the voxels at
-/// their native size.
+/// their native size (four a texel with quad texels, src/gpu/quads.rs).
 #[test]
 fn volumes_stay_native_on_the_gpu() {
     let gpu = common::gpu();
@@ -109,7 +109,11 @@ fn volumes_stay_native_on_the_gpu() {
         assert!(!modules.contains(&words), "{voxel_type:?} shares a module");
         modules.push(words);
         let prepared = voxcast::gpu::raycast::PreparedScene::new(&gpu, &scene).unwrap();
-        let voxels = scene.volume.voxels().len() as u64;
+        let per_texel = match prepared.variant().quads {
+            true => voxcast::gpu::quads::VOXELS_PER_QUAD,
+            false => 1,
+        };
+        let voxels = scene.volume.voxels().len() as u64 * per_texel;
         let native = voxels * voxel_type.size() as u64;
         let bytes = prepared.volume_bytes();
         // Allocations round up to the device's alignment (a few KiB at most here).
