@@ -34,6 +34,28 @@ pub fn quads_by_default(dims: [u32; 3], voxel_type: VoxelType) -> bool {
     dims.iter().all(|&d| d >= 2) && bytes <= QUADS_MAX_BYTES
 }
 
+/// Writes into `out` the quad texels of rows `rows` of slices `slices` of
+/// `voxels` (whole slices of `width` x `height` voxels of `size` bytes, x
+/// fastest): a slice's rows after another's.
+pub(crate) fn pack_box(
+    voxels: &[u8],
+    [width, height]: [usize; 2],
+    size: usize,
+    slices: Range<usize>,
+    rows: Range<usize>,
+    out: &mut [u8],
+) {
+    let slice_bytes = width * height * size;
+    let texel_rows = rows.len() * width * size * VOXELS_PER_QUAD as usize;
+    let in_box = voxels
+        .chunks_exact(slice_bytes)
+        .skip(slices.start)
+        .take(slices.len());
+    for (slice, out) in in_box.zip(out.chunks_exact_mut(texel_rows)) {
+        pack_rows(slice, [width, height], size, rows.clone(), out);
+    }
+}
+
 /// Writes into `out` the quad texels of rows `rows` of one slice, whose
 /// voxels (`size` bytes each, x fastest, `width` x `height`) are `slice`:
 /// `rows.len()` rows of `width` texels of `4 * size` bytes. Rows in parallel.
@@ -113,6 +135,41 @@ mod tests {
             }
             assert_eq!(out, expected, "{size}-byte voxels");
         }
+    }
+
+    /// A box of whole rows of some slices (what one staging chunk holds)
+    /// is that part of the whole volume's quads.
+    #[test]
+    fn a_box_of_rows_and_slices_is_that_part_of_the_whole() {
+        let ([width, height, depth], size) = ([3usize, 4, 5], 2usize);
+        let voxels: Vec<u8> = (0..width * height * depth * size)
+            .map(|i| i as u8)
+            .collect();
+        let texel_row = width * size * 4;
+        let mut whole = vec![0u8; depth * height * texel_row];
+        pack_box(
+            &voxels,
+            [width, height],
+            size,
+            0..depth,
+            0..height,
+            &mut whole,
+        );
+        let (slices, rows) = (1..4, 1..3);
+        let mut part = vec![0u8; slices.len() * rows.len() * texel_row];
+        pack_box(
+            &voxels,
+            [width, height],
+            size,
+            slices.clone(),
+            rows.clone(),
+            &mut part,
+        );
+        let expected: Vec<u8> = slices
+            .flat_map(|z| rows.clone().map(move |y| (z * height + y) * texel_row))
+            .flat_map(|start| whole[start..start + texel_row].to_vec())
+            .collect();
+        assert_eq!(part, expected);
     }
 
     /// Quads by default for volumes of cells whose quads stay in the bound.

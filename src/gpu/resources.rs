@@ -681,16 +681,10 @@ impl<'a> SliceUpload<'a> {
                         .write(&bytes[start as usize..start as usize + len])?
                 }
                 Some(size) => self.buffer.write_with(len, |out| {
-                    let (shape, rows) =
-                        ([e.width as usize, e.height as usize], chunk.rows as usize);
-                    let slices = bytes
-                        .chunks_exact(slice_bytes as usize)
-                        .skip(chunk.z as usize);
-                    let texels = out.chunks_exact_mut(len / chunk.depth as usize);
-                    for (slice, out) in slices.zip(texels) {
-                        let rows = chunk.y as usize..chunk.y as usize + rows;
-                        quads::pack_rows(slice, shape, size, rows, out);
-                    }
+                    let shape = [e.width as usize, e.height as usize];
+                    let (z, y) = (chunk.z as usize, chunk.y as usize);
+                    let (slices, rows) = (z..z + chunk.depth as usize, y..y + chunk.rows as usize);
+                    quads::pack_box(bytes, shape, size, slices, rows, out)
                 })?,
             }
             let region = [vk::BufferImageCopy::default()
