@@ -197,7 +197,7 @@ impl Gpu {
     ) -> Result<(VolumeImage, T)> {
         let [x, y, z] = dims;
         self.volume_shape(dims, voxel_type)?;
-        if quads && (interpolation == Interpolation::Hardware || dims.contains(&1)) {
+        if quads && (interpolation == Interpolation::Hardware || !quads::holds_cells(dims)) {
             return Err(Error::input(
                 "quad texels need exact interpolation and a volume of at least 2 voxels a side",
             ));

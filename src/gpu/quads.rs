@@ -25,13 +25,18 @@ pub const QUADS_MAX_BYTES: u64 = 256 << 20;
 /// Voxels a quad texel holds.
 pub const VOXELS_PER_QUAD: u64 = 4;
 
+/// Whether a volume of `dims` voxels can take quads: every side at least 2
+/// voxels, a cell.
+pub fn holds_cells(dims: [u32; 3]) -> bool {
+    dims.iter().all(|&d| d >= 2)
+}
+
 /// Whether a volume of `dims` voxels of `voxel_type` takes quads by default
-/// (see `QUADS_MAX_BYTES`): every side at least 2 voxels (a cell), and the
-/// quads within the bound.
+/// (see `QUADS_MAX_BYTES`): it can, and its quads stay within the bound.
 pub fn quads_by_default(dims: [u32; 3], voxel_type: VoxelType) -> bool {
     let voxels = dims.iter().map(|&d| d as u64).product::<u64>();
     let bytes = voxels * voxel_type.size() as u64 * VOXELS_PER_QUAD;
-    dims.iter().all(|&d| d >= 2) && bytes <= QUADS_MAX_BYTES
+    holds_cells(dims) && bytes <= QUADS_MAX_BYTES
 }
 
 /// Writes into `out` the quad texels of rows `rows` of slices `slices` of
@@ -59,7 +64,7 @@ pub(crate) fn pack_box(
 /// Writes into `out` the quad texels of rows `rows` of one slice, whose
 /// voxels (`size` bytes each, x fastest, `width` x `height`) are `slice`:
 /// `rows.len()` rows of `width` texels of `4 * size` bytes. Rows in parallel.
-pub(crate) fn pack_rows(
+fn pack_rows(
     slice: &[u8],
     [width, height]: [usize; 2],
     size: usize,

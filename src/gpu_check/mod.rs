@@ -11,6 +11,7 @@ pub mod matrix;
 use std::time::Instant;
 
 use crate::compare::{FrameBound, FrameComparison, ImageBound};
+use crate::gpu::raycast::GpuFrame;
 use crate::gpu::Gpu;
 use crate::{cpu, Result, Scene};
 
@@ -131,12 +132,14 @@ pub fn streamed_scenes(
     section_of(name, gpu, scenes, &SAME_FRAME, |scene| {
         let source = crate::volume::ReadByBox(&scene.volume);
         let streamed = PreparedScene::streamed(gpu, &scene.settings(), &source, thin)?;
-        let (a, b) = (
-            &streamed.frame(gpu)?,
-            &crate::gpu::raycast::render(gpu, scene)?,
-        );
-        FrameComparison::new(&a.image, &a.sample_counts, &b.image, &b.sample_counts)
+        let whole = crate::gpu::raycast::render(gpu, scene)?;
+        compare_frames(&streamed.frame(gpu)?, &whole)
     })
+}
+
+/// Two GPU frames, pixel by pixel and sample count by sample count.
+fn compare_frames(a: &GpuFrame, b: &GpuFrame) -> Result<FrameComparison> {
+    FrameComparison::new(&a.image, &a.sample_counts, &b.image, &b.sample_counts)
 }
 
 /// Renders `scenes` (label, scene) with the volume's texels as quads and as
@@ -153,11 +156,9 @@ pub fn quad_scenes(
         ..Tuning::default()
     };
     section_of(name, gpu, scenes, &SAME_FRAME, |scene| {
-        let (a, b) = (
-            &PreparedScene::with_tuning(gpu, scene, texels(true))?.frame(gpu)?,
-            &PreparedScene::with_tuning(gpu, scene, texels(false))?.frame(gpu)?,
-        );
-        FrameComparison::new(&a.image, &a.sample_counts, &b.image, &b.sample_counts)
+        let quads = PreparedScene::with_tuning(gpu, scene, texels(true))?.frame(gpu)?;
+        let voxels = PreparedScene::with_tuning(gpu, scene, texels(false))?.frame(gpu)?;
+        compare_frames(&quads, &voxels)
     })
 }
 

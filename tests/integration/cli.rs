@@ -655,24 +655,20 @@ fn scaling_writes_its_report() {
 fn ab_commits_script_compares_two_builds() {
     let script = concat!(env!("CARGO_MANIFEST_DIR"), "/scripts/ab-commits.sh");
     let bin = env!("CARGO_BIN_EXE_voxcast");
-    let run = Command::new("bash")
-        .arg(script)
-        .args([
-            "--rounds",
-            "2",
-            "--methods",
-            "polyfit,none",
-            "old",
-            "new",
-            "--",
-        ])
-        .args(["--ml-size", "16", "--size", "24x16"])
-        .env("VOXCAST_BIN_A", bin)
-        .env("VOXCAST_BIN_B", bin)
-        .output()
-        .unwrap();
-    assert!(run.status.success(), "{}", stderr(&run));
-    let table = String::from_utf8_lossy(&run.stdout);
+    // The table the script prints for `args`, the test's binary on both sides.
+    let ab_table = |args: &[&str]| {
+        let run = Command::new("bash")
+            .arg(script)
+            .args(args)
+            .args(["--", "--ml-size", "16", "--size", "24x16"])
+            .env("VOXCAST_BIN_A", bin)
+            .env("VOXCAST_BIN_B", bin)
+            .output()
+            .unwrap();
+        assert!(run.status.success(), "{args:?}: {}", stderr(&run));
+        String::from_utf8_lossy(&run.stdout).into_owned()
+    };
+    let table = ab_table(&["--rounds", "2", "--methods", "polyfit,none", "old", "new"]);
     assert!(
         table.contains("| method | old ms | old samples | new ms |"),
         "{table}"
@@ -688,23 +684,15 @@ fn ab_commits_script_compares_two_builds() {
     }
     // One side's own flags (one build, two settings): B without skipping
     // takes more samples, and its label names the flags.
-    let run = Command::new("bash")
-        .arg(script)
-        .args([
-            "--rounds",
-            "1",
-            "--methods",
-            "none",
-            "--flags-b",
-            "--no-skip-empty --no-cull",
-        ])
-        .args(["this", "this", "--", "--ml-size", "16", "--size", "24x16"])
-        .env("VOXCAST_BIN_A", bin)
-        .env("VOXCAST_BIN_B", bin)
-        .output()
-        .unwrap();
-    assert!(run.status.success(), "{}", stderr(&run));
-    let table = String::from_utf8_lossy(&run.stdout);
+    let flags = ["--flags-b", "--no-skip-empty --no-cull"];
+    let table = ab_table(
+        &[
+            &["--rounds", "1", "--methods", "none"],
+            &flags[..],
+            &["this", "this"],
+        ]
+        .concat(),
+    );
     let row = table.lines().find(|l| l.starts_with("| none |")).unwrap();
     let cells: Vec<&str> = row.split('|').map(str::trim).collect();
     let samples = |i: usize| cells[i].parse::<u64>().unwrap();

@@ -14,10 +14,7 @@ fn quad_texels_render_the_frames_of_voxel_texels() {
     let cases = voxcast::gpu_check::matrix::quad_cases(false);
     let count = cases.len();
     let section = voxcast::gpu_check::quad_scenes("quad texels", &gpu, cases);
-    assert!(section.passed(), "{:#?}", section.failures);
-    assert_eq!(section.cases, count);
-    assert!(section.pixels > 0);
-    common::assert_no_validation_errors(&gpu);
+    common::assert_section_passed(&gpu, &section, count);
 }
 
 fn voxcast(args: &[&str]) -> std::process::Output {

@@ -42,10 +42,7 @@ fn a_streamed_volume_renders_the_volume_in_memory() {
     ]);
     let count = cases.len();
     let section = voxcast::gpu_check::streamed_scenes("streamed", &gpu, cases);
-    assert!(section.passed(), "{:#?}", section.failures);
-    assert_eq!(section.cases, count);
-    assert!(section.pixels > 0);
-    common::assert_no_validation_errors(&gpu);
+    common::assert_section_passed(&gpu, &section, count);
 }
 
 #[test]

@@ -9,6 +9,7 @@ pub use scenes::scene;
 
 use voxcast::gpu::raycast::GpuFrame;
 use voxcast::gpu::Gpu;
+use voxcast::gpu_check::Section;
 
 /// The library's test GPU and validation check, shared with its unit tests.
 pub use voxcast::testing::{assert_no_validation_errors, gpu};
@@ -16,6 +17,15 @@ pub use voxcast::testing::{assert_no_validation_errors, gpu};
 /// True on Mesa's lavapipe, where the shader's arithmetic is IEEE and unfused.
 pub fn is_lavapipe(gpu: &Gpu) -> bool {
     gpu.info().name.starts_with("llvmpipe")
+}
+
+/// A check section that ran all its `cases`, over some pixels, and passed
+/// without a validation error.
+pub fn assert_section_passed(gpu: &Gpu, section: &Section, cases: usize) {
+    assert!(section.passed(), "{:#?}", section.failures);
+    assert_eq!(section.cases, cases);
+    assert!(section.pixels > 0);
+    assert_no_validation_errors(gpu);
 }
 
 /// Two frames that must be the same frame: every pixel bit for bit, and
